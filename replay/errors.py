@@ -1,0 +1,56 @@
+"""The exception hierarchy of asreplay: one root, each class also a builtin.
+
+Every error a user can cause (a bad log, a bad configuration, an unwritable output) is an
+:class:`AsreplayError`; the CLI maps each family to an exit code (see ``EXIT_CODES``).
+"""
+
+from __future__ import annotations
+
+
+class AsreplayError(Exception):
+    """Root of every error asreplay raises on purpose."""
+
+    exit_code = 1
+
+
+class ConfigError(AsreplayError, ValueError):
+    """A configuration key is unknown, mistyped or out of its physical range."""
+
+    exit_code = 2
+
+
+class InputError(AsreplayError, ValueError):
+    """Input data is unusable: names the file, channel and first bad sample where known."""
+
+    exit_code = 3
+
+
+class ModelInputError(InputError):
+    """Arrays handed to a model are non-finite, mismatched or out of range."""
+
+
+class SessionError(InputError):
+    """A session log cannot be imported (format, mapping, units, timing)."""
+
+
+class MissingChannelError(SessionError, KeyError):
+    """A required canonical channel is absent; the message lists what the file has."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class OutputError(AsreplayError, OSError):
+    """An output cannot be written (permissions, disk full, existing file)."""
+
+    exit_code = 4
+
+
+EXIT_CODES = {
+    "ok": 0,
+    "failure_or_regression": 1,
+    "usage_or_config": 2,
+    "bad_input": 3,
+    "output": 4,
+    "interrupted": 130,
+}

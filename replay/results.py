@@ -1,0 +1,147 @@
+"""The results folder contract, written atomically.
+
+A run folder holds::
+
+    session.parquet          the canonical session as imported (metadata included)
+    models.parquet           t, per world w: w_d, w_v, w_p_lat, w_p_lat_original, w_p_star,
+                             w_p_star_filtered, w_f_vest; chassis_p_lat_perceived
+    schemes/<id>.parquet     t, pc_trunk_left, pc_trunk_right, p0, p0_delivered, y_total,
+                             y_perceived (+ other bladders, MPC solve times)
+    turns.parquet            one row per turn and scheme (reports.metrics)
+    run.json                 versions, full configuration, input hash, timings per stage
+
+:func:`write_run` writes everything into a hidden sibling folder and renames it into place, so a
+failed run never leaves a partial folder; :func:`load_run` reads one back.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from importers.schema import Session
+from replay.errors import InputError, OutputError
+
+RUN_JSON = "run.json"
+
+
+@dataclass
+class RunResults:
+    """Everything a run produced, in memory."""
+
+    session: Session
+    models: pa.Table
+    schemes: dict[str, pa.Table]
+    turns: pa.Table | None = None
+    run_info: dict[str, Any] = field(default_factory=dict)
+
+
+def write_table(table: pa.Table, path: Path) -> None:
+    """Parquet with settings fixed for byte-identical output run to run."""
+    pq.write_table(
+        table,
+        path,
+        compression="zstd",
+        use_dictionary=False,
+        write_statistics=True,
+        store_schema=True,
+    )
+
+
+@contextlib.contextmanager
+def atomic_dir(target: Path, overwrite: bool = True) -> Iterator[Path]:
+    """Yield a temporary folder beside ``target``; on success it replaces ``target``."""
+    target = Path(target)
+    parent = target.parent if str(target.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=parent))
+    except OSError as exc:
+        raise OutputError(f"cannot write to {parent}: {exc.strerror or exc}") from exc
+    try:
+        yield tmp
+        if target.exists():
+            if not overwrite:
+                raise OutputError(f"{target} exists (use --overwrite)")
+            old = target.with_name(f".{target.name}.old")
+            if old.exists():
+                shutil.rmtree(old)
+            target.rename(old)
+            tmp.rename(target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_file(target: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``target``; on success it is renamed onto ``target``."""
+    target = Path(target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
+        os.close(fd)
+    except OSError as exc:
+        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from exc
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_run(results: RunResults, out_dir: Path) -> Path:
+    """Write ``results`` as a run folder at ``out_dir``, atomically."""
+    try:
+        with atomic_dir(Path(out_dir)) as tmp:
+            write_table(results.session.table, tmp / "session.parquet")
+            write_table(results.models, tmp / "models.parquet")
+            (tmp / "schemes").mkdir()
+            for scheme_id, table in results.schemes.items():
+                write_table(table, tmp / "schemes" / f"{scheme_id}.parquet")
+            if results.turns is not None:
+                write_table(results.turns, tmp / "turns.parquet")
+            (tmp / RUN_JSON).write_text(
+                json.dumps(results.run_info, indent=2, sort_keys=True, default=str) + "\n"
+            )
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(f"cannot write {out_dir}: {exc.strerror or exc}") from exc
+    return Path(out_dir)
+
+
+def is_run_dir(path: Path) -> bool:
+    path = Path(path)
+    return path.is_dir() and (path / RUN_JSON).is_file() and (path / "models.parquet").is_file()
+
+
+def load_run(run_dir: Path) -> RunResults:
+    """Read a run folder back."""
+    run_dir = Path(run_dir)
+    if not is_run_dir(run_dir):
+        raise InputError(f"{run_dir} is not an asreplay run folder (no {RUN_JSON} / models.parquet)")
+    session = Session.from_table(pq.read_table(run_dir / "session.parquet"), str(run_dir))
+    models = pq.read_table(run_dir / "models.parquet")
+    schemes = {
+        p.stem: pq.read_table(p) for p in sorted((run_dir / "schemes").glob("*.parquet"))
+    }
+    turns_path = run_dir / "turns.parquet"
+    turns = pq.read_table(turns_path) if turns_path.exists() else None
+    info = json.loads((run_dir / RUN_JSON).read_text())
+    return RunResults(session=session, models=models, schemes=schemes, turns=turns, run_info=info)
