@@ -1,2 +1,363 @@
+"""The ``asreplay`` command line: thin typer commands, one library call each.
+
+Errors raised on purpose (:class:`replay.errors.AsreplayError`) are printed on one line and
+mapped to exit codes: 2 usage or configuration, 3 bad input, 4 output not writable, 1 a
+failure or regression (nightly), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import signal
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+
+from replay.errors import AsreplayError
+
+app = typer.Typer(
+    name="asreplay",
+    help=(
+        "Replay Active Seat control schemes offline over driving-simulator sessions.\n\n"
+        "The default command replays one session: [bold]asreplay SESSION --open-rerun[/bold] "
+        "(or --save-rrd FILE.rrd). Run [bold]asreplay demo[/bold] to try everything on the "
+        "built-in Calabogie-like demo session."
+    ),
+    no_args_is_help=True,
+    rich_markup_mode="rich",
+    context_settings={"help_option_names": ["-h", "--help"]},
+    pretty_exceptions_enable=False,
+)
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+ConfigOpt = Annotated[
+    Path | None,
+    typer.Option("--config", "-c", help="TOML configuration (see `asreplay config --defaults`).",
+                 exists=True, dir_okay=False, readable=True),
+]
+SchemesOpt = Annotated[
+    str | None,
+    typer.Option("--schemes", "-s", help="Comma-separated scheme ids to run (default: all)."),
+]
+MappingOpt = Annotated[
+    str | None,
+    typer.Option("--mapping", "-m", help="Channel mapping: a preset name or a TOML file "
+                 "(default: detected from the file)."),
+]
+QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars or tables.")]
+
+
+def _err(message: str) -> None:
+    typer.echo(f"asreplay: error: {message}", err=True)
+
+
+def handle_errors(fn: F) -> F:
+    """Map asreplay errors to one-line messages and exit codes; Ctrl-C to 130."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except AsreplayError as exc:
+            _err(str(exc))
+            raise typer.Exit(exc.exit_code) from None
+        except KeyboardInterrupt:
+            _err("interrupted; no partial output was left behind")
+            raise typer.Exit(130) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _schemes(value: str | None) -> list[str] | None:
+    if not value:
+        return None
+    from schemes.registry import resolve_scheme_ids
+
+    return resolve_scheme_ids([s.strip() for s in value.split(",") if s.strip()])
+
+
+def _config(path: Path | None) -> Any:
+    from replay.config import load_config
+
+    return load_config(path) if path else None
+
+
+def _ui(quiet: bool) -> Any:
+    from replay.ui import TerminalUI
+
+    return TerminalUI(quiet=quiet)
+
+
+@app.command("replay")
+@handle_errors
+def replay_cmd(
+    session: Annotated[Path, typer.Argument(help="Session log (MCAP, CSV, Parquet, .mat, MDF4) "
+                                            "or a run folder of `asreplay run`.")],
+    open_rerun: Annotated[bool, typer.Option("--open-rerun", help="Spawn the Rerun viewer.")] = False,
+    save_rrd: Annotated[Path | None, typer.Option("--save-rrd", help="Write the recording to "
+                                                  "this .rrd file (works headless).")] = None,
+    serve: Annotated[bool, typer.Option("--serve", help="Serve the web viewer on localhost.")] = False,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Run folder to write or reuse "
+                                             "(default: SESSION's name + '.asreplay/' beside it).")] = None,
+    seat_scheme: Annotated[str | None, typer.Option("--seat-scheme", help="Scheme shown on the "
+                                                    "3D seat (default: actual).")] = None,
+    config: ConfigOpt = None,
+    schemes: SchemesOpt = None,
+    mapping: MappingOpt = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Run every scheme on SESSION and show it in Rerun (the default command).
+
+    Results of an earlier run with the same input and configuration are reused.
+
+    Examples:
+
+        asreplay session.mcap --open-rerun
+
+        asreplay session.mcap --save-rrd session.rrd --schemes actual,model_mpc
+    """
+    from replay.commands import replay_session
+
+    if not (open_rerun or save_rrd or serve):
+        _err("say where the recording goes: --open-rerun, --save-rrd FILE.rrd or --serve")
+        raise typer.Exit(2)
+    replay_session(
+        session, out_dir=out, config=_config(config), schemes=_schemes(schemes), mapping=mapping,
+        open_rerun=open_rerun, save_rrd=save_rrd, serve=serve, seat_scheme=seat_scheme,
+        ui=_ui(quiet),
+    )
+
+
+@app.command("demo")
+@handle_errors
+def demo_cmd(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for everything the demo "
+                                      "writes.")] = Path("demo-output"),
+    track: Annotated[str, typer.Option(help="Demo track: opening (30 s) or lap (5.05 km).")] = "opening",
+    seed: Annotated[int, typer.Option(help="Random seed of the synthesized session.")] = 0,
+    config: ConfigOpt = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Synthesize the demo session (once), run everything on it, write results, .rrd and report.
+
+    Example:
+
+        asreplay demo --out demo-output
+    """
+    from replay.commands import demo
+
+    demo(Path(out), track=track, seed=seed, config=_config(config), ui=_ui(quiet))
+
+
+@app.command("run")
+@handle_errors
+def run_cmd(
+    session: Annotated[Path, typer.Argument(help="Session log to import and run.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Run folder to write (atomically).")],
+    config: ConfigOpt = None,
+    schemes: SchemesOpt = None,
+    mapping: MappingOpt = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Run the models and every control scheme over SESSION; write Parquet results to OUT.
+
+    Example:
+
+        asreplay run session.mcap --out results/ --schemes actual,model_feedforward
+    """
+    from replay.pipeline import run_session
+
+    ui = _ui(quiet)
+    results = run_session(session, out, config=_config(config), schemes=_schemes(schemes),
+                          mapping=mapping, progress=ui)
+    ui.summary(results, out)
+
+
+@app.command("synth")
+@handle_errors
+def synth_cmd(
+    output: Annotated[Path, typer.Option("--output", "-o", help="MCAP file to write.")] = Path("demo.mcap"),
+    track: Annotated[str, typer.Option(help="opening (Calabogie-like first 30 s) or lap.")] = "opening",
+    seed: Annotated[int, typer.Option(help="Random seed (same seed, same file).")] = 0,
+    duration: Annotated[float | None, typer.Option(help="Duration [s]; laps repeat "
+                                                   "(default: the track once).")] = None,
+) -> None:
+    """Write a synthetic, deterministic simulator session as MCAP.
+
+    Example:
+
+        asreplay synth --track lap --seed 1 -o lap.mcap
+    """
+    from importers.synth import write_demo_session
+
+    path = write_demo_session(output, track=track, seed=seed, duration_s=duration)
+    typer.echo(f"wrote {path}")
+
+
+@app.command("import")
+@handle_errors
+def import_cmd(
+    session: Annotated[Path, typer.Argument(help="Session log to import.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Canonical Parquet file to write.")],
+    mapping: MappingOpt = None,
+    rate: Annotated[float, typer.Option(help="Output sample rate [Hz].")] = 1000.0,
+    time_source: Annotated[str, typer.Option(help="MCAP time: log_time or header.")] = "log_time",
+    recover: Annotated[bool, typer.Option(help="Recover what is readable from a damaged "
+                                          "file.")] = False,
+    allow_gaps: Annotated[bool, typer.Option(help="Bridge gaps by interpolation (they are "
+                                             "recorded in the metadata).")] = False,
+) -> None:
+    """Import a log into the canonical session table (Parquet, SI units, one clock).
+
+    Example:
+
+        asreplay import run42.mf4 --mapping vi-grade --out run42.parquet
+    """
+    from replay.commands import import_to_parquet
+
+    path = import_to_parquet(session, out, mapping=mapping, rate_hz=rate, time_source=time_source,
+                             recover=recover, allow_gaps=allow_gaps)
+    typer.echo(f"wrote {path}")
+
+
+@app.command("inspect")
+@handle_errors
+def inspect_cmd(
+    session: Annotated[Path, typer.Argument(help="Session log to look into.")],
+    mapping: MappingOpt = None,
+) -> None:
+    """Show a log's channels, rates, duration, what maps where and what is missing.
+
+    Example:
+
+        asreplay inspect session.mcap
+    """
+    from importers import inspect_session
+
+    typer.echo(inspect_session(session, mapping=mapping).render())
+
+
+@app.command("config")
+@handle_errors
+def config_cmd(
+    defaults: Annotated[bool, typer.Option("--defaults", help="Print the whole default "
+                                           "configuration as TOML.")] = False,
+    check: Annotated[Path | None, typer.Option("--check", help="Validate this TOML file and "
+                                               "print the configuration it gives.")] = None,
+) -> None:
+    """Print the default configuration, or check a configuration file.
+
+    Example:
+
+        asreplay config --defaults > my.toml
+    """
+    from replay.config import default_config_toml, load_config
+
+    if check is not None:
+        typer.echo(default_config_toml(load_config(check)), nl=False)
+    elif defaults:
+        typer.echo(default_config_toml(), nl=False)
+    else:
+        _err("say --defaults or --check FILE")
+        raise typer.Exit(2)
+
+
+@app.command("report")
+@handle_errors
+def report_cmd(
+    source: Annotated[Path, typer.Argument(help="A run folder of `asreplay run`, or a session "
+                                           "log (run first).")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="HTML file to write.")] = Path("report.html"),
+    config: ConfigOpt = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Write the self-contained HTML report of one session.
+
+    Example:
+
+        asreplay report results/ -o report.html
+    """
+    from replay.commands import session_report
+
+    path = session_report(source, output, config=_config(config), ui=_ui(quiet))
+    typer.echo(f"wrote {path}")
+
+
+@app.command("compare")
+@handle_errors
+def compare_cmd(
+    sources: Annotated[list[Path], typer.Argument(help="Two or more run folders or session logs.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="HTML file to write.")] = Path("compare.html"),
+    config: Annotated[list[Path] | None, typer.Option("--config", "-c", help="Configuration per "
+                      "source (repeat), e.g. one session under two configurations.")] = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Compare sessions (or one session under several configurations) turn by turn.
+
+    Examples:
+
+        asreplay compare monday/ tuesday/ -o compare.html
+
+        asreplay compare s.mcap s.mcap -c base.toml -c tuned.toml -o compare.html
+    """
+    from replay.commands import compare_report
+
+    path = compare_report(sources, output, configs=config or [], ui=_ui(quiet))
+    typer.echo(f"wrote {path}")
+
+
+@app.command("nightly")
+@handle_errors
+def nightly_cmd(
+    sessions_dir: Annotated[Path, typer.Argument(help="Folder of session logs.", exists=True,
+                                                 file_okay=False)],
+    out: Annotated[Path, typer.Option("--output", "-o", help="Report folder (index.html and one "
+                                      "page per session).")],
+    history: Annotated[Path | None, typer.Option(help="History store (DuckDB file; default "
+                                                 "OUT/history.duckdb).")] = None,
+    config: ConfigOpt = None,
+    jobs: Annotated[int | None, typer.Option("--jobs", "-j", help="Parallel sessions "
+                                             "(default: cores).")] = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Process every new session of a folder; flag regressions against past nights.
+
+    Exit code 0: all clean; 1: a regression or a failed session (for schedulers).
+
+    Example:
+
+        asreplay nightly /data/sessions -o /data/nightly
+    """
+    from reports.nightly import run_nightly
+
+    outcome = run_nightly(sessions_dir, out, history=history, config=_config(config), jobs=jobs,
+                          progress=_ui(quiet))
+    typer.echo(outcome.render())
+    raise typer.Exit(outcome.exit_code)
+
+
+_COMMANDS = {"replay", "demo", "run", "synth", "import", "inspect", "config", "report", "compare",
+             "nightly"}
+
+
+def _route(argv: list[str]) -> list[str]:
+    """``asreplay SESSION ...`` is ``asreplay replay SESSION ...``."""
+    if argv and argv[0] not in _COMMANDS and not argv[0].startswith("-"):
+        return ["replay", *argv]
+    return argv
+
+
 def main() -> None:
-    pass
+    os.environ.setdefault("RERUN_ANALYTICS", "false")
+    # SIGTERM from a scheduler behaves like Ctrl-C: atomic writers clean up, exit 130.
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    app(args=_route(sys.argv[1:]), prog_name="asreplay")
+
+
+if __name__ == "__main__":
+    main()
