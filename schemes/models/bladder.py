@@ -1,0 +1,188 @@
+"""Inflatable side bladder: contact pressure from radial growth and its exact inverse.
+
+A bladder of rest radius ``r0`` grown by ``dR`` and pressed by the trunk with compenetration
+``eps`` gives the contact pressure (2.32)
+
+    p0 = (2 G_bl dR / pi) * sqrt((dR + eps) / (dR + r0)).
+
+The inverse (2.34) is the unique positive root of
+
+    4 G_bl^2 dR^3 + 4 G_bl^2 eps dR^2 - pi^2 p0^2 dR - pi^2 p0^2 r0 = 0
+
+(one sign change, Descartes), and the inner pressure is ``pc = offset + K_bl dR`` (2.35 with the
+0.2 bar offset). The model assumes ``dR < 1.5 cm``; beyond it samples are flagged, not hidden.
+
+References
+----------
+Thesis section 2.3 (2.18-2.35); MODEL.md "Inflatable bladder model" (G_bl = 1.7e7 Pa/m).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from replay.errors import ModelInputError
+from schemes.models._validate import FloatArray, as_float_array
+from schemes.models.parameters import BladderParameters
+
+__all__ = ["BladderInverse", "bladder_forward", "bladder_inverse", "contact_from_inner"]
+
+_MAX_NEWTON = 60
+
+
+class BladderInverse(NamedTuple):
+    """Result of :func:`bladder_inverse`."""
+
+    delta_r: FloatArray
+    """Radial growth of the bladder dR [m] (>= 0)."""
+    pc: FloatArray
+    """Inner pressure ``offset + K_bl dR`` [Pa], not clipped to the ceiling."""
+    valid: np.ndarray
+    """``dR < max_delta_r``: inside the validity range of the model (bool)."""
+
+
+def _nonneg(name: str, x: Any) -> FloatArray:
+    arr = as_float_array(name, x, ndim1=False)
+    neg = arr < 0
+    if neg.any():
+        idx = np.unravel_index(int(np.argmax(neg)), arr.shape)
+        where = idx[0] if len(idx) == 1 else idx
+        raise ModelInputError(f"{name} must be >= 0 [Pa or m]; got {arr[idx]!r} at index {where}")
+    return arr
+
+
+def _broadcast(a: FloatArray, b: FloatArray, na: str, nb: str) -> tuple[FloatArray, FloatArray]:
+    try:
+        x, y = np.broadcast_arrays(a, b)
+    except ValueError:
+        raise ModelInputError(
+            f"{nb} has shape {b.shape}, which does not broadcast with {na} of shape {a.shape}"
+        ) from None
+    return x, y
+
+
+def bladder_forward(
+    delta_r: Any, eps: Any = 0.0, params: BladderParameters | None = None
+) -> FloatArray:
+    """Contact pressure of a bladder from its radial growth (2.32).
+
+    Parameters
+    ----------
+    delta_r : array_like
+        Radial growth dR [m], >= 0.
+    eps : array_like, default 0
+        Compenetration of the trunk into the bladder [m], >= 0 (``max(d, 0)`` for the left
+        bladder, ``max(-d, 0)`` for the right one, 2.28-2.29).
+    params : BladderParameters, optional
+
+    Returns
+    -------
+    numpy.ndarray
+        Contact pressure p0 [Pa].
+    """
+    p = params or BladderParameters()
+    dr, e = _broadcast(_nonneg("delta_r", delta_r), _nonneg("eps", eps), "delta_r", "eps")
+    return (2.0 * p.G_bl * dr / np.pi) * np.sqrt((dr + e) / (dr + p.r0))
+
+
+def _positive_root(q: FloatArray, eps: FloatArray, r0: float) -> FloatArray:
+    """Unique positive root of ``x^3 + eps x^2 - q x - q r0`` (q > 0, eps >= 0), vectorized.
+
+    ``f`` is convex on x > 0 with ``f(0) < 0``, so Newton's method started above the root
+    decreases monotonically onto it. The start is an upper bound: x^3 + eps x^2 >= q (x + r0)
+    fails for x above max(sqrt(2q), (2 q r0)^(1/3)) ... we use the safe bound
+    ``max(sqrt(2 q), cbrt(2 q r0), sqrt(2 q r0 / eps)) `` capped at the Fujiwara-style bound,
+    then iterate until the step no longer decreases x (machine precision).
+    """
+    # Upper bound: at x_u = max(sqrt(2q), cbrt(2 q r0)), x^3 >= 2 q x... see the docstring:
+    # for x >= sqrt(2q): x^3 >= 2 q x, and for x >= cbrt(2 q r0): x^3 >= 2 q r0, so
+    # x^3 >= q x + q r0 there, hence f(x) >= eps x^2 >= 0: every root lies below.
+    x = np.maximum(np.sqrt(2.0 * q), np.cbrt(2.0 * q * r0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # a tighter bound when eps dominates: eps x^2 >= q x + q r0 for x >= this
+        xe = (q + np.sqrt(q * q + 4.0 * eps * q * r0)) / (2.0 * eps)
+    x = np.where(eps > 0, np.minimum(x, np.where(np.isfinite(xe), xe, np.inf)), x)
+    active = np.ones(x.shape, dtype=bool)
+    for _ in range(_MAX_NEWTON):
+        xa, ea, qa = x[active], eps[active], q[active]
+        f = ((xa + ea) * xa - qa) * xa - qa * r0
+        df = (3.0 * xa + 2.0 * ea) * xa - qa
+        # convexity keeps x >= root, where f' > 0; guard against round-off at the root
+        step = np.where(df > 0, f / np.where(df > 0, df, 1.0), 0.0)
+        xn = xa - step
+        done = (step <= 0) | (xn >= xa)
+        xn = np.where(step > 0, xn, xa)
+        x[active] = xn
+        idx = np.flatnonzero(active)
+        active[idx[done]] = False
+        if not active.any():
+            break
+    return x
+
+
+def bladder_inverse(
+    p0: Any, eps: Any = 0.0, params: BladderParameters | None = None
+) -> BladderInverse:
+    """Radial growth and inner pressure that give the contact pressure ``p0`` (2.34-2.35).
+
+    Parameters
+    ----------
+    p0 : array_like
+        Desired contact pressure [Pa], >= 0 (a negative value is an error: a bladder only pushes).
+    eps : array_like, default 0
+        Compenetration [m], >= 0; broadcast against ``p0``.
+    params : BladderParameters, optional
+
+    Returns
+    -------
+    BladderInverse
+        ``delta_r`` [m] (0 where ``p0 = 0``), ``pc = offset_pa + K_bl * delta_r`` [Pa] and
+        ``valid = delta_r < max_delta_r``.
+
+    Notes
+    -----
+    The cubic of 2.34 is solved by Newton's method from an upper bound, which converges
+    monotonically (the cubic is convex for dR > 0) to machine precision; it agrees with
+    :func:`numpy.roots` and round-trips through :func:`bladder_forward` to ~1e-15 relative.
+    """
+    p = params or BladderParameters()
+    pr, e = _broadcast(_nonneg("p0", p0), _nonneg("eps", eps), "p0", "eps")
+    shape = pr.shape
+    pr = pr.ravel()
+    e = np.ascontiguousarray(e).ravel()
+    # divide 2.34 by 4 G^2: x^3 + eps x^2 - q x - q r0 = 0, q = (pi p0 / (2 G))^2
+    q = (np.pi * pr / (2.0 * p.G_bl)) ** 2
+    dr = np.zeros(pr.shape)
+    pos = q > 0
+    if pos.any():
+        dr[pos] = _positive_root(q[pos], e[pos], p.r0)
+    dr = dr.reshape(shape)
+    return BladderInverse(dr, p.offset_pa + p.K_bl * dr, dr < p.max_delta_r)
+
+
+def contact_from_inner(
+    pc: Any, eps: Any = 0.0, params: BladderParameters | None = None
+) -> FloatArray:
+    """Contact pressure delivered by a bladder at inner pressure ``pc`` (2.35 then 2.32).
+
+    ``dR = max(pc - offset_pa, 0) / K_bl`` and ``p0 = bladder_forward(dR, eps)``: below the
+    offset the bladder does not touch the trunk beyond its compenetration.
+
+    Parameters
+    ----------
+    pc : array_like
+        Inner pressure [Pa] (finite; values below the offset give dR = 0).
+    eps : array_like, default 0
+        Compenetration [m], >= 0.
+    params : BladderParameters, optional
+
+    Returns
+    -------
+    numpy.ndarray
+        Contact pressure p0 [Pa].
+    """
+    p = params or BladderParameters()
+    arr = as_float_array("pc", pc, ndim1=False)
+    return bladder_forward(np.maximum(arr - p.offset_pa, 0.0) / p.K_bl, eps, p)

@@ -1,0 +1,284 @@
+"""Lateral trunk model of the seated driver with LuGre friction (2.16 original, 3.10 extended).
+
+State: ``d`` (lateral displacement of the trunk centre of mass relative to the seat), ``v = d'``
+and the LuGre bristle state ``z``:
+
+    m v' = m a_y,drv - K(d) d - C(d, v) v - F_fric + F_tilt [+ F_grav]
+    K(d) = k2 d^2 + k0                                            (2.4; 3.10 prints d'^2: typo)
+    C    = c2 d^2 + c0                          original (2.5)
+    C    = c_hyst + c0, c_hyst = c2 d^2 if d v > 0 else 0   extended (3.3)
+    F_tilt = -m g sin(phi)                                        (2.13)
+    F_grav = M g sin(b) cos(b), b = K_grav atan(d / sqrt(h^2 - d^2))   extended (3.4-3.8)
+    z'   = v - sigma0 |v| z / g(v),  g(v) = F_d' + (F_s' - F_d') exp(-(v / v_s)^2)   (LuGre)
+    F_fric = sigma0 z + sigma1 z'
+    N = m a_x cos(alpha) + M g sin(alpha),  g_N = atan(N) / pi + 0.55      (2.9-2.10)
+    F_s' = K_fric g_N F_s,  F_d' = K_fric g_N F_d                          (2.11-2.12)
+
+and the contact pressure ``p_lat = ((K - k0) d + (C - c0) v) / A [+ F_grav / A]`` (2.17 / 3.9).
+``a_y,drv = -a_y``: the inputs are the world's seat acceleration and roll.
+
+Numerical method
+----------------
+The continuous-time inputs are the piecewise-linear interpolants, between samples, of the
+per-sample external force ``m a_y,drv - m g sin(phi)`` and of the friction scale ``g_N(N)``
+(so a reference integrator can be given exactly the same inputs). The bristle equation is
+stiff (``sigma0 |v| / g`` reaches 1e3-1e5 1/s when the trunk is unloaded by braking) but linear
+in ``z`` for a frozen ``v``; it is advanced with its exact exponential solution inside each
+stage of a classical 4-stage Runge-Kutta step for ``(d, v)`` (a Lawson-type exponential
+integrator), so the step is stable at any stiffness. Each sample interval is split into
+substeps no longer than ``max_step`` and short against the local mechanical time constants.
+The loop is compiled with numba (no fast-math), so results are bit-for-bit repeatable.
+
+References
+----------
+Thesis sections 2.1 (2.1-2.17) and 3.1 (3.3-3.10); C. Canudas de Wit, H. Olsson, K. J. Astrom,
+P. Lischinsky, "A new model for control of systems with friction", IEEE TAC 40(3), 1995;
+MODEL.md "Lateral trunk model".
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numba
+import numpy as np
+
+from replay.errors import ConfigError, ModelInputError
+from schemes.models._validate import FloatArray, as_float_array, check_same_length, check_time
+from schemes.models.parameters import TrunkParameters
+
+__all__ = ["VARIANTS", "TrunkResult", "external_force", "friction_scale", "simulate_trunk"]
+
+VARIANTS = ("extended", "original")
+
+
+class TrunkResult(NamedTuple):
+    """Trajectories of :func:`simulate_trunk`, one value per input sample (float64)."""
+
+    d: FloatArray
+    """Lateral trunk displacement [m], positive = to the left."""
+    v: FloatArray
+    """Lateral trunk velocity [m/s]."""
+    z: FloatArray
+    """LuGre bristle deflection [m]."""
+    p_lat: FloatArray
+    """Lateral contact pressure [Pa], positive = pressing the left side (2.17 / 3.9)."""
+
+
+def external_force(ay: FloatArray, roll: FloatArray, params: TrunkParameters) -> FloatArray:
+    """Inertial plus tilt force on the trunk ``m a_y,drv - m g sin(phi)`` [N] (2.1, 2.13)."""
+    return params.m * -ay - params.m * params.g * np.sin(roll)
+
+
+def friction_scale(ax: FloatArray, params: TrunkParameters) -> FloatArray:
+    """Friction scale ``g_N(N) = atan(N)/pi + 0.55``, ``N = m a_x cos(alpha) + M g sin(alpha)``.
+
+    Equations 2.9-2.10; ``N`` [N] is the normal force of the trunk on the backrest and may be
+    negative (the trunk detaches under braking), where ``g_N`` tends to 0.05.
+    """
+    n = params.m * ax * math.cos(params.alpha) + params.M * params.g * math.sin(params.alpha)
+    return np.arctan(n) / math.pi + 0.55
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _phi1_step(x: float) -> float:  # pragma: no cover - compiled
+    # (1 - exp(-x)) / x, accurate for small x and equal to 1 at x = 0
+    if x < 1e-8:
+        return 1.0 - 0.5 * x
+    return -math.expm1(-x) / x
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _stage(
+    d: float, v: float, z0: float, tau: float, fext: float, gn: float, prm: FloatArray, ext: bool
+) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    m, M, h, k2, k0, c2, c0 = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6]
+    s0, s1, vs, fs, fd, kg, g = prm[7], prm[8], prm[9], prm[10], prm[11], prm[12], prm[13]
+    # LuGre: exact solution of z' = v - a z over tau with v, a frozen at this stage
+    if fd > 0.0:
+        r = v / vs
+        gv = gn * (fd + (fs - fd) * math.exp(-r * r))
+        a = s0 * abs(v) / gv
+        zs = z0 + (v - a * z0) * tau * _phi1_step(a * tau)
+        ffric = s0 * zs + s1 * (v - a * zs)
+    else:
+        a = 0.0
+        zs = 0.0
+        ffric = 0.0
+    d2 = d * d
+    if ext:
+        ch = c2 * d2 if d * v > 0.0 else 0.0
+        beta = kg * math.asin(d / h)  # atan(d / sqrt(h^2 - d^2)) = asin(d / h)
+        fgrav = M * g * 0.5 * math.sin(2.0 * beta)
+    else:
+        ch = c2 * d2
+        fgrav = 0.0
+    acc = (fext - (k2 * d2 + k0) * d - (ch + c0) * v - ffric + fgrav) / m
+    return acc, zs, a
+
+
+@numba.njit(cache=True, nogil=True)
+def _run(
+    t: FloatArray,
+    fext: FloatArray,
+    gn: FloatArray,
+    prm: FloatArray,
+    ext: bool,
+    max_step: float,
+    out_d: FloatArray,
+    out_v: FloatArray,
+    out_z: FloatArray,
+) -> tuple[int, int]:  # pragma: no cover - compiled
+    m, h, k2, k0, c2, c0, s0, s1 = prm[0], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7], prm[8]
+    n = t.shape[0]
+    d = 0.0
+    v = 0.0
+    z = 0.0
+    out_d[0] = d
+    out_v[0] = v
+    out_z[0] = z
+    for k in range(n - 1):
+        dt = t[k + 1] - t[k]
+        # substeps: <= max_step and short against the local mechanical rates (RK4 stability)
+        d2 = d * d
+        rate = (c2 * d2 + c0 + s1) / m + math.sqrt((3.0 * k2 * d2 + k0 + s0) / m)
+        nsub = max(math.ceil(dt / max_step), math.ceil(dt * rate / 0.5), 1)
+        hs = dt / nsub
+        f0, df = fext[k], fext[k + 1] - fext[k]
+        g0, dg = gn[k], gn[k + 1] - gn[k]
+        for j in range(nsub):
+            l0 = j / nsub
+            lm = (j + 0.5) / nsub
+            l1 = (j + 1.0) / nsub
+            fa, fm, fb = f0 + l0 * df, f0 + lm * df, f0 + l1 * df
+            ga, gm, gb = g0 + l0 * dg, g0 + lm * dg, g0 + l1 * dg
+            v1 = v
+            acc1, _z1, a1 = _stage(d, v1, z, 0.0, fa, ga, prm, ext)
+            v2 = v + 0.5 * hs * acc1
+            acc2, _z2, a2 = _stage(d + 0.5 * hs * v1, v2, z, 0.5 * hs, fm, gm, prm, ext)
+            v3 = v + 0.5 * hs * acc2
+            acc3, _z3, a3 = _stage(d + 0.5 * hs * v2, v3, z, 0.5 * hs, fm, gm, prm, ext)
+            v4 = v + hs * acc3
+            acc4, _z4, a4 = _stage(d + hs * v3, v4, z, hs, fb, gb, prm, ext)
+            vbar = (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
+            abar = (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
+            d = d + hs * vbar
+            v = v + hs * (acc1 + 2.0 * acc2 + 2.0 * acc3 + acc4) / 6.0
+            z = z + (vbar - abar * z) * hs * _phi1_step(abar * hs)
+            if not (abs(d) < h):
+                return (1, k + 1) if math.isfinite(d) else (2, k + 1)
+            if not (math.isfinite(v) and math.isfinite(z)):
+                return 2, k + 1
+        out_d[k + 1] = d
+        out_v[k + 1] = v
+        out_z[k + 1] = z
+    return 0, 0
+
+
+def _pack(params: TrunkParameters) -> FloatArray:
+    p = params
+    return np.array(
+        [
+            p.m, p.M, p.h, p.k2, p.k0, p.c2, p.c0, p.sigma0, p.sigma1, p.v_s,
+            p.K_fric * p.F_s, p.K_fric * p.F_d, p.K_grav, p.g,
+        ],
+        dtype=np.float64,
+    )  # fmt: skip
+
+
+def contact_pressure(
+    d: FloatArray, v: FloatArray, params: TrunkParameters, variant: str = "extended"
+) -> FloatArray:
+    """Lateral contact pressure ``((K - k0) d + (C - c0) v) / A [+ F_grav / A]`` (2.17 / 3.9) [Pa]."""
+    p = params
+    d2 = d * d
+    if variant == "extended":
+        ch = np.where(d * v > 0.0, p.c2 * d2, 0.0)
+        fgrav = p.M * p.g * 0.5 * np.sin(2.0 * p.K_grav * np.arcsin(d / p.h))
+        return (p.k2 * d2 * d + ch * v + fgrav) / p.A
+    return (p.k2 * d2 * d + p.c2 * d2 * v) / p.A
+
+
+def simulate_trunk(
+    t: Any,
+    ay: Any,
+    ax: Any,
+    roll: Any,
+    params: TrunkParameters | None = None,
+    variant: str = "extended",
+    *,
+    max_step: float = 1e-3,
+) -> TrunkResult:
+    """Simulate the lateral trunk model on one world's inputs, from rest.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times [s], finite and strictly increasing (need not be uniform).
+    ay : array_like
+        Lateral seat acceleration of the world [m/s^2], gravity excluded; ``a_y,drv = -ay``.
+    ax : array_like
+        Longitudinal seat acceleration of the world [m/s^2] (sets the backrest normal force, 2.9).
+    roll : array_like
+        Roll angle of the world [rad], positive = left side up (2.13).
+    params : TrunkParameters, optional
+        Appendix A defaults.
+    variant : {"extended", "original"}
+        ``extended`` (3.10: hysteresis damping 3.3 and gravity 3.4-3.8, pressure 3.9) or
+        ``original`` (2.16, pressure 2.17).
+    max_step : float
+        Longest integration substep [s]; each sample interval is split into equal substeps.
+
+    Returns
+    -------
+    TrunkResult
+        ``d`` [m], ``v`` [m/s], ``z`` [m], ``p_lat`` [Pa] at the sample times.
+
+    Raises
+    ------
+    ModelInputError
+        Non-finite or mismatched inputs, non-monotonic ``t``, or a trunk displacement reaching
+        ``|d| >= h`` (the model has no meaning there; names the first sample).
+    ConfigError
+        Unknown ``variant`` or a bad ``max_step``.
+    """
+    prm = params or TrunkParameters()
+    if variant not in VARIANTS:
+        raise ConfigError(f"variant = {variant!r} is not one of {', '.join(map(repr, VARIANTS))}")
+    if not (isinstance(max_step, (int, float)) and math.isfinite(max_step) and max_step > 0):
+        raise ConfigError(f"max_step = {max_step!r} must be a positive finite time [s]")
+    tt = check_time(t)
+    a_y = as_float_array("ay", ay)
+    a_x = as_float_array("ax", ax)
+    phi = as_float_array("roll", roll)
+    check_same_length("t", tt.size, ay=a_y, ax=a_x, roll=phi)
+    fext = np.ascontiguousarray(external_force(a_y, phi, prm))
+    gn = np.ascontiguousarray(friction_scale(a_x, prm))
+    n = tt.size
+    d = np.empty(n)
+    v = np.empty(n)
+    z = np.empty(n)
+    status, idx = _run(
+        np.ascontiguousarray(tt),
+        fext,
+        gn,
+        _pack(prm),
+        variant == "extended",
+        float(max_step),
+        d,
+        v,
+        z,
+    )
+    if status == 1:
+        raise ModelInputError(
+            f"the trunk displacement reached |d| >= h = {prm.h} m between t[{idx - 1}] and "
+            f"t[{idx}] = {tt[idx]!r} s (first bad index {idx}): the inputs ay/roll around that "
+            "sample are far beyond what a seated driver can take"
+        )
+    if status == 2:
+        raise ModelInputError(
+            f"the trunk model diverged (non-finite state) at index {idx}, t = {tt[idx]!r} s: "
+            "check ay, ax and roll around that sample and the trunk parameters"
+        )
+    return TrunkResult(d, v, z, contact_pressure(d, v, prm, variant))
