@@ -1,0 +1,243 @@
+"""The run configuration: one TOML table per model and per scheme, every default documented.
+
+A configuration file overrides the defaults table by table::
+
+    [actual]
+    preset = "vi-offline-2018"   # the public VI-grade offline model, its 0.1 s delay included
+
+    [bladder]
+    ceiling_pa = 1.2e5
+
+An unknown table or key, a mistyped value or one out of its physical range is a
+:class:`replay.errors.ConfigError` naming ``[table].key``. ``asreplay config --defaults`` prints
+:func:`default_config_toml`, itself a valid configuration file giving the defaults.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import json
+import tomllib
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from replay.errors import ConfigError
+from replay.params import Validated, from_mapping, param, to_mapping
+from reports.metrics import MetricsConfig
+from reports.turns import TurnConfig
+from schemes.actual import ActualConfig, actual_preset
+from schemes.actual_enhanced import ActualEnhancedConfig
+from schemes.haptic_feedforward import HapticFeedforwardConfig
+from schemes.model_feedforward import FeedforwardConfig, ModelFeedforwardConfig
+from schemes.models.parameters import (
+    BladderParameters,
+    FilterParameters,
+    HapticParameters,
+    TrunkParameters,
+)
+
+try:  # the MPC core lands separately; until then its table is empty
+    from schemes.model_mpc import MpcConfig
+except ImportError:  # pragma: no cover - transitional
+
+    @dataclass(frozen=True)
+    class MpcConfig(Validated):  # type: ignore[no-redef]
+        """Model-based MPC (3.3, 3.21): not available in this build."""
+
+
+__all__ = [
+    "RunConfig",
+    "SessionConfig",
+    "config_from_mapping",
+    "config_hash",
+    "config_to_dict",
+    "default_config_toml",
+    "load_config",
+]
+
+
+@dataclass(frozen=True)
+class SessionConfig(Validated):
+    """How the session log is imported (importers.load_session)."""
+
+    rate_hz: float = param(1000.0, "Hz", "rate of the canonical session clock", gt=0, le=1.0e5)
+    mapping: str = param(
+        "", "", "channel mapping: a preset name or a TOML file; empty = detected from the file"
+    )
+    time_source: str = param(
+        "log_time",
+        "",
+        "MCAP timestamps to use: log_time or header (header.stamp)",
+        choices=("log_time", "header"),
+    )
+    allow_gaps: bool = param(False, "", "bridge gaps by interpolation (recorded in the metadata)")
+    max_gap_s: float = param(0.05, "s", "longest gap accepted without allow_gaps", gt=0)
+    recover: bool = param(False, "", "recover what is readable from a damaged file")
+
+
+@dataclass(frozen=True)
+class RunConfig(Validated):
+    """Everything a run depends on besides the session (one TOML table per field)."""
+
+    session: SessionConfig = param(SessionConfig, "", "session import")
+    trunk: TrunkParameters = param(TrunkParameters, "", "trunk model (2.16, 3.10)")
+    bladder: BladderParameters = param(BladderParameters, "", "bladder model (2.32-2.35)")
+    filters: FilterParameters = param(FilterParameters, "", "perception and valve filters")
+    haptic: HapticParameters = param(HapticParameters, "", "haptic pressure low-pass (4.5)")
+    actual: ActualConfig = param(ActualConfig, "", "VI baseline (2.2)")
+    actual_enhanced: ActualEnhancedConfig = param(
+        ActualEnhancedConfig, "", "enhanced actual control (4.6)"
+    )
+    model_feedforward: ModelFeedforwardConfig = param(
+        ModelFeedforwardConfig, "", "model-based feedforward, Split&Splice (3.2)"
+    )
+    model_feedforward_straight: FeedforwardConfig = param(
+        FeedforwardConfig, "", "model-based feedforward, straight policy (3.12)"
+    )
+    model_feedforward_consistency: FeedforwardConfig = param(
+        FeedforwardConfig, "", "model-based feedforward, consistency conditions (3.14)"
+    )
+    model_mpc: MpcConfig = param(MpcConfig, "", "model-based MPC (3.3, 3.21)")
+    haptic_feedforward: HapticFeedforwardConfig = param(
+        HapticFeedforwardConfig, "", "haptic feedforward (4.2.2)"
+    )
+    turns: TurnConfig = param(TurnConfig, "", "turn detection")
+    metrics: MetricsConfig = param(MetricsConfig, "", "per-turn metrics")
+
+
+def _table_classes() -> dict[str, type]:
+    hints = typing.get_type_hints(RunConfig)
+    return {f.name: hints[f.name] for f in dataclasses.fields(RunConfig)}
+
+
+def config_from_mapping(data: Mapping[str, Any], source: str = "<config>") -> RunConfig:
+    """A :class:`RunConfig` from a parsed TOML document (tables over the defaults).
+
+    ``[actual].preset`` selects the base of the ``[actual]`` table; its other keys override it.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``source`` and ``[table].key`` for an unknown table or key, a mistyped or
+        out-of-range value.
+    """
+    classes = _table_classes()
+    tables: dict[str, Any] = {}
+    for name, table in data.items():
+        if name not in classes:
+            near = difflib.get_close_matches(name, list(classes), n=1)
+            hint = (
+                f"; did you mean [{near[0]}]?" if near else f"; known tables: {', '.join(classes)}"
+            )
+            raise ConfigError(f"{source}: unknown table [{name}]{hint}")
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{source}: [{name}] must be a table, got {table!r}")
+        try:
+            base = None
+            if name == "actual":
+                preset = table.get("preset", "default")
+                if not isinstance(preset, str):
+                    raise ConfigError(f"[actual].preset must be a string, got {preset!r}")
+                base = actual_preset(preset)
+            tables[name] = from_mapping(classes[name], table, name, base=base)
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
+    try:
+        return RunConfig(**tables)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """Read a TOML configuration file over the defaults.
+
+    Raises
+    ------
+    ConfigError
+        The file cannot be read or parsed (with the TOML error's line), or names an unknown
+        table/key or a bad value (``[table].key`` in the message).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read configuration {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    return config_from_mapping(data, str(path))
+
+
+def config_to_dict(cfg: RunConfig | None = None) -> dict[str, Any]:
+    """Every parameter of ``cfg`` (defaults included) as plain JSON/TOML-ready data."""
+    return to_mapping(cfg if cfg is not None else RunConfig())
+
+
+def config_hash(cfg: RunConfig | None = None) -> str:
+    """SHA-256 (hex) of the canonical JSON of :func:`config_to_dict`: equal configs, equal hash."""
+    blob = json.dumps(config_to_dict(cfg), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def _comment(text: str) -> str:
+    return "\n".join(f"# {line}".rstrip() for line in text.splitlines())
+
+
+def _value(key: str, value: Any) -> str:
+    return tomli_w.dumps({key: value}).strip()
+
+
+def _emit(obj: Any, name: str, doc: str, lines: list[str]) -> None:
+    lines.append("")
+    if doc:
+        lines.append(_comment(doc))
+    lines.append(f"[{name}]")
+    subtables = []
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        unit, fdoc = f.metadata.get("unit", ""), f.metadata.get("doc", "")
+        if dataclasses.is_dataclass(v):
+            subtables.append((f.name, v, fdoc))
+            continue
+        if v is None:
+            lines.append(_comment(f"{f.name}: {fdoc} (unset)"))
+            continue
+        note = f"[{unit}] {fdoc}" if unit else fdoc
+        if f.metadata.get("choices"):
+            note += f" (one of: {', '.join(map(str, f.metadata['choices']))})"
+        if note:
+            lines.append(_comment(note))
+        lines.append(_value(f.name, list(v) if isinstance(v, tuple) else v))
+    for sub, v, fdoc in subtables:
+        _emit(v, f"{name}.{sub}", fdoc, lines)
+
+
+def default_config_toml(cfg: RunConfig | None = None) -> str:
+    """The whole configuration (default: the defaults) as TOML, units and docs as comments.
+
+    The text is itself a configuration file: ``load_config`` of it gives ``cfg`` back.
+    """
+    cfg = cfg if cfg is not None else RunConfig()
+    lines = [
+        "# asreplay run configuration. Every key is shown with its default; a file only needs",
+        "# the keys it changes. Units in brackets; SI unless a key's name says otherwise.",
+    ]
+    for f in dataclasses.fields(cfg):
+        obj = getattr(cfg, f.name)
+        cls_doc = (type(obj).__doc__ or "").strip().splitlines()
+        doc = f.metadata.get("doc", "")
+        head = f"{f.name}: {doc}" if doc else f.name
+        if cls_doc and cls_doc[0]:
+            head += f"\n{cls_doc[0]}"
+        _emit(obj, f.name, head, lines)
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,69 @@
+"""Haptic feedforward (thesis 4.2.2): the "driver integrated with the seat" pressures -> policy.
+
+p*_lat (4.5 by default, or 4.4) on the chassis and the cueing world, a compensation policy
+(Split&Splice by default) -> the signed contact pressure p0 -> the bladder inverse with the
+driver's displacement on the seat taken as zero (eps = 0) -> inner pressures of bladders 2 and 5,
+saturated to ``[0, ceiling]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pyarrow as pa
+
+from importers.schema import Session
+from replay.params import Validated, param
+from schemes.evaluation import finish_scheme, inner_pressures
+from schemes.models.policies import POLICIES
+
+if TYPE_CHECKING:
+    from replay.config import RunConfig
+
+__all__ = ["HapticFeedforwardConfig", "haptic_feedforward"]
+
+
+@dataclass(frozen=True)
+class HapticFeedforwardConfig(Validated):
+    """Settings of ``haptic_feedforward`` (4.2.2)."""
+
+    pressure_model: str = param(
+        "filtered",
+        "",
+        "haptic pressure on each world: filtered (4.5) or unfiltered (4.4)",
+        choices=("filtered", "unfiltered"),
+    )
+    policy: str = param(
+        "split_splice",
+        "",
+        "compensation policy: split_splice (3.15), consistency (3.14) or straight (3.12)",
+        choices=tuple(POLICIES),
+    )
+
+
+def haptic_feedforward(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Table:
+    """Scheme ``haptic_feedforward`` (4.2.2), evaluated on common ground.
+
+    Parameters
+    ----------
+    session : Session
+    models : pa.Table
+        ``<world>_p_star_filtered`` (or ``<world>_p_star``) and ``chassis_f_vest`` are used.
+    config : RunConfig
+        ``config.haptic_feedforward``, ``config.bladder``.
+
+    Returns
+    -------
+    pa.Table
+        The scheme table; ``p0`` is the policy's signed contact pressure [Pa].
+    """
+    c: HapticFeedforwardConfig = config.haptic_feedforward
+    col = "p_star_filtered" if c.pressure_model == "filtered" else "p_star"
+    p_ch = models.column(f"chassis_{col}").to_numpy()
+    p_cu = models.column(f"cueing_{col}").to_numpy()
+    f_vest = models.column("chassis_f_vest").to_numpy()
+    p0 = np.asarray(POLICIES[c.policy](p_ch, p_cu, f_vest), dtype=np.float64)
+    pc_l, pc_r, valid = inner_pressures(p0, None, config.bladder)  # eps = 0 (4.2.2)
+    return finish_scheme(models, config, pc_left=pc_l, pc_right=pc_r, p0=p0, bladder_valid=valid)

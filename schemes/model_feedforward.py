@@ -1,0 +1,119 @@
+"""Model-based feedforward (thesis 3.2): trunk models on both worlds -> policy -> bladder inverse.
+
+p'_ch and p'_cu are the extended trunk model's contact pressures (3.9) on the chassis and the
+cueing world; a compensation policy (3.12 straight, 3.14 consistency conditions, 3.15
+Split&Splice) gives the signed contact pressure p0 the bladders must add; the bladder inverse
+(2.34-2.35), with the compenetration from the cueing trunk displacement (2.28-2.29), gives the
+inner pressures of bladders 2 (p0 > 0) and 5 (p0 < 0). Commands are saturated to
+``[0, ceiling]`` and ``pc_clipped`` says where the policy asked for more.
+
+Three scheme ids: ``model_feedforward`` (Split&Splice, the default; the policy is a key of its
+table), ``model_feedforward_straight`` and ``model_feedforward_consistency``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pyarrow as pa
+
+from importers.schema import Session
+from replay.params import Validated, param
+from schemes.evaluation import finish_scheme, inner_pressures
+from schemes.models.policies import POLICIES
+
+if TYPE_CHECKING:
+    from replay.config import RunConfig
+
+__all__ = [
+    "FeedforwardConfig",
+    "ModelFeedforwardConfig",
+    "feedforward_p0",
+    "model_feedforward",
+    "model_feedforward_consistency",
+    "model_feedforward_straight",
+]
+
+
+@dataclass(frozen=True)
+class FeedforwardConfig(Validated):
+    """Settings of a model-based feedforward scheme whose policy is fixed by its id."""
+
+    pressure_model: str = param(
+        "extended",
+        "",
+        "trunk model giving p'_ch and p'_cu: extended (3.10, 3.9) or original (2.16, 2.17)",
+        choices=("extended", "original"),
+    )
+    compenetration: bool = param(
+        True,
+        "",
+        "use the cueing trunk displacement as the bladder compenetration eps (2.28-2.29); "
+        "false: eps = 0",
+    )
+
+
+@dataclass(frozen=True)
+class ModelFeedforwardConfig(Validated):
+    """Settings of ``model_feedforward`` (Split&Splice by default)."""
+
+    policy: str = param(
+        "split_splice",
+        "",
+        "compensation policy: split_splice (3.15), consistency (3.14) or straight (3.12)",
+        choices=tuple(POLICIES),
+    )
+    pressure_model: str = param(
+        "extended",
+        "",
+        "trunk model giving p'_ch and p'_cu: extended (3.10, 3.9) or original (2.16, 2.17)",
+        choices=("extended", "original"),
+    )
+    compenetration: bool = param(
+        True,
+        "",
+        "use the cueing trunk displacement as the bladder compenetration eps (2.28-2.29); "
+        "false: eps = 0",
+    )
+
+
+def feedforward_p0(models: pa.Table, policy: str, pressure_model: str = "extended") -> np.ndarray:
+    """Signed contact pressure p0 [Pa] of a policy on the models' chassis and cueing pressures."""
+    suffix = "p_lat" if pressure_model == "extended" else "p_lat_original"
+    p_ch = models.column(f"chassis_{suffix}").to_numpy()
+    p_cu = models.column(f"cueing_{suffix}").to_numpy()
+    f_vest = models.column("chassis_f_vest").to_numpy()
+    return np.asarray(POLICIES[policy](p_ch, p_cu, f_vest), dtype=np.float64)
+
+
+def _feedforward(
+    models: pa.Table, config: Any, policy: str, pressure_model: str, use_eps: bool
+) -> pa.Table:
+    p0 = feedforward_p0(models, policy, pressure_model)
+    d = models.column("cueing_d").to_numpy() if use_eps else None
+    pc_l, pc_r, valid = inner_pressures(p0, d, config.bladder)
+    return finish_scheme(models, config, pc_left=pc_l, pc_right=pc_r, p0=p0, bladder_valid=valid)
+
+
+def model_feedforward(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Table:
+    """Scheme ``model_feedforward``: the policy of ``[model_feedforward]`` (Split&Splice)."""
+    c: ModelFeedforwardConfig = config.model_feedforward
+    return _feedforward(models, config, c.policy, c.pressure_model, c.compenetration)
+
+
+def model_feedforward_straight(
+    session: Session, models: pa.Table, config: RunConfig | Any
+) -> pa.Table:
+    """Scheme ``model_feedforward_straight``: p0 = p'_ch - p'_cu (3.12)."""
+    c: FeedforwardConfig = config.model_feedforward_straight
+    return _feedforward(models, config, "straight", c.pressure_model, c.compenetration)
+
+
+def model_feedforward_consistency(
+    session: Session, models: pa.Table, config: RunConfig | Any
+) -> pa.Table:
+    """Scheme ``model_feedforward_consistency``: the consistency conditions (3.14)."""
+    c: FeedforwardConfig = config.model_feedforward_consistency
+    return _feedforward(models, config, "consistency", c.pressure_model, c.compenetration)

@@ -1,0 +1,126 @@
+"""Run the physical models once per world: the ``models.parquet`` table every scheme reads.
+
+For each world ``w`` in {chassis, cueing} (the real vehicle and the motion platform), with that
+world's seat acceleration ``a_y, a_x`` and roll ``phi``:
+
+- ``w_d`` [m], ``w_v`` [m/s], ``w_p_lat`` [Pa]: the extended trunk model (3.10, 3.9);
+- ``w_p_lat_original`` [Pa]: the original trunk model (2.16, 2.17);
+- ``w_p_star`` [Pa]: the haptic "driver integrated with the seat" pressure (4.4);
+- ``w_p_star_filtered`` [Pa]: the same with ``a_y,drv`` low-pass filtered (4.5);
+- ``w_f_vest`` [m/s^2]: the vestibular (otolith) filtered lateral specific force (3.13);
+
+and ``chassis_p_lat_perceived``, ``cueing_p_lat_perceived`` [Pa]: W_hp (3.17) of each world's
+extended-model pressure (the perceived reference, and the platform-only baseline).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from importers.schema import WORLDS, Session
+from schemes.models.filters import specific_force_y, tactile_highpass, vestibular_filter
+from schemes.models.haptic import haptic_pressure, haptic_pressure_filtered
+from schemes.models.parameters import FilterParameters, HapticParameters, TrunkParameters
+from schemes.models.trunk import simulate_trunk
+
+__all__ = ["MODEL_COLUMNS", "compute_models", "world_models"]
+
+MODEL_COLUMNS = (
+    "t",
+    *(
+        f"{w}_{c}"
+        for w in WORLDS
+        for c in ("d", "v", "p_lat", "p_lat_original", "p_star", "p_star_filtered", "f_vest")
+    ),
+    "chassis_p_lat_perceived",
+    "cueing_p_lat_perceived",
+)
+"""Columns of the models table, in order."""
+
+
+def world_models(
+    t: np.ndarray,
+    ay: np.ndarray,
+    ax: np.ndarray,
+    roll: np.ndarray,
+    trunk: TrunkParameters,
+    haptic: HapticParameters,
+    filters: FilterParameters,
+) -> dict[str, np.ndarray]:
+    """Every model of one world, keyed without the world prefix.
+
+    Parameters
+    ----------
+    t : array
+        Uniform time [s].
+    ay, ax : arrays
+        The world's seat acceleration, lateral and longitudinal, gravity excluded [m/s^2].
+    roll : array
+        The world's roll angle [rad].
+    trunk, haptic, filters : parameter sets
+
+    Returns
+    -------
+    dict
+        ``d, v, p_lat, p_lat_original, p_star, p_star_filtered, f_vest, p_lat_perceived``.
+    """
+    ext = simulate_trunk(t, ay, ax, roll, params=trunk, variant="extended")
+    orig = simulate_trunk(t, ay, ax, roll, params=trunk, variant="original")
+    method = filters.discretization
+    f_y = specific_force_y(ay, roll, trunk.g)
+    p_lat = np.asarray(ext.p_lat, dtype=np.float64)
+    return {
+        "d": np.asarray(ext.d, dtype=np.float64),
+        "v": np.asarray(ext.v, dtype=np.float64),
+        "p_lat": p_lat,
+        "p_lat_original": np.asarray(orig.p_lat, dtype=np.float64),
+        "p_star": np.asarray(haptic_pressure(ay, roll, trunk), dtype=np.float64),
+        "p_star_filtered": np.asarray(
+            haptic_pressure_filtered(t, ay, roll, trunk, haptic), dtype=np.float64
+        ),
+        "f_vest": np.asarray(vestibular_filter(t, f_y, method=method), dtype=np.float64),
+        "p_lat_perceived": np.asarray(
+            tactile_highpass(t, p_lat, filters.tau_hp, method=method), dtype=np.float64
+        ),
+    }
+
+
+def compute_models(session: Session, config: Any) -> pa.Table:
+    """The models table of a session (both worlds), see the module docstring.
+
+    Parameters
+    ----------
+    session : Session
+        Canonical session (``t``, ``<world>_ay``, ``<world>_ax``, ``<world>_roll`` are used).
+    config : RunConfig-like
+        ``.trunk``, ``.haptic``, ``.filters`` parameter sets.
+
+    Returns
+    -------
+    pa.Table
+        Columns :data:`MODEL_COLUMNS`, float64.
+    """
+    t = session.t
+    trunk = getattr(config, "trunk", TrunkParameters())
+    haptic = getattr(config, "haptic", HapticParameters())
+    filters = getattr(config, "filters", FilterParameters())
+    cols: dict[str, np.ndarray] = {"t": t}
+    perceived: dict[str, np.ndarray] = {}
+    for w in WORLDS:
+        out = world_models(
+            t,
+            session.column(f"{w}_ay"),
+            session.column(f"{w}_ax"),
+            session.column(f"{w}_roll"),
+            trunk,
+            haptic,
+            filters,
+        )
+        perceived[w] = out.pop("p_lat_perceived")
+        cols.update({f"{w}_{k}": v for k, v in out.items()})
+    cols["chassis_p_lat_perceived"] = perceived["chassis"]
+    cols["cueing_p_lat_perceived"] = perceived["cueing"]
+    return pa.table({name: pa.array(cols[name]) for name in MODEL_COLUMNS})
