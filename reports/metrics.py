@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
+import pyarrow as pa
+from scipy import signal
+
+from replay.errors import InputError, MissingChannelError
 from replay.params import Validated, param
+from replay.results import RunResults
+from reports.turns import TURN_COLUMNS
 
 RANK_METRICS = (
     "rms_err_perceived",
@@ -65,3 +75,347 @@ class MetricsConfig(Validated):
     regression_window: int = param(
         7, "nights", "nightly: trailing nights whose median is the reference", ge=1
     )
+
+
+BASELINE = "platform_only"
+"""Pseudo-scheme id of the passive seat: only the platform moves the driver."""
+
+# name -> (unit, meaning) of every metric column of turns.parquet; rendered into the reports
+COLUMNS: dict[str, tuple[str, str]] = {
+    "scheme": ("", f"scheme id, or {BASELINE!r}: the passive seat (platform motion alone)"),
+    "n_samples": ("1", "samples in the turn window [t_entry, t_exit]"),
+    "rms_err_perceived": (
+        "Pa",
+        "RMS of y_perceived - chassis_p_lat_perceived: the perceived (tactile high-passed) "
+        "pressure error",
+    ),
+    "peak_err_perceived": ("Pa", "largest |y_perceived - chassis_p_lat_perceived|"),
+    "rms_err_total": ("Pa", "RMS of y_total - chassis_p_lat: the physical pressure error"),
+    "peak_err_total": ("Pa", "largest |y_total - chassis_p_lat|"),
+    "corr_total": ("1", "Pearson correlation of y_total with chassis_p_lat (zero lag)"),
+    "lag_s": (
+        "s",
+        "lag of y_total behind chassis_p_lat at the peak of the normalised cross-correlation "
+        "within ±max_lag_s (positive: the seat is late), parabolic sub-sample interpolation",
+    ),
+    "corr_at_lag": ("1", "the normalised cross-correlation at lag_s"),
+    "onset_delay_s": (
+        "s",
+        "time from turn entry until the loaded side's pc (left bladder when chassis_p_lat > 0 "
+        "at the apex) has risen onset_rise_pa above its value at entry; NaN if it never does",
+    ),
+    "false_cue_s": (
+        "s",
+        "time where |y_total| >= cue_threshold_pa and the chassis has no cue or one of the "
+        "other sign",
+    ),
+    "missing_cue_s": (
+        "s",
+        "time where |chassis_p_lat| >= cue_threshold_pa and |y_total| < cue_threshold_pa",
+    ),
+    "pc_peak_pa": ("Pa", "largest trunk bladder inner pressure pc (left or right)"),
+    "ceiling_s": ("s", "time with a trunk pc within ceiling_tolerance_pa of the ceiling"),
+    "clipped_s": ("s", "time the scheme asked for more than the ceiling (pc_clipped)"),
+    "invalid_s": ("s", "time the bladder model was outside its valid range (not bladder_valid)"),
+    "valve_tv_pa": ("Pa", "valve activity: total variation sum |Δpc| of both trunk bladders"),
+    "solve_p99_s": ("s", "model_mpc: 99th percentile of the QP solve times in the turn"),
+    "missed_deadlines": ("1", "model_mpc: QP solves longer than deadline_s in the turn"),
+}
+
+_TURN_KEYS = ("turn_id", "occurrence", "lap", "direction", "t_entry", "t_apex", "t_exit", "s_apex")
+
+
+def _interp_onto(t_ref: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    if t.shape == t_ref.shape and np.array_equal(t, t_ref):
+        return values
+    return np.interp(t_ref, t, values)
+
+
+def _column(table: pa.Table, name: str, where: str, t_ref: np.ndarray) -> np.ndarray:
+    if name not in table.column_names:
+        raise MissingChannelError(
+            f"{where}: column {name!r} is missing; it has: {', '.join(table.column_names)}"
+        )
+    values = np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=np.float64)
+    return _interp_onto(t_ref, table.column("t").to_numpy(), values)
+
+
+def lagged_correlation(
+    reference: np.ndarray, signal_full: np.ndarray, i0: int, i1: int, max_lag: int
+) -> tuple[float, float]:
+    """Lag [samples] and value of the peak normalised cross-correlation.
+
+    ``reference[i0:i1]`` is compared with ``signal_full[i0 + k : i1 + k]`` for every integer lag
+    ``k`` in ``[-max_lag, max_lag]`` that stays inside the signal (positive ``k``: the signal is
+    late). The peak is refined by a parabola through its neighbours. Returns ``(nan, nan)``
+    when either window is constant.
+    """
+    n_total = signal_full.size
+    lo = max(-max_lag, -i0)
+    hi = min(max_lag, n_total - i1)
+    ref = reference[i0:i1]
+    n = ref.size
+    ref_c = ref - ref.mean()
+    ref_norm = math.sqrt(float(ref_c @ ref_c))
+    if n < 2 or ref_norm == 0.0 or hi < lo:
+        return math.nan, math.nan
+    ext = signal_full[i0 + lo : i1 + hi]
+    cov = signal.correlate(ext, ref_c, mode="valid", method="auto")  # one value per lag
+    csum = np.concatenate(([0.0], np.cumsum(ext)))
+    csum2 = np.concatenate(([0.0], np.cumsum(ext * ext)))
+    win_sum = csum[n:] - csum[:-n]
+    win_sum2 = csum2[n:] - csum2[:-n]
+    var = np.maximum(win_sum2 - win_sum * win_sum / n, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho = np.where(
+            var > 1e-12 * max(float(win_sum2.max()), 1e-300),
+            cov / (ref_norm * np.sqrt(var)),
+            np.nan,
+        )
+    if not np.any(np.isfinite(rho)):
+        return math.nan, math.nan
+    j = int(np.nanargmax(rho))
+    peak = float(rho[j])
+    offset = 0.0
+    if 0 < j < rho.size - 1 and np.isfinite(rho[j - 1]) and np.isfinite(rho[j + 1]):
+        denom = rho[j - 1] - 2.0 * rho[j] + rho[j + 1]
+        if denom < 0:
+            offset = float(0.5 * (rho[j - 1] - rho[j + 1]) / denom)
+    return lo + j + offset, peak
+
+
+def _ceiling_pa(run_info: dict[str, Any]) -> float:
+    cfg = run_info.get("config") if isinstance(run_info, dict) else None
+    if isinstance(cfg, dict):
+        bladder = cfg.get("bladder")
+        if isinstance(bladder, dict) and isinstance(bladder.get("ceiling_pa"), (int, float)):
+            return float(bladder["ceiling_pa"])
+    try:
+        from schemes.models.parameters import BladderParameters
+
+        return float(BladderParameters().ceiling_pa)
+    except ImportError:  # pragma: no cover - the physics package ships with asreplay
+        return 1.5e5
+
+
+def _window_metrics(
+    *,
+    t: np.ndarray,
+    i0: int,
+    i1: int,
+    chassis: np.ndarray,
+    chassis_perceived: np.ndarray,
+    y_total: np.ndarray,
+    y_perceived: np.ndarray,
+    pc_left: np.ndarray | None,
+    pc_right: np.ndarray | None,
+    clipped: np.ndarray | None,
+    valid: np.ndarray | None,
+    solve: np.ndarray | None,
+    loaded_left: bool,
+    dt: float,
+    ceiling: float,
+    config: MetricsConfig,
+) -> dict[str, Any]:
+    sl = slice(i0, i1)
+    n = i1 - i0
+    e_p = y_perceived[sl] - chassis_perceived[sl]
+    e_t = y_total[sl] - chassis[sl]
+    ch, yt = chassis[sl], y_total[sl]
+    out: dict[str, Any] = {
+        "n_samples": n,
+        "rms_err_perceived": float(np.sqrt(np.mean(e_p * e_p))),
+        "peak_err_perceived": float(np.max(np.abs(e_p))),
+        "rms_err_total": float(np.sqrt(np.mean(e_t * e_t))),
+        "peak_err_total": float(np.max(np.abs(e_t))),
+    }
+    if n >= 2 and np.std(ch) > 0 and np.std(yt) > 0:
+        out["corr_total"] = float(np.corrcoef(ch, yt)[0, 1])
+    else:
+        out["corr_total"] = math.nan
+    lag, rho = lagged_correlation(chassis, y_total, i0, i1, int(round(config.max_lag_s / dt)))
+    out["lag_s"] = lag * dt
+    out["corr_at_lag"] = rho
+    thr = config.cue_threshold_pa
+    cue_y = np.abs(yt) >= thr
+    cue_c = np.abs(ch) >= thr
+    wrong = cue_y & (~cue_c | (np.sign(yt) != np.sign(ch)))
+    out["false_cue_s"] = float(np.count_nonzero(wrong)) * dt
+    out["missing_cue_s"] = float(np.count_nonzero(cue_c & ~cue_y)) * dt
+    if pc_left is not None and pc_right is not None:
+        side = pc_left if loaded_left else pc_right
+        base = side[i0]
+        risen = np.flatnonzero(side[sl] >= base + config.onset_rise_pa)
+        out["onset_delay_s"] = float(t[i0 + risen[0]] - t[i0]) if risen.size else math.nan
+        pc_max = np.maximum(pc_left[sl], pc_right[sl])
+        out["pc_peak_pa"] = float(pc_max.max())
+        at_ceiling = pc_max >= ceiling - config.ceiling_tolerance_pa
+        out["ceiling_s"] = float(np.count_nonzero(at_ceiling)) * dt
+        out["valve_tv_pa"] = float(
+            np.abs(np.diff(pc_left[sl])).sum() + np.abs(np.diff(pc_right[sl])).sum()
+        )
+    else:
+        for key in ("onset_delay_s", "pc_peak_pa", "ceiling_s", "valve_tv_pa"):
+            out[key] = math.nan
+    out["clipped_s"] = (
+        float(np.count_nonzero(clipped[sl])) * dt if clipped is not None else math.nan
+    )
+    out["invalid_s"] = float(np.count_nonzero(~valid[sl])) * dt if valid is not None else math.nan
+    if solve is not None:
+        times = solve[sl][np.isfinite(solve[sl])]
+        out["solve_p99_s"] = float(np.percentile(times, 99)) if times.size else math.nan
+        out["missed_deadlines"] = int(np.count_nonzero(times > config.deadline_s))
+    else:
+        out["solve_p99_s"] = math.nan
+        out["missed_deadlines"] = None
+    return out
+
+
+def turn_metrics(
+    results: RunResults, turns: pa.Table, config: MetricsConfig = MetricsConfig()
+) -> pa.Table:
+    """Per-turn metrics of every scheme and of the passive seat (``turns.parquet``).
+
+    Parameters
+    ----------
+    results : the run (models table: ``t, chassis_p_lat, chassis_p_lat_perceived,
+        cueing_p_lat, cueing_p_lat_perceived``; scheme tables: ``t, y_total, y_perceived,
+        pc_trunk_left, pc_trunk_right`` and, where present, ``pc_clipped, bladder_valid,
+        solve_time_s``). Pressures in [Pa], times in [s].
+    turns : the output of :func:`reports.turns.detect_turns`
+    config : thresholds, see :class:`MetricsConfig`
+
+    Returns
+    -------
+    One row per turn and scheme (turns in time order, the passive seat ``platform_only``
+    first, then the schemes in the order of ``results.schemes``): the turn's columns
+    ``turn_id, occurrence, lap, direction, t_entry, t_apex, t_exit, s_apex`` followed by the
+    metrics of :data:`COLUMNS`, all computed on the full-rate signals over the samples with
+    ``t_entry <= t <= t_exit``. Durations count samples times the sample period.
+    """
+    models = results.models
+    t = np.asarray(models.column("t").to_numpy(), dtype=np.float64)
+    if t.size < 2:
+        raise InputError(f"turn_metrics: the models table has {t.size} sample(s)")
+    dt = float((t[-1] - t[0]) / (t.size - 1))
+    chassis = _column(models, "chassis_p_lat", "models", t)
+    chassis_perc = _column(models, "chassis_p_lat_perceived", "models", t)
+    ceiling = _ceiling_pa(results.run_info)
+
+    sources: list[tuple[str, dict[str, np.ndarray | None]]] = [
+        (
+            BASELINE,
+            {
+                "y_total": _column(models, "cueing_p_lat", "models", t),
+                "y_perceived": _column(models, "cueing_p_lat_perceived", "models", t),
+            },
+        )
+    ]
+    for scheme_id, table in results.schemes.items():
+        where = f"schemes/{scheme_id}"
+        cols = table.column_names
+        sources.append(
+            (
+                scheme_id,
+                {
+                    "y_total": _column(table, "y_total", where, t),
+                    "y_perceived": _column(table, "y_perceived", where, t),
+                    "pc_left": _column(table, "pc_trunk_left", where, t),
+                    "pc_right": _column(table, "pc_trunk_right", where, t),
+                    "clipped": _bool_column(table, "pc_clipped", t)
+                    if "pc_clipped" in cols
+                    else None,
+                    "valid": _bool_column(table, "bladder_valid", t)
+                    if "bladder_valid" in cols
+                    else None,
+                    "solve": _solve_column(table, t) if "solve_time_s" in cols else None,
+                },
+            )
+        )
+
+    names = list(_TURN_KEYS) + list(COLUMNS)
+    rows: dict[str, list[Any]] = {name: [] for name in names}
+    turn_rows = turns.to_pylist()
+    for turn in turn_rows:
+        i0 = int(np.searchsorted(t, turn["t_entry"] - 1e-9 * dt, side="left"))
+        i1 = int(np.searchsorted(t, turn["t_exit"] + 1e-9 * dt, side="right"))
+        if i1 - i0 < 1:
+            continue
+        apex = min(int(np.searchsorted(t, turn["t_apex"])), t.size - 1)
+        loaded_left = (
+            bool(chassis[apex] > 0) if chassis[apex] != 0 else turn["direction"] == "right"
+        )
+        for scheme_id, src in sources:
+            m = _window_metrics(
+                t=t,
+                i0=i0,
+                i1=i1,
+                chassis=chassis,
+                chassis_perceived=chassis_perc,
+                y_total=src["y_total"],  # type: ignore[arg-type]
+                y_perceived=src["y_perceived"],  # type: ignore[arg-type]
+                pc_left=src.get("pc_left"),
+                pc_right=src.get("pc_right"),
+                clipped=src.get("clipped"),
+                valid=src.get("valid"),
+                solve=src.get("solve"),
+                loaded_left=loaded_left,
+                dt=dt,
+                ceiling=ceiling,
+                config=config,
+            )
+            for key in _TURN_KEYS:
+                rows[key].append(turn[key])
+            rows["scheme"].append(scheme_id)
+            for key, value in m.items():
+                rows[key].append(value)
+    return pa.table(rows, schema=metrics_schema())
+
+
+def metrics_schema() -> pa.Schema:
+    """Arrow schema of ``turns.parquet`` (units in the ``asreplay.units`` metadata key)."""
+    fields = [
+        pa.field("turn_id", pa.string()),
+        pa.field("occurrence", pa.int64()),
+        pa.field("lap", pa.int64()),
+        pa.field("direction", pa.string()),
+        pa.field("t_entry", pa.float64()),
+        pa.field("t_apex", pa.float64()),
+        pa.field("t_exit", pa.float64()),
+        pa.field("s_apex", pa.float64()),
+        pa.field("scheme", pa.string()),
+        pa.field("n_samples", pa.int64()),
+    ]
+    for name in COLUMNS:
+        if name in ("scheme", "n_samples"):
+            continue
+        fields.append(pa.field(name, pa.int64() if name == "missed_deadlines" else pa.float64()))
+    units = {
+        **{k: u for k, (u, _) in TURN_COLUMNS.items()},
+        **{k: u for k, (u, _) in COLUMNS.items()},
+    }
+    return pa.schema(fields, metadata={b"asreplay.units": json.dumps(units).encode()})
+
+
+def _bool_column(table: pa.Table, name: str, t_ref: np.ndarray) -> np.ndarray:
+    values = np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=bool)
+    t = table.column("t").to_numpy()
+    if t.shape == t_ref.shape and np.array_equal(t, t_ref):
+        return values
+    idx = np.clip(np.searchsorted(t, t_ref), 0, t.size - 1)
+    return values[idx]
+
+
+def _solve_column(table: pa.Table, t_ref: np.ndarray) -> np.ndarray:
+    # sparse (NaN except at solves): never interpolate, keep each solve once
+    values = np.asarray(
+        table.column("solve_time_s").to_numpy(zero_copy_only=False), dtype=np.float64
+    )
+    t = table.column("t").to_numpy()
+    if t.shape == t_ref.shape and np.array_equal(t, t_ref):
+        return values
+    out = np.full(t_ref.shape, np.nan)
+    finite = np.flatnonzero(np.isfinite(values))
+    idx = np.clip(np.searchsorted(t_ref, t[finite]), 0, t_ref.size - 1)
+    out[idx] = values[finite]
+    return out

@@ -21,8 +21,17 @@ lap (or over the whole session without a lap column).
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
+import pyarrow as pa
+from scipy import signal
+
+from importers.schema import Session
+from replay.errors import ConfigError, ModelInputError
 from replay.params import Validated, param
 
 
@@ -75,9 +84,263 @@ class TurnConfig(Validated):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.exit_ay > self.enter_ay:
-            from replay.errors import ConfigError
-
             raise ConfigError(
                 f"turns.exit_ay = {self.exit_ay} must not exceed turns.enter_ay = {self.enter_ay} "
                 "[m/s^2] (hysteresis: a turn ends at a lower level than it starts)"
             )
+
+
+# name -> (unit, meaning) of every column detect_turns returns; rendered into the reports
+TURN_COLUMNS: dict[str, tuple[str, str]] = {
+    "turn_id": ("", "corner id, stable across laps when the session has lap distance (T01, T02…)"),
+    "occurrence": ("1", "order of this turn in the session, from 0"),
+    "lap": ("1", "lap at the apex (null without a lap column)"),
+    "direction": ("", "left (a_y > 0, ISO 8855 y left) or right"),
+    "t_entry": ("s", "low-passed |a_y| rises above exit_ay"),
+    "t_apex": ("s", "peak low-passed |a_y|"),
+    "t_exit": ("s", "low-passed |a_y| falls below exit_ay"),
+    "duration_s": ("s", "t_exit - t_entry"),
+    "s_entry": ("m", "lap distance at entry (NaN without distance)"),
+    "s_apex": ("m", "lap distance at the apex (NaN without distance)"),
+    "s_exit": ("m", "lap distance at exit (NaN without distance)"),
+    "peak_ay": ("m/s^2", "low-passed chassis a_y at the apex (signed)"),
+    "complex": ("", "turn_id of the first turn of a linked sequence (chicane, linked corners)"),
+    "chicane": ("", "the turn's complex holds both directions"),
+    "partial": ("", "the turn is cut by the start or the end of the session"),
+}
+
+_SCHEMA = pa.schema(
+    [
+        ("turn_id", pa.string()),
+        ("occurrence", pa.int64()),
+        ("lap", pa.int64()),
+        ("direction", pa.string()),
+        ("t_entry", pa.float64()),
+        ("t_apex", pa.float64()),
+        ("t_exit", pa.float64()),
+        ("duration_s", pa.float64()),
+        ("s_entry", pa.float64()),
+        ("s_apex", pa.float64()),
+        ("s_exit", pa.float64()),
+        ("peak_ay", pa.float64()),
+        ("complex", pa.string()),
+        ("chicane", pa.bool_()),
+        ("partial", pa.bool_()),
+    ],
+    metadata={b"asreplay.units": json.dumps({k: u for k, (u, _) in TURN_COLUMNS.items()}).encode()},
+)
+
+
+def _check_array(name: str, values: Any, n: int | None) -> np.ndarray:
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim != 1:
+        raise ModelInputError(
+            f"detect_turns: {name} must be one-dimensional, got shape {arr.shape}"
+        )
+    if n is not None and arr.size != n:
+        raise ModelInputError(f"detect_turns: {name} has {arr.size} samples, t has {n}")
+    return arr
+
+
+def lowpass_ay(t: np.ndarray, ay: np.ndarray, config: TurnConfig = TurnConfig()) -> np.ndarray:
+    """Zero-phase Butterworth low-pass of the lateral acceleration.
+
+    Parameters
+    ----------
+    t : time [s], uniform (the canonical clock)
+    ay : lateral acceleration [m/s^2]
+    config : cut-off ``lowpass_hz`` [Hz] and ``lowpass_order``
+
+    Returns
+    -------
+    The filtered a_y [m/s^2]. ``scipy.signal.sosfiltfilt`` runs the filter forward and
+    backward, so the result has no delay (offline analysis) and an effective order twice
+    ``lowpass_order``, -6 dB at the cut-off. A cut-off at or above 0.45 times the sample rate
+    leaves the signal unfiltered.
+    """
+    n = ay.size
+    if n < 2:
+        return ay.copy()
+    fs = (n - 1) / (t[-1] - t[0])
+    if config.lowpass_hz >= 0.45 * fs:
+        return ay.copy()
+    sos = signal.butter(config.lowpass_order, config.lowpass_hz, fs=fs, output="sos")
+    # the default pad length (3x the filter's order) must fit in the signal
+    padlen = min(3 * (2 * sos.shape[0] + 1), n - 1)
+    return np.asarray(signal.sosfiltfilt(sos, ay, padlen=padlen))
+
+
+def _segments(a_lp: np.ndarray, config: TurnConfig) -> list[list[int]]:
+    """[start, stop) runs of |a| >= exit_ay that reach enter_ay, same-direction dips merged."""
+    mag = np.abs(a_lp)
+    above = mag >= config.exit_ay
+    edges = np.flatnonzero(np.diff(above.astype(np.int8)))
+    starts = list(edges[~above[edges]] + 1)
+    stops = list(edges[above[edges]] + 1)
+    if above[0]:
+        starts.insert(0, 0)
+    if above[-1]:
+        stops.append(a_lp.size)
+    segs = [[s, e] for s, e in zip(starts, stops, strict=True) if mag[s:e].max() >= config.enter_ay]
+    return segs
+
+
+def detect_turns(
+    t: Any,
+    ay: Any,
+    distance: Any | None = None,
+    lap: Any | None = None,
+    config: TurnConfig = TurnConfig(),
+) -> pa.Table:
+    """Segment a session into turns from the chassis lateral acceleration.
+
+    Parameters
+    ----------
+    t : time [s], strictly increasing and uniform (the canonical clock)
+    ay : chassis lateral acceleration [m/s^2], ISO 8855 (y left: positive in a left turn)
+    distance : lap distance [m], optional; gives ``s_*`` and ids stable across laps
+    lap : lap number per sample, optional
+    config : thresholds, see :class:`TurnConfig`
+
+    Returns
+    -------
+    One row per turn in time order, columns documented in :data:`TURN_COLUMNS`.
+
+    Notes
+    -----
+    1. ``a_y`` is low-passed without delay (:func:`lowpass_ay`).
+    2. Hysteresis: a turn is a run of ``|a_y| >= exit_ay`` that reaches ``enter_ay``
+       (what a comparator that switches on at ``enter_ay`` and off at ``exit_ay`` finds, with
+       the entry moved back to the ``exit_ay`` crossing so both ends are at the same level).
+    3. Same-direction runs separated by less than ``merge_gap_s`` without ``a_y`` changing
+       sign merge into one turn (a double apex); the apex is the higher peak.
+    4. Turns shorter than ``min_duration_s`` are dropped.
+    5. Turns less than ``link_gap_s`` apart share a ``complex`` id; a complex with both
+       directions is a chicane. Chicane halves stay separate turns so that every turn has
+       one loaded side for the per-turn metrics.
+    6. Ids: with ``distance``, apexes of one direction within ``match_tolerance_m`` of each
+       other (single linkage over all laps) are one corner; corners are numbered by their
+       median apex distance. Without it, turns are numbered in order within each lap.
+    """
+    t_arr = _check_array("t", t, None)
+    n = t_arr.size
+    a = _check_array("ay", ay, n)
+    for name, arr in (("t", t_arr), ("ay", a)):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise ModelInputError(
+                f"detect_turns: {name} has a non-finite value at sample {bad[0]} "
+                f"({bad.size} in all)"
+            )
+    if n >= 2:
+        dt = np.diff(t_arr)
+        bad = np.flatnonzero(~(dt > 0))
+        if bad.size:
+            raise ModelInputError(
+                f"detect_turns: t is not strictly increasing at sample {bad[0] + 1}"
+            )
+    s = _check_array("distance", distance, n) if distance is not None else None
+    if s is not None:
+        bad = np.flatnonzero(~np.isfinite(s))
+        if bad.size:
+            raise ModelInputError(
+                f"detect_turns: distance has a non-finite value at sample {bad[0]} "
+                f"({bad.size} in all)"
+            )
+    lap_arr = None
+    if lap is not None:
+        lap_arr = np.asarray(lap)
+        if lap_arr.shape != (n,):
+            raise ModelInputError(f"detect_turns: lap has shape {lap_arr.shape}, t has ({n},)")
+    if n < 2:
+        return _SCHEMA.empty_table()
+
+    a_lp = lowpass_ay(t_arr, a, config)
+    segs = _segments(a_lp, config)
+
+    merged: list[list[int]] = []
+    for seg in segs:
+        if merged:
+            prev = merged[-1]
+            same_side = np.sign(a_lp[prev[0]]) == np.sign(a_lp[seg[0]])
+            gap = t_arr[seg[0]] - t_arr[prev[1] - 1]
+            no_crossing = bool(
+                np.all(np.sign(a_lp[prev[1] - 1 : seg[0] + 1]) == np.sign(a_lp[seg[0]]))
+            )
+            if same_side and gap < config.merge_gap_s and no_crossing:
+                prev[1] = seg[1]
+                continue
+        merged.append(list(seg))
+    kept = [seg for seg in merged if t_arr[seg[1] - 1] - t_arr[seg[0]] >= config.min_duration_s]
+
+    rows: dict[str, list[Any]] = {name: [] for name in _SCHEMA.names}
+    for k, (i0, i1) in enumerate(kept):
+        last = i1 - 1
+        apex = i0 + int(np.argmax(np.abs(a_lp[i0:i1])))
+        rows["occurrence"].append(k)
+        rows["lap"].append(int(lap_arr[apex]) if lap_arr is not None else None)
+        rows["direction"].append("left" if a_lp[apex] > 0 else "right")
+        rows["t_entry"].append(float(t_arr[i0]))
+        rows["t_apex"].append(float(t_arr[apex]))
+        rows["t_exit"].append(float(t_arr[last]))
+        rows["duration_s"].append(float(t_arr[last] - t_arr[i0]))
+        for key, idx in (("s_entry", i0), ("s_apex", apex), ("s_exit", last)):
+            rows[key].append(float(s[idx]) if s is not None else math.nan)
+        rows["peak_ay"].append(float(a_lp[apex]))
+        rows["partial"].append(bool(i0 == 0 or i1 == n))
+
+    rows["turn_id"] = _turn_ids(rows, s is not None, config.match_tolerance_m)
+    complexes: list[str] = []
+    chicane: list[bool] = []
+    group_start = 0
+    for k in range(len(kept) + 1):
+        linked = (
+            0 < k < len(kept) and rows["t_entry"][k] - rows["t_exit"][k - 1] < config.link_gap_s
+        )
+        if k > 0 and not linked:
+            dirs = set(rows["direction"][group_start:k])
+            complexes += [rows["turn_id"][group_start]] * (k - group_start)
+            chicane += [len(dirs) > 1] * (k - group_start)
+            group_start = k
+    rows["complex"] = complexes
+    rows["chicane"] = chicane
+    return pa.table(rows, schema=_SCHEMA)
+
+
+def _turn_ids(rows: dict[str, list[Any]], has_distance: bool, tolerance_m: float) -> list[str]:
+    count = len(rows["occurrence"])
+    if not has_distance:
+        ids = []
+        seen: dict[Any, int] = {}
+        for lap in rows["lap"]:
+            seen[lap] = seen.get(lap, 0) + 1
+            ids.append(f"T{seen[lap]:02d}")
+        return ids
+    s_apex = np.asarray(rows["s_apex"], dtype=np.float64)
+    direction = np.asarray(rows["direction"], dtype=object)
+    clusters: list[np.ndarray] = []
+    for side in ("left", "right"):
+        idx = np.flatnonzero(direction == side)
+        idx = idx[np.argsort(s_apex[idx], kind="stable")]
+        if idx.size == 0:
+            continue
+        # single linkage along the lap: a jump larger than the tolerance starts a new corner
+        breaks = np.flatnonzero(np.diff(s_apex[idx]) > tolerance_m) + 1
+        clusters += np.split(idx, breaks)
+    clusters.sort(key=lambda members: float(np.median(s_apex[members])))
+    ids = [""] * count
+    for number, members in enumerate(clusters, start=1):
+        for m in members:
+            ids[int(m)] = f"T{number:02d}"
+    return ids
+
+
+def session_turns(session: Session, config: TurnConfig = TurnConfig()) -> pa.Table:
+    """:func:`detect_turns` on a canonical session (chassis a_y, lap distance and lap if present)."""
+    return detect_turns(
+        session.t,
+        session.column("chassis_ay"),
+        distance=session.column("chassis_distance") if session.has("chassis_distance") else None,
+        lap=session.column("lap") if session.has("lap") else None,
+        config=config,
+    )
