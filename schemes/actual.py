@@ -160,9 +160,21 @@ def butterworth1(cutoff_hz: float, rate_hz: float) -> tuple[np.ndarray, np.ndarr
 
 
 def _delayed(t: np.ndarray, x: np.ndarray, delay_s: float) -> np.ndarray:
-    """``x(t - delay)``, linear interpolation, 0 before the start (a transport delay at rest)."""
+    """``x(t - delay)``, 0 before the start (a transport delay from rest).
+
+    A delay that is a whole number of sample steps (0.1 s at 1 kHz) is an exact shift, like a
+    fixed-step transport delay; otherwise ``x`` is linearly interpolated.
+    """
     if delay_s <= 0:
         return x
+    dt = (t[-1] - t[0]) / (len(t) - 1)
+    k = delay_s / dt
+    if abs(k - round(k)) < 1e-6:
+        n = int(round(k))
+        out = np.zeros_like(x)
+        if n < len(x):
+            out[n:] = x[: len(x) - n]
+        return out
     return np.interp(t - delay_s, t, x, left=0.0)
 
 

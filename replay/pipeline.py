@@ -1,0 +1,423 @@
+"""The run pipeline: import -> models per world -> every scheme (evaluated) -> turns -> metrics -> write.
+
+:func:`run_results` does the computing in memory (no file IO: tests, nightly);
+:func:`run_session` imports a log, runs it and writes the run folder atomically (a failure at any
+stage leaves no partial folder); :func:`ensure_results` reuses a run folder whose input hash,
+configuration hash and scheme list match; :func:`run_demo` synthesizes the demo session once and
+runs everything on it. :func:`summary_rows` is the per-scheme summary the CLI prints.
+
+The library draws nothing: progress goes through a :class:`replay.progress.Progress` (the CLI
+passes ``replay.ui.TerminalUI``, which draws a rich bar per stage on a terminal).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import importlib.metadata
+import json
+import math
+import platform
+import time
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from importers.schema import Session
+from replay.config import RunConfig, config_hash, config_to_dict
+from replay.errors import InputError
+from replay.progress import Progress, ensure
+from replay.results import RUN_JSON, RunResults, is_run_dir, load_run, write_run
+from schemes.registry import resolve_scheme_ids, run_scheme
+from schemes.world_models import compute_models
+
+__all__ = [
+    "ensure_results",
+    "file_sha256",
+    "run_demo",
+    "run_results",
+    "run_session",
+    "scheme_summary",
+    "summary_rows",
+    "versions",
+]
+
+_PACKAGES = {
+    "asreplay": "asreplay",
+    "numpy": "numpy",
+    "scipy": "scipy",
+    "pyarrow": "pyarrow",
+    "numba": "numba",
+    "rerun": "rerun-sdk",
+}
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python, asreplay and the numerical packages a run depends on."""
+    out = {"python": platform.python_version()}
+    for key, dist in _PACKAGES.items():
+        try:
+            out[key] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            out[key] = "not installed"
+    return out
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    return h.hexdigest()
+
+
+class _Timer:
+    def __init__(self, progress: Progress) -> None:
+        self.progress = progress
+        self.timings: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, key: str, label: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        with self.progress.stage(label, total=1) as bar:
+            yield
+            bar.advance(1)
+        self.timings[key] = round(time.perf_counter() - t0, 6)
+
+
+def _finite_stats(x: np.ndarray) -> dict[str, float]:
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {"count": 0, "median_s": math.nan, "p99_s": math.nan, "max_s": math.nan}
+    return {
+        "count": int(x.size),
+        "median_s": float(np.median(x)),
+        "p99_s": float(np.percentile(x, 99)),
+        "max_s": float(np.max(x)),
+    }
+
+
+def scheme_summary(models: pa.Table, table: pa.Table) -> dict[str, Any]:
+    """Summary figures of one scheme table against the chassis reference.
+
+    Returns
+    -------
+    dict
+        ``rms_error_pa``: RMS of ``y_perceived - chassis_p_lat_perceived`` [Pa];
+        ``peak_pc_pa``: highest trunk inner pressure [Pa]; ``time_saturated_s``: time the scheme
+        asked for more than the ceiling [s]; ``bladder_invalid_s``: time with dR beyond the
+        model's validity [s]; ``solve_time``: median/p99/max of the MPC's per-step solve times
+        [s] (count 0 for other schemes).
+    """
+    t = models.column("t").to_numpy()
+    dt = float((t[-1] - t[0]) / (len(t) - 1)) if len(t) > 1 else 0.0
+    ref = models.column("chassis_p_lat_perceived").to_numpy()
+    err = table.column("y_perceived").to_numpy() - ref
+    pc = np.maximum(
+        table.column("pc_trunk_left").to_numpy(), table.column("pc_trunk_right").to_numpy()
+    )
+    solve = (
+        table.column("solve_time_s").to_numpy()
+        if "solve_time_s" in table.column_names
+        else np.empty(0)
+    )
+    return {
+        "rms_error_pa": float(np.sqrt(np.mean(err**2))),
+        "peak_pc_pa": float(np.max(pc)),
+        "time_saturated_s": float(np.count_nonzero(table.column("pc_clipped").to_numpy()) * dt),
+        "bladder_invalid_s": float(
+            np.count_nonzero(~table.column("bladder_valid").to_numpy(zero_copy_only=False)) * dt
+        ),
+        "solve_time": _finite_stats(np.asarray(solve, dtype=np.float64)),
+    }
+
+
+def _baseline_rms(models: pa.Table) -> float:
+    err = (
+        models.column("cueing_p_lat_perceived").to_numpy()
+        - models.column("chassis_p_lat_perceived").to_numpy()
+    )
+    return float(np.sqrt(np.mean(err**2)))
+
+
+def _turns_and_metrics(
+    results: RunResults, config: RunConfig, timer: _Timer, notes: list[str]
+) -> pa.Table | None:
+    try:
+        from reports.metrics import turn_metrics
+        from reports.turns import session_turns
+    except ImportError as exc:  # the reports package is optional for a run
+        notes.append(f"turns and metrics skipped: {exc}")
+        return None
+    with timer.stage("turns", "turns"):
+        turns = session_turns(results.session, config.turns)
+    results.run_info["turn_count"] = int(turns.num_rows)
+    with timer.stage("metrics", "metrics"):
+        return turn_metrics(results, turns, config.metrics)
+
+
+def run_results(
+    session: Session,
+    config: RunConfig | None = None,
+    schemes: Iterable[str] | None = None,
+    progress: Progress | None = None,
+) -> RunResults:
+    """Models, every scheme, turns and metrics of a session, in memory (no file IO).
+
+    Parameters
+    ----------
+    session : Session
+        A canonical session.
+    config : RunConfig, optional
+        Defaults when None.
+    schemes : iterable of str, optional
+        Scheme ids (default: all, see :data:`schemes.registry.SCHEME_IDS`).
+    progress : Progress, optional
+        Receives one stage per step.
+
+    Returns
+    -------
+    RunResults
+        ``run_info`` has ``versions``, ``config`` (every parameter), ``config_hash``,
+        ``schemes``, ``session`` (metadata, samples, rate, duration), ``timings_s`` per stage,
+        ``summary`` per scheme (:func:`scheme_summary`), ``notes``.
+
+    Raises
+    ------
+    ConfigError
+        An unknown scheme id.
+    InputError
+        The session cannot feed the models (a model names the argument and first bad sample).
+    """
+    config = config if config is not None else RunConfig()
+    ids = resolve_scheme_ids(list(schemes) if schemes is not None else None)
+    timer = _Timer(ensure(progress))
+    notes: list[str] = []
+    t_start = time.perf_counter()
+    with timer.stage("models", "models (trunk, haptic, filters)"):
+        models = compute_models(session, config)
+    tables: dict[str, pa.Table] = {}
+    for scheme_id in ids:
+        with timer.stage(f"scheme.{scheme_id}", scheme_id):
+            tables[scheme_id] = run_scheme(scheme_id, session, models, config)
+    results = RunResults(session=session, models=models, schemes=tables, turns=None)
+    results.run_info = {
+        "versions": versions(),
+        "config": config_to_dict(config),
+        "config_hash": config_hash(config),
+        "schemes": ids,
+        "session": {
+            "samples": int(session.table.num_rows),
+            "rate_hz": float(session.rate_hz),
+            "duration_s": float(session.duration_s),
+            "metadata": session.metadata,
+        },
+    }
+    results.turns = _turns_and_metrics(results, config, timer, notes)
+    results.run_info["summary"] = {
+        "platform_only": {"rms_error_pa": _baseline_rms(models)},
+        **{sid: scheme_summary(models, tab) for sid, tab in tables.items()},
+    }
+    results.run_info["timings_s"] = {
+        **timer.timings,
+        "total": round(time.perf_counter() - t_start, 6),
+    }
+    results.run_info["notes"] = notes
+    for note in notes:
+        ensure(progress).notice(note)
+    return results
+
+
+def _import(session_path: Path, config: RunConfig, mapping: str | None) -> Session:
+    from importers import load_session
+
+    s = config.session
+    return load_session(
+        session_path,
+        mapping=mapping or s.mapping or None,
+        rate_hz=s.rate_hz,
+        time_source=s.time_source,
+        recover=s.recover,
+        allow_gaps=s.allow_gaps,
+        max_gap_s=s.max_gap_s,
+    )
+
+
+def run_session(
+    session_path: str | Path,
+    out_dir: str | Path,
+    config: RunConfig | None = None,
+    schemes: Iterable[str] | None = None,
+    mapping: str | None = None,
+    progress: Progress | None = None,
+) -> RunResults:
+    """Import a session log, run every model and scheme on it and write the run folder.
+
+    Parameters
+    ----------
+    session_path : path
+        A session log in any format an importer reads.
+    out_dir : path
+        Run folder to write, atomically (replaced when it exists; nothing is left behind on
+        failure).
+    config : RunConfig, optional
+        Defaults when None.
+    schemes : iterable of str, optional
+        Scheme ids (default: all).
+    mapping : str, optional
+        Channel mapping (preset name or TOML file); overrides ``config.session.mapping``.
+    progress : Progress, optional
+
+    Returns
+    -------
+    RunResults
+        As written; ``run_info["input"]`` has the file's path, size and SHA-256.
+
+    Raises
+    ------
+    ConfigError, InputError, OutputError
+        See :mod:`replay.errors`; the CLI maps them to exit codes 2, 3 and 4.
+    """
+    config = config if config is not None else RunConfig()
+    session_path = Path(session_path)
+    ids = resolve_scheme_ids(list(schemes) if schemes is not None else None)
+    if not session_path.is_file():
+        raise InputError(f"{session_path}: no such session file")
+    prog = ensure(progress)
+    t0 = time.perf_counter()
+    with prog.stage("import", total=1) as bar:
+        session = _import(session_path, config, mapping)
+        bar.advance(1)
+    t_import = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sha = file_sha256(session_path)
+    t_hash = time.perf_counter() - t0
+    results = run_results(session, config, ids, progress)
+    results.run_info["input"] = {
+        "path": str(session_path),
+        "size_bytes": session_path.stat().st_size,
+        "sha256": sha,
+        "mapping": mapping or config.session.mapping or None,
+    }
+    results.run_info["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    timings = results.run_info["timings_s"]
+    timings["import"] = round(t_import, 6)
+    timings["input_hash"] = round(t_hash, 6)
+    t0 = time.perf_counter()
+    with prog.stage("write", total=1) as bar:
+        # run.json is written in this stage, so its own write time is only in memory
+        write_run(results, Path(out_dir))
+        bar.advance(1)
+    results.run_info["timings_s"]["write"] = round(time.perf_counter() - t0, 6)
+    return results
+
+
+def _matches(run_dir: Path, sha: str, cfg_hash: str, ids: list[str]) -> bool:
+    try:
+        info = json.loads((run_dir / RUN_JSON).read_text())
+    except (OSError, ValueError):
+        return False
+    return (
+        info.get("input", {}).get("sha256") == sha
+        and info.get("config_hash") == cfg_hash
+        and info.get("schemes") == ids
+    )
+
+
+def ensure_results(
+    session_path: str | Path,
+    out_dir: str | Path,
+    config: RunConfig | None = None,
+    schemes: Iterable[str] | None = None,
+    mapping: str | None = None,
+    progress: Progress | None = None,
+) -> RunResults:
+    """The run folder of ``session_path``: reused when its run.json matches, else (re)written.
+
+    A folder is reused when its input SHA-256, configuration hash and scheme list equal this
+    call's; anything else runs :func:`run_session` into ``out_dir``.
+    """
+    config = config if config is not None else RunConfig()
+    out_dir = Path(out_dir)
+    ids = resolve_scheme_ids(list(schemes) if schemes is not None else None)
+    if is_run_dir(out_dir) and Path(session_path).is_file():
+        mapping_used = mapping or config.session.mapping or None
+        sha = file_sha256(session_path)
+        if _matches(out_dir, sha, config_hash(config), ids):
+            info = json.loads((out_dir / RUN_JSON).read_text())
+            if info.get("input", {}).get("mapping") == mapping_used:
+                ensure(progress).notice(
+                    f"reusing the results in {out_dir} (same input and configuration)"
+                )
+                return load_run(out_dir)
+    return run_session(session_path, out_dir, config, ids, mapping, progress)
+
+
+def demo_session_path(out_dir: str | Path, track: str = "opening", seed: int = 0) -> Path:
+    """Where :func:`run_demo` keeps the synthesized session: ``demo.mcap`` for the defaults."""
+    name = "demo.mcap" if (track, seed) == ("opening", 0) else f"demo-{track}-{seed}.mcap"
+    return Path(out_dir) / name
+
+
+def run_demo(
+    out_dir: str | Path,
+    *,
+    track: str = "opening",
+    seed: int = 0,
+    config: RunConfig | None = None,
+    progress: Progress | None = None,
+) -> RunResults:
+    """Synthesize the demo session if absent, then run everything into ``out_dir/results``.
+
+    Returns
+    -------
+    RunResults
+        The run (reused when ``out_dir/results`` already holds it for the same input and
+        configuration).
+    """
+    out_dir = Path(out_dir)
+    path = demo_session_path(out_dir, track, seed)
+    if not path.is_file():
+        from importers.synth import write_demo_session
+
+        with ensure(progress).stage("synthesize demo session", total=1) as bar:
+            write_demo_session(path, track=track, seed=seed)
+            bar.advance(1)
+    return ensure_results(path, out_dir / "results", config, None, None, progress)
+
+
+def summary_rows(results: RunResults) -> list[dict[str, Any]]:
+    """One row per scheme (the passive seat first) for the CLI's summary table.
+
+    Keys: ``scheme``, ``RMS perceived error [kPa]`` (vs the chassis reference W_hp p'_ch),
+    ``peak pc [bar]``, ``time saturated [s]``, ``MPC solve p99 [ms]`` (NaN when not an MPC).
+    """
+    rows = [
+        {
+            "scheme": "platform_only (no seat)",
+            "RMS perceived error [kPa]": _baseline_rms(results.models) / 1e3,
+            "peak pc [bar]": math.nan,
+            "time saturated [s]": math.nan,
+            "MPC solve p99 [ms]": math.nan,
+        }
+    ]
+    for sid, table in results.schemes.items():
+        s = scheme_summary(results.models, table)
+        rows.append(
+            {
+                "scheme": sid,
+                "RMS perceived error [kPa]": s["rms_error_pa"] / 1e3,
+                "peak pc [bar]": s["peak_pc_pa"] / 1e5,
+                "time saturated [s]": s["time_saturated_s"],
+                "MPC solve p99 [ms]": s["solve_time"]["p99_s"] * 1e3,
+            }
+        )
+    return rows
