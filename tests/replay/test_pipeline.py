@@ -1,0 +1,233 @@
+"""replay.pipeline: in-memory runs, run folders (atomic, deterministic, reused), the demo."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+import schemes.registry as registry
+from importers.schema import make_session
+from replay import pipeline
+from replay.config import RunConfig, config_hash, config_to_dict
+from replay.errors import ConfigError, InputError
+from replay.results import load_run, write_table
+from schemes.registry import SCHEME_IDS
+
+G = 9.81
+
+
+def _session(duration_s: float = 5.0, seed: int = 1):
+    """A left turn on the chassis; the platform gives a delayed third of it plus noise."""
+    rng = np.random.default_rng(seed)
+    n = int(duration_s * 1000) + 1
+    t = np.arange(n) / 1000.0
+    x = np.clip((t - 0.5) / 0.8, 0, 1) * np.clip((4.0 - t) / 0.8, 0, 1)
+    ay = 0.8 * G * (0.5 - 0.5 * np.cos(np.pi * x))
+    z = np.zeros(n)
+    cols = {
+        "t": t,
+        "chassis_ax": -1.5 * x,
+        "chassis_ay": ay,
+        "chassis_az": 0.3 * np.sin(2 * np.pi * 3 * t),
+        "chassis_roll": -0.03 * x,
+        "chassis_pitch": z,
+        "cueing_ax": -0.5 * x,
+        "cueing_ay": np.concatenate([z[:120], 0.35 * ay[:-120]]) + 0.3 * rng.standard_normal(n),
+        "cueing_az": z,
+        "cueing_roll": 0.02 * np.sin(2 * np.pi * 0.3 * t),
+        "cueing_pitch": z,
+    }
+    return make_session(cols, {"source": "test_pipeline"})
+
+
+@pytest.fixture(scope="module")
+def session_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("in") / "session.parquet"
+    write_table(_session().table, path)
+    return path
+
+
+def _same(a, b) -> bool:
+    """Column by column equality with NaN equal to NaN (Table.equals treats NaN as unequal)."""
+    if a.column_names != b.column_names:
+        return False
+    return all(
+        np.array_equal(x.to_numpy(), y.to_numpy(), equal_nan=True)
+        if pa.types.is_floating(x.type)
+        else x.equals(y)
+        for x, y in zip(a.columns, b.columns, strict=True)
+    )
+
+
+def _solve_free(table):
+    """A scheme table without the measured (non-deterministic) MPC solve times."""
+    if "solve_time_s" in table.column_names:
+        table = table.drop_columns(["solve_time_s"])
+    return table.replace_schema_metadata(None)
+
+
+def test_run_results_in_memory_summary():
+    session = _session()
+    cfg = dataclasses.replace(
+        RunConfig(), bladder=dataclasses.replace(RunConfig().bladder, ceiling_pa=5.0e4)
+    )
+    res = pipeline.run_results(session, cfg)
+    assert list(res.schemes) == list(SCHEME_IDS)
+    info = res.run_info
+    assert info["config"] == config_to_dict(cfg) and info["config_hash"] == config_hash(cfg)
+    assert info["config"]["trunk"]["k2"] == 3.0e6  # defaults are recorded too
+    assert info["versions"]["numpy"] == np.__version__
+    assert {"models", "scheme.actual", "scheme.model_mpc", "turns", "metrics", "total"} <= set(
+        info["timings_s"]
+    )
+    ref = res.models.column("chassis_p_lat_perceived").to_numpy()
+    dt = 1e-3
+    for sid, table in res.schemes.items():
+        s = info["summary"][sid]
+        y = table.column("y_perceived").to_numpy()
+        assert s["rms_error_pa"] == pytest.approx(np.sqrt(np.mean((y - ref) ** 2)), rel=1e-12)
+        clipped = table.column("pc_clipped").to_numpy()
+        assert s["time_saturated_s"] == pytest.approx(clipped.sum() * dt, rel=1e-9)
+        assert s["peak_pc_pa"] <= 5.0e4
+    # the low ceiling binds for the VI baseline (1.5 bar saturation asks for more)
+    assert info["summary"]["actual"]["time_saturated_s"] > 0
+    mpc = info["summary"]["model_mpc"]["solve_time"]
+    assert mpc["count"] > 0 and 0 < mpc["median_s"] <= mpc["p99_s"] <= mpc["max_s"]
+    # the turn metrics ran: one row per turn and scheme (+ the passive seat)
+    assert info["turn_count"] >= 1
+    assert res.turns is not None
+    assert res.turns.num_rows == info["turn_count"] * (len(SCHEME_IDS) + 1)
+    rows = pipeline.summary_rows(res)
+    assert rows[0]["scheme"].startswith("platform_only")
+    assert [r["scheme"] for r in rows[1:]] == list(SCHEME_IDS)
+    assert rows[1]["peak pc [bar]"] == pytest.approx(info["summary"]["actual"]["peak_pc_pa"] / 1e5)
+    assert np.isnan(rows[1]["MPC solve p99 [ms]"]) and rows[6]["MPC solve p99 [ms]"] > 0
+
+
+def test_run_session_writes_everything(tmp_path, session_file):
+    out = tmp_path / "run"
+    res = pipeline.run_session(session_file, out, schemes=["actual", "model_feedforward"])
+    assert sorted(p.name for p in (out / "schemes").iterdir()) == [
+        "actual.parquet",
+        "model_feedforward.parquet",
+    ]
+    for name in ("session.parquet", "models.parquet", "turns.parquet", "run.json"):
+        assert (out / name).is_file(), name
+    info = json.loads((out / "run.json").read_text())
+    assert info["input"]["sha256"] == hashlib.sha256(session_file.read_bytes()).hexdigest()
+    assert info["schemes"] == ["actual", "model_feedforward"]
+    assert info["config"] == config_to_dict(RunConfig())
+    assert {"import", "models", "scheme.actual", "input_hash"} <= set(info["timings_s"])
+    assert set(info["versions"]) >= {"asreplay", "numpy", "scipy", "pyarrow", "numba", "rerun"}
+    back = load_run(out)
+    for sid in ("actual", "model_feedforward"):
+        assert _same(back.schemes[sid], res.schemes[sid]), sid
+    assert _same(back.models, res.models)
+
+
+def test_two_runs_give_identical_parquet(tmp_path, session_file):
+    a, b = tmp_path / "a", tmp_path / "b"
+    pipeline.run_session(session_file, a)
+    pipeline.run_session(session_file, b)
+    files = sorted(p.relative_to(a) for p in a.rglob("*.parquet"))
+    assert len(files) == 3 + len(SCHEME_IDS)
+    for rel in files:
+        if rel.name in ("model_mpc.parquet", "turns.parquet"):
+            continue  # they hold measured solve times; compared below without them
+        assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
+    ta, tb = (pq.read_table(d / "schemes" / "model_mpc.parquet") for d in (a, b))
+    assert _same(_solve_free(ta), _solve_free(tb))
+    tu_a, tu_b = (pq.read_table(d / "turns.parquet") for d in (a, b))
+    keep = [c for c in tu_a.column_names if c not in ("solve_p99_s", "missed_deadlines")]
+    for c in keep:
+        x, y = (
+            tu_a.column(c).to_numpy(zero_copy_only=False),
+            tu_b.column(c).to_numpy(zero_copy_only=False),
+        )
+        if x.dtype.kind == "f":
+            assert np.array_equal(x, y, equal_nan=True), c
+        else:
+            assert (x == y).all(), c
+
+
+def test_failing_scheme_leaves_no_partial_folder(tmp_path, session_file, monkeypatch):
+    def broken(session, models, config):
+        raise RuntimeError("scheme exploded")
+
+    monkeypatch.setitem(registry.SCHEMES, "actual_enhanced", broken)
+    out = tmp_path / "run"
+    with pytest.raises(RuntimeError, match="exploded"):
+        pipeline.run_session(session_file, out)
+    assert list(tmp_path.iterdir()) == []
+    # an existing run folder survives a failed re-run untouched
+    monkeypatch.undo()
+    pipeline.run_session(session_file, out, schemes=["actual"])
+    before = (out / "run.json").read_bytes()
+    monkeypatch.setitem(registry.SCHEMES, "actual", broken)
+    with pytest.raises(RuntimeError):
+        pipeline.run_session(session_file, out, schemes=["actual"])
+    assert (out / "run.json").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_ensure_results_reuses_matching_runs(tmp_path, session_file, monkeypatch):
+    out = tmp_path / "run"
+    first = pipeline.ensure_results(session_file, out, RunConfig(), ["actual"])
+    stamp = (out / "run.json").read_bytes()
+
+    def no_models(*args, **kwargs):
+        raise AssertionError("recomputed although the run folder matches")
+
+    monkeypatch.setattr(pipeline, "compute_models", no_models)
+    again = pipeline.ensure_results(session_file, out, RunConfig(), ["actual"])
+    assert (out / "run.json").read_bytes() == stamp
+    np.testing.assert_array_equal(
+        again.schemes["actual"].column("pc_trunk_left").to_numpy(),
+        first.schemes["actual"].column("pc_trunk_left").to_numpy(),
+    )
+    monkeypatch.undo()
+    # another configuration or scheme list: run again
+    cfg = dataclasses.replace(
+        RunConfig(), filters=dataclasses.replace(RunConfig().filters, tau_lp=0.05)
+    )
+    third = pipeline.ensure_results(session_file, out, cfg, ["actual"])
+    assert third.run_info["config_hash"] == config_hash(cfg)
+    assert json.loads((out / "run.json").read_text())["config_hash"] == config_hash(cfg)
+    fourth = pipeline.ensure_results(session_file, out, cfg, ["actual", "model_feedforward"])
+    assert list(fourth.schemes) == ["actual", "model_feedforward"]
+
+
+def test_bad_input_and_config_propagate(tmp_path, session_file):
+    with pytest.raises(InputError, match="no such session file"):
+        pipeline.run_session(tmp_path / "nope.parquet", tmp_path / "out")
+    with pytest.raises(ConfigError, match="unknown scheme 'model_ffw'"):
+        pipeline.run_session(session_file, tmp_path / "out", schemes=["model_ffw"])
+    bad = tmp_path / "bad.parquet"
+    table = _session().table
+    ay = table.column("chassis_ay").to_numpy().copy()
+    ay[1234] = np.nan
+    write_table(table.set_column(table.column_names.index("chassis_ay"), "chassis_ay", [ay]), bad)
+    with pytest.raises(InputError, match="chassis_ay"):
+        pipeline.run_session(bad, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_run_demo_synthesizes_once_and_reuses(tmp_path):
+    res = pipeline.run_demo(tmp_path)
+    assert (tmp_path / "demo.mcap").is_file()
+    assert (tmp_path / "results" / "run.json").is_file()
+    assert list(res.schemes) == list(SCHEME_IDS)
+    assert res.session.duration_s > 10
+    mcap_bytes = (tmp_path / "demo.mcap").stat().st_mtime_ns
+    stamp = (tmp_path / "results" / "run.json").read_bytes()
+    pipeline.run_demo(tmp_path)
+    assert (tmp_path / "demo.mcap").stat().st_mtime_ns == mcap_bytes
+    assert (tmp_path / "results" / "run.json").read_bytes() == stamp
+    assert Path(tmp_path / "results" / "schemes" / "model_mpc.parquet").is_file()
