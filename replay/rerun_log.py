@@ -1,0 +1,1348 @@
+"""The Rerun recording of a run: time series, the 3D seat, the track map and a blueprint (issue #5).
+
+This is the only module of asreplay that imports ``rerun``. It turns a
+:class:`replay.results.RunResults` into one recording and sends it to a file
+(:func:`write_recording`, what ``--save-rrd`` and the tests use), to a native viewer it spawns
+(:func:`spawn_viewer`, ``--open-rerun``) or to a web viewer served on localhost
+(:func:`serve_web`, ``--serve``).
+
+What the recording holds
+------------------------
+Timelines
+    ``time``: session time, a duration [s]. ``distance``: lap distance in whole **millimetres**
+    (a Rerun sequence timeline; integers only), when the session has ``chassis_distance``.
+Entities (all scalar series logged with ``send_columns``, named with their unit)
+    ``/world/<w>/accel/x``, ``/world/<w>/accel/y`` [m/s²], ``/world/<w>/roll`` [deg],
+    ``/world/<w>/d`` [mm] (trunk displacement), ``/world/<w>/p_lat`` (model),
+    ``/world/<w>/p_star`` (haptic 4.4), ``/world/<w>/p_star_filtered`` (haptic 4.5),
+    ``/world/<w>/p_lat_perceived`` [kPa] for ``w`` in chassis, cueing; the perceived reference is
+    ``/world/chassis/p_lat_perceived``. Per scheme ``/schemes/<id>/p0``, ``p0_delivered``,
+    ``y_total``, ``y_perceived`` [kPa], ``/schemes/<id>/pc/<n>`` [bar] for each bladder ``n`` the
+    scheme drives, ``/schemes/<id>/solve_time`` [ms] (MPC). Turns: ``/turns/log`` (text log
+    of entry, apex, exit with direction and turn id) and ``/turns/direction`` (+1 left, −1
+    right, 0 between turns). 3D seat ``/seat/...``, track map ``/track/...``, and ``/about``, a
+    text document that states units, scales and whether the recording was decimated.
+Units
+    Contact (driver-side) pressures are shown in **kPa**, inner bladder pressures ``pc`` in
+    **bar** (the unit of the seat's valves and of ``/seat/command``); the unit is in every series
+    name. Division by 1e3 / 1e5 is the only change made to the stored Pascal values.
+Long sessions
+    Up to ``max_full_rate_s`` (10 minutes) every sample is logged. Beyond, each series is cut
+    into buckets and only each bucket's minimum and maximum samples are kept (min/max
+    decimation: no peak is lost), with the bucket sized so that a series holds no more rows than
+    a 10-minute one and the whole recording stays under about 1 GB. The recording says so in
+    ``/about`` and ``on_notice`` is told.
+
+Analytics: this module never enables Rerun's usage analytics; the viewer processes it starts get
+``CI=1`` (the switch Rerun 0.46 reads to turn its analytics off) and no
+``FORCE_RERUN_ANALYTICS``. The SDK itself sends nothing when writing a file.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+import webbrowser
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+from urllib.parse import quote
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+import rerun.blueprint as rrb
+
+from importers.schema import WORLDS
+from replay.errors import ConfigError, InputError, OutputError
+from replay.palette import (
+    FALLBACK_COLOR,
+    REFERENCE_COLOR,
+    RGB,
+    WORLD_COLORS,
+    scheme_color,
+    shade,
+)
+from replay.results import RunResults, atomic_file
+
+__all__ = [
+    "DISTANCE",
+    "MAX_FULL_RATE_S",
+    "TIME",
+    "RecordingInfo",
+    "WebViewer",
+    "build_blueprint",
+    "minmax_indices",
+    "serve_web",
+    "spawn_viewer",
+    "write_recording",
+]
+
+APP_ID = "asreplay"
+TIME = "time"
+DISTANCE = "distance"
+
+#: Sessions up to this long are logged at full rate [s] (issue #5: 10 minutes).
+MAX_FULL_RATE_S = 600.0
+#: What a recording may weigh [bytes]; long sessions are decimated to stay below.
+SIZE_BUDGET_BYTES = 1.0e9
+#: Measured size of one scalar row with both timelines in a written .rrd (benchmarks/rerun.md):
+#: 16-byte row id + two 8-byte time values + the float64, LZ4-compressed by the SDK.
+BYTES_PER_ROW = 26.0
+#: Rate of the 3D seat colours, the trunk pose and the car marker [Hz]: the viewer draws
+#: frames, not samples, and 50 frames/s is smooth; the plots keep the full rate.
+SEAT_RATE_HZ = 50.0
+#: Points of the track map per scheme (the worst error of each stretch is kept).
+TRACK_MAX_POINTS = 20_000
+#: Top of the seat's inner-pressure colour scale [Pa]: BladderParameters.ceiling_pa (1.5 bar).
+PC_COLOR_MAX_PA = 1.5e5
+
+PA_PER_KPA = 1.0e3
+PA_PER_BAR = 1.0e5
+
+#: Bladders as in the thesis's figure 2.1 (seat frame, ISO 8855: x forward, y left, z up):
+#: number -> (scheme column, label, centre [m], half size [m]). 2/5 press the trunk's sides,
+#: 1/6 the legs' sides, 3/4 the back, 7/8 the seat pan.
+BLADDERS: dict[int, tuple[str, str, tuple[float, float, float], tuple[float, float, float]]] = {
+    1: ("pc_leg_left", "1 leg left", (0.30, 0.20, 0.12), (0.13, 0.02, 0.05)),
+    2: ("pc_trunk_left", "2 trunk left", (0.02, 0.21, 0.42), (0.07, 0.02, 0.12)),
+    3: ("pc_back_left", "3 back left", (-0.08, 0.08, 0.40), (0.02, 0.07, 0.14)),
+    4: ("pc_back_right", "4 back right", (-0.08, -0.08, 0.40), (0.02, 0.07, 0.14)),
+    5: ("pc_trunk_right", "5 trunk right", (0.02, -0.21, 0.42), (0.07, 0.02, 0.12)),
+    6: ("pc_leg_right", "6 leg right", (0.30, -0.20, 0.12), (0.13, 0.02, 0.05)),
+    7: ("pc_seat_left", "7 seat pan left", (0.14, 0.09, 0.04), (0.14, 0.07, 0.02)),
+    8: ("pc_seat_right", "8 seat pan right", (0.14, -0.09, 0.04), (0.14, 0.07, 0.02)),
+}
+#: The trunk: an ellipsoid between bladders 2 and 5, displaced laterally by d.
+TRUNK_CENTER = (0.04, 0.0, 0.45)
+TRUNK_HALF_SIZES = (0.10, 0.17, 0.25)
+
+# Colour scales: viridis for inner pressure, green-yellow-red for perceived-pressure error.
+_VIRIDIS = ((68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37))
+_ERROR_SCALE = ((26, 150, 65), (166, 217, 106), (255, 255, 191), (253, 174, 97), (215, 25, 28))
+
+Notice = Callable[[str], None]
+
+
+# --------------------------------------------------------------------------------------------
+# public results
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    """What a recording holds.
+
+    Attributes
+    ----------
+    path : Path or None
+        The .rrd written (None when streamed to a viewer).
+    entities : int
+        Entity paths with data (series, seat parts, track, text).
+    rows : int
+        Time-stamped rows sent, all entities together.
+    decimated : bool
+        Whether the series were min/max-decimated (session longer than ``max_full_rate_s``).
+    bucket : int
+        Samples per min/max bucket (1 = full rate).
+    duration_s : float
+        Session duration [s].
+    seat_scheme : str
+        Scheme shown on the 3D seat.
+    bytes : int
+        Size of the written file [bytes] (0 when streamed).
+    notices : tuple of str
+        What the caller should tell the user (decimation, missing parts).
+    """
+
+    path: Path | None
+    entities: int
+    rows: int
+    decimated: bool
+    bucket: int
+    duration_s: float
+    seat_scheme: str
+    bytes: int = 0
+    notices: tuple[str, ...] = ()
+
+
+@dataclass
+class WebViewer:
+    """A web viewer served on localhost by a ``rerun --serve-web`` process this module started."""
+
+    url: str
+    grpc_url: str
+    process: subprocess.Popen[bytes]
+    info: RecordingInfo
+
+    def wait(self) -> int:
+        """Block until the server exits or Ctrl-C; stop it on Ctrl-C. Returns its exit code."""
+        try:
+            return self.process.wait()
+        except KeyboardInterrupt:
+            self.stop()
+            return 130
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Terminate the server process (this one only, by its pid)."""
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(timeout_s)
+
+
+# --------------------------------------------------------------------------------------------
+# decimation
+
+
+def minmax_indices(values: np.ndarray, bucket: int) -> np.ndarray:
+    """Indices of the minimum and maximum of each ``bucket``-sample stretch, in time order.
+
+    NaN samples are ignored; a stretch of NaN only contributes nothing. With ``bucket == 1``
+    this is every finite sample.
+
+    Parameters
+    ----------
+    values : ndarray
+        One series, float.
+    bucket : int
+        Samples per stretch (≥ 1).
+
+    Returns
+    -------
+    ndarray of int64
+        Sorted, unique sample indices (at most 2 per stretch).
+    """
+    v = np.asarray(values, dtype=np.float64)
+    n = v.size
+    finite = np.isfinite(v)
+    if bucket <= 1:
+        return np.flatnonzero(finite).astype(np.int64)
+    m = -(-n // bucket)
+    padded = np.full(m * bucket, np.nan)
+    padded[:n] = v
+    blocks = padded.reshape(m, bucket)
+    ok = np.isfinite(blocks)
+    any_ok = ok.any(axis=1)
+    lo = np.where(ok, blocks, np.inf).argmin(axis=1)
+    hi = np.where(ok, blocks, -np.inf).argmax(axis=1)
+    base = np.arange(m, dtype=np.int64) * bucket
+    first = base + np.minimum(lo, hi)
+    second = base + np.maximum(lo, hi)
+    both = np.stack([first, second], axis=1)[any_ok]
+    keep = np.ones(both.shape, dtype=bool)
+    keep[:, 1] = both[:, 1] != both[:, 0]  # a flat stretch gives one sample, not a duplicate
+    return both[keep].astype(np.int64)
+
+
+def _bucket_for(
+    n_samples: int, duration_s: float, rate_hz: float, n_series: int, max_full_rate_s: float
+) -> int:
+    """Samples per min/max bucket: 1 up to ``max_full_rate_s``, else enough to fit the budget."""
+    if duration_s <= max_full_rate_s or n_samples < 4:
+        return 1
+    rows_10min = max_full_rate_s * rate_hz if math.isfinite(rate_hz) else n_samples
+    rows_budget = SIZE_BUDGET_BYTES / (BYTES_PER_ROW * max(n_series, 1))
+    rows = max(min(rows_10min, rows_budget), 2.0)
+    return max(2, math.ceil(n_samples / (rows / 2.0)))  # each bucket keeps ≤ 2 samples
+
+
+# --------------------------------------------------------------------------------------------
+# the plan: what goes into the recording
+
+
+@dataclass
+class _Series:
+    path: str
+    name: str
+    color: RGB
+    table: str  # "session", "models" or "scheme:<id>": which time column it uses
+    values: Callable[[], np.ndarray]  # lazily: a one-hour run does not fit in memory twice
+    width: float = 1.5
+
+
+@dataclass
+class _Clock:
+    t_ns: np.ndarray
+    distance_mm: np.ndarray | None
+
+
+@dataclass
+class _Plan:
+    results: RunResults
+    seat_scheme: str
+    bucket: int
+    duration_s: float
+    rate_hz: float
+    clocks: dict[str, _Clock]
+    series: list[_Series]
+    has_track: bool
+    has_reference: bool
+    notices: list[str] = field(default_factory=list)
+    remarks: list[str] = field(default_factory=list)  # for /about only
+
+
+def _col(table: pa.Table, name: str) -> np.ndarray:
+    return np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=np.float64)
+
+
+def _make_clock(t: np.ndarray, t_session: np.ndarray, distance: np.ndarray | None) -> _Clock:
+    t_ns = np.round(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64)
+    dist = None
+    if distance is not None:
+        if t.shape == t_session.shape and np.array_equal(t, t_session):
+            d = distance
+        else:  # a table on another clock: nearest session sample (a lap reset stays a step)
+            i = np.clip(np.searchsorted(t_session, t), 0, t_session.size - 1)
+            d = distance[i]
+        dist = np.round(d * 1e3).astype(np.int64)
+    return _Clock(t_ns=t_ns, distance_mm=dist)
+
+
+def _check_table(name: str, table: pa.Table) -> None:
+    if "t" not in table.column_names:
+        raise InputError(f"{name} has no time column 't'; columns: {', '.join(table.column_names)}")
+    if table.num_rows < 2:
+        raise InputError(f"{name} has {table.num_rows} row(s); at least 2 are needed to replay")
+    t = _col(table, "t")
+    bad = np.flatnonzero(~np.isfinite(t) | np.r_[False, ~(np.diff(t) > 0)])
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(f"{name}: time 't' is not finite and increasing at row {i} (t = {t[i]!r})")
+
+
+def _plan(results: RunResults, seat_scheme: str | None, max_full_rate_s: float) -> _Plan:
+    if not isinstance(results, RunResults):
+        raise InputError(f"write_recording needs a RunResults, got {type(results).__name__}")
+    if not (max_full_rate_s > 0):
+        raise ConfigError(f"max_full_rate_s = {max_full_rate_s!r} must be > 0 [s]")
+    session = results.session
+    if not results.schemes:
+        raise InputError("the run has no scheme results: nothing to compare in the recording")
+    if seat_scheme is None:
+        seat_scheme = "actual" if "actual" in results.schemes else next(iter(results.schemes))
+    elif seat_scheme not in results.schemes:
+        raise ConfigError(
+            f"seat scheme {seat_scheme!r} is not in this run; it has: {', '.join(results.schemes)}"
+        )
+    t_s = session.t
+    n = t_s.size
+    _check_table("models", results.models)
+    for sid, tbl in results.schemes.items():
+        _check_table(f"scheme {sid!r}", tbl)
+
+    notices: list[str] = []
+    remarks: list[str] = []
+    distance = None
+    if session.has("chassis_distance"):
+        distance = session.column("chassis_distance").astype(np.float64)
+        if not np.all(np.isfinite(distance)):
+            i = int(np.flatnonzero(~np.isfinite(distance))[0])
+            notices.append(
+                f"chassis_distance is not finite at sample {i} (t = {t_s[i]:.3f} s): "
+                "no lap-distance timeline in the recording"
+            )
+            distance = None
+    clocks = {"session": _make_clock(t_s, t_s, distance)}
+    clocks["models"] = _make_clock(_col(results.models, "t"), t_s, distance)
+    for sid, tbl in results.schemes.items():
+        clocks[f"scheme:{sid}"] = _make_clock(_col(tbl, "t"), t_s, distance)
+
+    series = _world_series(results) + _scheme_series(results)
+    has_reference = "chassis_p_lat_perceived" in results.models.column_names
+    has_track = session.has("chassis_x") and session.has("chassis_y")
+    if not has_track:
+        remarks.append("The session has no chassis_x/chassis_y: no track map.")
+    if not has_reference:
+        remarks.append("models has no chassis_p_lat_perceived: no perceived-pressure reference.")
+    duration = session.duration_s
+    rate = session.rate_hz
+    bucket = _bucket_for(n, duration, rate, len(series), max_full_rate_s)
+    if bucket > 1:
+        rows = 2 * -(-n // bucket)
+        notices.append(
+            f"the session lasts {duration / 60:.1f} min (> {max_full_rate_s / 60:.0f} min): the "
+            f"time series are min/max-decimated in buckets of {bucket} samples "
+            f"(≤ {rows} rows per series instead of {n}; every peak is kept) to keep the "
+            f"recording under about {SIZE_BUDGET_BYTES / 1e9:.0f} GB; the Parquet results keep "
+            "every sample"
+        )
+    return _Plan(
+        results=results,
+        seat_scheme=seat_scheme,
+        bucket=bucket,
+        duration_s=duration,
+        rate_hz=rate,
+        clocks=clocks,
+        series=series,
+        has_track=has_track,
+        has_reference=has_reference,
+        notices=notices,
+        remarks=remarks,
+    )
+
+
+def _getter(
+    table: pa.Table, name: str, scale: float = 1.0, op: str = "div"
+) -> Callable[[], np.ndarray]:
+    def get() -> np.ndarray:
+        x = _col(table, name)
+        if op == "div":
+            return x / scale if scale != 1.0 else x
+        if op == "mul":
+            return x * scale
+        return np.degrees(x)
+
+    return get
+
+
+def _world_series(results: RunResults) -> list[_Series]:
+    session_tbl = results.session.table
+    models = results.models
+    out: list[_Series] = []
+    for w in WORLDS:
+        color = WORLD_COLORS[w]
+        out += [
+            _Series(
+                f"/world/{w}/accel/x",
+                f"{w} a_x [m/s²]",
+                color,
+                "session",
+                _getter(session_tbl, f"{w}_ax"),
+            ),
+            _Series(
+                f"/world/{w}/accel/y",
+                f"{w} a_y [m/s²]",
+                color,
+                "session",
+                _getter(session_tbl, f"{w}_ay"),
+            ),
+            _Series(
+                f"/world/{w}/roll",
+                f"{w} roll [deg]",
+                color,
+                "session",
+                _getter(session_tbl, f"{w}_roll", op="deg"),
+            ),
+        ]
+        spec = [
+            ("d", f"{w} trunk d [mm]", 1e3, "mul", color),
+            ("p_lat", f"{w} p_lat model [kPa]", PA_PER_KPA, "div", color),
+            ("p_star", f"{w} p* haptic (4.4) [kPa]", PA_PER_KPA, "div", shade(color, 0.7)),
+            ("p_star_filtered", f"{w} p̂* haptic (4.5) [kPa]", PA_PER_KPA, "div", shade(color, 1.4)),
+            (
+                "p_lat_perceived",
+                "reference: chassis p_lat perceived [kPa]"
+                if w == "chassis"
+                else "cueing p_lat perceived (platform only) [kPa]",
+                PA_PER_KPA,
+                "div",
+                REFERENCE_COLOR if w == "chassis" else shade(color, 0.6),
+            ),
+        ]
+        for suffix, name, scale, op, col in spec:
+            column = f"{w}_{suffix}"
+            if column in models.column_names:
+                out.append(
+                    _Series(
+                        f"/world/{w}/{suffix}",
+                        name,
+                        col,
+                        "models",
+                        _getter(models, column, scale, op),
+                        width=2.5 if column == "chassis_p_lat_perceived" else 1.5,
+                    )
+                )
+    return out
+
+
+def _scheme_series(results: RunResults) -> list[_Series]:
+    out: list[_Series] = []
+    for sid, tbl in results.schemes.items():
+        color = scheme_color(sid)
+        key = f"scheme:{sid}"
+        names = tbl.column_names
+        for col, label, factor in (
+            ("p0", "p0", 0.55),
+            ("p0_delivered", "p0 delivered", 0.8),
+            ("y_total", "total y", 1.35),
+            ("y_perceived", "perceived y", 1.0),
+        ):
+            if col in names:
+                out.append(
+                    _Series(
+                        f"/schemes/{sid}/{col}",
+                        f"{sid} {label} [kPa]",
+                        shade(color, factor),
+                        key,
+                        _getter(tbl, col, PA_PER_KPA),
+                        width=2.0 if col == "y_perceived" else 1.5,
+                    )
+                )
+        for n, (col, label, _c, _h) in BLADDERS.items():
+            if col in names:
+                left = n in (1, 2, 3, 7)
+                out.append(
+                    _Series(
+                        f"/schemes/{sid}/pc/{n}",
+                        f"{sid} pc {label} [bar]",
+                        shade(color, 1.3 if left else 0.7),
+                        key,
+                        _getter(tbl, col, PA_PER_BAR),
+                    )
+                )
+        if "solve_time_s" in names:
+            out.append(
+                _Series(
+                    f"/schemes/{sid}/solve_time",
+                    f"{sid} QP solve time [ms]",
+                    color,
+                    key,
+                    _getter(tbl, "solve_time_s", 1e3, "mul"),
+                )
+            )
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# emitting
+
+
+def _rgba(rgb: RGB, alpha: int = 255) -> int:
+    return (rgb[0] << 24) | (rgb[1] << 16) | (rgb[2] << 8) | alpha
+
+
+def _colormap(x: np.ndarray, stops: Sequence[RGB], alpha: int = 255) -> np.ndarray:
+    """Packed 0xRRGGBBAA colours of ``x`` in [0, 1] (clipped; NaN gives the fallback grey)."""
+    x = np.asarray(x, dtype=np.float64)
+    nan = ~np.isfinite(x)
+    xc = np.clip(np.where(nan, 0.0, x), 0.0, 1.0)
+    knots = np.linspace(0.0, 1.0, len(stops))
+    chans = [
+        np.round(np.interp(xc, knots, [s[k] for s in stops])).astype(np.uint32) for k in range(3)
+    ]
+    packed = (chans[0] << 24) | (chans[1] << 16) | (chans[2] << 8) | np.uint32(alpha)
+    packed[nan] = _rgba(FALLBACK_COLOR, alpha)
+    return packed.astype(np.uint32)
+
+
+class _Emitter:
+    def __init__(self, rec: rr.RecordingStream, plan: _Plan) -> None:
+        self.rec = rec
+        self.plan = plan
+        self.rows = 0
+        self.entities: set[str] = set()
+
+    def indexes(self, clock: _Clock, idx: np.ndarray | None) -> list[rr.TimeColumn]:
+        t = clock.t_ns if idx is None else clock.t_ns[idx]
+        cols = [rr.TimeColumn(TIME, duration=t.astype("timedelta64[ns]"))]
+        if clock.distance_mm is not None:
+            d = clock.distance_mm if idx is None else clock.distance_mm[idx]
+            cols.append(rr.TimeColumn(DISTANCE, sequence=d))
+        return cols
+
+    def send(self, path: str, indexes: list[rr.TimeColumn], columns: Any, rows: int) -> None:
+        self.rec.send_columns(path, indexes=indexes, columns=columns, strict=True)
+        self.rows += rows
+        self.entities.add(path)
+
+    def static(self, path: str, archetype: Any) -> None:
+        self.rec.log(path, archetype, static=True, strict=True)
+        self.entities.add(path)
+
+    # -- series
+    def series(self, s: _Series) -> bool:
+        values = s.values()
+        clock = self.plan.clocks[s.table]
+        if values.shape != clock.t_ns.shape:
+            raise InputError(
+                f"{s.table}: column for {s.path} has {values.size} values but {clock.t_ns.size} "
+                "time stamps"
+            )
+        if self.plan.bucket == 1 and np.all(np.isfinite(values)):
+            idx = None
+            y = values
+        else:
+            idx = minmax_indices(values, self.plan.bucket)
+            if idx.size == 0:
+                return False  # e.g. p0 of a scheme that has none: no empty entity
+            y = values[idx]
+        self.static(s.path, rr.SeriesLines(names=s.name, colors=[s.color], widths=s.width))
+        self.send(s.path, self.indexes(clock, idx), rr.Scalars.columns(scalars=y), y.size)
+        return True
+
+    # -- 3D seat
+    def seat(self) -> None:
+        plan = self.plan
+        sid = plan.seat_scheme
+        tbl = plan.results.schemes[sid]
+        clock = plan.clocks[f"scheme:{sid}"]
+        n = clock.t_ns.size
+        rate = plan.rate_hz if math.isfinite(plan.rate_hz) and plan.rate_hz > 0 else SEAT_RATE_HZ
+        stride = max(1, round(rate / SEAT_RATE_HZ))
+        idx = np.arange(0, n, stride)
+        self.static("/seat", rr.ViewCoordinates.FLU)
+        for num, (col, label, center, half) in BLADDERS.items():
+            path = f"/seat/bladders/{num}"
+            if col in tbl.column_names:
+                self.static(
+                    path,
+                    rr.Boxes3D(
+                        centers=[center],
+                        half_sizes=[half],
+                        labels=[f"{label}"],
+                        fill_mode=rr.components.FillMode.Solid,
+                    ),
+                )
+                pc = _col(tbl, col)[idx]
+                colors = _colormap(pc / PC_COLOR_MAX_PA, _VIRIDIS)
+                self.send(
+                    path, self.indexes(clock, idx), rr.Boxes3D.columns(colors=colors), idx.size
+                )
+            else:
+                self.static(
+                    path,
+                    rr.Boxes3D(
+                        centers=[center],
+                        half_sizes=[half],
+                        labels=[f"{label} (not driven by {sid})"],
+                        colors=[(*FALLBACK_COLOR, 90)],
+                        fill_mode=rr.components.FillMode.MajorWireframe,
+                    ),
+                )
+        models = plan.results.models
+        mclock = plan.clocks["models"]
+        midx = np.arange(0, mclock.t_ns.size, stride)
+        for w, fill, alpha in (
+            ("cueing", rr.components.FillMode.Solid, 200),
+            ("chassis", rr.components.FillMode.MajorWireframe, 255),
+        ):
+            col = f"{w}_d"
+            if col not in models.column_names:
+                continue
+            path = f"/seat/trunk/{w}"
+            label = "trunk (simulator)" if w == "cueing" else "trunk in the real car (target)"
+            self.static(
+                path,
+                rr.Ellipsoids3D(
+                    centers=[TRUNK_CENTER],
+                    half_sizes=[TRUNK_HALF_SIZES],
+                    colors=[(*WORLD_COLORS[w], alpha)],
+                    fill_mode=fill,
+                    labels=[label],
+                ),
+            )
+            d = _col(models, col)[midx]
+            translation = np.zeros((midx.size, 3))
+            translation[:, 1] = np.where(np.isfinite(d), d, 0.0)  # d > 0: trunk moves left
+            self.send(
+                path,
+                self.indexes(mclock, midx),
+                rr.Transform3D.columns(translation=translation),
+                midx.size,
+            )
+
+    # -- track map
+    def track(self) -> float | None:
+        """Log the map; return the top of its error scale [kPa] (None without errors)."""
+        plan = self.plan
+        session = plan.results.session
+        x = session.column("chassis_x").astype(np.float64)
+        y = session.column("chassis_y").astype(np.float64)
+        pos = np.column_stack([x, -y])  # 2D views draw y down: negate so that north is up
+        n = x.size
+        stride = max(1, -(-n // TRACK_MAX_POINTS))
+        starts = np.arange(0, n, stride)
+        extent = float(np.nanmax(np.ptp(pos[np.isfinite(pos).all(axis=1)], axis=0), initial=1.0))
+        radius = max(extent / 600.0, 0.3)
+        errors: dict[str, np.ndarray] = {}
+        if plan.has_reference:
+            ref = _col(plan.results.models, "chassis_p_lat_perceived")
+            for sid, tbl in plan.results.schemes.items():
+                if "y_perceived" not in tbl.column_names or tbl.num_rows != n:
+                    continue
+                err = np.abs(_col(tbl, "y_perceived") - ref) / PA_PER_KPA
+                pad = np.full(starts.size * stride, np.nan)
+                pad[:n] = err
+                blocks = pad.reshape(starts.size, stride)
+                with np.errstate(all="ignore"):
+                    worst = np.where(
+                        np.isfinite(blocks).any(axis=1),
+                        np.nanmax(np.where(np.isfinite(blocks), blocks, -np.inf), axis=1),
+                        np.nan,
+                    )
+                errors[sid] = worst
+        top: float | None = None
+        if errors:
+            allv = np.concatenate(list(errors.values()))
+            allv = allv[np.isfinite(allv)]
+            top = max(float(np.percentile(allv, 99)) if allv.size else 0.0, 0.05)
+            for sid, worst in errors.items():
+                self.static(
+                    f"/track/error/{sid}",
+                    rr.Points2D(
+                        positions=pos[starts],
+                        radii=radius,
+                        colors=_colormap(worst / top, _ERROR_SCALE),
+                    ),
+                )
+        else:
+            self.static(
+                "/track/error/none",
+                rr.Points2D(positions=pos[starts], radii=radius, colors=[FALLBACK_COLOR]),
+            )
+        clock = plan.clocks["session"]
+        rate = plan.rate_hz if math.isfinite(plan.rate_hz) and plan.rate_hz > 0 else SEAT_RATE_HZ
+        cidx = np.arange(0, n, max(1, round(rate / SEAT_RATE_HZ)))
+        cidx = cidx[np.isfinite(pos[cidx]).all(axis=1)]
+        self.static(
+            "/track/car", rr.Points2D.from_fields(radii=radius * 4, colors=[(255, 255, 255)])
+        )
+        self.send(
+            "/track/car",
+            self.indexes(clock, cidx),
+            rr.Points2D.columns(positions=pos[cidx]),
+            cidx.size,
+        )
+        return top
+
+    # -- turns
+    def turns(self) -> int:
+        events = _turn_events(self.plan.results.turns)
+        if not events:
+            return 0
+        clock = self.plan.clocks["session"]
+        t_s = self.plan.results.session.t
+        times = np.array([e[0] for e in events])
+        idx = np.clip(np.searchsorted(t_s, times), 0, t_s.size - 1)
+        indexes = [
+            rr.TimeColumn(
+                TIME, duration=np.round(times * 1e9).astype("int64").astype("timedelta64[ns]")
+            )
+        ]
+        if clock.distance_mm is not None:
+            indexes.append(rr.TimeColumn(DISTANCE, sequence=clock.distance_mm[idx]))
+        self.send(
+            "/turns/log",
+            indexes,
+            rr.TextLog.columns(text=[e[1] for e in events], level=["INFO"] * len(events)),
+            len(events),
+        )
+        self.static(
+            "/turns/direction",
+            rr.SeriesLines(
+                names="turn: +1 left, -1 right, 0 straight",
+                colors=[(255, 255, 255)],
+                widths=1.0,
+                interpolation_mode="StepAfter",
+            ),
+        )
+        self.send(
+            "/turns/direction",
+            indexes,
+            rr.Scalars.columns(scalars=np.array([e[2] for e in events], dtype=np.float64)),
+            len(events),
+        )
+        return sum(1 for e in events if e[3] == "entry")
+
+
+def _direction_sign(value: Any) -> float:
+    if isinstance(value, str):
+        v = value.strip().lower()
+        if v in ("left", "l", "+1", "1"):
+            return 1.0
+        if v in ("right", "r", "-1"):
+            return -1.0
+        return 0.0
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        return 0.0
+    return float(np.sign(f)) if math.isfinite(f) else 0.0
+
+
+def _turn_events(turns: pa.Table | None) -> list[tuple[float, str, float, str]]:
+    """(time [s], text, direction marker, kind) of each turn's entry, apex and exit, in order.
+
+    ``turns.parquet`` has one row per turn and scheme (reports.metrics): a turn appears once.
+    """
+    need = ("turn_id", "direction", "t_entry", "t_apex", "t_exit")
+    if turns is None or turns.num_rows == 0 or any(c not in turns.column_names for c in need):
+        return []
+    rows = turns.select(list(need)).to_pylist()
+    seen: set[tuple[Any, float]] = set()
+    events: list[tuple[float, str, float, str]] = []
+    for r in rows:
+        key = (r["turn_id"], round(float(r["t_entry"]), 6))
+        if key in seen or not all(
+            isinstance(r[k], (int, float)) and math.isfinite(r[k])
+            for k in ("t_entry", "t_apex", "t_exit")
+        ):
+            continue
+        seen.add(key)
+        sign = _direction_sign(r["direction"])
+        word = {1.0: "left", -1.0: "right"}.get(sign, str(r["direction"]))
+        label = f"turn {r['turn_id']} ({word})"
+        events += [
+            (float(r["t_entry"]), f"{label}: entry", sign, "entry"),
+            (float(r["t_apex"]), f"{label}: apex", sign, "apex"),
+            (float(r["t_exit"]), f"{label}: exit", 0.0, "exit"),
+        ]
+    events.sort(key=lambda e: e[0])
+    return events
+
+
+# --------------------------------------------------------------------------------------------
+# blueprint
+
+
+def _ts(name: str, contents: Sequence[str]) -> rrb.TimeSeriesView:
+    return rrb.TimeSeriesView(
+        name=name,
+        origin="/",
+        contents=list(contents),
+        axis_x=rrb.TimeAxis(link="LinkToGlobal"),  # every plot follows the same time window
+        plot_legend=rrb.PlotLegend(visible=True),
+    )
+
+
+def build_blueprint(plan_or_results: Any, seat_scheme: str | None = None) -> rrb.Blueprint:
+    """The blueprint sent with the recording.
+
+    Tabs: *Overview* (chassis vs cueing acceleration and roll, trunk displacement in both
+    worlds, lateral pressures), *Perceived vs reference* (every scheme's perceived pressure
+    against the chassis reference in one plot), *Schemes* (one column per scheme, time axes
+    linked), *3D seat* (bladders coloured by inner pressure, trunk displaced by d, for
+    ``seat_scheme``), *Track* (map coloured by perceived-pressure error, when the session has
+    x/y) and *About*.
+    """
+    plan = (
+        plan_or_results
+        if isinstance(plan_or_results, _Plan)
+        else _plan(plan_or_results, seat_scheme, MAX_FULL_RATE_S)
+    )
+    have = {s.path for s in plan.series}
+
+    def only(paths: Iterable[str]) -> list[str]:
+        return [p for p in paths if p in have]
+
+    def world(suffixes: Sequence[str]) -> list[str]:
+        return only(f"/world/{w}/{s}" for s in suffixes for w in WORLDS)
+
+    ref = ["/world/chassis/p_lat_perceived"] if plan.has_reference else []
+    overview = rrb.Vertical(
+        _ts("Lateral acceleration: chassis vs cueing", world(["accel/y"]) + ["/turns/direction"]),
+        _ts("Longitudinal acceleration: chassis vs cueing", world(["accel/x"])),
+        _ts("Roll: chassis vs cueing", world(["roll"])),
+        _ts("Trunk displacement d: both worlds", world(["d"])),
+        _ts(
+            "Lateral pressure: model and haptic, both worlds",
+            world(["p_lat", "p_star", "p_star_filtered"]),
+        ),
+        _ts("Perceived lateral pressure: reference and platform only", world(["p_lat_perceived"])),
+        name="Overview",
+    )
+    perceived = _ts(
+        "Perceived pressure: every scheme vs the reference",
+        ref + only(f"/schemes/{sid}/y_perceived" for sid in plan.results.schemes),
+    )
+    columns = []
+    for sid in plan.results.schemes:
+        columns.append(
+            rrb.Vertical(
+                _ts(
+                    f"{sid}: contact pressures [kPa]",
+                    ref
+                    + only(
+                        f"/schemes/{sid}/{c}"
+                        for c in ("p0", "p0_delivered", "y_total", "y_perceived")
+                    ),
+                ),
+                _ts(
+                    f"{sid}: inner pressures pc [bar]",
+                    only(f"/schemes/{sid}/pc/{n}" for n in BLADDERS),
+                ),
+                name=sid,
+            )
+        )
+    schemes_tab = rrb.Horizontal(*columns, name="Schemes")
+    sid = plan.seat_scheme
+    seat_tab = rrb.Horizontal(
+        rrb.Spatial3DView(
+            name=f"3D seat: {sid} (colour = inner pressure, 0–1.5 bar)", origin="/seat"
+        ),
+        rrb.Vertical(
+            _ts(
+                f"{sid}: inner pressures pc [bar]", only(f"/schemes/{sid}/pc/{n}" for n in BLADDERS)
+            ),
+            _ts("Trunk displacement d: both worlds", world(["d"])),
+        ),
+        column_shares=[3, 2],
+        name="3D seat",
+    )
+    tabs: list[Any] = [overview, perceived, schemes_tab, seat_tab]
+    if plan.has_track:
+        track_contents = [
+            f"/track/error/{sid}" if plan.has_reference else "/track/error/none",
+            "/track/car",
+        ]
+        tabs.append(
+            rrb.Horizontal(
+                rrb.Spatial2DView(
+                    name=f"Track: |perceived error| of {sid}",
+                    origin="/track",
+                    contents=track_contents,
+                ),
+                _ts(f"{sid}: perceived vs reference", ref + only([f"/schemes/{sid}/y_perceived"])),
+                name="Track",
+            )
+        )
+    tabs.append(
+        rrb.Horizontal(
+            rrb.TextDocumentView(name="About this recording", origin="/about"),
+            rrb.TextLogView(name="Turns", origin="/turns/log"),
+            name="About",
+        )
+    )
+    return rrb.Blueprint(
+        rrb.Tabs(*tabs, active_tab=0),
+        rrb.TimePanel(timeline=TIME, state="expanded"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        auto_views=False,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# the about document
+
+
+def _about(plan: _Plan, track_top: float | None, n_turns: int) -> str:
+    res = plan.results
+    meta = res.session.metadata or {}
+    source = meta.get("source") or meta.get("source_file") or res.run_info.get("input") or "?"
+    lines = [
+        "# asreplay recording",
+        "",
+        f"- Session: `{source}`, {plan.duration_s:.1f} s at {plan.rate_hz:.0f} Hz.",
+        f"- Schemes: {', '.join(res.schemes)}; 3D seat shows **{plan.seat_scheme}**.",
+    ]
+    if plan.bucket > 1:
+        lines.append(
+            f"- **Decimated**: longer than {MAX_FULL_RATE_S / 60:.0f} min, so every series keeps "
+            f"only the minimum and maximum of each {plan.bucket}-sample stretch (peaks kept, "
+            "fine detail not). The Parquet results hold every sample."
+        )
+    else:
+        lines.append("- Full rate: every sample of the run is in the plots.")
+    lines += [
+        "",
+        "## Units",
+        "- Contact (driver-side) pressures p0, p0 delivered, total y, perceived y, p_lat, p*: "
+        "**kPa**. Inner bladder pressures pc: **bar**. Trunk displacement d: mm (positive = "
+        "to the left, towards bladder 2). Accelerations: m/s² (ISO 8855, y left). Roll: deg.",
+        "- Timelines: `time` (session time) and, when the session has lap distance, "
+        "`distance` in **millimetres** of lap distance (a sequence timeline).",
+        "",
+        "## 3D seat",
+        "Bladders as in the thesis's figure 2.1: 2/5 trunk sides, 1/6 leg sides, 3/4 back, "
+        "7/8 seat pan (frame: x forward, y left, z up). Colour = inner pressure pc, viridis "
+        f"from 0 (dark) to {PC_COLOR_MAX_PA / PA_PER_BAR:.1f} bar (yellow), drawn at "
+        f"{SEAT_RATE_HZ:.0f} Hz. Solid body: the simulator trunk displaced by the cueing d; "
+        "wireframe: the real-car trunk displaced by the chassis d (the target).",
+    ]
+    if track_top is not None:
+        lines += [
+            "",
+            "## Track map",
+            "Colour = |perceived y − reference| of each stretch (its worst sample), green 0 → "
+            f"red ≥ {track_top:.3g} kPa (the 99th percentile over all schemes). North is up.",
+        ]
+    lines += ["", f"Turns annotated: {n_turns}." if n_turns else "No turn annotations."]
+    if plan.remarks:
+        lines += ["", "## Not in this recording", *[f"- {r}" for r in plan.remarks]]
+    if plan.notices:
+        lines += ["", "## Notices", *[f"- {n}" for n in plan.notices]]
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------------
+# sending
+
+
+def _emit(rec: rr.RecordingStream, plan: _Plan) -> tuple[int, int]:
+    em = _Emitter(rec, plan)
+    for s in plan.series:
+        if not em.series(s):
+            plan.remarks.append(f"{s.path}: no finite sample (not logged)")
+    em.seat()
+    track_top = em.track() if plan.has_track else None
+    n_turns = em.turns()
+    em.static(
+        "/about",
+        rr.TextDocument(_about(plan, track_top, n_turns), media_type=rr.MediaType.MARKDOWN),
+    )
+    rec.send_blueprint(build_blueprint(plan), make_active=True, make_default=True)
+    return len(em.entities), em.rows
+
+
+def _new_stream(plan: _Plan) -> rr.RecordingStream:
+    rec = rr.RecordingStream(APP_ID, recording_id=uuid.uuid4(), send_properties=True)
+    meta = plan.results.session.metadata or {}
+    name = meta.get("source") or meta.get("source_file")
+    if name:
+        rec.send_recording_name(Path(str(name)).name)
+    return rec
+
+
+def write_recording(
+    results: RunResults,
+    path: str | os.PathLike[str],
+    *,
+    seat_scheme: str | None = None,
+    max_full_rate_s: float = MAX_FULL_RATE_S,
+    on_notice: Notice | None = None,
+) -> RecordingInfo:
+    """Write the Rerun recording of ``results`` to ``path`` (.rrd), atomically.
+
+    The file is written beside ``path`` under a temporary name and renamed into place when
+    complete, so an interrupted run never leaves a truncated .rrd.
+
+    Parameters
+    ----------
+    results : RunResults
+        A run (``replay.results.load_run`` or the pipeline).
+    path : path-like
+        The .rrd to write (replaced if it exists).
+    seat_scheme : str, optional
+        Scheme shown on the 3D seat (default ``actual``, which drives all eight bladders).
+    max_full_rate_s : float
+        Sessions up to this long [s] are logged at full rate; longer ones are min/max-decimated.
+    on_notice : callable, optional
+        Called with each notice (decimation, unusable distance) for the terminal.
+
+    Returns
+    -------
+    RecordingInfo
+
+    Raises
+    ------
+    ConfigError
+        ``seat_scheme`` is not in the run.
+    InputError
+        A results table is unusable (no time, mismatched lengths).
+    OutputError
+        The file cannot be written.
+    """
+    target = Path(path)
+    plan = _plan(results, seat_scheme, max_full_rate_s)
+    for note in plan.notices:
+        if on_notice is not None:
+            on_notice(note)
+    try:
+        with atomic_file(target) as tmp:
+            rec = _new_stream(plan)
+            try:
+                rec.save(tmp)
+                entities, rows = _emit(rec, plan)
+                rec.flush()
+            finally:
+                rec.disconnect()  # finalizes the file sink: footer written, file closed
+            size = tmp.stat().st_size
+    except (OSError, RuntimeError, ValueError) as exc:
+        if isinstance(exc, (OutputError, InputError, ConfigError)):
+            raise
+        raise OutputError(f"cannot write the Rerun recording {target}: {exc}") from exc
+    return RecordingInfo(
+        path=target,
+        entities=entities,
+        rows=rows,
+        decimated=plan.bucket > 1,
+        bucket=plan.bucket,
+        duration_s=plan.duration_s,
+        seat_scheme=plan.seat_scheme,
+        bytes=size,
+        notices=tuple(plan.notices),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# viewers
+
+
+def _rerun_executable() -> str:
+    """The viewer binary shipped in the rerun-sdk wheel (``rerun_cli``), else ``rerun`` on PATH."""
+    candidates: list[Path] = []
+    try:
+        import rerun_cli
+
+        base = Path(rerun_cli.__file__).parent
+        candidates += [
+            base / "Rerun.app" / "Contents" / "MacOS" / "Rerun",
+            base / "rerun",
+            base / "rerun.exe",
+        ]
+    except ImportError:  # pragma: no cover - the wheel always ships it
+        pass
+    for c in candidates:
+        if c.is_file() and os.access(c, os.X_OK):
+            return str(c)
+    found = shutil.which("rerun")
+    if found:
+        return found
+    raise OutputError(
+        "the Rerun viewer executable was not found (rerun-sdk installs it as `rerun`); "
+        "write the recording with --save-rrd FILE.rrd instead"
+    )
+
+
+def _child_env(extra: Mapping[str, str] | None) -> dict[str, str]:
+    env = dict(os.environ)
+    env["CI"] = "1"  # Rerun 0.46 turns its viewer analytics off when CI is set
+    env.pop("FORCE_RERUN_ANALYTICS", None)
+    if extra:
+        env.update(extra)
+    return env
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _tail(log: IO[bytes], limit: int = 1500) -> str:
+    try:
+        log.flush()
+        log.seek(0)
+        text = log.read().decode("utf-8", "replace")
+    except (OSError, ValueError):
+        return ""
+    lines = [ln for ln in text.splitlines() if ln.strip() and "Welcome to Rerun" not in ln]
+    return "\n".join(lines)[-limit:]
+
+
+def _start(
+    args: list[str],
+    ports: Sequence[int],
+    what: str,
+    env: Mapping[str, str] | None,
+    timeout_s: float,
+    hint: str,
+) -> subprocess.Popen[bytes]:
+    log = tempfile.TemporaryFile(prefix="asreplay-rerun-")  # noqa: SIM115 - lives with the child
+    try:
+        proc = subprocess.Popen(
+            args,
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=log,
+            env=_child_env(env),
+            start_new_session=True,  # Ctrl-C in the terminal does not take the viewer down
+        )
+    except OSError as exc:
+        log.close()
+        raise OutputError(f"cannot start {what} ({args[0]}): {exc}; {hint}") from exc
+    deadline = time.monotonic() + timeout_s
+    pending = list(ports)
+    while pending:
+        code = proc.poll()
+        if code is not None:
+            detail = _tail(log)
+            log.close()
+            raise OutputError(
+                f"{what} exited at start (code {code}){': ' + detail if detail else ''}\n{hint}"
+            )
+        try:
+            with socket.create_connection(("127.0.0.1", pending[0]), timeout=0.2):
+                pending.pop(0)
+                continue
+        except OSError:
+            pass
+        if time.monotonic() > deadline:
+            proc.kill()
+            proc.wait(5)
+            detail = _tail(log)
+            log.close()
+            raise OutputError(
+                f"{what} did not listen on 127.0.0.1:{pending[0]} within {timeout_s:.0f} s"
+                f"{': ' + detail if detail else ''}\n{hint}"
+            )
+        time.sleep(0.1)
+    proc._asreplay_log = log  # type: ignore[attr-defined]  # kept open for the child's lifetime
+    return proc
+
+
+def _stream(plan: _Plan, grpc_port: int) -> tuple[int, int]:
+    rec = _new_stream(plan)
+    try:
+        rec.connect_grpc(f"rerun+http://127.0.0.1:{grpc_port}/proxy")
+        counts = _emit(rec, plan)
+        rec.flush()
+    except RuntimeError as exc:
+        raise OutputError(f"cannot stream to the viewer on 127.0.0.1:{grpc_port}: {exc}") from exc
+    finally:
+        rec.disconnect()
+    return counts
+
+
+_SAVE_HINT = (
+    "Write the recording instead with `--save-rrd FILE.rrd` and open it where there is a screen "
+    "(`rerun FILE.rrd`), or use `--serve` for the web viewer."
+)
+
+
+def spawn_viewer(
+    results: RunResults,
+    *,
+    seat_scheme: str | None = None,
+    max_full_rate_s: float = MAX_FULL_RATE_S,
+    on_notice: Notice | None = None,
+    port: int | None = None,
+    memory_limit: str = "75%",
+    env: Mapping[str, str] | None = None,
+    startup_timeout_s: float = 20.0,
+) -> RecordingInfo:
+    """Spawn the native Rerun viewer (listening on 127.0.0.1 only) and stream the recording.
+
+    The viewer keeps running after this returns. Without a display (Linux: neither ``DISPLAY``
+    nor ``WAYLAND_DISPLAY``) or if the viewer cannot start, an :class:`OutputError` says so and
+    suggests ``--save-rrd``.
+
+    Parameters
+    ----------
+    results, seat_scheme, max_full_rate_s, on_notice
+        As :func:`write_recording`.
+    port : int, optional
+        Port of the viewer's gRPC server (default: a free one).
+    memory_limit : str
+        The viewer's memory limit (Rerun syntax: ``75%``, ``16GiB``).
+    env : mapping, optional
+        Extra environment for the viewer process.
+    startup_timeout_s : float
+        How long to wait for the viewer to listen [s].
+    """
+    plan = _plan(results, seat_scheme, max_full_rate_s)
+    merged = {**os.environ, **(env or {})}
+    if sys.platform.startswith("linux") and not (
+        merged.get("DISPLAY") or merged.get("WAYLAND_DISPLAY")
+    ):
+        raise OutputError(
+            "cannot open the Rerun viewer: there is no display (neither DISPLAY nor "
+            f"WAYLAND_DISPLAY is set). {_SAVE_HINT}"
+        )
+    for note in plan.notices:
+        if on_notice is not None:
+            on_notice(note)
+    grpc_port = port or _free_port()
+    args = [
+        _rerun_executable(),
+        "--bind",
+        "127.0.0.1",
+        "--port",
+        str(grpc_port),
+        "--memory-limit",
+        memory_limit,
+        "--hide-welcome-screen",
+        "--expect-data-soon",
+    ]
+    proc = _start(args, [grpc_port], "the Rerun viewer", env, startup_timeout_s, _SAVE_HINT)
+    entities, rows = _stream(plan, grpc_port)
+    code = proc.poll()
+    if code is not None and code != 0:
+        raise OutputError(
+            f"the Rerun viewer exited (code {code}): {_tail(proc._asreplay_log)}\n{_SAVE_HINT}"  # type: ignore[attr-defined]
+        )
+    return RecordingInfo(
+        path=None,
+        entities=entities,
+        rows=rows,
+        decimated=plan.bucket > 1,
+        bucket=plan.bucket,
+        duration_s=plan.duration_s,
+        seat_scheme=plan.seat_scheme,
+        notices=tuple(plan.notices),
+    )
+
+
+def serve_web(
+    results: RunResults,
+    *,
+    port: int = 9090,
+    grpc_port: int = 9876,
+    seat_scheme: str | None = None,
+    max_full_rate_s: float = MAX_FULL_RATE_S,
+    on_notice: Notice | None = None,
+    open_browser: bool = True,
+    block: bool = True,
+    server_memory_limit: str = "2GiB",
+    env: Mapping[str, str] | None = None,
+    startup_timeout_s: float = 20.0,
+) -> WebViewer:
+    """Serve the recording in the Rerun web viewer on localhost (127.0.0.1 only).
+
+    Starts ``rerun --serve-web`` bound to 127.0.0.1 (web viewer on ``port``, gRPC proxy on
+    ``grpc_port``; 0 picks free ports), streams the recording to it, reports the URL through
+    ``on_notice`` and, with ``block``, serves until Ctrl-C.
+
+    Returns
+    -------
+    WebViewer
+        ``url`` to open; ``stop()`` ends the server.
+    """
+    plan = _plan(results, seat_scheme, max_full_rate_s)
+    for note in plan.notices:
+        if on_notice is not None:
+            on_notice(note)
+    port = port or _free_port()
+    grpc_port = grpc_port or _free_port()
+    hint = "Write the recording with `--save-rrd FILE.rrd` instead, or pick other ports."
+    args = [
+        _rerun_executable(),
+        "--serve-web",
+        "--bind",
+        "127.0.0.1",
+        "--port",
+        str(grpc_port),
+        "--web-viewer-port",
+        str(port),
+        "--server-memory-limit",
+        server_memory_limit,
+    ]
+    proc = _start(args, [grpc_port, port], "the Rerun web server", env, startup_timeout_s, hint)
+    try:
+        entities, rows = _stream(plan, grpc_port)
+    except BaseException:
+        proc.terminate()
+        proc.wait(5)
+        raise
+    grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+    url = f"http://127.0.0.1:{port}/?url={quote(grpc_url, safe='')}"
+    info = RecordingInfo(
+        path=None,
+        entities=entities,
+        rows=rows,
+        decimated=plan.bucket > 1,
+        bucket=plan.bucket,
+        duration_s=plan.duration_s,
+        seat_scheme=plan.seat_scheme,
+        notices=tuple(plan.notices),
+    )
+    viewer = WebViewer(url=url, grpc_url=grpc_url, process=proc, info=info)
+    if on_notice is not None:
+        on_notice(f"Rerun web viewer: {url}" + (" (Ctrl-C to stop)" if block else ""))
+    if open_browser:
+        webbrowser.open(url)
+    if block:
+        viewer.wait()
+    return viewer
