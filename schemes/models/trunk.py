@@ -97,8 +97,9 @@ def _stage(
     s0, s1, vs, fs, fd, kg, g = prm[7], prm[8], prm[9], prm[10], prm[11], prm[12], prm[13]
     # LuGre: exact solution of z' = v - a z over tau with v, a frozen at this stage
     if fd > 0.0:
-        r = v / vs
-        gv = gn * (fd + (fs - fd) * math.exp(-r * r))
+        r2 = (v / vs) ** 2
+        # beyond r2 = 50 the Stribeck term is 2e-22 of F_s - F_d: below rounding of g(v): it cannot change g(v)
+        gv = gn * (fd + (fs - fd) * math.exp(-r2)) if r2 < 50.0 else gn * fd
         a = s0 * abs(v) / gv
         zs = z0 + (v - a * z0) * tau * _phi1_step(a * tau)
         ffric = s0 * zs + s1 * (v - a * zs)
@@ -118,6 +119,18 @@ def _stage(
     return acc, zs, a
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _pressure(d: float, v: float, prm: FloatArray, ext: bool) -> float:  # pragma: no cover
+    # 2.17 / 3.9: the spring and damping forces beyond their linear parts, over the area
+    k2, c2, M, h, kg, g, area = prm[3], prm[5], prm[1], prm[2], prm[12], prm[13], prm[14]
+    d2 = d * d
+    if ext:
+        ch = c2 * d2 if d * v > 0.0 else 0.0
+        fgrav = M * g * 0.5 * math.sin(2.0 * kg * math.asin(d / h))
+        return (k2 * d2 * d + ch * v + fgrav) / area
+    return (k2 * d2 * d + c2 * d2 * v) / area
+
+
 @numba.njit(cache=True, nogil=True)
 def _run(
     t: FloatArray,
@@ -129,6 +142,7 @@ def _run(
     out_d: FloatArray,
     out_v: FloatArray,
     out_z: FloatArray,
+    out_p: FloatArray,
 ) -> tuple[int, int]:  # pragma: no cover - compiled
     m, h, k2, k0, c2, c0, s0, s1 = prm[0], prm[2], prm[3], prm[4], prm[5], prm[6], prm[7], prm[8]
     n = t.shape[0]
@@ -138,6 +152,7 @@ def _run(
     out_d[0] = d
     out_v[0] = v
     out_z[0] = z
+    out_p[0] = 0.0
     for k in range(n - 1):
         dt = t[k + 1] - t[k]
         # substeps: <= max_step and short against the local mechanical rates (RK4 stability)
@@ -151,21 +166,24 @@ def _run(
             l0 = j / nsub
             lm = (j + 0.5) / nsub
             l1 = (j + 1.0) / nsub
-            fa, fm, fb = f0 + l0 * df, f0 + lm * df, f0 + l1 * df
-            ga, gm, gb = g0 + l0 * dg, g0 + lm * dg, g0 + l1 * dg
+            # Kutta's third-order tableau: c = (0, 1/2, 1), b = (1/6, 2/3, 1/6)
             v1 = v
-            acc1, _z1, a1 = _stage(d, v1, z, 0.0, fa, ga, prm, ext)
+            acc1, _z1, a1 = _stage(d, v1, z, 0.0, f0 + l0 * df, g0 + l0 * dg, prm, ext)
             v2 = v + 0.5 * hs * acc1
-            acc2, _z2, a2 = _stage(d + 0.5 * hs * v1, v2, z, 0.5 * hs, fm, gm, prm, ext)
-            v3 = v + 0.5 * hs * acc2
-            acc3, _z3, a3 = _stage(d + 0.5 * hs * v2, v3, z, 0.5 * hs, fm, gm, prm, ext)
-            v4 = v + hs * acc3
-            acc4, _z4, a4 = _stage(d + hs * v3, v4, z, hs, fb, gb, prm, ext)
-            vbar = (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
-            abar = (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
+            acc2, _z2, a2 = _stage(
+                d + 0.5 * hs * v1, v2, z, 0.5 * hs, f0 + lm * df, g0 + lm * dg, prm, ext
+            )
+            v3 = v + hs * (2.0 * acc2 - acc1)
+            acc3, _z3, a3 = _stage(
+                d + hs * (2.0 * v2 - v1), v3, z, hs, f0 + l1 * df, g0 + l1 * dg, prm, ext
+            )
+            vbar = (v1 + 4.0 * v2 + v3) / 6.0
+            abar = (a1 + 4.0 * a2 + a3) / 6.0
             d = d + hs * vbar
-            v = v + hs * (acc1 + 2.0 * acc2 + 2.0 * acc3 + acc4) / 6.0
-            z = z + (vbar - abar * z) * hs * _phi1_step(abar * hs)
+            v = v + hs * (acc1 + 4.0 * acc2 + acc3) / 6.0
+            # bristle state: exact solution of z' = vbar - abar z over the substep
+            if prm[11] > 0.0:
+                z = z + (vbar - abar * z) * hs * _phi1_step(abar * hs)
             if not (abs(d) < h):
                 return (1, k + 1) if math.isfinite(d) else (2, k + 1)
             if not (math.isfinite(v) and math.isfinite(z)):
@@ -173,6 +191,7 @@ def _run(
         out_d[k + 1] = d
         out_v[k + 1] = v
         out_z[k + 1] = z
+        out_p[k + 1] = _pressure(d, v, prm, ext)
     return 0, 0
 
 
@@ -181,7 +200,7 @@ def _pack(params: TrunkParameters) -> FloatArray:
     return np.array(
         [
             p.m, p.M, p.h, p.k2, p.k0, p.c2, p.c0, p.sigma0, p.sigma1, p.v_s,
-            p.K_fric * p.F_s, p.K_fric * p.F_d, p.K_grav, p.g,
+            p.K_fric * p.F_s, p.K_fric * p.F_d, p.K_grav, p.g, p.A,
         ],
         dtype=np.float64,
     )  # fmt: skip
@@ -259,6 +278,7 @@ def simulate_trunk(
     d = np.empty(n)
     v = np.empty(n)
     z = np.empty(n)
+    p_lat = np.empty(n)
     status, idx = _run(
         np.ascontiguousarray(tt),
         fext,
@@ -269,6 +289,7 @@ def simulate_trunk(
         d,
         v,
         z,
+        p_lat,
     )
     if status == 1:
         raise ModelInputError(
@@ -281,4 +302,4 @@ def simulate_trunk(
             f"the trunk model diverged (non-finite state) at index {idx}, t = {tt[idx]!r} s: "
             "check ay, ax and roll around that sample and the trunk parameters"
         )
-    return TrunkResult(d, v, z, contact_pressure(d, v, prm, variant))
+    return TrunkResult(d, v, z, p_lat)
