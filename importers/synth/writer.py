@@ -1,0 +1,280 @@
+"""Write the demo session as an MCAP file: JSON messages with JSON schemas, three rates.
+
+Topics, schemas and fields are those of docs/ARCHITECTURE.md ("Demo session topics"), which the
+``asreplay`` import preset reads. Every message has a ``header.stamp`` (the sample's time) and a
+``log_time`` 2 ms later (a fixed transport latency, so the two time sources differ measurably);
+``publish_time`` equals ``log_time``. Chunks are zstd-compressed, with message indexes and the
+summary (statistics, chunk indexes), written by :class:`mcap.writer.Writer`.
+
+The file is deterministic: same track, seed and duration → the same bytes (every timestamp is
+derived from the sample index and a fixed epoch; nothing reads the wall clock). It is written to
+a temporary file beside the target and renamed onto it.
+
+Speed: messages are formatted with ``%`` templates on rows of floats (several times faster than
+``json.dumps`` of nested dicts) and written block by block, so memory stays bounded by one
+block of text.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from importers.synth.seat import BAR
+from importers.synth.session import SynthSession, synthesize
+from replay.errors import OutputError
+from replay.results import atomic_file
+
+EPOCH_SEC = 1_717_250_400  # 2024-06-01T14:00:00Z: the session's fixed start (no wall clock)
+LATENCY_NS = 2_000_000  # log_time - header.stamp [ns]
+BLOCK = 20_000  # base samples (20 s) formatted and written per step
+
+VEHICLE_TOPIC, PLATFORM_TOPIC, SEAT_TOPIC = "/vehicle/state", "/platform/state", "/seat/command"
+# decimation of the 1 kHz base clock per topic: 500 Hz, 1 kHz, 100 Hz
+DECIMATION = {VEHICLE_TOPIC: 2, PLATFORM_TOPIC: 1, SEAT_TOPIC: 10}
+
+_HEADER_SCHEMA = {
+    "type": "object",
+    "properties": {
+        "stamp": {
+            "type": "object",
+            "properties": {
+                "sec": {"type": "integer", "minimum": 0},
+                "nanosec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+            },
+            "required": ["sec", "nanosec"],
+        },
+        "frame_id": {"type": "string"},
+    },
+    "required": ["stamp", "frame_id"],
+}
+
+
+def _vector(keys: str, unit: str, doc: str) -> dict[str, object]:
+    return {
+        "type": "object",
+        "description": f"{doc} [{unit}]",
+        "properties": {k: {"type": "number"} for k in keys},
+        "required": list(keys),
+    }
+
+
+SCHEMAS: dict[str, tuple[str, dict[str, object]]] = {
+    VEHICLE_TOPIC: (
+        "asreplay.VehicleState",
+        {
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": "asreplay.VehicleState",
+            "description": "Vehicle body motion, ISO 8855 axes (x forward, y left, z up), SI",
+            "type": "object",
+            "properties": {
+                "header": _HEADER_SCHEMA,
+                "linear_acceleration": _vector(
+                    "xyz", "m/s^2", "body acceleration, gravity excluded"
+                ),
+                "orientation": {
+                    "type": "object",
+                    "description": "roll (left side up +), pitch (nose down +), yaw [rad]",
+                    "properties": {k: {"type": "number"} for k in ("roll", "pitch", "yaw")},
+                    "required": ["roll", "pitch", "yaw"],
+                },
+                "yaw_rate": {"type": "number", "description": "[rad/s]"},
+                "speed": {"type": "number", "description": "[m/s]"},
+                "position": _vector("xy", "m", "track position"),
+                "distance": {"type": "number", "description": "lap distance [m]"},
+                "lap": {"type": "integer", "minimum": 1},
+            },
+            "required": [
+                "header",
+                "linear_acceleration",
+                "orientation",
+                "yaw_rate",
+                "speed",
+                "position",
+                "distance",
+                "lap",
+            ],
+        },
+    ),
+    PLATFORM_TOPIC: (
+        "asreplay.PlatformState",
+        {
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": "asreplay.PlatformState",
+            "description": "Motion platform (cueing) state, ISO 8855 axes, SI",
+            "type": "object",
+            "properties": {
+                "header": _HEADER_SCHEMA,
+                "linear_acceleration": _vector(
+                    "xyz", "m/s^2", "platform acceleration, gravity excluded"
+                ),
+                "orientation": {
+                    "type": "object",
+                    "description": "roll (left side up +), pitch (nose down +) [rad]",
+                    "properties": {k: {"type": "number"} for k in ("roll", "pitch")},
+                    "required": ["roll", "pitch"],
+                },
+            },
+            "required": ["header", "linear_acceleration", "orientation"],
+        },
+    ),
+    SEAT_TOPIC: (
+        "asreplay.SeatCommand",
+        {
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": "asreplay.SeatCommand",
+            "description": "Active seat inner-pressure commands, bladders 1..8",
+            "type": "object",
+            "properties": {
+                "header": _HEADER_SCHEMA,
+                "inner_pressure_bar": {
+                    "type": "array",
+                    "items": {"type": "number"},
+                    "minItems": 8,
+                    "maxItems": 8,
+                    "description": "bladders 1..8 [bar]",
+                },
+            },
+            "required": ["header", "inner_pressure_bar"],
+        },
+    ),
+}
+
+_STAMP = '{"header":{"stamp":{"sec":%d,"nanosec":%d},"frame_id":"'
+_VEHICLE = (
+    _STAMP + 'base_link"},"linear_acceleration":{"x":%.9g,"y":%.9g,"z":%.9g},'
+    '"orientation":{"roll":%.9g,"pitch":%.9g,"yaw":%.9g},"yaw_rate":%.9g,"speed":%.9g,'
+    '"position":{"x":%.9g,"y":%.9g},"distance":%.9g,"lap":%d}'
+)
+_PLATFORM = (
+    _STAMP + 'platform"},"linear_acceleration":{"x":%.9g,"y":%.9g,"z":%.9g},'
+    '"orientation":{"roll":%.9g,"pitch":%.9g}}'
+)
+_SEAT = _STAMP + 'seat"},"inner_pressure_bar":[' + ",".join(["%.9g"] * 8) + "]}"
+
+
+def _rows(session: SynthSession, topic: str, idx: np.ndarray) -> list[list[float]]:
+    """Per-message value rows (sec, nanosec, fields...) for the base-sample indices ``idx``."""
+    ns = idx.astype(np.int64) * 1_000_000  # exact: the base clock is 1 ms
+    sec = (EPOCH_SEC + ns // 1_000_000_000).astype(np.float64)
+    nsec = (ns % 1_000_000_000).astype(np.float64)
+    s = session
+    if topic == VEHICLE_TOPIC:
+        cols = [
+            s.chassis_ax,
+            s.chassis_ay,
+            s.chassis_az,
+            s.chassis_roll,
+            s.chassis_pitch,
+            s.chassis_yaw,
+            s.chassis_yaw_rate,
+            s.chassis_speed,
+            s.chassis_x,
+            s.chassis_y,
+            s.chassis_distance,
+            s.lap,
+        ]
+    elif topic == PLATFORM_TOPIC:
+        cols = [s.cueing_ax, s.cueing_ay, s.cueing_az, s.cueing_roll, s.cueing_pitch]
+    else:
+        cols = [s.recorded_pc[:, j] / BAR for j in range(8)]
+    table = np.column_stack([sec, nsec] + [np.asarray(c, dtype=np.float64)[idx] for c in cols])
+    out: list[list[float]] = table.tolist()
+    return out
+
+
+def write_session(session: SynthSession, path: Path) -> Path:
+    """Write ``session`` as MCAP at ``path`` (atomically); return the path."""
+    path = Path(path)
+    n = session.t.size
+    templates = {VEHICLE_TOPIC: _VEHICLE, PLATFORM_TOPIC: _PLATFORM, SEAT_TOPIC: _SEAT}
+    try:
+        with atomic_file(path) as tmp, open(tmp, "wb") as stream:
+            writer = Writer(stream, compression=CompressionType.ZSTD)
+            writer.start(profile="", library="asreplay synth (python mcap)")
+            channels = {}
+            for topic, (name, schema) in SCHEMAS.items():
+                data = json.dumps(schema, sort_keys=True, separators=(",", ":")).encode()
+                sid = writer.register_schema(name=name, encoding="jsonschema", data=data)
+                rate = session.rate_hz / DECIMATION[topic]
+                channels[topic] = writer.register_channel(
+                    topic=topic,
+                    message_encoding="json",
+                    schema_id=sid,
+                    metadata={"rate_hz": f"{rate:g}"},
+                )
+            writer.add_metadata(
+                "asreplay.synth",
+                {
+                    "track": session.track,
+                    "seed": str(session.seed),
+                    "duration_s": f"{session.duration_s:.3f}",
+                    "base_rate_hz": f"{session.rate_hz:g}",
+                    "lap_time_s": f"{session.lap_time_s:.3f}",
+                    "transport_latency_ns": str(LATENCY_NS),
+                    "epoch_sec": str(EPOCH_SEC),
+                },
+            )
+            seq = dict.fromkeys(channels, 0)
+            order = (VEHICLE_TOPIC, PLATFORM_TOPIC, SEAT_TOPIC)
+            for start in range(0, n, BLOCK):
+                stop = min(start + BLOCK, n)
+                msgs: dict[str, dict[int, bytes]] = {}
+                for topic in order:
+                    dec = DECIMATION[topic]
+                    first = -(-start // dec) * dec
+                    idx = np.arange(first, stop, dec)
+                    tmpl = templates[topic]
+                    msgs[topic] = {
+                        int(i): (tmpl % tuple(row)).encode()
+                        for i, row in zip(idx.tolist(), _rows(session, topic, idx), strict=True)
+                    }
+                add = writer.add_message
+                # time order; at equal stamps vehicle, platform, seat
+                for i in range(start, stop):
+                    log_time = (EPOCH_SEC * 1_000_000_000) + i * 1_000_000 + LATENCY_NS
+                    for topic in order:
+                        payload = msgs[topic].get(i)
+                        if payload is not None:
+                            add(channels[topic], log_time, payload, log_time, seq[topic])
+                            seq[topic] += 1
+            writer.finish()
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+    return path
+
+
+def write_demo_session(
+    path: Path | str, track: str = "opening", seed: int = 0, *, duration_s: float | None = None
+) -> Path:
+    """Synthesize the demo session and write it as MCAP (see :func:`synthesize`).
+
+    Parameters
+    ----------
+    path : path
+        Output file; written to a temporary file beside it and renamed (nothing half-written).
+    track : str
+        "opening" (30 s) or "lap" (one flying lap, 5.05 km).
+    seed : int
+        Vibration seed; the same arguments give a byte-identical file.
+    duration_s : float, optional
+        Session length [s] (laps repeat), e.g. 3600 for a benchmark hour.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ConfigError
+        Unknown track (the message lists the known ones), bad seed or duration.
+    OutputError
+        The file cannot be written.
+    """
+    session = synthesize(track, seed, duration_s)
+    return write_session(session, Path(path))
