@@ -1,0 +1,573 @@
+"""The Rerun recording (issue #5), read back from the .rrd with ``rerun.chunk.RrdReader``.
+
+Every check compares what the file holds with the run it was made from (the RunResults built
+here, or the Parquet folder ``write_run`` makes of it); no test needs a display or the network.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import pytest
+from rerun.chunk import RrdReader
+
+from importers.schema import make_session
+from replay import rerun_log
+from replay.errors import ConfigError, OutputError
+from replay.palette import REFERENCE_COLOR, SCHEME_COLORS, WORLD_COLORS
+from replay.rerun_log import BLADDERS, build_blueprint, minmax_indices, write_recording
+from replay.results import RunResults
+
+SCHEME_IDS = (
+    "actual",
+    "actual_enhanced",
+    "model_feedforward",
+    "model_feedforward_straight",
+    "model_feedforward_consistency",
+    "model_mpc",
+    "haptic_feedforward",
+)
+ALL_PC = (
+    "pc_leg_left",
+    "pc_trunk_left",
+    "pc_back_left",
+    "pc_back_right",
+    "pc_trunk_right",
+    "pc_leg_right",
+    "pc_seat_left",
+    "pc_seat_right",
+)
+
+
+def fabricate_run(
+    duration_s: float = 3.0,
+    rate_hz: float = 1000.0,
+    schemes: tuple[str, ...] = ("actual", "model_feedforward", "model_mpc"),
+    seed: int = 0,
+    track: bool = True,
+    distance: bool = True,
+    turns: bool = True,
+) -> RunResults:
+    """A run with every column of docs/ARCHITECTURE.md, from smooth signals plus noise."""
+    rng = np.random.default_rng(seed)
+    n = int(round(duration_s * rate_hz)) + 1
+    t = np.arange(n) / rate_hz
+    w = 2 * np.pi * 0.3
+    cols: dict[str, np.ndarray] = {"t": t}
+    for k, world in enumerate(("chassis", "cueing")):
+        gain = 1.0 if world == "chassis" else 0.4
+        cols[f"{world}_ax"] = gain * 2.0 * np.cos(w * t + k) + 0.01 * rng.normal(size=n)
+        cols[f"{world}_ay"] = gain * 6.0 * np.sin(w * t) + 0.01 * rng.normal(size=n)
+        cols[f"{world}_az"] = 0.05 * rng.normal(size=n)
+        cols[f"{world}_roll"] = gain * 0.02 * np.sin(w * t + 0.3)
+        cols[f"{world}_pitch"] = 0.01 * np.cos(w * t)
+    speed = 40.0
+    if distance:
+        lap_len = speed * duration_s / 2.0  # two laps: the lap distance resets once
+        cols["chassis_distance"] = np.mod(speed * t, lap_len)
+        cols["lap"] = (speed * t // lap_len).astype(np.int64)
+    if track:
+        cols["chassis_x"] = 300.0 * np.cos(speed * t / 300.0)
+        cols["chassis_y"] = 200.0 * np.sin(speed * t / 300.0)
+    session = make_session(cols, {"source": "fabricated.mcap"})
+
+    models: dict[str, np.ndarray] = {"t": t}
+    for k, world in enumerate(("chassis", "cueing")):
+        gain = 1.0 if world == "chassis" else 0.5
+        models[f"{world}_d"] = gain * 0.02 * np.sin(w * t + 0.1)
+        models[f"{world}_v"] = gain * 0.02 * w * np.cos(w * t + 0.1)
+        models[f"{world}_p_lat"] = gain * 4.0e3 * np.sin(w * t + 0.1) + 10 * rng.normal(size=n)
+        models[f"{world}_p_lat_original"] = models[f"{world}_p_lat"] * 0.9
+        models[f"{world}_p_star"] = gain * 3.5e3 * np.sin(w * t)
+        models[f"{world}_p_star_filtered"] = gain * 3.4e3 * np.sin(w * t - 0.05)
+        models[f"{world}_f_vest"] = -cols[f"{world}_ay"] * 0.9
+        models[f"{world}_p_lat_perceived"] = gain * 3.0e3 * np.sin(w * t + 0.2 + k)
+    model_tbl = pa.table(models)
+
+    out: dict[str, pa.Table] = {}
+    ref = models["chassis_p_lat_perceived"]
+    for j, sid in enumerate(schemes):
+        pc_left = 2.0e4 + 4.0e4 * (1 + np.sin(w * t + j)) + 100 * rng.normal(size=n)
+        pc_right = 2.0e4 + 4.0e4 * (1 - np.sin(w * t + j)) + 100 * rng.normal(size=n)
+        p0 = 3.0e3 * np.sin(w * t + 0.1 * j)
+        if sid.startswith("model_feedforward"):
+            p0 = p0.copy()
+            p0[: n // 4] = np.nan  # the scheme has no p0 there
+        tbl: dict[str, Any] = {
+            "t": t,
+            "pc_trunk_left": pc_left,
+            "pc_trunk_right": pc_right,
+            "p0": np.full(n, np.nan) if sid.startswith("actual") else p0,
+            "p0_delivered": 0.9 * np.nan_to_num(p0),
+            "y_total": ref * (1.1 + 0.05 * j) + 50 * rng.normal(size=n),
+            "y_perceived": ref * (1.0 + 0.1 * j) + 20 * rng.normal(size=n),
+            "pc_clipped": np.zeros(n, dtype=bool),
+            "bladder_valid": np.ones(n, dtype=bool),
+        }
+        if sid.startswith("actual"):
+            for c in ALL_PC:
+                if c not in tbl:
+                    tbl[c] = 2.0e4 + 1.0e4 * (1 + np.cos(w * t + len(c))) + 50 * rng.normal(size=n)
+        if sid == "model_mpc":
+            st = np.full(n, np.nan)
+            st[:: max(1, int(rate_hz * 0.05))] = (
+                1e-3 + 1e-4 * rng.random(n)[:: max(1, int(rate_hz * 0.05))]
+            )
+            tbl["solve_time_s"] = st
+        out[sid] = pa.table(tbl)
+
+    turns_tbl = None
+    if turns:
+        rows = []
+        for sid in schemes:  # one row per turn and scheme, as reports.metrics writes it
+            rows.append(
+                {
+                    "turn_id": 1,
+                    "direction": "left",
+                    "t_entry": 0.25 * duration_s,
+                    "t_apex": 0.3 * duration_s,
+                    "t_exit": 0.4 * duration_s,
+                    "scheme": sid,
+                }
+            )
+            rows.append(
+                {
+                    "turn_id": 2,
+                    "direction": "right",
+                    "t_entry": 0.6 * duration_s,
+                    "t_apex": 0.7 * duration_s,
+                    "t_exit": 0.8 * duration_s,
+                    "scheme": sid,
+                }
+            )
+        turns_tbl = pa.Table.from_pylist(rows)
+    return RunResults(
+        session=session,
+        models=model_tbl,
+        schemes=out,
+        turns=turns_tbl,
+        run_info={"input": "fabricated.mcap"},
+    )
+
+
+def read_rrd(path: Path) -> dict[str, dict[str, Any]]:
+    """Entity path -> {"static": {component: list}, "time": ns, "distance": mm, component: array}.
+
+    Temporal chunks of one entity are concatenated in time order.
+    """
+    reader = RrdReader(path)
+    parts: dict[str, list[pa.RecordBatch]] = defaultdict(list)
+    out: dict[str, dict[str, Any]] = defaultdict(lambda: {"static": {}})
+    for chunk in reader.stream():
+        rb = chunk.to_record_batch()
+        if chunk.is_static:
+            for name in rb.schema.names:
+                if ":" in name:
+                    out[chunk.entity_path]["static"][name] = rb.column(name).to_pylist()[-1]
+        else:
+            parts[chunk.entity_path].append(rb)
+    for ent, batches in parts.items():
+        tbl = (
+            pa.Table.from_batches(batches)
+            if len({b.schema for b in batches}) == 1
+            else pa.concat_tables(
+                [pa.Table.from_batches([b]) for b in batches], promote_options="default"
+            )
+        )
+        order = np.argsort(tbl.column("time").cast(pa.int64()).to_numpy(), kind="stable")
+        tbl = tbl.take(order)
+        rec = out[ent]
+        rec["time"] = tbl.column("time").cast(pa.int64()).to_numpy()
+        if "distance" in tbl.column_names:
+            rec["distance"] = tbl.column("distance").to_numpy()
+        rec["timelines"] = sorted(
+            {
+                n
+                for b in batches
+                for n in b.schema.names
+                if (b.schema.field(n).metadata or {}).get(b"rerun:kind") == b"index"
+            }
+        )
+        for name in tbl.column_names:
+            if ":" in name:
+                rec[name] = tbl.column(name).combine_chunks()
+    return dict(out)
+
+
+def flat(arr: pa.Array) -> np.ndarray:
+    """A column of one-element lists (one instance per row) as a NumPy array."""
+    lengths = pc.list_value_length(arr).to_numpy(zero_copy_only=False)
+    assert np.all(lengths == 1), "one instance per row expected"
+    values = pc.list_flatten(arr)
+    if pa.types.is_fixed_size_list(values.type):
+        width = values.type.list_size
+        return pc.list_flatten(values).to_numpy(zero_copy_only=False).reshape(-1, width)
+    return values.to_numpy(zero_copy_only=False)
+
+
+@pytest.fixture(scope="module")
+def small_run() -> RunResults:
+    return fabricate_run()
+
+
+@pytest.fixture(scope="module")
+def small_rrd(tmp_path_factory: pytest.TempPathFactory, small_run: RunResults):
+    from replay.results import load_run, write_run
+
+    base = tmp_path_factory.mktemp("rrd")
+    run_dir = write_run(small_run, base / "run")
+    notices: list[str] = []
+    info = write_recording(
+        load_run(run_dir), base / "out" / "session.rrd", on_notice=notices.append
+    )
+    return info, read_rrd(base / "out" / "session.rrd"), run_dir, notices
+
+
+# Unit conversion is one float64 division or multiplication of the stored value: at most one
+# rounding (0.5 ulp) away from the test's own conversion, so 1e-15 relative is the right scale.
+RTOL_UNITS = 2e-15
+
+
+def _rgba(rgb: tuple[int, int, int]) -> int:
+    return (rgb[0] << 24) | (rgb[1] << 16) | (rgb[2] << 8) | 255
+
+
+def test_entities_and_timelines(small_rrd) -> None:
+    info, rrd, _run_dir, notices = small_rrd
+    expected = {
+        "/world/chassis/accel/y",
+        "/world/cueing/accel/y",
+        "/world/chassis/accel/x",
+        "/world/cueing/roll",
+        "/world/chassis/d",
+        "/world/cueing/d",
+        "/world/chassis/p_lat",
+        "/world/cueing/p_star",
+        "/world/chassis/p_star_filtered",
+        "/world/chassis/p_lat_perceived",
+        "/schemes/actual/p0_delivered",
+        "/schemes/actual/y_total",
+        "/schemes/actual/y_perceived",
+        *(f"/schemes/actual/pc/{n}" for n in range(1, 9)),
+        "/schemes/model_feedforward/p0",
+        "/schemes/model_feedforward/pc/2",
+        "/schemes/model_feedforward/pc/5",
+        "/schemes/model_mpc/solve_time",
+        *(f"/seat/bladders/{n}" for n in range(1, 9)),
+        "/seat/trunk/cueing",
+        "/seat/trunk/chassis",
+        "/track/car",
+        "/track/error/actual",
+        "/turns/log",
+        "/turns/direction",
+        "/about",
+    }
+    assert expected <= set(rrd), sorted(expected - set(rrd))
+    # a scheme without p0 (actual: all NaN) gets no empty entity
+    assert "/schemes/actual/p0" not in rrd
+    # model schemes drive only bladders 2 and 5
+    assert "/schemes/model_feedforward/pc/1" not in rrd
+    for ent in ("/world/chassis/accel/y", "/schemes/model_mpc/y_perceived", "/seat/bladders/2"):
+        assert rrd[ent]["timelines"] == ["distance", "time"]
+    assert not info.decimated and info.bucket == 1 and notices == []
+    assert info.bytes == (info.path.stat().st_size) > 0
+    assert info.entities == sum(1 for e in rrd if e != "/__properties")
+
+
+def test_rows_and_values_equal_the_parquet_results(small_rrd) -> None:
+    _info, rrd, run_dir, _ = small_rrd
+    session = pq.read_table(run_dir / "session.parquet")
+    models = pq.read_table(run_dir / "models.parquet")
+    mpc = pq.read_table(run_dir / "schemes" / "model_mpc.parquet")
+    ff = pq.read_table(run_dir / "schemes" / "model_feedforward.parquet")
+    actual = pq.read_table(run_dir / "schemes" / "actual.parquet")
+    t = session.column("t").to_numpy()
+    n = t.size
+    dist_mm = np.round(session.column("chassis_distance").to_numpy() * 1e3).astype(np.int64)
+    cases = [
+        ("/world/chassis/accel/y", session.column("chassis_ay").to_numpy()),
+        ("/world/cueing/roll", np.degrees(session.column("cueing_roll").to_numpy())),
+        ("/world/cueing/d", models.column("cueing_d").to_numpy() * 1e3),
+        (
+            "/world/chassis/p_lat_perceived",
+            models.column("chassis_p_lat_perceived").to_numpy() / 1e3,
+        ),
+        ("/schemes/model_mpc/y_perceived", mpc.column("y_perceived").to_numpy() / 1e3),
+        ("/schemes/actual/pc/7", actual.column("pc_seat_left").to_numpy() / 1e5),
+        ("/schemes/model_feedforward/pc/5", ff.column("pc_trunk_right").to_numpy() / 1e5),
+    ]
+    chosen = np.array([0, 1, 777, n // 2, n - 2, n - 1])
+    for ent, expected in cases:
+        got = rrd[ent]
+        assert got["Scalars:scalars"].__len__() == n, ent  # full rate: one row per sample
+        values = flat(got["Scalars:scalars"])
+        np.testing.assert_allclose(
+            values[chosen], expected[chosen], rtol=RTOL_UNITS, atol=0, err_msg=ent
+        )
+        np.testing.assert_allclose(values, expected, rtol=RTOL_UNITS, atol=0, err_msg=ent)
+        # time stamps are the sample times in ns; the distance timeline is the lap distance in mm
+        np.testing.assert_array_equal(got["time"], np.round(t * 1e9).astype(np.int64))
+        np.testing.assert_array_equal(got["distance"], dist_mm)
+    # NaN samples are left out, not logged as NaN: p0 of model_feedforward is NaN on its first quarter
+    p0 = ff.column("p0").to_numpy()
+    got = rrd["/schemes/model_feedforward/p0"]
+    keep = np.isfinite(p0)
+    assert len(got["Scalars:scalars"]) == keep.sum() < n
+    np.testing.assert_allclose(flat(got["Scalars:scalars"]), p0[keep] / 1e3, rtol=RTOL_UNITS)
+    np.testing.assert_array_equal(got["time"], np.round(t[keep] * 1e9).astype(np.int64))
+    st = mpc.column("solve_time_s").to_numpy()
+    got = rrd["/schemes/model_mpc/solve_time"]
+    np.testing.assert_allclose(
+        flat(got["Scalars:scalars"]), st[np.isfinite(st)] * 1e3, rtol=RTOL_UNITS
+    )
+
+
+def test_series_names_units_and_colours(small_rrd) -> None:
+    _info, rrd, _, _ = small_rrd
+
+    def style(ent: str) -> tuple[str, int]:
+        s = rrd[ent]["static"]
+        return s["SeriesLines:names"][0], s["SeriesLines:colors"][0]
+
+    name, color = style("/schemes/model_mpc/y_perceived")
+    assert name.endswith("[kPa]") and "model_mpc" in name
+    assert color == _rgba(SCHEME_COLORS["model_mpc"])  # the scheme's own colour, as in reports
+    name, color = style("/schemes/model_feedforward/y_perceived")
+    assert color == _rgba(SCHEME_COLORS["model_feedforward"])
+    assert style("/schemes/actual/pc/2")[0].endswith("[bar]")
+    assert style("/world/chassis/d")[0].endswith("[mm]")
+    assert style("/world/cueing/roll")[0].endswith("[deg]")
+    assert style("/world/cueing/accel/y")[1] == _rgba(WORLD_COLORS["cueing"])
+    assert style("/world/chassis/p_lat_perceived")[1] == _rgba(REFERENCE_COLOR)
+    # every y_perceived series has a distinct colour
+    colours = {
+        style(f"/schemes/{s}/y_perceived")[1] for s in ("actual", "model_feedforward", "model_mpc")
+    }
+    assert len(colours) == 3
+
+
+def test_blueprint_is_in_the_file(small_rrd) -> None:
+    info, _rrd, _, _ = small_rrd
+    reader = RrdReader(info.path)
+    (bp,) = reader.blueprints()
+    names, queries, classes = [], [], []
+    for chunk in reader.stream(store=bp):
+        rb = chunk.to_record_batch()
+        for col, sink in (
+            ("ViewBlueprint:display_name", names),
+            ("ViewContents:query", queries),
+            ("ViewBlueprint:class_identifier", classes),
+        ):
+            if col in rb.schema.names:
+                for row in rb.column(col).to_pylist():
+                    sink.extend(row if isinstance(row, list) else [row])
+    assert "Perceived pressure: every scheme vs the reference" in names
+    assert "Lateral acceleration: chassis vs cueing" in names
+    assert any(n.startswith("3D seat: actual") for n in names)
+    assert any(n.startswith("Track:") for n in names)
+    assert {"TimeSeries", "3D", "2D", "TextDocument"} <= set(classes)
+    flat_q = " ".join(str(q) for q in queries)
+    for sid in ("actual", "model_feedforward", "model_mpc"):
+        assert f"/schemes/{sid}/y_perceived" in flat_q
+    assert reader.recordings()[0].application_id == bp.application_id == "asreplay"
+
+
+def test_seat_colours_follow_inner_pressure_and_trunk_follows_d(small_rrd, small_run) -> None:
+    _info, rrd, _, _ = small_rrd
+    actual = small_run.schemes["actual"]
+    t = small_run.session.t
+    stride = round(1000.0 / rerun_log.SEAT_RATE_HZ)
+    idx = np.arange(0, t.size, stride)
+    for n, (col, _label, center, half) in BLADDERS.items():
+        ent = rrd[f"/seat/bladders/{n}"]
+        colors = flat(ent["Boxes3D:colors"])
+        assert colors.size == idx.size
+        np.testing.assert_array_equal(ent["time"], np.round(t[idx] * 1e9).astype(np.int64))
+        # independent check of the scale: the colour's green channel of viridis rises with
+        # pressure over the whole 0-1.5 bar range, so ordering by pressure orders the greens
+        pcv = actual.column(col).to_numpy()[idx]
+        green = (colors >> 16) & 0xFF
+        order = np.argsort(pcv)
+        assert np.all(np.diff(green[order].astype(int)) >= 0), col
+        assert ent["static"]["Boxes3D:centers"][0] == pytest.approx(list(center))
+        assert ent["static"]["Boxes3D:half_sizes"][0] == pytest.approx(list(half))
+    # trunk: translated laterally by the world's d, at the seat rate
+    for w in ("cueing", "chassis"):
+        tr = flat(rrd[f"/seat/trunk/{w}"]["Transform3D:translation"])
+        d = small_run.models.column(f"{w}_d").to_numpy()[idx]
+        np.testing.assert_allclose(tr[:, 1], d, rtol=1e-6, atol=1e-9)  # float32 in Rerun: ~6e-8
+        assert np.all(tr[:, [0, 2]] == 0)
+
+
+def test_seat_for_a_model_scheme_greys_undriven_bladders(tmp_path, small_run) -> None:
+    path = tmp_path / "ff.rrd"
+    info = write_recording(small_run, path, seat_scheme="model_feedforward")
+    rrd = read_rrd(path)
+    assert info.seat_scheme == "model_feedforward"
+    for n in (2, 5):
+        assert "Boxes3D:colors" in rrd[f"/seat/bladders/{n}"]
+    for n in (1, 3, 4, 6, 7, 8):
+        ent = rrd[f"/seat/bladders/{n}"]
+        assert "Boxes3D:colors" not in ent  # nothing over time: not driven
+        assert "not driven by model_feedforward" in ent["static"]["Boxes3D:labels"][0]
+
+
+def test_bad_seat_scheme_names_the_choices(tmp_path, small_run) -> None:
+    with pytest.raises(ConfigError, match="model_mpc") as exc:
+        write_recording(small_run, tmp_path / "x.rrd", seat_scheme="mpc")
+    assert "'mpc'" in str(exc.value)
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_track_map_error_colours(tmp_path) -> None:
+    run = fabricate_run(duration_s=2.0)
+    # make one scheme perfect: its perceived pressure is the reference itself
+    ref = run.models.column("chassis_p_lat_perceived")
+    tbl = run.schemes["model_mpc"]
+    run.schemes["model_mpc"] = tbl.set_column(
+        tbl.schema.get_field_index("y_perceived"), "y_perceived", ref
+    )
+    path = tmp_path / "track.rrd"
+    write_recording(run, path)
+    rrd = read_rrd(path)
+    perfect = rrd["/track/error/model_mpc"]["static"]
+    colors = np.array(perfect["Points2D:colors"], dtype=np.uint32)
+    assert len(perfect["Points2D:positions"]) == colors.size == run.session.t.size  # < 20 000 pts
+    assert np.all(colors == _rgba((26, 150, 65)))  # zero error: the bottom (green) of the scale
+    worst = np.array(rrd["/track/error/actual"]["static"]["Points2D:colors"], dtype=np.uint32)
+    assert np.any(worst != _rgba((26, 150, 65)))
+    pos = np.array(perfect["Points2D:positions"])
+    np.testing.assert_allclose(pos[:, 0], run.session.column("chassis_x"), rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(pos[:, 1], -run.session.column("chassis_y"), rtol=1e-6, atol=1e-4)
+
+
+def test_turn_annotations(small_rrd, small_run) -> None:
+    _info, rrd, _, _ = small_rrd
+    log = rrd["/turns/log"]
+    texts = flat(log["TextLog:text"]).tolist()
+    # two turns, each listed once although turns.parquet repeats them per scheme
+    assert texts == [
+        "turn 1 (left): entry",
+        "turn 1 (left): apex",
+        "turn 1 (left): exit",
+        "turn 2 (right): entry",
+        "turn 2 (right): apex",
+        "turn 2 (right): exit",
+    ]
+    np.testing.assert_array_equal(
+        log["time"], np.round(np.array([0.75, 0.9, 1.2, 1.8, 2.1, 2.4]) * 1e9).astype(np.int64)
+    )
+    np.testing.assert_array_equal(
+        flat(rrd["/turns/direction"]["Scalars:scalars"]), [1, 1, 0, -1, -1, 0]
+    )
+
+
+def test_without_distance_or_track(tmp_path) -> None:
+    run = fabricate_run(duration_s=1.0, track=False, distance=False, turns=False)
+    path = tmp_path / "plain.rrd"
+    write_recording(run, path)
+    rrd = read_rrd(path)
+    assert rrd["/world/chassis/accel/y"]["timelines"] == ["time"]
+    assert not any(e.startswith("/track") for e in rrd)
+    assert "/turns/log" not in rrd
+    assert "no track map" in rrd["/about"]["static"]["TextDocument:text"][0]
+
+
+def _naive_minmax(v: np.ndarray, bucket: int) -> set[int]:
+    """Reference: a plain loop over the buckets, NaN skipped."""
+    keep: set[int] = set()
+    for start in range(0, v.size, bucket):
+        block = [
+            (x, start + i) for i, x in enumerate(v[start : start + bucket]) if math.isfinite(x)
+        ]
+        if block:  # first sample holding the minimum, first holding the maximum
+            keep.add(min(block, key=lambda p: (p[0], p[1]))[1])
+            keep.add(max(block, key=lambda p: (p[0], -p[1]))[1])
+    return keep
+
+
+@pytest.mark.parametrize("bucket", [1, 2, 3, 7, 64])
+def test_minmax_indices_against_a_loop(bucket: int) -> None:
+    rng = np.random.default_rng(bucket)
+    v = rng.normal(size=1001)
+    v[rng.random(1001) < 0.1] = np.nan
+    v[500:520] = np.nan  # a whole NaN stretch
+    v[600:640] = 3.0  # a flat stretch: one sample per bucket, no duplicate
+    got = minmax_indices(v, bucket)
+    assert np.all(np.diff(got) > 0)  # sorted, unique
+    assert set(got.tolist()) == _naive_minmax(v, bucket)
+
+
+def test_long_session_is_decimated_and_keeps_extremes(tmp_path) -> None:
+    # 620 s (> 10 min) at 20 Hz: the rule is the duration, so a low rate keeps the test small
+    run = fabricate_run(duration_s=620.0, rate_hz=20.0, schemes=("actual", "model_mpc"))
+    notices: list[str] = []
+    path = tmp_path / "long.rrd"
+    info = write_recording(run, path, on_notice=notices.append)
+    n = run.session.t.size
+    rows_10min = 600 * 20
+    expected_bucket = math.ceil(n / (rows_10min / 2))
+    assert info.decimated and info.bucket == expected_bucket == 3
+    assert len(notices) == 1 and "decimated" in notices[0] and "10 min" in notices[0]
+    rrd = read_rrd(path)
+    about = rrd["/about"]["static"]["TextDocument:text"][0]
+    assert "**Decimated**" in about
+    t = run.session.t
+    for ent, values in (
+        ("/world/chassis/accel/y", run.session.column("chassis_ay")),
+        (
+            "/schemes/model_mpc/y_perceived",
+            run.schemes["model_mpc"].column("y_perceived").to_numpy() / 1e3,
+        ),
+        ("/schemes/actual/pc/8", run.schemes["actual"].column("pc_seat_right").to_numpy() / 1e5),
+    ):
+        got = rrd[ent]
+        y = flat(got["Scalars:scalars"])
+        assert y.size <= rows_10min
+        idx = np.round(got["time"] / 1e9 * 20).astype(int)  # back to sample numbers
+        np.testing.assert_allclose(t[idx] * 1e9, got["time"], atol=1)
+        assert set(idx.tolist()) == _naive_minmax(values, expected_bucket)
+        np.testing.assert_allclose(y, values[idx], rtol=RTOL_UNITS)
+        assert y.max() == values.max() and y.min() == values.min()  # extremes kept exactly
+
+
+def test_ten_minutes_is_full_rate(tmp_path) -> None:
+    run = fabricate_run(duration_s=599.0, rate_hz=10.0, schemes=("model_mpc",), turns=False)
+    info = write_recording(run, tmp_path / "ten.rrd")
+    assert not info.decimated
+    rrd = read_rrd(tmp_path / "ten.rrd")
+    assert len(rrd["/schemes/model_mpc/y_total"]["Scalars:scalars"]) == run.session.t.size
+
+
+def test_written_atomically(tmp_path, small_run, monkeypatch) -> None:
+    path = tmp_path / "atomic.rrd"
+    path.write_bytes(b"previous")
+
+    def boom(self):  # fail halfway through the recording
+        raise OutputError("disk full (simulated)")
+
+    monkeypatch.setattr(rerun_log._Emitter, "seat", boom)
+    with pytest.raises(OutputError, match="disk full"):
+        write_recording(small_run, path)
+    assert path.read_bytes() == b"previous"  # the old file is untouched
+    assert [p.name for p in tmp_path.iterdir()] == ["atomic.rrd"]  # no temporary left behind
+
+
+def test_unwritable_target(tmp_path, small_run) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(OutputError, match="cannot write"):
+        write_recording(small_run, blocker / "x.rrd")
+
+
+def test_blueprint_builds_for_every_scheme() -> None:
+    run = fabricate_run(duration_s=0.5, schemes=tuple(SCHEME_COLORS))
+    bp = build_blueprint(run, seat_scheme="haptic_feedforward")
+    assert bp is not None
