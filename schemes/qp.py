@@ -47,7 +47,9 @@ conditioned for long horizons. :func:`condense` therefore measures ``cond(H)`` a
 exceeds ``COND_LIMIT``, adds the ridge ``REG_REL * max(diag H)`` to the diagonal (reported in
 ``CondensedQP.regularization``). At the defaults (T = 5 ms, N = 60, w_e = 100, w_p = 0.1,
 w_r = 0) ``cond(H)`` is 2.5e6 and no ridge is added; with ``w_p = w_r = 0`` it is 1.1e10 at
-N = 60 and the ridge (~6e-7 on a diagonal of ~6e3) is added.
+N = 60 (no ridge: Cholesky is still accurate) and passes 1e12 for N of a few hundred, where
+the ridge is added. The plans then differ only along H's flat directions (oscillating
+increments that barely change the cost); the optimal cost is kept to 1e-6 relative (tests).
 """
 
 from __future__ import annotations
@@ -72,9 +74,9 @@ __all__ = [
     "unconstrained_plan",
 ]
 
-COND_LIMIT = 1e10
-"""Condition number of H above which a ridge is added (double precision keeps ~6 digits)."""
-REG_REL = 1e-10
+COND_LIMIT = 1e12
+"""Condition number of H above which a ridge is added (double precision keeps ~4 digits)."""
+REG_REL = 1e-12
 """Ridge added to H's diagonal, relative to its largest diagonal entry, when ill-conditioned."""
 
 
@@ -375,7 +377,7 @@ class OsqpSolver:
             self.ready = True
         else:
             self.solver.update(q=q, l=lo, u=up)
-        res = self.solver.solve()
+        res = self.solver.solve(raise_error=False)  # we check the status ourselves
         if res.x is None or res.info.status_val not in (1, 2):
             raise ConfigError(f"OSQP did not solve the MPC QP (status {res.info.status!r})")
         return np.asarray(res.x[:n], dtype=np.float64), int(res.info.iter)
