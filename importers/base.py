@@ -1,0 +1,213 @@
+"""The reader interface shared by every file format.
+
+A :class:`Reader` knows one file format and nothing about the canonical session: it lists the
+raw channels a file holds (:meth:`Reader.channels`) and reads the ones asked for
+(:meth:`Reader.read`) as ``name -> RawChannel(t, values)``. Mapping, unit conversion, time
+checks and resampling happen once, in :mod:`importers.load`, for every format alike.
+
+Raw channel names are ``<source>.<field>``: for MCAP the topic and the field path inside the
+message (``/vehicle/state.linear_acceleration.x``, ``/seat/command.inner_pressure_bar[0]``); for
+tables the column name (``chassis_accelerations.lateral``); for MATLAB structs the variable and
+field path; for MDF the channel name (``name#<group>`` where a name repeats across groups).
+"""
+
+from __future__ import annotations
+
+import re
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from replay.errors import SessionError
+
+TIME_NAMES = ("t", "time", "time.time", "time_s", "timestamp", "times", "seconds", "zeit")
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """One raw channel of a file, as listed by :meth:`Reader.channels`.
+
+    ``rate_hz`` and ``count`` are nominal (from summaries or the sample count over the
+    duration); ``unit`` is the unit string stored in the file, if the format stores one.
+    """
+
+    name: str
+    source: str
+    field: str = ""
+    unit: str | None = None
+    count: int | None = None
+    rate_hz: float | None = None
+    numeric: bool = True
+
+
+@dataclass
+class RawChannel:
+    """Samples of one raw channel: ``t`` [s, the file's clock] and ``values`` (file units)."""
+
+    t: np.ndarray
+    values: np.ndarray
+    unit: str | None = None
+
+
+def normalize_name(name: str) -> str:
+    """A lenient key for matching channel names: lower case, ``[._/ -]`` runs to ``_``,
+    ``in_``/``out_`` prefix dropped (VI-grade exports prefix inputs with ``in_``)."""
+    key = re.sub(r"[^0-9a-z\[\]]+", "_", name.strip().lower()).strip("_")
+    for prefix in ("in_", "out_"):
+        if key.startswith(prefix):
+            key = key[len(prefix) :]
+    return key
+
+
+class Reader(ABC):
+    """A session log of one file format.
+
+    Parameters
+    ----------
+    path
+        The file.
+    time_source
+        ``"log_time"`` or ``"header"`` (message header stamps); only MCAP has both.
+    recover
+        Read what is readable of a damaged file (MCAP), reporting how much in :attr:`info`.
+    """
+
+    format: ClassVar[str] = ""
+    suffixes: ClassVar[tuple[str, ...]] = ()
+    #: tabular formats share one time column; set by :meth:`set_time`
+    tabular: ClassVar[bool] = False
+
+    def __init__(self, path: Path, *, time_source: str = "log_time", recover: bool = False):
+        self.path = Path(path)
+        self.time_source = time_source
+        self.recover = recover
+        #: format details for the session metadata (recovery, encodings, ...)
+        self.info: dict[str, Any] = {"format": self.format}
+        #: problems found that did not stop the import (also sent as warnings)
+        self.warnings: list[str] = []
+        self.time_column: str | None = None
+        self.time_unit: str | None = None
+
+    @classmethod
+    def sniff(cls, path: Path, head: bytes) -> bool:
+        """Whether the file's first bytes ``head`` are this format's signature."""
+        return False
+
+    @abstractmethod
+    def channels(self) -> list[ChannelInfo]:
+        """Every raw channel of the file (numeric or not)."""
+
+    @abstractmethod
+    def read(self, names: Sequence[str]) -> dict[str, RawChannel]:
+        """Read the named raw channels; unknown names raise :class:`SessionError`."""
+
+    # -- tabular formats --------------------------------------------------------------------
+    def set_time(self, column: str | None, unit: str | None = None) -> None:
+        """Choose the time column of a tabular file (``None``: detect one by name)."""
+        if not self.tabular:
+            return
+        names = [c.name for c in self.channels()]
+        if column is None:
+            by_key = {normalize_name(n): n for n in names}
+            for cand in TIME_NAMES:
+                if cand in by_key:
+                    column = by_key[cand]
+                    break
+            if column is None:
+                raise SessionError(
+                    f"{self.path}: no time column found (looked for {', '.join(TIME_NAMES)}; "
+                    f"name it in the mapping's [time] table); columns: {', '.join(names)}"
+                )
+        elif column not in names:
+            raise SessionError(
+                f"{self.path}: time column {column!r} is not in the file; columns: {', '.join(names)}"
+            )
+        self.time_column = column
+        self.time_unit = unit
+
+    def _unknown(self, name: str) -> SessionError:
+        have = ", ".join(c.name for c in self.channels())
+        return SessionError(f"{self.path}: no channel {name!r}; the file has: {have}")
+
+
+def _registry() -> list[type[Reader]]:
+    from importers.csv_file import CsvReader
+    from importers.mat_file import MatReader
+    from importers.mcap_file import McapReader
+    from importers.mdf_file import MdfReader
+    from importers.parquet_file import ParquetReader
+
+    return [McapReader, ParquetReader, MdfReader, MatReader, CsvReader]
+
+
+READERS: dict[str, type[Reader]] = {}
+
+
+def open_reader(
+    path: Path | str, *, time_source: str = "log_time", recover: bool = False
+) -> Reader:
+    """The reader for ``path``, chosen by content (magic bytes) first, then by suffix."""
+    path = Path(path)
+    if time_source not in ("log_time", "header"):
+        raise SessionError(f"time_source must be 'log_time' or 'header', not {time_source!r}")
+    if not path.exists():
+        raise SessionError(f"{path}: no such file")
+    if path.is_dir():
+        raise SessionError(f"{path}: is a folder, not a session file")
+    size = path.stat().st_size
+    if size == 0:
+        raise SessionError(f"{path}: the file is empty (0 bytes)")
+    with open(path, "rb") as fh:
+        head = fh.read(1024)
+    classes = _registry()
+    for cls in classes:
+        if cls.sniff(path, head):
+            return cls(path, time_source=time_source, recover=recover)
+    for cls in classes:  # no signature (text, or damaged): trust the suffix
+        if path.suffix.lower() in cls.suffixes:
+            return cls(path, time_source=time_source, recover=recover)
+    formats = ", ".join(f"{c.format} ({' '.join(c.suffixes)})" for c in classes)
+    raise SessionError(f"{path}: unrecognised file format; supported: {formats}")
+
+
+@dataclass
+class _Columns:
+    """Helper for tabular readers: column name -> 1-D array, with units."""
+
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    units: dict[str, str | None] = field(default_factory=dict)
+
+
+def tabular_read(reader: Reader, cols: _Columns, names: Sequence[str]) -> dict[str, RawChannel]:
+    """:meth:`Reader.read` for tabular readers: every channel on the time column."""
+    if reader.time_column is None:
+        reader.set_time(None)
+    assert reader.time_column is not None
+    t = np.asarray(cols.arrays[reader.time_column], dtype=np.float64)
+    out = {}
+    for name in names:
+        if name not in cols.arrays:
+            raise reader._unknown(name)
+        values = cols.arrays[name]
+        if not np.issubdtype(values.dtype, np.number) and values.dtype != np.bool_:
+            raise SessionError(
+                f"{reader.path}: channel {name!r} is not numeric (dtype {values.dtype})"
+            )
+        out[name] = RawChannel(t=t, values=values.astype(np.float64), unit=cols.units.get(name))
+    return out
+
+
+def tabular_channels(cols: _Columns) -> list[ChannelInfo]:
+    out = []
+    for name, arr in cols.arrays.items():
+        numeric = np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_
+        out.append(
+            ChannelInfo(
+                name=name, source=name, unit=cols.units.get(name), count=len(arr), numeric=numeric
+            )
+        )
+    return out

@@ -1,0 +1,150 @@
+"""Delimited text (CSV/TSV) logs: any delimiter, decimal comma, header quirks.
+
+* the delimiter is sniffed among ``, ; \\t |`` (the one that splits the header and the first
+  data rows into the same number of fields);
+* decimal commas are recognised when the delimiter is not a comma and numbers look like
+  ``1,25``;
+* ``#`` comment lines before the header are skipped; a units row under the header
+  (``[s]; [g]; deg``) is read as the channel units;
+* duplicated column names are kept, the second as ``name#2`` (with a warning).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from importers.base import ChannelInfo, RawChannel, Reader, _Columns, tabular_channels, tabular_read
+from replay.errors import SessionError
+
+_NUM = re.compile(r"^\s*[-+]?(\d+([.,]\d*)?|[.,]\d+)([eE][-+]?\d+)?\s*$")
+
+
+def _is_number(text: str) -> bool:
+    return bool(_NUM.match(text)) or text.strip().lower() in ("nan", "inf", "-inf")
+
+
+class CsvReader(Reader):
+    """Reader for ``.csv``, ``.tsv`` and ``.txt`` logs."""
+
+    format = "csv"
+    suffixes = (".csv", ".tsv", ".txt", ".dat")
+    tabular = True
+
+    def __init__(self, path: Path, *, time_source: str = "log_time", recover: bool = False):
+        super().__init__(path, time_source=time_source, recover=recover)
+        self._cols: _Columns | None = None
+
+    def _sniff_layout(self) -> tuple[str, str, int, list[str], list[str] | None]:
+        with open(self.path, encoding="utf-8-sig", errors="replace") as fh:
+            lines = []
+            for line in fh:
+                lines.append(line.rstrip("\r\n"))
+                if len(lines) >= 64:
+                    break
+        skip = 0
+        while skip < len(lines) and (
+            not lines[skip].strip() or lines[skip].lstrip().startswith("#")
+        ):
+            skip += 1
+        body = lines[skip:]
+        if len(body) < 2:
+            raise SessionError(f"{self.path}: no data rows under the header (is the file empty?)")
+        best = None
+        for delim in (";", "\t", ",", "|"):
+            rows = list(csv.reader(io.StringIO("\n".join(body[:8])), delimiter=delim))
+            widths = {len(r) for r in rows if r}
+            if len(widths) == 1 and widths.pop() > 1:
+                best = delim
+                break
+        if best is None:
+            raise SessionError(
+                f"{self.path}: cannot tell the delimiter (tried ; tab , |): rows have different "
+                "numbers of fields"
+            )
+        rows = list(csv.reader(io.StringIO("\n".join(body[:8])), delimiter=best))
+        header = [h.strip() for h in rows[0]]
+        units = None
+        data_start = 1
+        if (
+            len(rows) > 2
+            and not all(_is_number(x) for x in rows[1])
+            and all(_is_number(x) for x in rows[2])
+        ):
+            units = [u.strip().strip("[]()").strip() for u in rows[1]]
+            data_start = 2
+        sample = [x for r in rows[data_start:] for x in r]
+        decimal = "."
+        if best != "," and any(re.match(r"^\s*[-+]?\d*,\d+", x) for x in sample):
+            decimal = ","
+        return best, decimal, skip + data_start, header, units
+
+    def _columns(self) -> _Columns:
+        if self._cols is not None:
+            return self._cols
+        delim, decimal, skiprows, header, units = self._sniff_layout()
+        names: list[str] = []
+        seen: dict[str, int] = {}
+        for h in header:
+            h = h or "unnamed"
+            if h in seen:
+                seen[h] += 1
+                self.warnings.append(
+                    f"column {h!r} appears more than once; copy {seen[h]} is {h}#{seen[h]}"
+                )
+                names.append(f"{h}#{seen[h]}")
+            else:
+                seen[h] = 1
+                names.append(h)
+        try:
+            df = pd.read_csv(
+                self.path,
+                sep=delim,
+                decimal=decimal,
+                header=None,
+                names=names,
+                skiprows=skiprows,
+                comment=None,
+                encoding="utf-8-sig",
+                engine="c",
+                skip_blank_lines=True,
+            )
+        except (ValueError, pd.errors.ParserError) as exc:
+            raise SessionError(
+                f"{self.path}: cannot parse as {delim!r}-delimited text: {exc}"
+            ) from exc
+        cols = _Columns()
+        for i, name in enumerate(names):
+            col = df[name]
+            if col.dtype == object or str(col.dtype).startswith("str"):
+                conv = pd.to_numeric(col, errors="coerce")
+                bad = np.flatnonzero(conv.isna().to_numpy() & col.notna().to_numpy())
+                if bad.size and bad.size < len(col):
+                    r = int(bad[0])
+                    raise SessionError(
+                        f"{self.path}: column {name!r}, data row {r + 1} (line {skiprows + r + 1}): "
+                        f"{col.iloc[r]!r} is not a number"
+                    )
+                if not bad.size:
+                    col = conv
+            arr = col.to_numpy()
+            if arr.dtype == object:
+                cols.arrays[name] = arr
+            else:
+                cols.arrays[name] = np.asarray(arr, dtype=np.float64)
+            cols.units[name] = (units[i] or None) if units and i < len(units) else None
+        self.info.update(delimiter=delim, decimal=decimal, units_row=units is not None)
+        self._cols = cols
+        return cols
+
+    def channels(self) -> list[ChannelInfo]:
+        return tabular_channels(self._columns())
+
+    def read(self, names: Sequence[str]) -> dict[str, RawChannel]:
+        return tabular_read(self, self._columns(), names)

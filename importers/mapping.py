@@ -1,0 +1,384 @@
+"""Mapping files: where each canonical channel comes from, in which unit.
+
+A mapping is a TOML file (the built-in presets are in ``importers/presets/``)::
+
+    name = "my-sim"
+    description = "what writes these files"
+    formats = ["csv", "parquet"]          # formats the preset is tried on when auto-detecting
+
+    [time]                                # tabular formats: the time column and its unit
+    source = ["time.TIME", "time"]        # first one present wins
+    unit = "s"
+
+    [channels.chassis_ay]
+    source = "chassis_accelerations.lateral"   # column / variable / MCAP topic (or a list)
+    field = ""                                 # path inside the source: "a.b[1]" (MCAP, structs)
+    unit = "g"                                 # converted to SI; unknown units are an error
+    scale = 1.0                                # applied after the unit, then sign, then offset
+    sign = 1                                   # +1 or -1 (axis conventions)
+    offset = 0.0                               # [SI]
+    optional = false                           # a missing optional channel is just skipped
+
+    [channels.chassis_roll]                    # a derivation instead of a plain field
+    source = "/imu"
+    field = "orientation"                      # a quaternion {x, y, z, w}
+    derive = "quaternion_roll"                 # or "quaternion_pitch"
+
+    [channels.cueing_ay]                       # an accelerometer's specific force
+    source = "/platform/imu"
+    field = "linear_acceleration.y"
+    remove_gravity = "orientation"             # quaternion field: a = f - R^T [0, 0, g]
+
+Canonical names are those of :mod:`importers.schema`; anything else must be named
+``extra_<name>`` and is kept in the session under that name.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from importers import units as U
+from importers.base import ChannelInfo, RawChannel, normalize_name
+from importers.schema import OPTIONAL, RECORDED_PC, REQUIRED
+from importers.schema import UNITS as CANONICAL_UNITS
+from replay.errors import ConfigError, SessionError
+
+PRESET_DIR = Path(__file__).parent / "presets"
+DERIVATIONS = ("quaternion_roll", "quaternion_pitch")
+_CHANNEL_KEYS = {
+    "source",
+    "field",
+    "unit",
+    "scale",
+    "sign",
+    "offset",
+    "optional",
+    "derive",
+    "remove_gravity",
+    "doc",
+}
+_TOP_KEYS = {"name", "description", "formats", "time", "channels"}
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    """Where one canonical channel comes from (one ``[channels.<name>]`` table)."""
+
+    name: str
+    sources: tuple[str, ...]
+    field: str = ""
+    unit: str | None = None
+    scale: float = 1.0
+    sign: float = 1.0
+    offset: float = 0.0
+    optional: bool = False
+    derive: str | None = None
+    remove_gravity: str | None = None
+
+    @property
+    def dimension(self) -> str:
+        si = CANONICAL_UNITS.get(self.name)
+        return U.dimension_of_si(si) if si else ""
+
+    def candidates(self) -> list[list[str]]:
+        """Per source alternative, the raw channel names this spec needs."""
+        out = []
+        for src in self.sources:
+            base = f"{src}.{self.field}" if self.field else src
+            if self.derive:
+                names = [f"{base}.{c}" for c in "xyzw"]
+            else:
+                names = [base]
+            if self.remove_gravity:
+                q = f"{src}.{self.remove_gravity}"
+                names += [f"{q}.{c}" for c in "xyzw"]
+            out.append(names)
+        return out
+
+
+@dataclass(frozen=True)
+class Mapping:
+    """A parsed mapping file."""
+
+    name: str
+    description: str
+    formats: tuple[str, ...]
+    channels: dict[str, ChannelSpec]
+    time_sources: tuple[str, ...] = ()
+    time_unit: str | None = None
+    path: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "path": self.path}
+
+
+@dataclass
+class Resolved:
+    """A mapping matched against a file's channels."""
+
+    mapping: Mapping
+    found: dict[str, list[str]] = field(default_factory=dict)  # canonical -> raw names
+    missing: dict[str, list[str]] = field(default_factory=dict)  # canonical -> wanted raw names
+    time_column: str | None = None
+
+    @property
+    def missing_required(self) -> list[str]:
+        return [c for c in REQUIRED if c in self.missing or c not in self.found]
+
+    def score(self) -> tuple[int, int]:
+        chassis = sum(1 for c in REQUIRED if c.startswith("chassis_") and c in self.found)
+        return chassis, len(self.found)
+
+
+def _suggest(key: str, choices: Sequence[str]) -> str:
+    close = difflib.get_close_matches(key, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
+    """Build a :class:`Mapping` from a parsed TOML document; errors name ``where``."""
+    for key in doc:
+        if key not in _TOP_KEYS:
+            raise ConfigError(f"{where}: unknown key {key!r}{_suggest(key, sorted(_TOP_KEYS))}")
+    known = set(REQUIRED) | set(OPTIONAL) | set(RECORDED_PC)
+    channels: dict[str, ChannelSpec] = {}
+    for name, table in (doc.get("channels") or {}).items():
+        w = f"{where}: [channels.{name}]"
+        if name not in known and not name.startswith("extra_"):
+            raise ConfigError(
+                f"{w}: not a canonical channel{_suggest(name, sorted(known))}; "
+                "name other channels extra_<name>"
+            )
+        if not isinstance(table, dict):
+            raise ConfigError(f"{w}: must be a table")
+        for key in table:
+            if key not in _CHANNEL_KEYS:
+                raise ConfigError(f"{w}: unknown key {key!r}{_suggest(key, sorted(_CHANNEL_KEYS))}")
+        src = table.get("source")
+        if isinstance(src, str):
+            sources: tuple[str, ...] = (src,)
+        elif isinstance(src, list) and src and all(isinstance(s, str) for s in src):
+            sources = tuple(src)
+        else:
+            raise ConfigError(f"{w}: 'source' must be a name or a list of names")
+        derive = table.get("derive")
+        if derive is not None and derive not in DERIVATIONS:
+            raise ConfigError(f"{w}: derive = {derive!r}; known: {', '.join(DERIVATIONS)}")
+        sign = table.get("sign", 1)
+        if sign not in (1, -1):
+            raise ConfigError(f"{w}: sign must be 1 or -1, not {sign!r}")
+        unit = table.get("unit")
+        spec = ChannelSpec(
+            name=name,
+            sources=sources,
+            field=str(table.get("field", "")),
+            unit=None if unit is None else str(unit),
+            scale=float(table.get("scale", 1.0)),
+            sign=float(sign),
+            offset=float(table.get("offset", 0.0)),
+            optional=bool(table.get("optional", False)),
+            derive=derive,
+            remove_gravity=table.get("remove_gravity"),
+        )
+        if not math.isfinite(spec.scale) or spec.scale == 0:
+            raise ConfigError(f"{w}: scale must be finite and non-zero, not {spec.scale!r}")
+        if spec.derive and spec.unit is not None:
+            raise ConfigError(f"{w}: a derived angle has no unit (it is computed in rad)")
+        if spec.remove_gravity and spec.field.rsplit(".", 1)[-1] not in ("x", "y", "z"):
+            raise ConfigError(f"{w}: remove_gravity needs a field ending in .x, .y or .z")
+        if spec.unit is not None:
+            # refuse unknown units and wrong dimensions when the mapping is read
+            U.factor(spec.unit, spec.dimension or None, where=f"{w}: ")
+        channels[name] = spec
+    time = doc.get("time") or {}
+    tsrc = time.get("source", ())
+    tsources = (tsrc,) if isinstance(tsrc, str) else tuple(tsrc)
+    tunit = time.get("unit")
+    if tunit is not None:
+        U.factor(tunit, "time", where=f"{where}: [time]: ")
+    formats = doc.get("formats", [])
+    return Mapping(
+        name=str(doc.get("name", Path(where).stem)),
+        description=str(doc.get("description", "")),
+        formats=tuple(formats),
+        channels=channels,
+        time_sources=tsources,
+        time_unit=tunit,
+        path=where,
+    )
+
+
+def load_mapping(path: Path | str) -> Mapping:
+    """Read a mapping TOML file."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise ConfigError(f"mapping file {path} does not exist") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    return parse_mapping(doc, str(path))
+
+
+def preset_names() -> list[str]:
+    """The built-in presets, in auto-detection order."""
+    order = ["asreplay", "ros2-imu", "vi-grade", "canonical"]
+    found = sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+    return [n for n in order if n in found] + [n for n in found if n not in order]
+
+
+def preset(name: str) -> Mapping:
+    """A built-in preset by name."""
+    path = PRESET_DIR / f"{name}.toml"
+    if not path.exists():
+        raise ConfigError(
+            f"no mapping preset {name!r}{_suggest(name, preset_names())}; "
+            f"presets: {', '.join(preset_names())} (or give a .toml path)"
+        )
+    m = load_mapping(path)
+    return Mapping(**{**m.__dict__, "path": f"preset:{name}"})
+
+
+def get_mapping(mapping: Mapping | str | Path) -> Mapping:
+    """A mapping given as a :class:`Mapping`, a preset name or a TOML path."""
+    if isinstance(mapping, Mapping):
+        return mapping
+    text = str(mapping)
+    if text.endswith(".toml") or Path(text).exists():
+        return load_mapping(text)
+    return preset(text)
+
+
+def _lookup(name: str, exact: dict[str, str], lenient: dict[str, list[str]]) -> str | None:
+    if name in exact:
+        return exact[name]
+    hits = lenient.get(normalize_name(name), [])
+    if len(hits) > 1:
+        raise SessionError(f"channel name {name!r} is ambiguous in the file: {', '.join(hits)}")
+    return hits[0] if hits else None
+
+
+def resolve(mapping: Mapping, channels: Sequence[ChannelInfo], tabular: bool) -> Resolved:
+    """Match ``mapping`` against a file's raw channels (exact names first, then lenient)."""
+    exact = {c.name: c.name for c in channels}
+    lenient: dict[str, list[str]] = {}
+    for c in channels:
+        lenient.setdefault(normalize_name(c.name), []).append(c.name)
+    res = Resolved(mapping=mapping)
+    for name, spec in mapping.channels.items():
+        options = spec.candidates()
+        for wanted in options:
+            got = [_lookup(w, exact, lenient) for w in wanted]
+            if all(g is not None for g in got):
+                res.found[name] = [g for g in got if g is not None]
+                break
+        else:
+            res.missing[name] = options[0]
+    if tabular:
+        for cand in mapping.time_sources:
+            hit = _lookup(cand, exact, lenient)
+            if hit is not None:
+                res.time_column = hit
+                break
+    return res
+
+
+def quaternion_roll_pitch(
+    x: np.ndarray, y: np.ndarray, z: np.ndarray, w: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Roll and pitch [rad] of unit quaternions (intrinsic z-y'-x'' / Tait-Bryan angles).
+
+    roll = atan2(2(wx + yz), 1 - 2(x² + y²)), pitch = asin(2(wy - zx)), the ISO 8855 / ROS
+    REP-103 convention (x forward, y left, z up: positive roll lifts the left side).
+    Quaternions are normalised first; the pitch argument is clipped to [-1, 1].
+    """
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    return roll, pitch
+
+
+def gravity_in_body(
+    x: np.ndarray, y: np.ndarray, z: np.ndarray, w: np.ndarray, axis: str
+) -> np.ndarray:
+    """Component ``axis`` of R^T [0, 0, g0] [m/s^2]: what an accelerometer at rest reads.
+
+    An accelerometer measures the specific force f = R^T (a - g_vec) with g_vec = [0, 0, -g0]
+    in the world frame, so the kinematic acceleration is a_body = f - R^T [0, 0, g0].
+    R^T e_z is the third row of the rotation matrix of the quaternion.
+    """
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    if axis == "x":
+        r = 2.0 * (x * z - w * y)
+    elif axis == "y":
+        r = 2.0 * (y * z + w * x)
+    else:
+        r = 1.0 - 2.0 * (x * x + y * y)
+    return U.G0 * r
+
+
+def apply(
+    spec: ChannelSpec,
+    raw: dict[str, RawChannel],
+    names: list[str],
+    where: str,
+    prefer_file_unit: bool = False,
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """Compute a canonical channel in SI at its source times.
+
+    The unit is the mapping's, else the one stored in the file, else the canonical SI unit;
+    with ``prefer_file_unit`` (built-in presets, whose units are only defaults) a unit stored in
+    the file wins over the mapping's. Returns ``(t, values, info)``; ``info`` records the unit used and where it came from.
+    """
+    first = raw[names[0]]
+    for n in names[1:]:
+        if raw[n].t.shape != first.t.shape:
+            raise SessionError(
+                f"{where}: {spec.name} combines {names[0]!r} and {n!r}, which have different "
+                f"sample counts ({first.t.size} and {raw[n].t.size})"
+            )
+    info: dict[str, Any] = {"from": names if len(names) > 1 else names[0]}
+    if spec.derive:
+        x, y, z, w = (raw[n].values for n in names[:4])
+        roll, pitch = quaternion_roll_pitch(x, y, z, w)
+        values = roll if spec.derive == "quaternion_roll" else pitch
+        info.update(unit="rad", derive=spec.derive)
+    else:
+        file_unit = first.unit or None
+        if file_unit and (prefer_file_unit or not spec.unit):
+            unit, origin = file_unit, "file"
+        elif spec.unit:
+            unit, origin = spec.unit, "mapping"
+        else:
+            unit, origin = None, "assumed SI"
+        if unit is None or unit == "":
+            unit = CANONICAL_UNITS.get(spec.name, "1")
+        dim = spec.dimension or None
+        f = U.factor(unit, dim, where=f"{where}: channel {spec.name} ({names[0]}): ")
+        values = first.values * f if f != 1.0 else first.values
+        info.update(unit=unit, unit_from=origin)
+        if spec.remove_gravity:
+            axis = spec.field.rsplit(".", 1)[-1]
+            q = [raw[n].values for n in names[1:5]]
+            values = values - gravity_in_body(*q, axis=axis)
+            info["remove_gravity"] = spec.remove_gravity
+    if spec.scale != 1.0:
+        values = values * spec.scale
+    if spec.sign != 1.0:
+        values = -values
+    if spec.offset != 0.0:
+        values = values + spec.offset
+    for key in ("scale", "sign", "offset"):
+        if getattr(spec, key) != (1.0 if key != "offset" else 0.0):
+            info[key] = getattr(spec, key)
+    return first.t, np.asarray(values, dtype=np.float64), info

@@ -1,0 +1,627 @@
+"""MCAP session logs: JSON, protobuf and ROS 2 CDR messages.
+
+The file is read record by record (MCAP spec: magic, then ``opcode u8 | length u64 | body``),
+chunks decompressed here (zstd, lz4 or none, CRC checked), so that damage is found where it is
+and, with ``recover=True``, everything readable before or around it is kept.
+
+JSON topics take the columnar path (:mod:`importers._jsonscan`): a numba kernel walks the
+chunk's records and the JSON text and fills float64 columns, a few 10^6 messages/s. Protobuf
+(``mcap-protobuf-support``) and ROS 2 CDR (``mcap-ros2-support``) messages are decoded one by
+one by those packages' decoders (about 10^5 messages/s), as is anything else the decoders know.
+
+``time_source="log_time"`` uses the record's log time; ``"header"`` the message's own stamp
+(``header.stamp.{sec,nanosec}``, or ``timestamp.{seconds,nanos}`` / ``timestamp.{sec,nsec}``
+for foxglove schemas).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import struct
+import warnings
+import zlib
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from importers import _jsonscan as js
+from importers.base import ChannelInfo, RawChannel, Reader
+from replay.errors import SessionError
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_DATA_END, OP_STATISTICS = 0x0F, 0x0B
+HEADER_STAMPS = (
+    ("header.stamp.sec", "header.stamp.nanosec"),
+    ("header.stamp.secs", "header.stamp.nsecs"),
+    ("timestamp.seconds", "timestamp.nanos"),
+    ("timestamp.sec", "timestamp.nsec"),
+)
+_TOKEN = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+
+
+@dataclass
+class _Schema:
+    id: int
+    name: str
+    encoding: str
+    data: bytes
+
+
+@dataclass
+class _Channel:
+    id: int
+    schema_id: int
+    topic: str
+    message_encoding: str
+
+
+@dataclass
+class _Topic:
+    """Accumulates one topic's messages while reading."""
+
+    name: str
+    encoding: str
+    paths: list[str]
+    json: bool
+    times: list[np.ndarray] = field(default_factory=list)
+    values: list[np.ndarray] = field(default_factory=list)
+    rows: list[list[float]] = field(default_factory=list)
+    row_times: list[int] = field(default_factory=list)
+
+
+def _string(body: bytes, pos: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", body, pos)
+    return body[pos + 4 : pos + 4 + n].decode("utf-8", errors="replace"), pos + 4 + n
+
+
+def _parse_schema(body: bytes) -> _Schema:
+    (sid,) = struct.unpack_from("<H", body, 0)
+    name, pos = _string(body, 2)
+    enc, pos = _string(body, pos)
+    (n,) = struct.unpack_from("<I", body, pos)
+    return _Schema(sid, name, enc, bytes(body[pos + 4 : pos + 4 + n]))
+
+
+def _parse_channel(body: bytes) -> _Channel:
+    cid, sid = struct.unpack_from("<HH", body, 0)
+    topic, pos = _string(body, 4)
+    enc, pos = _string(body, pos)
+    return _Channel(cid, sid, topic, enc)
+
+
+def tokens(path: str) -> list[str | int]:
+    """``"a.b[2].c"`` -> ``["a", "b", 2, "c"]``."""
+    return [int(i) if i else k for k, i in _TOKEN.findall(path)]
+
+
+def get_path(obj: Any, toks: Sequence[str | int]) -> Any:
+    for tok in toks:
+        if isinstance(tok, int):
+            obj = obj[tok]
+        elif isinstance(obj, dict):
+            obj = obj[tok]
+        else:
+            obj = getattr(obj, tok)
+    return obj
+
+
+def flatten(obj: Any, prefix: str = "", out: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Numeric leaves of a decoded message (dict, ROS 2 object, protobuf, lists) by path."""
+    out = {} if out is None else out
+    if isinstance(obj, bool | int | float | np.integer | np.floating):
+        out[prefix] = obj
+    elif obj is None:
+        out[prefix] = None
+    elif isinstance(obj, str | bytes | bytearray):
+        pass
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            flatten(v, f"{prefix}.{k}" if prefix else str(k), out)
+    elif hasattr(obj, "DESCRIPTOR") and hasattr(obj.DESCRIPTOR, "fields"):  # protobuf
+        for fd in obj.DESCRIPTOR.fields:
+            flatten(getattr(obj, fd.name), f"{prefix}.{fd.name}" if prefix else fd.name, out)
+    elif hasattr(obj, "__slots__") and not isinstance(obj, np.ndarray):  # ROS 2 dynamic
+        for k in obj.__slots__:
+            flatten(getattr(obj, k), f"{prefix}.{k}" if prefix else k, out)
+    elif hasattr(obj, "__len__") and hasattr(obj, "__getitem__"):
+        if len(obj) <= 64:  # arrays of a few values (covariances, pressures); not images
+            for i in range(len(obj)):
+                flatten(obj[i], f"{prefix}[{i}]", out)
+    return out
+
+
+class McapReader(Reader):
+    """Reader for ``.mcap`` files (any profile; JSON, protobuf and ROS 2 messages)."""
+
+    format = "mcap"
+    suffixes = (".mcap",)
+
+    def __init__(self, path: Path, *, time_source: str = "log_time", recover: bool = False):
+        super().__init__(path, time_source=time_source, recover=recover)
+        self._schemas: dict[int, _Schema] = {}
+        self._channels: dict[int, _Channel] = {}
+        self._first: dict[int, bytes] = {}
+        self._counts: dict[int, int] = {}
+        self._span: dict[int, list[int]] = {}
+        self._listing: list[ChannelInfo] | None = None
+        self._decoders: dict[int, Any] = {}
+        self._size = self.path.stat().st_size
+        self.damage: list[str] = []
+
+    @classmethod
+    def sniff(cls, path: Path, head: bytes) -> bool:
+        return head.startswith(MAGIC)
+
+    # -- damage ---------------------------------------------------------------------------
+    def _damaged(self, msg: str) -> None:
+        """A damaged part of the file: an error, or with ``recover`` a note and a warning."""
+        text = f"{self.path}: {msg}"
+        if not self.recover:
+            raise SessionError(f"{text} (recover=True / --recover reads what is readable)")
+        if text not in self.damage:
+            self.damage.append(text)
+            warnings.warn(f"recovering: {text}", stacklevel=4)
+
+    # -- record stream --------------------------------------------------------------------
+    def _records(self, fh: BinaryIO) -> Iterator[tuple[int, bytes, int]]:
+        head = fh.read(8)
+        if head != MAGIC:
+            raise SessionError(
+                f"{self.path}: not an MCAP file (the first 8 bytes are {head[:8]!r}, "
+                f"expected {MAGIC!r})"
+            )
+        pos = 8
+        while True:
+            hdr = fh.read(9)
+            if not hdr:
+                self._damaged(f"truncated at byte {pos} of {self._size}: no footer (end of file)")
+                return
+            if len(hdr) < 9:
+                self._damaged(f"truncated at byte {pos} of {self._size}: incomplete record header")
+                return
+            op, length = struct.unpack("<BQ", hdr)
+            if length > self._size - pos - 9:
+                self._damaged(
+                    f"record at byte {pos} (opcode 0x{op:02x}) claims {length} bytes but only "
+                    f"{self._size - pos - 9} remain: the file is truncated or corrupt"
+                )
+                return
+            body = fh.read(length)
+            yield op, body, pos
+            pos += 9 + length
+            if op == OP_FOOTER:
+                return
+
+    def _note_record(self, op: int, body: bytes) -> None:
+        if op == OP_SCHEMA:
+            s = _parse_schema(body)
+            self._schemas.setdefault(s.id, s)
+        elif op == OP_CHANNEL:
+            c = _parse_channel(body)
+            self._channels.setdefault(c.id, c)
+
+    def _chunk_data(self, body: bytes, pos: int) -> np.ndarray | None:
+        """Decompressed records of a chunk (None if it is damaged and we are recovering)."""
+        try:
+            _start, _end, usize, crc = struct.unpack_from("<QQQI", body, 0)
+            comp, p = _string(body, 28)
+            (n,) = struct.unpack_from("<Q", body, p)
+            data = memoryview(body)[p + 8 : p + 8 + n]
+            if len(data) != n:
+                raise ValueError(f"records length {n} exceeds the chunk")
+            if comp == "":
+                raw = bytes(data)
+            elif comp == "zstd":
+                import zstandard
+
+                raw = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+            elif comp == "lz4":
+                import lz4.frame
+
+                raw = lz4.frame.decompress(data)
+            else:
+                raise ValueError(f"unsupported compression {comp!r}")
+            if len(raw) != usize:
+                raise ValueError(f"decompressed to {len(raw)} bytes, expected {usize}")
+            if crc and zlib.crc32(raw) != crc:
+                raise ValueError("CRC mismatch of the decompressed records")
+        except Exception as exc:  # any decoder error means this chunk is unreadable
+            self._damaged(f"chunk at byte {pos} is corrupt ({type(exc).__name__}: {exc})")
+            return None
+        return np.frombuffer(raw, dtype=np.uint8)
+
+    def _chunk_records(self, buf: np.ndarray, pos: int) -> np.ndarray | None:
+        """Note the schemas/channels inside a chunk; return its message offsets."""
+        count, offs, ops, status = js.scan_records(buf)
+        raw = buf.tobytes() if offs.size else b""
+        for off, op in zip(offs.tolist(), ops.tolist(), strict=True):
+            (length,) = struct.unpack_from("<Q", raw, off + 1)
+            self._note_record(op, raw[off + 9 : off + 9 + length])
+        if status != js.OK:
+            self._damaged(f"chunk at byte {pos} has corrupt record framing")
+            # the messages before the bad record are intact
+        return js.message_offsets(buf, count)
+
+    # -- iteration over message batches ---------------------------------------------------
+    def _batches(
+        self, slots: dict[int, int], want_json: bool, stop: Any = None
+    ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """Yield decoded message batches (per chunk, or per loose message record)."""
+        with open(self.path, "rb") as fh:
+            for op, body, pos in self._records(fh):
+                if op in (OP_SCHEMA, OP_CHANNEL):
+                    self._note_record(op, body)
+                    self._refresh(slots)
+                    continue
+                if op == OP_CHUNK:
+                    buf = self._chunk_data(body, pos)
+                    if buf is None:
+                        continue
+                elif op == OP_MESSAGE:
+                    buf = np.frombuffer(struct.pack("<BQ", op, len(body)) + body, dtype=np.uint8)
+                elif op == OP_DATA_END:
+                    # the summary repeats schemas/channels; nothing more to decode
+                    continue
+                else:
+                    continue
+                known = len(self._channels)
+                offsets = self._chunk_records(buf, pos)
+                if offsets is None or offsets.size == 0:
+                    continue
+                if len(self._channels) != known:
+                    self._refresh(slots)
+                arr = self._arrays
+                sl, lt, vals, doff, dlen, bad = js.decode_messages(
+                    buf,
+                    offsets,
+                    arr[0],
+                    arr[1] if want_json else np.zeros_like(arr[1]),
+                    arr[2],
+                    arr[3],
+                )
+                if bad >= 0:
+                    ch = self._channels.get(int(js._u16(buf, int(offsets[bad]) + 9)))
+                    topic = ch.topic if ch else "?"
+                    self._damaged(
+                        f"message {bad} of the chunk at byte {pos} (topic {topic}) is not valid JSON"
+                    )
+                    keep = np.arange(sl.size) != bad
+                    sl, lt, vals, doff, dlen = (
+                        sl[keep],
+                        lt[keep],
+                        vals[keep],
+                        doff[keep],
+                        dlen[keep],
+                    )
+                yield buf, sl, lt, vals, doff, dlen
+                if stop is not None and stop():
+                    return
+
+    def _refresh(self, slots: dict[int, int]) -> None:
+        """Rebuild the kernel's lookup arrays after channels appeared."""
+        chan_slot = np.full(65536, -1, dtype=np.int32)
+        for cid, ch in self._channels.items():
+            if ch.topic in self._topic_slot:
+                chan_slot[cid] = self._topic_slot[ch.topic]
+        slots.clear()
+        slots.update({cid: int(chan_slot[cid]) for cid in self._channels})
+        self._arrays = (chan_slot, *self._slot_arrays)
+
+    def _setup(self, topics: list[_Topic]) -> None:
+        self._topic_slot = {tp.name: i for i, tp in enumerate(topics)}
+        kmax = max([len(tp.paths) for tp in topics if tp.json] + [1])
+        wanted = np.zeros((max(len(topics), 1), kmax), dtype=np.uint64)
+        n_wanted = np.zeros(max(len(topics), 1), dtype=np.int64)
+        is_json = np.zeros(max(len(topics), 1), dtype=np.bool_)
+        for i, tp in enumerate(topics):
+            if tp.json:
+                wanted[i, : len(tp.paths)] = [js.path_hash(p) for p in tp.paths]
+                n_wanted[i] = len(tp.paths)
+                is_json[i] = True
+        self._slot_arrays = (is_json, wanted, n_wanted)
+
+    # -- summary --------------------------------------------------------------------------
+    def _read_summary(self) -> bool:
+        """Schemas, channels and message counts from the summary section, if there is one."""
+        if self._size < 8 + 9 + 20 + 8:
+            return False
+        with open(self.path, "rb") as fh:
+            fh.seek(self._size - 8 - 29)
+            tail = fh.read(37)
+            if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+                return False
+            summary_start, _, _ = struct.unpack_from("<QQI", tail, 9)
+            if not summary_start or summary_start >= self._size:
+                return False
+            fh.seek(summary_start)
+            end = self._size - 8 - 29
+            pos = summary_start
+            while pos < end:
+                hdr = fh.read(9)
+                if len(hdr) < 9:
+                    return False
+                op, length = struct.unpack("<BQ", hdr)
+                if length > end - pos:
+                    return False
+                body = fh.read(length)
+                pos += 9 + length
+                if op in (OP_SCHEMA, OP_CHANNEL):
+                    self._note_record(op, body)
+                elif op == OP_STATISTICS:
+                    # message_count u64, schema u16, channel/attachment/metadata/chunk u32 counts,
+                    # start u64, end u64, then the channel -> count map
+                    start, stop = struct.unpack_from("<QQ", body, 26)
+                    (n_map,) = struct.unpack_from("<I", body, 42)
+                    for k in range(n_map // 10):
+                        cid, cnt = struct.unpack_from("<HQ", body, 46 + 10 * k)
+                        self._counts[cid] = cnt
+                        self._span[cid] = [start, stop]
+        return bool(self._channels)
+
+    def _probe(self) -> None:
+        """Find every channel, its message count and a first message to learn its fields."""
+        have_summary = self._read_summary()
+        topics = [_Topic(name="*", encoding="", paths=[], json=False)]
+        self._setup(topics)
+        self._topic_slot = {}
+        slots: dict[int, int] = {}
+        # every channel into one slot: we only need the slot table to see each channel
+        counts: dict[int, int] = {}
+        spans: dict[int, list[int]] = {}
+
+        def all_seen() -> bool:
+            return have_summary and all(c in self._first for c in self._channels)
+
+        self._refresh(slots)
+        for buf, _sl, lt, _v, doff, dlen in self._batches_all(slots):
+            # the channel id sits 22 bytes before the payload
+            cid_arr = buf[doff - 22].astype(np.int64) | (buf[doff - 21].astype(np.int64) << 8)
+            for cid in np.unique(cid_arr).tolist():
+                sel = np.flatnonzero(cid_arr == cid)
+                if cid not in self._first:
+                    i = int(sel[0])
+                    self._first[cid] = buf[doff[i] : doff[i] + dlen[i]].tobytes()
+                if not have_summary:
+                    counts[cid] = counts.get(cid, 0) + sel.size
+                    t = lt[sel]
+                    sp = spans.setdefault(cid, [int(t.min()), int(t.max())])
+                    sp[0], sp[1] = min(sp[0], int(t.min())), max(sp[1], int(t.max()))
+            if all_seen():
+                break
+        if not have_summary:
+            self._counts, self._span = counts, spans
+
+    def _batches_all(self, slots: dict[int, int]) -> Iterator[Any]:
+        """Batches with every channel in slot 0 and no JSON parsing (probing)."""
+        self._topic_slot = {ch.topic: 0 for ch in self._channels.values()}
+        orig_refresh = self._refresh
+
+        def refresh(sl: dict[int, int]) -> None:
+            self._topic_slot = {ch.topic: 0 for ch in self._channels.values()}
+            orig_refresh(sl)
+
+        self._refresh = refresh  # type: ignore[method-assign]
+        try:
+            self._refresh(slots)
+            yield from self._batches(slots, want_json=False)
+        finally:
+            self._refresh = orig_refresh  # type: ignore[method-assign]
+
+    # -- decoding helpers -----------------------------------------------------------------
+    def _decoder(self, ch: _Channel) -> Any:
+        if ch.id in self._decoders:
+            return self._decoders[ch.id]
+        enc = ch.message_encoding
+        schema = self._schemas.get(ch.schema_id)
+        dec: Any = None
+        if enc == "json":
+            dec = json.loads
+        else:
+            from mcap.records import Schema
+
+            ms = (
+                Schema(id=schema.id, name=schema.name, encoding=schema.encoding, data=schema.data)
+                if schema
+                else None
+            )
+            factories = []
+            try:
+                from mcap_ros2.decoder import DecoderFactory as Ros2
+
+                factories.append(Ros2())
+            except ImportError:  # pragma: no cover - a pinned dependency
+                pass
+            try:
+                from mcap_protobuf.decoder import DecoderFactory as Proto
+
+                factories.append(Proto())
+            except ImportError:  # pragma: no cover
+                pass
+            for f in factories:
+                try:
+                    dec = f.decoder_for(enc, ms)
+                except Exception as exc:
+                    raise SessionError(
+                        f"{self.path}: topic {ch.topic}: cannot build a {enc} decoder for schema "
+                        f"{schema.name if schema else None!r}: {exc}"
+                    ) from exc
+                if dec is not None:
+                    break
+        self._decoders[ch.id] = dec
+        return dec
+
+    def channels(self) -> list[ChannelInfo]:
+        if self._listing is not None:
+            return self._listing
+        self._probe()
+        out: list[ChannelInfo] = []
+        by_topic: dict[str, _Channel] = {}
+        for ch in sorted(self._channels.values(), key=lambda c: c.id):
+            by_topic.setdefault(ch.topic, ch)
+        for topic, ch in by_topic.items():
+            ids = [c.id for c in self._channels.values() if c.topic == topic]
+            count = sum(self._counts.get(i, 0) for i in ids)
+            spans = [self._span[i] for i in ids if i in self._span]
+            rate = None
+            if spans and count > 1:
+                dur = (max(s[1] for s in spans) - min(s[0] for s in spans)) * 1e-9
+                rate = (count - 1) / dur if dur > 0 else None
+            first = next((self._first[i] for i in ids if i in self._first), None)
+            if first is None:
+                out.append(ChannelInfo(name=topic, source=topic, count=count, numeric=False))
+                continue
+            dec = self._decoder(ch)
+            if dec is None:
+                schema = self._schemas.get(ch.schema_id)
+                self.warnings.append(
+                    f"topic {topic}: no decoder for encoding {ch.message_encoding!r} "
+                    f"(schema {schema.encoding if schema else None!r}); skipped"
+                )
+                out.append(ChannelInfo(name=topic, source=topic, count=count, numeric=False))
+                continue
+            try:
+                leaves = flatten(dec(first))
+            except Exception as exc:
+                self._damaged(f"topic {topic}: the first message cannot be decoded ({exc})")
+                continue
+            for p in leaves:
+                out.append(
+                    ChannelInfo(
+                        name=f"{topic}.{p}", source=topic, field=p, count=count, rate_hz=rate
+                    )
+                )
+        self._listing = out
+        self.info.update(
+            topics={
+                t: {
+                    "encoding": c.message_encoding,
+                    "schema": (
+                        self._schemas[c.schema_id].name if c.schema_id in self._schemas else ""
+                    ),
+                }
+                for t, c in by_topic.items()
+            }
+        )
+        return out
+
+    def _stamp_paths(self, topic: str) -> tuple[str, str]:
+        have = {c.field for c in self.channels() if c.source == topic}
+        for sec, nsec in HEADER_STAMPS:
+            if sec in have and nsec in have:
+                return sec, nsec
+        raise SessionError(
+            f"{self.path}: time_source='header' but topic {topic} has no header stamp "
+            f"(looked for {', '.join(s for s, _ in HEADER_STAMPS)}); use time_source='log_time'"
+        )
+
+    def read(self, names: Sequence[str]) -> dict[str, RawChannel]:
+        listing = {c.name: c for c in self.channels()}
+        per_topic: dict[str, list[str]] = {}
+        for name in names:
+            if name not in listing or not listing[name].field:
+                raise self._unknown(name)
+            c = listing[name]
+            per_topic.setdefault(c.source, []).append(c.field)
+        topics: list[_Topic] = []
+        for topic, fields in per_topic.items():
+            ch = next(c for c in self._channels.values() if c.topic == topic)
+            paths = list(dict.fromkeys(fields))
+            if self.time_source == "header":
+                paths += list(self._stamp_paths(topic))
+            topics.append(
+                _Topic(topic, ch.message_encoding, paths, json=ch.message_encoding == "json")
+            )
+        self._setup(topics)
+        slots: dict[int, int] = {}
+        self._refresh(slots)
+        n_bad_before = len(self.damage)
+        msgs = 0
+        for buf, sl, lt, vals, doff, dlen in self._batches(slots, want_json=True):
+            msgs += sl.size
+            for i, tp in enumerate(topics):
+                sel = np.flatnonzero(sl == i)
+                if not sel.size:
+                    continue
+                if tp.json:
+                    tp.times.append(lt[sel])
+                    tp.values.append(vals[sel, : len(tp.paths)])
+                else:
+                    self._decode_python(tp, buf, sel, lt, doff, dlen)
+        out: dict[str, RawChannel] = {}
+        t_ref: int | None = None
+        for tp in topics:
+            if tp.json:
+                t_ns = np.concatenate(tp.times) if tp.times else np.zeros(0, np.int64)
+                vals = np.concatenate(tp.values) if tp.values else np.zeros((0, len(tp.paths)))
+                tp.times, tp.values = [], []
+            else:
+                t_ns = np.asarray(tp.row_times, dtype=np.int64)
+                vals = np.asarray(tp.rows, dtype=np.float64).reshape(-1, len(tp.paths))
+            if self.time_source == "header":
+                sec, nsec = vals[:, -2], vals[:, -1]
+                bad = np.flatnonzero(~(np.isfinite(sec) & np.isfinite(nsec)))
+                if bad.size:
+                    raise SessionError(
+                        f"{self.path}: topic {tp.name}: message {int(bad[0])} has no header stamp"
+                    )
+                t_ns = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
+            if t_ref is None and t_ns.size:
+                t_ref = int(t_ns[0])
+            t = (t_ns - (t_ref or 0)).astype(np.float64) * 1e-9
+            wanted = set(names)
+            for k, p in enumerate(tp.paths):
+                name = f"{tp.name}.{p}"
+                if name in wanted and name not in out:
+                    out[name] = RawChannel(t=t, values=np.ascontiguousarray(vals[:, k]))
+            del vals
+        self.info.update(
+            time_source=self.time_source,
+            time_origin_ns=t_ref,
+            messages_decoded=msgs,
+        )
+        if self.damage:
+            self.info["recovered"] = {
+                "problems": self.damage,
+                "bytes_total": self._size,
+                "messages_recovered": msgs,
+                "new_problems": len(self.damage) - n_bad_before,
+            }
+        return out
+
+    def _decode_python(
+        self,
+        tp: _Topic,
+        buf: np.ndarray,
+        sel: np.ndarray,
+        lt: np.ndarray,
+        doff: np.ndarray,
+        dlen: np.ndarray,
+    ) -> None:
+        toks = [tokens(p) for p in tp.paths]
+        ch_cache: dict[int, Any] = {}
+        raw = buf.tobytes()
+        for i in sel.tolist():
+            o, n = int(doff[i]), int(dlen[i])
+            cid = raw[o - 22] | (raw[o - 21] << 8)
+            dec = ch_cache.get(cid)
+            if dec is None:
+                dec = ch_cache[cid] = self._decoder(self._channels[cid])
+            try:
+                msg = dec(raw[o : o + n])
+            except Exception as exc:
+                self._damaged(f"topic {tp.name}: a message cannot be decoded ({exc})")
+                continue
+            row = []
+            for tk in toks:
+                try:
+                    v = get_path(msg, tk)
+                    row.append(np.nan if v is None else float(v))
+                except (AttributeError, KeyError, IndexError, TypeError, ValueError):
+                    row.append(np.nan)
+            tp.rows.append(row)
+            tp.row_times.append(int(lt[i]))

@@ -1,0 +1,89 @@
+"""ASAM MDF (v3/v4) measurement files through asammdf.
+
+Each channel keeps its own group's master (time) channel, so channel groups of different rates
+need no common time column. A name present in several groups is listed as ``name#<group>``
+for every group but the first.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from importers.base import ChannelInfo, RawChannel, Reader
+from replay.errors import SessionError
+
+
+class MdfReader(Reader):
+    """Reader for ``.mf4``/``.mdf``/``.dat`` MDF files."""
+
+    format = "mdf"
+    suffixes = (".mf4", ".mdf", ".mf3")
+
+    def __init__(self, path: Path, *, time_source: str = "log_time", recover: bool = False):
+        super().__init__(path, time_source=time_source, recover=recover)
+        self._mdf: Any = None
+        self._index: dict[str, tuple[int, int]] = {}
+        self._listing: list[ChannelInfo] | None = None
+
+    @classmethod
+    def sniff(cls, path: Path, head: bytes) -> bool:
+        return head.startswith(b"MDF     ") or head.startswith(b"UnFinMF")
+
+    def _open(self) -> Any:
+        if self._mdf is None:
+            from asammdf import MDF
+
+            try:
+                self._mdf = MDF(self.path)
+            except Exception as exc:  # asammdf raises many types for damaged files
+                raise SessionError(f"{self.path}: unreadable MDF file: {exc}") from exc
+            self.info["version"] = str(self._mdf.version)
+        return self._mdf
+
+    def channels(self) -> list[ChannelInfo]:
+        if self._listing is not None:
+            return self._listing
+        mdf = self._open()
+        masters = mdf.masters_db
+        out: list[ChannelInfo] = []
+        for gi, group in enumerate(mdf.groups):
+            master = masters.get(gi)
+            n = int(group.channel_group.cycles_nr)
+            for ci, ch in enumerate(group.channels):
+                if ci == master:
+                    continue
+                name = ch.name
+                key = name if name not in self._index else f"{name}#{gi}"
+                self._index[key] = (gi, ci)
+                unit = getattr(ch, "unit", "") or None
+                out.append(ChannelInfo(name=key, source=key, unit=unit, count=n))
+        self._listing = out
+        return out
+
+    def read(self, names: Sequence[str]) -> dict[str, RawChannel]:
+        mdf = self._open()
+        self.channels()
+        out = {}
+        for name in names:
+            if name not in self._index:
+                raise self._unknown(name)
+            gi, ci = self._index[name]
+            try:
+                sig = mdf.get(group=gi, index=ci, raw=False)
+            except Exception as exc:
+                raise SessionError(f"{self.path}: channel {name!r} cannot be read: {exc}") from exc
+            samples = np.asarray(sig.samples)
+            if samples.dtype.kind not in "biuf":
+                raise SessionError(
+                    f"{self.path}: channel {name!r} is not numeric ({samples.dtype})"
+                )
+            out[name] = RawChannel(
+                t=np.asarray(sig.timestamps, dtype=np.float64),
+                values=samples.astype(np.float64),
+                unit=sig.unit or None,
+            )
+        return out
