@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -1121,15 +1122,20 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
 def _tail(log: IO[bytes], limit: int = 1500) -> str:
+    """The viewer's own words on why it stopped: its error lines, else its last lines."""
     try:
         log.flush()
         log.seek(0)
-        text = log.read().decode("utf-8", "replace")
+        text = _ANSI.sub("", log.read().decode("utf-8", "replace"))
     except (OSError, ValueError):
         return ""
-    lines = [ln for ln in text.splitlines() if ln.strip() and "Welcome to Rerun" not in ln]
-    return "\n".join(lines)[-limit:]
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if "error" in ln.lower()]
+    return "\n".join(errors or lines[-5:])[-limit:]
 
 
 def _start(

@@ -1,0 +1,113 @@
+"""Viewers (no display needed) and the recording of a real pipeline run (issue #5)."""
+
+from __future__ import annotations
+
+import socket
+import sys
+import urllib.request
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from test_rerun_log import RTOL_UNITS, fabricate_run, flat, read_rrd
+
+from replay import rerun_log
+from replay.errors import OutputError
+from replay.results import load_run, write_run
+
+
+@pytest.fixture
+def quiet_home(tmp_path):
+    """Keep the viewer processes away from the user's config (analytics.json) and display."""
+    env = {"XDG_CONFIG_HOME": str(tmp_path / "config"), "XDG_DATA_HOME": str(tmp_path / "data")}
+    return env
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="display check is Linux's")
+def test_spawn_without_a_display_suggests_save_rrd(monkeypatch) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    run = fabricate_run(duration_s=0.2)
+    with pytest.raises(OutputError, match="no display") as exc:
+        rerun_log.spawn_viewer(run)
+    assert "--save-rrd" in str(exc.value)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="needs an X-less Linux")
+def test_spawn_with_a_dead_display_reports_the_viewer_error(monkeypatch, quiet_home) -> None:
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    run = fabricate_run(duration_s=0.2)
+    env = {**quiet_home, "DISPLAY": ":987"}  # no X server there: the real viewer fails to start
+    with pytest.raises(OutputError) as exc:
+        rerun_log.spawn_viewer(run, env=env, startup_timeout_s=20)
+    text = str(exc.value)
+    assert "Rerun viewer" in text and "--save-rrd" in text
+    assert "\x1b[" not in text  # the viewer's colour codes are stripped
+
+
+def test_child_environment_turns_analytics_off(monkeypatch) -> None:
+    monkeypatch.setenv("FORCE_RERUN_ANALYTICS", "1")
+    env = rerun_log._child_env({"X": "y"})
+    assert env["CI"] == "1" and "FORCE_RERUN_ANALYTICS" not in env and env["X"] == "y"
+
+
+def test_serve_web_on_localhost(quiet_home) -> None:
+    run = fabricate_run(duration_s=0.5)
+    said: list[str] = []
+    viewer = rerun_log.serve_web(
+        run,
+        port=0,
+        grpc_port=0,
+        open_browser=False,
+        block=False,
+        env=quiet_home,
+        on_notice=said.append,
+    )
+    try:
+        assert viewer.url.startswith("http://127.0.0.1:")
+        assert said and viewer.url in said[-1]
+        with urllib.request.urlopen(viewer.url, timeout=10) as resp:  # the viewer's page
+            assert resp.status == 200
+            assert b"<html" in resp.read(4096).lower()
+        web_port = int(viewer.url.split(":")[2].split("/")[0])
+        # bound to loopback only: the machine's other address refuses the connection
+        other = socket.gethostbyname(socket.gethostname())
+        if not other.startswith("127."):
+            with pytest.raises(OSError):
+                socket.create_connection((other, web_port), timeout=1).close()
+        assert viewer.info.rows > 0 and viewer.info.path is None
+    finally:
+        viewer.stop()
+    assert viewer.process.poll() is not None
+
+
+def test_recording_of_a_real_pipeline_run(tmp_path) -> None:
+    pipeline = pytest.importorskip("replay.pipeline")
+    session = fabricate_run(duration_s=3.0).session
+    results = pipeline.run_results(session)  # every scheme, real models, turns and metrics
+    run_dir = write_run(results, tmp_path / "run")
+    path = tmp_path / "real.rrd"
+    info = rerun_log.write_recording(load_run(run_dir), path)
+    rrd = read_rrd(path)
+    t = session.t
+    for sid in results.schemes:
+        table = pq.read_table(run_dir / "schemes" / f"{sid}.parquet")
+        y = table.column("y_perceived").to_numpy()
+        got = rrd[f"/schemes/{sid}/y_perceived"]
+        finite = np.isfinite(y)
+        np.testing.assert_allclose(flat(got["Scalars:scalars"]), y[finite] / 1e3, rtol=RTOL_UNITS)
+        np.testing.assert_array_equal(got["time"], np.round(t[finite] * 1e9).astype(np.int64))
+        for n, (col, *_rest) in rerun_log.BLADDERS.items():
+            assert (f"/schemes/{sid}/pc/{n}" in rrd) == (col in table.column_names)
+    models = pq.read_table(run_dir / "models.parquet")
+    ref = rrd["/world/chassis/p_lat_perceived"]
+    np.testing.assert_allclose(
+        flat(ref["Scalars:scalars"]),
+        models.column("chassis_p_lat_perceived").to_numpy() / 1e3,
+        rtol=RTOL_UNITS,
+    )
+    if results.turns is not None and results.turns.num_rows:
+        turn_rows = results.turns.to_pylist()
+        entries = {(r["turn_id"], r["t_entry"]) for r in turn_rows}
+        assert len(rrd["/turns/log"]["TextLog:text"]) == 3 * len(entries)
+    assert not info.decimated and info.seat_scheme == "actual"
