@@ -28,6 +28,7 @@ The default configuration is the ``vi-offline-2018`` preset without its 0.1 s de
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -276,15 +277,48 @@ OTHER_BLADDERS = (
 )
 
 
-def vi_outputs(session: Session, config: ActualConfig) -> dict[str, np.ndarray]:
-    """:func:`vi_baseline` on the session's chassis accelerations."""
-    return vi_baseline(
+_cache: dict[str, Any] = {}
+
+
+def _forget(key: int) -> None:
+    if _cache.get("key") == key:
+        _cache.clear()
+
+
+def vi_outputs(
+    session: Session, config: ActualConfig, ceiling_pa: float | None = None
+) -> dict[str, np.ndarray]:
+    """:func:`vi_baseline` on the session's chassis accelerations, other bladders at the ceiling.
+
+    The result of the last session is kept (read-only arrays) while that session lives, so
+    ``actual`` and ``actual_enhanced`` share the six other bladders' columns instead of
+    computing and storing them twice.
+    """
+    key = id(session.table)
+    ref = _cache.get("table")
+    if (
+        _cache.get("key") == key
+        and ref is not None
+        and ref() is session.table
+        and _cache.get("config") == (config, ceiling_pa)
+    ):
+        return dict(_cache["out"])
+    out = vi_baseline(
         session.t,
         session.column("chassis_ax"),
         session.column("chassis_ay"),
         session.column("chassis_az"),
         config,
     )
+    if ceiling_pa is not None and ceiling_pa < config.pc_max_bar * BAR:
+        for name in OTHER_BLADDERS:
+            out[name] = np.minimum(out[name], ceiling_pa)
+    for arr in out.values():
+        arr.flags.writeable = False
+    _cache.clear()
+    _cache.update(key=key, table=weakref.ref(session.table), config=(config, ceiling_pa), out=out)
+    weakref.finalize(session.table, _forget, key)
+    return dict(out)
 
 
 def actual(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Table:
@@ -305,8 +339,7 @@ def actual(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Ta
         The scheme table, ``p0`` NaN (the baseline has no contact pressure), plus the six other
         bladders [Pa] clipped to the bladder ceiling.
     """
-    vi = vi_outputs(session, config.actual)
-    ceiling = config.bladder.ceiling_pa
+    vi = vi_outputs(session, config.actual, config.bladder.ceiling_pa)
     return finish_scheme(
         models,
         config,
@@ -314,5 +347,5 @@ def actual(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Ta
         pc_right=vi["pc_trunk_right"],
         p0=None,
         pc_clipped=vi["trunk_clipped"],
-        extra={name: np.minimum(vi[name], ceiling) for name in OTHER_BLADDERS},
+        extra={name: vi[name] for name in OTHER_BLADDERS},
     )

@@ -91,7 +91,7 @@ def actual_enhanced(session: Session, models: pa.Table, config: RunConfig | Any)
         The scheme table (``p0`` NaN) with the other six bladders as in ``actual``.
     """
     cfg: ActualEnhancedConfig = config.actual_enhanced
-    vi = vi_outputs(session, config.actual)
+    vi = vi_outputs(session, config.actual, config.bladder.ceiling_pa)
     column = "cueing_p_star_filtered" if cfg.pressure_model == "filtered" else "cueing_p_star"
     left, right = enhance(
         vi["pc_trunk_left"],
@@ -100,7 +100,6 @@ def actual_enhanced(session: Session, models: pa.Table, config: RunConfig | Any)
         cfg.V,
         config.actual.trunk_offset_bar * BAR,
     )
-    ceiling = config.bladder.ceiling_pa
     return finish_scheme(
         models,
         config,
@@ -108,5 +107,5 @@ def actual_enhanced(session: Session, models: pa.Table, config: RunConfig | Any)
         pc_right=right,
         p0=None,
         pc_clipped=vi["trunk_clipped"],
-        extra={name: np.minimum(vi[name], ceiling) for name in OTHER_BLADDERS},
+        extra={name: vi[name] for name in OTHER_BLADDERS},
     )

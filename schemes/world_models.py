@@ -15,6 +15,8 @@ extended-model pressure (the perceived reference, and the platform-only baseline
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -49,6 +51,7 @@ def world_models(
     trunk: TrunkParameters,
     haptic: HapticParameters,
     filters: FilterParameters,
+    trunk_results: tuple[Any, Any] | None = None,
 ) -> dict[str, np.ndarray]:
     """Every model of one world, keyed without the world prefix.
 
@@ -61,14 +64,20 @@ def world_models(
     roll : array
         The world's roll angle [rad].
     trunk, haptic, filters : parameter sets
+    trunk_results : (TrunkResult, TrunkResult), optional
+        The extended and original trunk simulations when already computed.
 
     Returns
     -------
     dict
         ``d, v, p_lat, p_lat_original, p_star, p_star_filtered, f_vest, p_lat_perceived``.
     """
-    ext = simulate_trunk(t, ay, ax, roll, params=trunk, variant="extended")
-    orig = simulate_trunk(t, ay, ax, roll, params=trunk, variant="original")
+    if trunk_results is None:
+        trunk_results = (
+            simulate_trunk(t, ay, ax, roll, params=trunk, variant="extended"),
+            simulate_trunk(t, ay, ax, roll, params=trunk, variant="original"),
+        )
+    ext, orig = trunk_results
     method = filters.discretization
     f_y = specific_force_y(ay, roll, trunk.g)
     p_lat = np.asarray(ext.p_lat, dtype=np.float64)
@@ -88,7 +97,7 @@ def world_models(
     }
 
 
-def compute_models(session: Session, config: Any) -> pa.Table:
+def compute_models(session: Session, config: Any, threads: int | None = None) -> pa.Table:
     """The models table of a session (both worlds), see the module docstring.
 
     Parameters
@@ -97,6 +106,9 @@ def compute_models(session: Session, config: Any) -> pa.Table:
         Canonical session (``t``, ``<world>_ay``, ``<world>_ax``, ``<world>_roll`` are used).
     config : RunConfig-like
         ``.trunk``, ``.haptic``, ``.filters`` parameter sets.
+    threads : int, optional
+        Threads for the four trunk simulations (2 worlds x 2 variants; the integrator releases
+        the GIL). Default: the machine's cores, at most 4. Results do not depend on it.
 
     Returns
     -------
@@ -107,17 +119,33 @@ def compute_models(session: Session, config: Any) -> pa.Table:
     trunk = getattr(config, "trunk", TrunkParameters())
     haptic = getattr(config, "haptic", HapticParameters())
     filters = getattr(config, "filters", FilterParameters())
+    inputs = {
+        w: (session.column(f"{w}_ay"), session.column(f"{w}_ax"), session.column(f"{w}_roll"))
+        for w in WORLDS
+    }
+    jobs = [(w, variant) for w in WORLDS for variant in ("extended", "original")]
+    n_threads = threads if threads is not None else min(4, os.cpu_count() or 1)
+
+    def run(job: tuple[str, str]) -> Any:
+        w, variant = job
+        ay, ax, roll = inputs[w]
+        return simulate_trunk(t, ay, ax, roll, params=trunk, variant=variant)
+
+    if n_threads > 1:
+        with ThreadPoolExecutor(max_workers=n_threads) as pool:
+            sims = dict(zip(jobs, pool.map(run, jobs), strict=True))
+    else:
+        sims = {job: run(job) for job in jobs}
     cols: dict[str, np.ndarray] = {"t": t}
     perceived: dict[str, np.ndarray] = {}
     for w in WORLDS:
         out = world_models(
             t,
-            session.column(f"{w}_ay"),
-            session.column(f"{w}_ax"),
-            session.column(f"{w}_roll"),
+            *inputs[w],
             trunk,
             haptic,
             filters,
+            trunk_results=(sims[(w, "extended")], sims[(w, "original")]),
         )
         perceived[w] = out.pop("p_lat_perceived")
         cols.update({f"{w}_{k}": v for k, v in out.items()})
