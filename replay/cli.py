@@ -28,6 +28,7 @@ app = typer.Typer(
         "built-in Calabogie-like demo session."
     ),
     no_args_is_help=True,
+    add_completion=False,
     rich_markup_mode="rich",
     context_settings={"help_option_names": ["-h", "--help"]},
     pretty_exceptions_enable=False,

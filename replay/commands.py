@@ -1,0 +1,210 @@
+"""What each CLI command does, as one library call: the glue between pipeline, Rerun and reports.
+
+Each function takes paths and typed objects, reports through a :class:`replay.progress.Progress`
+(``ui``) and raises :mod:`replay.errors` exceptions; ``replay.cli`` only parses arguments.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from importers.schema import Session
+from replay.config import RunConfig, config_hash, load_config
+from replay.errors import ConfigError, InputError
+from replay.progress import ensure
+from replay.results import RunResults, is_run_dir, load_run
+
+
+def default_run_dir(session_path: Path, config: RunConfig | None = None) -> Path:
+    """Where results of ``session_path`` go when no ``--out`` is given: the current folder.
+
+    ``<stem>.asreplay`` for the default configuration, ``<stem>.<hash8>.asreplay`` otherwise, so
+    runs under different configurations do not overwrite each other.
+    """
+    stem = Path(session_path).name.split(".")[0] or "session"
+    if config is None or config_hash(config) == config_hash(RunConfig()):
+        return Path.cwd() / f"{stem}.asreplay"
+    return Path.cwd() / f"{stem}.{config_hash(config)[:8]}.asreplay"
+
+
+def results_for(
+    source: Path,
+    *,
+    out_dir: Path | None = None,
+    config: RunConfig | None = None,
+    schemes: Sequence[str] | None = None,
+    mapping: str | None = None,
+    ui: Any = None,
+) -> RunResults:
+    """The results of ``source``: a run folder is read back; a session log is run (or reused)."""
+    from replay.pipeline import ensure_results
+
+    source = Path(source)
+    if is_run_dir(source):
+        if config is not None or schemes:
+            raise ConfigError(
+                f"{source} is a run folder: --config/--schemes apply to a session log, "
+                "not to finished results"
+            )
+        return load_run(source)
+    if not source.exists():
+        raise InputError(f"{source}: no such file or run folder")
+    if source.is_dir():
+        raise InputError(f"{source} is a folder but not an asreplay run folder (no run.json)")
+    target = out_dir if out_dir is not None else default_run_dir(source, config)
+    return ensure_results(source, target, config, schemes, mapping, ui)
+
+
+def replay_session(
+    session: Path,
+    *,
+    out_dir: Path | None = None,
+    config: RunConfig | None = None,
+    schemes: Sequence[str] | None = None,
+    mapping: str | None = None,
+    open_rerun: bool = False,
+    save_rrd: Path | None = None,
+    serve: bool = False,
+    seat_scheme: str | None = None,
+    ui: Any = None,
+) -> RunResults:
+    """``asreplay SESSION``: run (or reuse) every scheme, then record to Rerun."""
+    from replay import rerun_log
+
+    progress = ensure(ui)
+    results = results_for(
+        session, out_dir=out_dir, config=config, schemes=schemes, mapping=mapping, ui=ui
+    )
+    if save_rrd is not None:
+        with progress.stage("write Rerun recording", total=1) as bar:
+            info = rerun_log.write_recording(
+                results, save_rrd, seat_scheme=seat_scheme, on_notice=progress.notice
+            )
+            bar.advance(1)
+        size_mb = info.bytes / 1e6
+        _info(ui, f"wrote {save_rrd} ({size_mb:.1f} MB, {info.entities} entities; open: rerun {save_rrd})")
+    if open_rerun:
+        rerun_log.spawn_viewer(results, seat_scheme=seat_scheme, on_notice=progress.notice)
+        _info(ui, "the Rerun viewer is open on the recording")
+    if serve:
+        _info(ui, "serving the web viewer on localhost; Ctrl-C to stop")
+        rerun_log.serve_web(results, seat_scheme=seat_scheme, on_notice=progress.notice)
+    return results
+
+
+def demo(
+    out: Path,
+    *,
+    track: str = "opening",
+    seed: int = 0,
+    config: RunConfig | None = None,
+    ui: Any = None,
+) -> RunResults:
+    """``asreplay demo``: synthesize the demo session (once), run everything, write all outputs."""
+    from replay import rerun_log
+    from replay.pipeline import demo_session_path, run_demo
+    from reports.html import write_session_report
+
+    progress = ensure(ui)
+    results = run_demo(out, track=track, seed=seed, config=config, progress=ui)
+    rrd = Path(out) / "demo.rrd"
+    with progress.stage("write Rerun recording", total=1) as bar:
+        rerun_log.write_recording(results, rrd, on_notice=progress.notice)
+        bar.advance(1)
+    report = Path(out) / "report.html"
+    with progress.stage("write HTML report", total=1) as bar:
+        write_session_report(results, report)
+        bar.advance(1)
+    if ui is not None and hasattr(ui, "summary"):
+        ui.summary(results, Path(out) / "results")
+    _info(
+        ui,
+        "\n".join(
+            [
+                f"session  {demo_session_path(out, track, seed)}",
+                f"results  {Path(out) / 'results'}/ (Parquet, run.json)",
+                f"rerun    {rrd}   (open: rerun {rrd})",
+                f"report   {report}",
+            ]
+        ),
+    )
+    return results
+
+
+def session_report(
+    source: Path, output: Path, *, config: RunConfig | None = None, ui: Any = None
+) -> Path:
+    """``asreplay report``: the HTML report of a run folder or a session log."""
+    from reports.html import write_session_report
+
+    results = results_for(source, config=config, ui=ui)
+    with ensure(ui).stage("write HTML report", total=1) as bar:
+        path = write_session_report(results, output)
+        bar.advance(1)
+    return path
+
+
+def compare_report(
+    sources: Sequence[Path], output: Path, *, configs: Sequence[Path] = (), ui: Any = None
+) -> Path:
+    """``asreplay compare``: two or more runs side by side, turn by turn.
+
+    ``configs`` is empty (every source as it is), one file (applied to every session log), or
+    one per source (e.g. the same session under two configurations).
+    """
+    from reports.html import write_compare_report
+
+    if len(sources) < 2:
+        raise ConfigError("compare needs at least two sources (run folders or session logs)")
+    if len(configs) not in (0, 1, len(sources)):
+        raise ConfigError(
+            f"give no --config, one for all, or one per source: {len(configs)} for "
+            f"{len(sources)} sources"
+        )
+    paths: list[Path | None] = list(configs) if len(configs) == len(sources) else [
+        configs[0] if configs else None
+    ] * len(sources)
+    runs, labels = [], []
+    for source, cfg_path in zip(sources, paths, strict=True):
+        cfg = load_config(cfg_path) if cfg_path is not None else None
+        runs.append(results_for(Path(source), config=cfg, ui=ui))
+        name = Path(source).name.removesuffix(".asreplay")
+        labels.append(f"{name} [{cfg_path.name}]" if cfg_path is not None else name)
+    if len(set(labels)) < len(labels):
+        labels = [f"{i + 1}: {label}" for i, label in enumerate(labels)]
+    with ensure(ui).stage("write comparison report", total=1) as bar:
+        path = write_compare_report(runs, labels, output)
+        bar.advance(1)
+    return path
+
+
+def import_to_parquet(
+    session: Path,
+    out: Path,
+    *,
+    mapping: str | None = None,
+    rate_hz: float = 1000.0,
+    time_source: str = "log_time",
+    recover: bool = False,
+    allow_gaps: bool = False,
+) -> Path:
+    """``asreplay import``: a log to the canonical Parquet table (atomic)."""
+    from importers import load_session, write_session_parquet
+
+    loaded: Session = load_session(
+        session,
+        mapping=mapping,
+        rate_hz=rate_hz,
+        time_source=time_source,
+        recover=recover,
+        allow_gaps=allow_gaps,
+    )
+    write_session_parquet(loaded, out)
+    return Path(out)
+
+
+def _info(ui: Any, message: str) -> None:
+    if ui is not None and hasattr(ui, "info"):
+        ui.info(message)

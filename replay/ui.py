@@ -1,0 +1,100 @@
+"""Terminal output of the CLI: rich progress bars per stage, notices and the summary table.
+
+Bars are drawn only on a terminal and without ``--quiet``; notices and the summary go to
+stderr/stdout as plain text otherwise, so logs of scheduled jobs stay readable.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import (
+    BarColumn,
+    Progress,
+    TaskProgressColumn,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.table import Table
+
+from replay.progress import StageHandle
+
+
+class _Bar:
+    def __init__(self, progress: Progress | None, task: Any) -> None:
+        self._progress = progress
+        self._task = task
+
+    def advance(self, amount: float = 1.0) -> None:
+        if self._progress is not None:
+            self._progress.advance(self._task, amount)
+
+
+class TerminalUI:
+    """Implements :class:`replay.progress.Progress` for a terminal."""
+
+    def __init__(self, quiet: bool = False, stream: Any = None) -> None:
+        self.quiet = quiet
+        self.out = Console(file=stream or sys.stdout, highlight=False, soft_wrap=True)
+        if not self.out.is_terminal:
+            # a log file or pipe: wide enough that the summary table's columns stay whole
+            self.out = Console(file=stream or sys.stdout, highlight=False, width=160)
+        self.err = Console(file=sys.stderr, highlight=False, soft_wrap=True)
+        self.interactive = (not quiet) and self.err.is_terminal
+
+    @contextlib.contextmanager
+    def stage(self, name: str, total: float | None = None) -> Iterator[StageHandle]:
+        if not self.interactive:
+            yield _Bar(None, None)
+            return
+        columns = [
+            TextColumn("[bold]{task.description:<28}"),
+            BarColumn(),
+            TaskProgressColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+        ]
+        with Progress(*columns, console=self.err, transient=False) as progress:
+            task = progress.add_task(name, total=total if total else 1.0)
+            yield _Bar(progress, task)
+            progress.update(task, completed=total if total else 1.0)
+
+    def notice(self, message: str) -> None:
+        if not self.quiet:
+            self.err.print(f"[yellow]note:[/yellow] {message}")
+
+    def info(self, message: str) -> None:
+        if not self.quiet:
+            self.out.print(message)
+
+    def summary(self, results: Any, out_dir: Path | None = None) -> None:
+        """The per-scheme summary table (from ``replay.pipeline.summary_rows``)."""
+        if self.quiet:
+            return
+        from replay.pipeline import summary_rows
+
+        rows = summary_rows(results)
+        table = Table(title="asreplay summary" + (f" - {out_dir}" if out_dir else ""))
+        if not rows:
+            self.out.print("no scheme was run")
+            return
+        for key in rows[0]:
+            table.add_column(escape(str(key)), justify="left" if key == "scheme" else "right")
+        for row in rows:
+            table.add_row(*(escape(_fmt(v)) for v in row.values()))
+        self.out.print(table)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        if value != value:  # NaN: not applicable to this scheme
+            return "-"
+        return f"{value:.3g}" if abs(value) < 1e4 else f"{value:.0f}"
+    return str(value)
