@@ -65,13 +65,13 @@ def uniform_step(t: FloatArray, name: str = "t", rtol: float = 1e-6) -> float:
     if t.size < 2:
         return 1.0  # one sample: the step does not matter, the output is the feedthrough
     steps = np.diff(t)
-    dt = float((t[-1] - t[0]) / (t.size - 1))
+    dt = float(np.median(steps))  # robust against the one irregular step we want to name
     bad = np.abs(steps - dt) > rtol * dt
     if bad.any():
         i = int(np.argmax(bad)) + 1
         raise ModelInputError(
             f"{name} must be uniformly sampled (the filters are discretized exactly for one "
-            f"sample time {dt!r} s): step {name}[{i}] - {name}[{i - 1}] = {steps[i - 1]!r} s "
+            f"sample time {dt!r} s): step {name}[{i}] - {name}[{i - 1}] = {float(steps[i - 1])!r} s "
             f"at index {i}"
         )
     return dt

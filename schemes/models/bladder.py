@@ -30,6 +30,7 @@ from schemes.models.parameters import BladderParameters
 __all__ = ["BladderInverse", "bladder_forward", "bladder_inverse", "contact_from_inner"]
 
 _MAX_NEWTON = 60
+_P0_ZERO = 1e-100  # [Pa] below this p0 counts as 0 (q = (pi p0 / 2G)^2 would underflow)
 
 
 class BladderInverse(NamedTuple):
@@ -88,17 +89,14 @@ def bladder_forward(
 
 
 def _positive_root(q: FloatArray, eps: FloatArray, r0: float) -> FloatArray:
-    """Unique positive root of ``x^3 + eps x^2 - q x - q r0`` (q > 0, eps >= 0), vectorized.
+    """Unique positive root of ``f(x) = x^3 + eps x^2 - q x - q r0`` (q > 0, eps >= 0).
 
-    ``f`` is convex on x > 0 with ``f(0) < 0``, so Newton's method started above the root
-    decreases monotonically onto it. The start is an upper bound: x^3 + eps x^2 >= q (x + r0)
-    fails for x above max(sqrt(2q), (2 q r0)^(1/3)) ... we use the safe bound
-    ``max(sqrt(2 q), cbrt(2 q r0), sqrt(2 q r0 / eps)) `` capped at the Fujiwara-style bound,
-    then iterate until the step no longer decreases x (machine precision).
+    ``f`` is convex for x > 0 and ``f(0) < 0``, so Newton's method started at an upper bound of
+    the root decreases monotonically onto it; iteration stops when a step no longer decreases
+    x (machine precision). Upper bounds: for ``x >= max(sqrt(2q), cbrt(2 q r0))``,
+    ``x^3 >= q x + q r0`` so ``f(x) >= 0``; with eps > 0 also the positive root of
+    ``eps x^2 = q x + q r0`` bounds it. Vectorized: converged entries drop out.
     """
-    # Upper bound: at x_u = max(sqrt(2q), cbrt(2 q r0)), x^3 >= 2 q x... see the docstring:
-    # for x >= sqrt(2q): x^3 >= 2 q x, and for x >= cbrt(2 q r0): x^3 >= 2 q r0, so
-    # x^3 >= q x + q r0 there, hence f(x) >= eps x^2 >= 0: every root lies below.
     x = np.maximum(np.sqrt(2.0 * q), np.cbrt(2.0 * q * r0))
     with np.errstate(divide="ignore", invalid="ignore"):
         # a tighter bound when eps dominates: eps x^2 >= q x + q r0 for x >= this
@@ -138,7 +136,7 @@ def bladder_inverse(
     Returns
     -------
     BladderInverse
-        ``delta_r`` [m] (0 where ``p0 = 0``), ``pc = offset_pa + K_bl * delta_r`` [Pa] and
+        ``delta_r`` [m] (0 where ``p0 = 0``, or below 1e-100 Pa), ``pc = offset_pa + K_bl * delta_r`` [Pa] and
         ``valid = delta_r < max_delta_r``.
 
     Notes
@@ -155,11 +153,11 @@ def bladder_inverse(
     # divide 2.34 by 4 G^2: x^3 + eps x^2 - q x - q r0 = 0, q = (pi p0 / (2 G))^2
     q = (np.pi * pr / (2.0 * p.G_bl)) ** 2
     dr = np.zeros(pr.shape)
-    pos = q > 0
+    pos = pr > _P0_ZERO
     if pos.any():
         dr[pos] = _positive_root(q[pos], e[pos], p.r0)
-    dr = dr.reshape(shape)
-    return BladderInverse(dr, p.offset_pa + p.K_bl * dr, dr < p.max_delta_r)
+    out: FloatArray = dr.reshape(shape)
+    return BladderInverse(out, p.offset_pa + p.K_bl * out, out < p.max_delta_r)
 
 
 def contact_from_inner(

@@ -115,9 +115,7 @@ def test_no_friction_no_gravity_is_a_spring_damper(variant):
         f = np.interp(tt, t, fext)
         return [v, (f - (p.k2 * d**2 + p.k0) * d - (damping + p.c0) * v) / p.m]
 
-    sol = solve_ivp(
-        rhs, (t[0], t[-1]), [0.0, 0.0], method="Radau", t_eval=t, rtol=1e-9, atol=1e-13
-    )
+    sol = solve_ivp(rhs, (t[0], t[-1]), [0.0, 0.0], method="Radau", t_eval=t, rtol=1e-9, atol=1e-13)
     assert sol.success
     p_ref = trunk_pressure(sol.y[0], sol.y[1], p, variant)
     # no stiffness left: the 3rd-order substep scheme at 1 ms is far inside 1e-4 of the peak
