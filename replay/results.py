@@ -35,6 +35,17 @@ from replay.errors import InputError, OutputError
 RUN_JSON = "run.json"
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _publish_mode(path: Path, directory: bool) -> None:
+    """mkstemp/mkdtemp create private (0600/0700) files; give the result the usual mode."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
+
+
 @dataclass
 class RunResults:
     """Everything a run produced, in memory."""
@@ -70,6 +81,7 @@ def atomic_dir(target: Path, overwrite: bool = True) -> Iterator[Path]:
         raise OutputError(f"cannot write to {parent}: {exc.strerror or exc}") from exc
     try:
         yield tmp
+        _publish_mode(tmp, directory=True)
         if target.exists():
             if not overwrite:
                 raise OutputError(f"{target} exists (use --overwrite)")
@@ -99,6 +111,7 @@ def atomic_file(target: Path) -> Iterator[Path]:
     tmp = Path(name)
     try:
         yield tmp
+        _publish_mode(tmp, directory=False)
         os.replace(tmp, target)
     except BaseException:
         tmp.unlink(missing_ok=True)
