@@ -22,9 +22,7 @@ CZ = np.array([0.0, 1.0, -1.0])  # perceived seat pressure W_hp p0_hat = p0_hat 
 
 def scipy_model(ts: float = TS, tau_lp: float = TAU_LP, tau_hp: float = TAU_HP):
     """ZOH model with input u = dp0/dt [Pa/s], from scipy (independent of schemes.qp)."""
-    ac = np.array(
-        [[0.0, 0.0, 0.0], [1 / tau_lp, -1 / tau_lp, 0.0], [0.0, 1 / tau_hp, -1 / tau_hp]]
-    )
+    ac = np.array([[0.0, 0.0, 0.0], [1 / tau_lp, -1 / tau_lp, 0.0], [0.0, 1 / tau_hp, -1 / tau_hp]])
     bc = np.array([[1.0], [0.0], [0.0]])
     ad, bd, *_ = scipy.signal.cont2discrete((ac, bc, np.eye(3), np.zeros((3, 1))), ts, "zoh")
     return ad, bd[:, 0]
@@ -258,10 +256,10 @@ def test_bounds_respected_in_closed_loop_and_solvers_agree():
 
 def test_osqp_closed_loop_close_to_daqp():
     t, p_ch, p_cu = _signal(0.3, 4)
-    cfg = dict(p0_bounds=(-1.0e4, 1.0e4), horizon=30)
-    d = solve_mpc(t, p_ch, p_cu, MpcConfig(solver="daqp", **cfg))
-    o = solve_mpc(t, p_ch, p_cu, MpcConfig(solver="osqp", **cfg))
-    # OSQP's ~0.1 Pa per step accumulate over 60 steps: 20 Pa on a 1e4 Pa signal
+    d = solve_mpc(t, p_ch, p_cu, MpcConfig(solver="daqp", p0_bounds=(-1.0e4, 1.0e4), horizon=30))
+    o = solve_mpc(t, p_ch, p_cu, MpcConfig(solver="osqp", p0_bounds=(-1.0e4, 1.0e4), horizon=30))
+    assert np.abs(d.p0).max() > 0.99e4  # the bound is active
+    # OSQP's ~0.1 Pa per step accumulate over the 60 steps: 20 Pa on a 1e4 Pa signal
     np.testing.assert_allclose(o.p0, d.p0, rtol=0, atol=20.0)
 
 
