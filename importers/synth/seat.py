@@ -12,7 +12,7 @@ import math
 import numpy as np
 from scipy.signal import lfilter
 
-G = 9.80665
+G = 9.81  # the g the VI model expresses accelerations in (not standard gravity)
 BAR = 1e5
 # per axis (longitudinal, lateral, vertical): first-order Butterworth cut-offs [Hz] as the
 # 2018 model's 5 ms coefficients act when run every 1 ms (MODEL.md)

@@ -151,8 +151,9 @@ def sample_segments(
 ) -> TrackGeometry:
     """Curvature, heading, position and elevation of ``segments`` on a uniform grid.
 
-    Heading and position are integrated with the trapezoidal rule (error O(ds²): below a
-    millimetre over a lap at the default 0.5 m).
+    The heading is the exact integral of the curvature; position and elevation are
+    integrated with the trapezoidal rule (error O(ds²): about a millimetre over a lap at the
+    default 0.5 m).
     """
     lengths = np.array([seg.length for seg in segments])
     bounds = np.concatenate([[0.0], np.cumsum(lengths)])
@@ -162,7 +163,13 @@ def sample_segments(
     # curvature knots: every segment boundary; segments join continuously (clothoids)
     k_knots = np.array([seg.k_start for seg in segments] + [segments[-1].k_end])
     curvature = np.interp(s, bounds, k_knots)
-    heading = _cumtrapz(curvature, s)
+    # heading: the exact integral of the piecewise-linear curvature, segment by segment
+    k0 = np.array([seg.k_start for seg in segments])
+    k1 = np.array([seg.k_end for seg in segments])
+    theta0 = np.concatenate([[0.0], np.cumsum(0.5 * (k0 + k1) * lengths)])
+    j = np.clip(np.searchsorted(bounds, s, side="right") - 1, 0, len(segments) - 1)
+    u = s - bounds[j]
+    heading = theta0[j] + k0[j] * u + 0.5 * (k1[j] - k0[j]) * u**2 / lengths[j]
     x = _cumtrapz(np.cos(heading), s)
     y = _cumtrapz(np.sin(heading), s)
     mids = 0.5 * (bounds[:-1] + bounds[1:])
@@ -288,9 +295,9 @@ def _straight(length: float, grade: float = 0.0) -> Segment:
 # Big Rock are not public: "T7" ... "T20".
 _CORNERS: tuple[tuple[Corner, float, float], ...] = (
     # (corner, straight after it [m], grade of that straight)
-    (Corner("Kink", 20.0, 260.0, 25.0, 0.0), 330.0, -0.045),
+    (Corner("Kink", 20.0, 260.0, 25.0, 0.0), 300.0, -0.045),
     (Corner("Jacques", -85.0, 33.0, 12.0, -0.03), 40.0, 0.05),
-    (Corner("Gilles", -70.0, 55.0, 15.0, 0.06), 230.0, 0.01),
+    (Corner("Gilles", -70.0, 55.0, 15.0, 0.06), 190.0, 0.01),
     (Corner("Easy", 16.0, 320.0, 25.0, 0.0), 500.0, 0.0),
     (Corner("Mulligans", 93.0, 28.0, 10.0, -0.01), 45.0, 0.0),
     (Corner("Big Rock", 106.0, 38.0, 12.0, 0.0), 116.0, 0.02),

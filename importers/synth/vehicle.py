@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import CubicHermiteSpline
 from scipy.ndimage import gaussian_filter1d
 from scipy.signal import bilinear, butter, lfilter, lfilter_zi, sosfilt
 
@@ -111,6 +112,8 @@ def speed_profile(
         e = math.sqrt(max(1.0 - (v * v * kappa_r[i] / ay_max) ** 2, floor2))
         a = min(params.traction_limit_g * g, params.power_to_mass / max(v, 1.0)) * e
         a -= params.drag_per_mass * v * v + g * grade_r[i]
+        # downhill, gravity could add to the tyres' traction: the envelope bounds the result
+        a = min(a, params.traction_limit_g * g * e)
         fwd[i + 1] = min(v_lim[i + 1], math.sqrt(max(v * v + 2.0 * a * ds, 1.0)))
     bwd = np.empty(n)
     bwd[-1] = fwd[-1]
@@ -178,9 +181,11 @@ def drive(
     kappa = np.interp(d, geom.s, geom.curvature)
     ay = v * v * kappa
     yaw_rate = v * kappa
-    heading = np.interp(d, geom.s, geom.heading)
-    x = np.interp(d, geom.s, geom.x)
-    y = np.interp(d, geom.s, geom.y)
+    heading = CubicHermiteSpline(geom.s, geom.heading, geom.curvature)(d)
+    # cubic Hermite with the heading as the tangent: the position's direction of motion is
+    # the yaw (a linear interpolation would follow the 0.5 m chords, ~10 mrad off in hairpins)
+    x = CubicHermiteSpline(geom.s, geom.x, np.cos(geom.heading))(d)
+    y = CubicHermiteSpline(geom.s, geom.y, np.sin(geom.heading))(d)
     grade = np.interp(d, geom.s, geom.grade)
     kv = np.interp(d, geom.s, geom.vertical_curvature)
     az = v * v * kv

@@ -125,16 +125,16 @@ def _check(t: np.ndarray, channels: dict[str, np.ndarray]) -> float:
     if bad.size:
         raise ModelInputError(f"simulate_platform: t has a non-finite value at sample {bad[0]}")
     dt = np.diff(t)
-    step = (t[-1] - t[0]) / (t.size - 1)
+    step = float(np.median(dt))
     if not step > 0:
         raise ModelInputError("simulate_platform: t must increase")
     # the filters are discretized for one step: the clock must be uniform
-    off = np.flatnonzero(np.abs(dt - step) > 1e-6 * step + 1e-12)
+    off = np.flatnonzero(np.abs(dt - step) > 1e-6 * step)
     if off.size:
         i = int(off[0]) + 1
         raise ModelInputError(
-            f"simulate_platform: t is not uniform at sample {i} (step {dt[i - 1]!r} s, "
-            f"mean step {step!r} s); resample onto a uniform clock first"
+            f"simulate_platform: t is not uniform at sample {i} (step {float(dt[i - 1]):.9g} s, "
+            f"median step {step:.9g} s); resample onto a uniform clock first"
         )
     for name, x in channels.items():
         if x.shape != t.shape:
@@ -142,7 +142,7 @@ def _check(t: np.ndarray, channels: dict[str, np.ndarray]) -> float:
         bad = np.flatnonzero(~np.isfinite(x))
         if bad.size:
             raise ModelInputError(
-                f"simulate_platform: {name} has a non-finite value ({x[bad[0]]!r}) at sample "
+                f"simulate_platform: {name} has a non-finite value ({float(x[bad[0]])!r}) at sample "
                 f"{bad[0]} (t = {t[bad[0]]:.6f} s); {bad.size} such sample(s)"
             )
     return float(step)
