@@ -1,0 +1,153 @@
+"""The command line as a user meets it: help, routing, exit codes, the README's commands."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
+
+from replay.cli import _COMMANDS, _route, app
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+
+
+def invoke(*args: str) -> tuple[int, str]:
+    result = runner.invoke(app, _route(list(args)))
+    return result.exit_code, result.output
+
+
+@pytest.fixture(scope="module")
+def demo_mcap(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("synth") / "demo.mcap"
+    code, out = invoke("synth", "-o", str(path))
+    assert code == 0, out
+    return path
+
+
+@pytest.mark.parametrize("command", sorted(_COMMANDS))
+def test_every_command_has_help_with_an_example(command: str) -> None:
+    code, out = invoke(command, "--help")
+    assert code == 0
+    assert "Example" in out, f"`asreplay {command} --help` shows no example"
+
+
+def test_a_path_first_is_the_replay_command() -> None:
+    assert _route(["s.mcap", "--open-rerun"]) == ["replay", "s.mcap", "--open-rerun"]
+    assert _route(["run", "s.mcap"]) == ["run", "s.mcap"]
+    assert _route(["--help"]) == ["--help"]
+
+
+def test_missing_session_is_a_bad_input_exit_3(tmp_path: Path) -> None:
+    code, out = invoke(str(tmp_path / "nope.mcap"), "--save-rrd", str(tmp_path / "x.rrd"))
+    assert code == 3
+    assert "nope.mcap" in out
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_replay_without_a_destination_is_a_usage_error(demo_mcap: Path) -> None:
+    code, out = invoke(str(demo_mcap))
+    assert code == 2
+    assert "--save-rrd" in out
+
+
+def test_unknown_config_key_names_it_exit_2(tmp_path: Path, demo_mcap: Path) -> None:
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[trunk]\nk0 = 100.0\nk00 = 3.0\n")
+    code, out = invoke("run", str(demo_mcap), "--out", str(tmp_path / "r"), "-c", str(cfg))
+    assert code == 2
+    assert "k00" in out and "[trunk]" in out
+    assert not (tmp_path / "r").exists()
+
+
+def test_config_defaults_round_trip(tmp_path: Path) -> None:
+    code, out = invoke("config", "--defaults")
+    assert code == 0 and "[trunk]" in out and "[model_mpc]" in out
+    path = tmp_path / "defaults.toml"
+    path.write_text(out)
+    code2, out2 = invoke("config", "--check", str(path))
+    assert code2 == 0
+    assert out2 == out
+
+
+def test_unwritable_output_is_exit_4(tmp_path: Path, demo_mcap: Path) -> None:
+    if os.geteuid() == 0:
+        # root writes through permission bits: use a path below a regular file instead
+        blocker = tmp_path / "file"
+        blocker.write_text("x")
+        target = blocker / "out"
+    else:
+        ro = tmp_path / "ro"
+        ro.mkdir(mode=0o500)
+        target = ro / "out"
+    code, out = invoke("run", str(demo_mcap), "--out", str(target), "-q", "-s", "actual")
+    assert code == 4, out
+    assert "cannot write" in out
+
+
+def test_run_then_report_then_replay_reuses_results(tmp_path: Path, demo_mcap: Path) -> None:
+    run_dir = tmp_path / "run"
+    code, out = invoke("run", str(demo_mcap), "--out", str(run_dir), "-s", "actual,model_feedforward")
+    assert code == 0, out
+    assert "model_feedforward" in out and "RMS perceived error" in out
+    assert sorted(p.name for p in (run_dir / "schemes").iterdir()) == [
+        "actual.parquet",
+        "model_feedforward.parquet",
+    ]
+    code, out = invoke("report", str(run_dir), "-o", str(tmp_path / "r.html"))
+    assert code == 0, out
+    assert (tmp_path / "r.html").stat().st_size > 10_000
+    code, out = invoke(
+        str(demo_mcap), "--out", str(run_dir), "-s", "actual,model_feedforward",
+        "--save-rrd", str(tmp_path / "s.rrd"),
+    )
+    assert code == 0, out
+    assert "reusing" in out
+    assert (tmp_path / "s.rrd").stat().st_size > 1000
+
+
+def test_import_and_inspect(tmp_path: Path, demo_mcap: Path) -> None:
+    code, out = invoke("inspect", str(demo_mcap))
+    assert code == 0
+    assert "/vehicle/state" in out and "chassis_ay" in out
+    out_path = tmp_path / "s.parquet"
+    code, out = invoke("import", str(demo_mcap), "--out", str(out_path), "--rate", "500")
+    assert code == 0, out
+    table = pq.read_table(out_path)
+    t = table.column("t").to_numpy()
+    # 500 Hz as asked: the step is 2 ms to rounding
+    assert abs((t[1] - t[0]) - 0.002) < 1e-9
+
+
+def _readme_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    return re.findall(r"^\s{4}(make \w+)", text, flags=re.M)
+
+
+def test_readme_gives_the_two_commands_and_ci_runs_the_test_one() -> None:
+    commands = _readme_commands()
+    assert commands[:2] == ["make demo", "make test"]
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "make test" in ci
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="make is not installed")
+def test_readme_demo_command_really_runs(tmp_path: Path) -> None:
+    """`make demo` as the README says (the venv already exists when tests run)."""
+    out = tmp_path / "demo"
+    env = {**os.environ, "RERUN_ANALYTICS": "false"}
+    proc = subprocess.run(
+        ["make", "-s", "-C", str(ROOT), "demo", f"OUT={out}", f"PYTHON={sys.executable}"],
+        capture_output=True, text=True, env=env, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    for name in ("demo.mcap", "demo.rrd", "report.html", "results/run.json"):
+        assert (out / name).is_file(), f"make demo did not write {name}"
+    assert "RMS perceived error" in proc.stdout
