@@ -23,8 +23,8 @@ Solvers (chosen by measurement, ``benchmarks/mpc.md``):
 * ``daqp`` / ``osqp``: that solver on every step (comparison, validation).
 
 Between control steps ``p0`` ramps linearly (the rate is held, ZOH on ``dp0/dt``), which gives
-the log-rate output exactly. Then ``p0_hat = W_lp p0`` (3.19; exact for the ramp with the
-``foh`` filter discretization) goes to the bladder inverse (2.34-2.35) with the compenetration
+the log-rate output exactly, and so does ``p0_hat = W_lp p0`` (3.19, solved in closed form
+within each step). ``p0_hat`` goes to the bladder inverse (2.34-2.35) with the compenetration
 of the cueing trunk displacement (2.28-2.29): the positive part of the signed pressure to the
 left bladder (2), the magnitude of the negative part to the right one (5); inner pressures are
 saturated to ``[0, ceiling]`` with ``pc_clipped`` where the MPC asked for more.
@@ -56,7 +56,7 @@ from replay.errors import ConfigError, ModelInputError
 from replay.params import Validated, param
 from schemes.models._validate import as_float_array, check_same_length, check_time
 from schemes.models.bladder import bladder_forward
-from schemes.models.filters import tactile_highpass, valve_lag
+from schemes.models.filters import tactile_highpass
 from schemes.models.parameters import BladderParameters, FilterParameters
 from schemes.qp import CondensedQP, DaqpSolver, OsqpSolver, QpBounds, condense, mpc_model
 
@@ -185,7 +185,7 @@ class MpcResult:
     p0: np.ndarray
     """Contact pressure commanded by the MPC at the log rate [Pa] (linear between steps)."""
     p0_lagged: np.ndarray
-    """``W_lp p0`` at the log rate [Pa] (3.19)."""
+    """``W_lp p0`` at the log rate [Pa] (3.19), exact for the ramps of p0."""
     reference: np.ndarray
     """``r = W_hp (p'_ch - p'_cu)`` at the log rate [Pa] (3.17)."""
     t_control: np.ndarray
@@ -385,6 +385,8 @@ def solve_mpc(
     mpc: MpcConfig | None = None,
     filters: FilterParameters | None = None,
     bladder: BladderParameters | None = None,
+    *,
+    reference: Any = None,
 ) -> MpcResult:
     """Run the receding-horizon MPC over a log (3.3, 3.21).
 
@@ -402,6 +404,10 @@ def solve_mpc(
         of the log-rate filters.
     bladder : BladderParameters, optional
         Only for ``p0_bounds = "bladder"`` (the ceiling, offset and forward model).
+    reference : array_like, optional
+        ``W_hp (p'_ch - p'_cu)`` [Pa] when already known (the models table's
+        ``chassis_p_lat_perceived - cueing_p_lat_perceived``, equal by linearity of W_hp);
+        computed from ``p_ch`` and ``p_cu`` otherwise.
 
     Returns
     -------
@@ -428,7 +434,11 @@ def solve_mpc(
         raise ModelInputError(f"solve_mpc: t has {tt.size} sample(s); at least 2 are needed")
     ts = float(mpc.sample_time_s)
     disc = filters.discretization
-    r = np.asarray(tactile_highpass(tt, ch - cu, filters.tau_hp, method=disc), dtype=np.float64)
+    if reference is None:
+        r = np.asarray(tactile_highpass(tt, ch - cu, filters.tau_hp, method=disc), dtype=np.float64)
+    else:
+        r = as_float_array("reference", reference)
+        check_same_length("t", tt.size, reference=r)
 
     span = float(tt[-1] - tt[0])
     nsteps = max(1, math.ceil(span / ts - 1e-9))
@@ -514,8 +524,7 @@ def solve_mpc(
         timer = f"perf_counter_ns around each {solver} call (preview and linear term included)"
 
     stats = _stats(solver, times, int(qp_step.sum()), ts, timer)
-    p0 = np.interp(tt, t_c, states[:, 0])
-    p0_lag = np.asarray(valve_lag(tt, p0, filters.tau_lp, method=disc), dtype=np.float64)
+    p0, p0_lag = _log_rate(tt, t_c, states, deltas / ts, filters.tau_lp)
     return MpcResult(
         t=tt,
         p0=p0,
@@ -530,6 +539,24 @@ def solve_mpc(
         stats=stats,
         bounds=bounds,
     )
+
+
+def _log_rate(
+    t: np.ndarray, t_c: np.ndarray, states: np.ndarray, rate: np.ndarray, tau_lp: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``p0`` and ``p0_hat = W_lp p0`` at the log times, exact within each control step.
+
+    In step k (``t_c[k] <= t < t_c[k+1]``, ``tau = t - t_c[k]``) the rate ``u_k`` is held, so
+    ``p0 = p0_k + u_k tau`` and the solution of ``p0_hat' = (p0 - p0_hat)/tau_lp`` (3.19) is
+    ``p0_hat = p0 - tau_lp u_k + exp(-tau/tau_lp) (p0_hat_k - p0_k + tau_lp u_k)``.
+    """
+    ts = float(t_c[1] - t_c[0])
+    k = np.clip(np.floor((t - t_c[0]) / ts).astype(np.int64), 0, rate.size - 1)
+    tau = t - t_c[k]
+    u = rate[k]
+    p0 = states[k, 0] + u * tau
+    p0_hat = p0 - tau_lp * u + np.exp(-tau / tau_lp) * (states[k, 1] - states[k, 0] + tau_lp * u)
+    return p0, p0_hat
 
 
 def _solve_time_column(t: np.ndarray, res: MpcResult) -> np.ndarray:
@@ -569,6 +596,14 @@ def model_mpc(session: Session | Any, models: pa.Table, config: RunConfig | Any)
     filters: FilterParameters = config.filters
     bladder: BladderParameters = config.bladder
     t = models.column("t").to_numpy()
+    names = set(models.column_names)
+    reference = None
+    if {"chassis_p_lat_perceived", "cueing_p_lat_perceived"} <= names:
+        # the models already filtered both worlds with W_hp (same filters, same discretization)
+        reference = (
+            models.column("chassis_p_lat_perceived").to_numpy()
+            - models.column("cueing_p_lat_perceived").to_numpy()
+        )
     res = solve_mpc(
         t,
         models.column("chassis_p_lat").to_numpy(),
@@ -576,6 +611,7 @@ def model_mpc(session: Session | Any, models: pa.Table, config: RunConfig | Any)
         mpc,
         filters,
         bladder,
+        reference=reference,
     )
     p0_bl = res.p0_lagged if mpc.bladder_input == "lagged" else res.p0
     pc_l, pc_r, valid = inner_pressures(p0_bl, models.column("cueing_d").to_numpy(), bladder)

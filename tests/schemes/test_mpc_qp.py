@@ -224,13 +224,19 @@ def test_receding_horizon_vs_batch_lstsq():
 
 
 def test_log_rate_output_consistent_with_model():
-    """p0 ramps between steps, so W_lp p0 at the log rate (FOH) hits the model's p0_hat."""
+    """p0 ramps between steps; its W_lp at the log rate meets the model's p0_hat at each step
+    and agrees with the generic FOH filter of schemes.models.filters in between."""
+    from schemes.models.filters import valve_lag
+
     t, p_ch, p_cu = _signal(2.0, 1)
     res = solve_mpc(t, p_ch, p_cu, MpcConfig(), FilterParameters())
     idx = np.rint((res.t_control[:-1] - t[0]) / 0.001).astype(int)
     np.testing.assert_allclose(res.p0[idx], res.states[:-1, 0], rtol=0, atol=1e-9)
-    # FOH is exact for a piecewise-linear input: agreement to round-off
+    # the closed-form lag within each step and the discrete model: round-off only
     np.testing.assert_allclose(res.p0_lagged[idx], res.states[:-1, 1], rtol=0, atol=1e-6)
+    # FOH is exact for a piecewise-linear input sampled at its corners (every 5th sample)
+    foh = valve_lag(t, res.p0, 0.1, method="foh")
+    np.testing.assert_allclose(res.p0_lagged, foh, rtol=0, atol=1e-8 * np.abs(res.p0).max())
     # between control instants p0 is the linear ramp of the held rate
     k = 17
     mid = idx[k] + 2

@@ -218,3 +218,19 @@ def test_bad_input():
         solve_mpc(t, p, p[:-1])
     with pytest.raises(ModelInputError, match="at least 2"):
         solve_mpc(t[:1], p[:1], p[:1])
+
+
+def test_models_perceived_columns_give_the_same_reference():
+    """With the models' W_hp columns the scheme skips its own filtering: same result."""
+    from schemes.models.filters import tactile_highpass
+
+    models = models_table(2.0)
+    t = models["t"].to_numpy()
+    plain = model_mpc(None, models, Cfg(MpcConfig()))
+    for w in ("chassis", "cueing"):
+        p = models[f"{w}_p_lat"].to_numpy()
+        models = models.append_column(f"{w}_p_lat_perceived", pa.array(tactile_highpass(t, p)))
+    fast = model_mpc(None, models, Cfg(MpcConfig()))
+    # W_hp is linear: W_hp p_ch - W_hp p_cu = W_hp (p_ch - p_cu) up to round-off
+    p0 = plain["p0"].to_numpy()
+    np.testing.assert_allclose(fast["p0"].to_numpy(), p0, rtol=0, atol=1e-9 * np.abs(p0).max())

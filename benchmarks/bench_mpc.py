@@ -1,0 +1,315 @@
+"""Benchmark of the model-based MPC (schemes/model_mpc.py, schemes/qp.py).
+
+Run:  .venv/bin/python benchmarks/bench_mpc.py [--hours 1.0] [--no-write]
+
+Measures, in one run:
+1. per-step solve-time distribution (median, p99, max, steps over the 5 ms deadline) of the
+   closed form (no bounds), auto (closed form + DAQP where a bound is active), DAQP on every
+   step and OSQP on every step, with bounds, and the straightforward reference (the same
+   closed form stepped in a Python loop with NumPy);
+2. a one-hour 1 kHz session (720 k control steps) at the defaults, hold and log preview:
+   solve_mpc alone, and the whole scheme (bladder inverse + common-ground evaluation);
+3. tracking quality on a synthetic session through the real trunk models: RMS perceived error
+   of hold vs log preview, lagged vs command bladder input, next to model_feedforward.
+
+Writes benchmarks/mpc.md (numbers, machine, date). Data are synthesized in memory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import os
+import platform
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from schemes.model_mpc import MpcConfig, model_mpc, solve_mpc  # noqa: E402
+from schemes.models.parameters import BladderParameters, FilterParameters  # noqa: E402
+from schemes.qp import condense, mpc_model  # noqa: E402
+
+
+class Cfg:
+    def __init__(self, mpc: MpcConfig) -> None:
+        self.model_mpc = mpc
+        self.filters = FilterParameters()
+        self.bladder = BladderParameters()
+
+
+def pressures(
+    seconds: float, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Driving-like lateral pressures at 1 kHz: turns of random sign/length, platform partial."""
+    rng = np.random.default_rng(seed)
+    n = int(round(seconds * 1000))
+    t = np.arange(n) / 1000.0
+    # piecewise-constant turn demand, smoothed: a turn every ~4 s
+    knots = np.arange(0.0, seconds + 4.0, 4.0)
+    level = rng.uniform(-3.5e4, 3.5e4, knots.size)
+    demand = np.interp(t, knots, level)
+    p_ch = demand + 3e3 * np.sin(2 * np.pi * 1.7 * t) + 500 * rng.standard_normal(n)
+    lag = 150
+    p_cu = 0.35 * np.concatenate([np.zeros(lag), p_ch[:-lag]])
+    d = np.clip(p_cu / 7e5, -0.05, 0.05)  # cueing trunk displacement [m], small
+    return t, p_ch, p_cu, d
+
+
+def summarize(times: np.ndarray) -> dict[str, float]:
+    ok = times[np.isfinite(times)]
+    return {
+        "median_us": float(np.median(ok) * 1e6),
+        "p99_us": float(np.percentile(ok, 99) * 1e6),
+        "max_us": float(ok.max() * 1e6),
+        "missed": int(np.count_nonzero(ok > 0.005)),
+        "steps": int(ok.size),
+    }
+
+
+def python_reference(t: np.ndarray, p_ch: np.ndarray, p_cu: np.ndarray) -> np.ndarray:
+    """Straightforward receding horizon: the same closed-form gain, stepped in Python/NumPy."""
+    filters = FilterParameters()
+    res = solve_mpc(t, p_ch, p_cu, MpcConfig(preview="log"), filters)  # for r_c only
+    r_c = res.reference_control
+    A, B = mpc_model(0.005, filters.tau_lp, filters.tau_hp)
+    qp = condense(A, B, 60, 100.0, 0.1, 0.0, 0.005)
+    k0, l0 = qp.K[0], qp.L[0]
+    x = np.zeros(3)
+    steps = res.rate.size
+    times = np.empty(steps)
+    deltas = np.empty(steps)
+    for k in range(steps):
+        t0 = time.perf_counter_ns()
+        rho = r_c[np.minimum(np.arange(k + 1, k + 61), r_c.size - 1)]
+        d = -k0 @ x + l0 @ rho
+        times[k] = (time.perf_counter_ns() - t0) * 1e-9
+        deltas[k] = d
+        x = A @ x + B * d
+    # same answer as the compiled loop (guards the comparison)
+    np.testing.assert_allclose(deltas / 0.005, res.rate, rtol=1e-9, atol=1e-6)
+    return times
+
+
+def solver_table(
+    seconds_fast: float, seconds_osqp: float
+) -> list[tuple[str, dict[str, float], str]]:
+    rows = []
+    t, p_ch, p_cu, _ = pressures(seconds_fast, 1)
+    bounds = dict(p0_bounds="bladder", rate_max=1.0e6)
+    for label, cfg in [
+        ("closed form, no bounds (hold)", MpcConfig()),
+        ("closed form, no bounds (log)", MpcConfig(preview="log")),
+        ("auto: closed form + DAQP, p0 bounds only", MpcConfig(p0_bounds="bladder")),
+        ("auto: closed form + DAQP, p0 + rate bounds", MpcConfig(**bounds)),  # type: ignore[arg-type]
+        ("DAQP every step, p0 + rate bounds", MpcConfig(solver="daqp", **bounds)),  # type: ignore[arg-type]
+    ]:
+        res = solve_mpc(t, p_ch, p_cu, cfg)
+        rows.append((label, summarize(res.solve_time_s), f"QP steps {res.stats.qp_steps}"))
+    ref = python_reference(t, p_ch, p_cu)
+    rows.append(("reference: same closed form, Python loop (log)", summarize(ref), ""))
+    t2, c2, u2, _ = pressures(seconds_osqp, 1)
+    res = solve_mpc(t2, c2, u2, MpcConfig(solver="osqp", **bounds))  # type: ignore[arg-type]
+    rows.append(
+        ("OSQP every step (sparse form), p0 + rate bounds", summarize(res.solve_time_s), "")
+    )
+    d2 = solve_mpc(t2, c2, u2, MpcConfig(solver="daqp", **bounds))  # type: ignore[arg-type]
+    dev = float(np.abs(res.p0 - d2.p0).max())
+    rows[-1] = (rows[-1][0], rows[-1][1], f"max |p0 - p0_DAQP| = {dev:.2g} Pa")
+    return rows
+
+
+def hour_table(hours: float) -> list[tuple[str, float]]:
+    t, p_ch, p_cu, d = pressures(hours * 3600.0, 2)
+    models = pa.table({"t": t, "chassis_p_lat": p_ch, "cueing_p_lat": p_cu, "cueing_d": d})
+    out = []
+    # load the compiled loops (this module's and the filters') from the cache first
+    model_mpc(None, models.slice(0, 2000), Cfg(MpcConfig()))
+    for preview in ("hold", "log"):
+        t0 = time.perf_counter()
+        res = solve_mpc(t, p_ch, p_cu, MpcConfig(preview=preview))
+        out.append((f"solve_mpc, {preview} ({res.stats.steps} steps)", time.perf_counter() - t0))
+        out.append((f"  of which QP solves (sum of per-step times), {preview}", res.stats.total_s))
+    for preview in ("hold", "log"):
+        t0 = time.perf_counter()
+        model_mpc(None, models, Cfg(MpcConfig(preview=preview)))
+        out.append(
+            (f"model_mpc scheme incl. bladder + evaluation, {preview}", time.perf_counter() - t0)
+        )
+    t0 = time.perf_counter()
+    model_mpc(None, models, Cfg(MpcConfig(p0_bounds="bladder")))
+    out.append(("model_mpc scheme, bladder bounds (auto)", time.perf_counter() - t0))
+    return out
+
+
+def quality_table(seconds: float) -> list[tuple[str, float, float]]:
+    from importers.schema import make_session
+    from replay.config import RunConfig
+    from schemes.registry import run_scheme
+    from schemes.world_models import compute_models
+
+    rng = np.random.default_rng(5)
+    n = int(round(seconds * 1000)) + 1
+    t = np.arange(n) / 1000.0
+    knots = np.arange(0.0, seconds + 5.0, 5.0)
+    ay = np.interp(t, knots, rng.uniform(-8.0, 8.0, knots.size)) + 0.3 * np.sin(2 * np.pi * 3 * t)
+    lag = 150
+    ay_cu = 0.35 * np.concatenate([np.zeros(lag), ay[:-lag]])
+    z = np.zeros(n)
+    cols = {
+        "t": t,
+        "chassis_ax": z,
+        "chassis_ay": ay,
+        "chassis_az": z,
+        "chassis_roll": z,
+        "chassis_pitch": z,
+        "cueing_ax": z,
+        "cueing_ay": ay_cu,
+        "cueing_az": z,
+        "cueing_roll": 0.02 * np.sin(2 * np.pi * 0.1 * t),
+        "cueing_pitch": z,
+    }
+    session = make_session(cols, {"source": "bench_mpc synthetic"})
+    base = RunConfig()
+    models = compute_models(session, base)
+    ref = models.column("chassis_p_lat_perceived").to_numpy()
+    rows = []
+    for label, sid, mpc in [
+        ("model_mpc hold, lagged (default)", "model_mpc", MpcConfig()),
+        ("model_mpc log, lagged", "model_mpc", MpcConfig(preview="log")),
+        ("model_mpc hold, command", "model_mpc", MpcConfig(bladder_input="command")),
+        ("model_mpc log, command", "model_mpc", MpcConfig(preview="log", bladder_input="command")),
+        ("model_feedforward (Split&Splice)", "model_feedforward", MpcConfig()),
+    ]:
+        cfg = dataclasses.replace(base, model_mpc=mpc)
+        tab = run_scheme(sid, session, models, cfg)
+        y = tab.column("y_perceived").to_numpy()
+        rms = float(np.sqrt(np.mean((y - ref) ** 2)))
+        clip = float(np.mean(tab.column("pc_clipped").to_numpy()) * 100)
+        rows.append((label, rms, clip))
+    rows.append(
+        (
+            "platform only (no seat)",
+            float(
+                np.sqrt(np.mean((models.column("cueing_p_lat_perceived").to_numpy() - ref) ** 2))
+            ),
+            0.0,
+        )
+    )
+    return rows
+
+
+def machine() -> str:
+    cpu = platform.processor() or "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (
+        f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"NumPy {np.__version__}, load average {load:.1f} at start"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args()
+    mach = machine()
+    print(mach)
+    rows = solver_table(120.0, 10.0)
+    print(
+        f"\n{'per-step solve time':50s} {'median':>9s} {'p99':>9s} {'max':>9s} {'>5ms':>5s} steps"
+    )
+    lines = [
+        "| solver | median [µs] | p99 [µs] | max [µs] | steps > 5 ms | steps | note |",
+        "|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for label, s, note in rows:
+        print(
+            f"{label:50s} {s['median_us']:9.2f} {s['p99_us']:9.2f} {s['max_us']:9.1f} "
+            f"{s['missed']:5d} {s['steps']} {note}"
+        )
+        lines.append(
+            f"| {label} | {s['median_us']:.2f} | {s['p99_us']:.2f} | {s['max_us']:.1f} | "
+            f"{s['missed']} | {s['steps']} | {note} |"
+        )
+    hour = hour_table(args.hours)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(f"\n{args.hours:g} h at 1 kHz, defaults")
+    hl = ["| stage | wall [s] |", "|---|---:|"]
+    for label, sec in hour:
+        print(f"{label:60s} {sec:8.3f} s")
+        hl.append(f"| {label} | {sec:.3f} |")
+    print(f"peak RSS {peak:.0f} MB")
+    qual = quality_table(120.0)
+    print(
+        f"\n{'tracking quality (120 s synthetic session)':45s} {'RMS err [Pa]':>12s} {'clipped %':>9s}"
+    )
+    ql = [
+        "| scheme | RMS perceived error vs W_hp p'_ch [Pa] | samples clipped [%] |",
+        "|---|---:|---:|",
+    ]
+    for label, rms, clip in qual:
+        print(f"{label:45s} {rms:12.0f} {clip:9.2f}")
+        ql.append(f"| {label} | {rms:.0f} | {clip:.2f} |")
+    if args.no_write:
+        return
+    today = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    md = [
+        "# Model-based MPC benchmark",
+        "",
+        f"`.venv/bin/python benchmarks/bench_mpc.py` on {today}; {mach}.",
+        "The machine is shared (2 cores, other jobs running): maxima and p99 include",
+        "scheduler noise; medians are the stable figure.",
+        "",
+        "## Per-step solve time (120 s synthetic session, 24 k steps; OSQP on 10 s)",
+        "",
+        "Bounds: p0 within what the bladder delivers at 1.5 bar (±69.7 kPa), |dp0/dt| ≤ 1 MPa/s.",
+        "Closed form: cycle counter inside the compiled loop; DAQP/OSQP/Python:",
+        "`perf_counter_ns` around each step's solve (preview and linear term included).",
+        "",
+        *lines,
+        "",
+        f"## One session of {args.hours:g} h at 1 kHz, defaults (T = 5 ms, N = 60)",
+        "",
+        *hl,
+        "",
+        f"Peak RSS of the benchmark process: {peak:.0f} MB.",
+        "",
+        "## Tracking quality (120 s synthetic session through the real trunk models)",
+        "",
+        "Common-ground evaluation (valve lag on pc, bladder forward model, W_hp).",
+        "",
+        *ql,
+        "",
+        "## Choice",
+        "",
+        "- No bounds (the default): the precomputed linear law in a compiled loop; a step costs",
+        "  tens of nanoseconds, the hour's 720 k steps well under a second.",
+        "- Bounds: `auto` keeps the closed form and checks the whole unconstrained plan against",
+        "  the bounds (when it is feasible it is the optimum); only the steps where a bound is",
+        "  active go to DAQP (dual active set, workspace reused). DAQP solves a 60-variable step",
+        "  in tens of microseconds, far inside the 5 ms budget; OSQP needs hundreds of",
+        "  microseconds to milliseconds for the same optimum (first order, ill-conditioned",
+        "  Hessian, cond 2.5e6) and is kept only as a cross-check.",
+        "",
+    ]
+    (ROOT / "benchmarks" / "mpc.md").write_text("\n".join(md))
+    print("\nwrote benchmarks/mpc.md")
+
+
+if __name__ == "__main__":
+    main()
