@@ -11,7 +11,7 @@ import numpy as np
 import pyarrow as pa
 from scipy import signal
 
-from replay.errors import InputError, MissingChannelError
+from replay.errors import ConfigError, InputError, MissingChannelError
 from replay.params import Validated, param
 from replay.results import RunResults
 from reports.turns import TURN_COLUMNS
@@ -72,9 +72,29 @@ class MetricsConfig(Validated):
         "nightly: and worse by at least this much in absolute terms (ignores noise on tiny errors)",
         ge=0,
     )
+    regression_min_abs_s: float = param(
+        0.05,
+        "s",
+        "nightly: the absolute floor for metrics in seconds (cue durations, onset delay)",
+        ge=0,
+    )
     regression_window: int = param(
         7, "nights", "nightly: trailing nights whose median is the reference", ge=1
     )
+    regression_metrics: tuple[str, ...] = param(
+        ("rms_err_perceived", "rms_err_total", "false_cue_s", "missing_cue_s"),
+        "",
+        "nightly: metrics (lower is better) checked for regressions, per scheme and turn",
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        unknown = [m for m in self.regression_metrics if m not in COLUMNS or m in _NOT_METRICS]
+        if unknown:
+            raise ConfigError(
+                f"metrics.regression_metrics: unknown metric(s) {', '.join(map(repr, unknown))}; "
+                f"known: {', '.join(k for k in COLUMNS if k not in _NOT_METRICS)}"
+            )
 
 
 BASELINE = "platform_only"
@@ -122,6 +142,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "missed_deadlines": ("1", "model_mpc: QP solves longer than deadline_s in the turn"),
 }
 
+_NOT_METRICS = ("scheme", "n_samples")
 _TURN_KEYS = ("turn_id", "occurrence", "lap", "direction", "t_entry", "t_apex", "t_exit", "s_apex")
 
 

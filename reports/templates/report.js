@@ -55,7 +55,8 @@
     for (const s of spec.series) {
       series.push({
         label: s.label, stroke: s.color, width: s.width || 1.25,
-        dash: s.dash || undefined, points: { show: false }, spanGaps: false,
+        dash: s.dash || undefined, spanGaps: !!s.points,
+        points: s.points ? { show: true, size: 7, fill: s.color } : { show: false },
       });
       data.push(s.y);
     }
@@ -69,6 +70,14 @@
       axes: [{ label: spec.xlabel || "t [s]" }, { label: spec.ylabel, size: 64 }],
       hooks: hooks,
     };
+    if (spec.categories) {  // x is an index into labels (nights)
+      const cats = spec.categories;
+      opts.scales.x.range = function () { return [-0.4, Math.max(cats.length - 0.6, 0.4)]; };
+      opts.axes[0].incrs = [1];
+      opts.axes[0].values = function (u, splits) {
+        return splits.map(v => (Number.isInteger(v) && cats[v] !== undefined ? cats[v] : ""));
+      };
+    }
     const u = new uPlot(opts, data, el);
     u.asreplayGroup = spec.group;
     (groups[spec.group] = groups[spec.group] || []).push(u);

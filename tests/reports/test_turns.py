@@ -207,3 +207,17 @@ def test_bad_inputs_named() -> None:
         TurnConfig(enter_ay=1.0, exit_ay=2.0)
     with pytest.raises(ConfigError, match="did you mean 'enter_ay'"):
         from_mapping(TurnConfig, {"enter_a": 2.0}, "turns")
+
+
+def test_demo_opening_is_four_turns_two_each_side() -> None:
+    # the built-in Calabogie-like demo: Kink (left), Jacques (right), Gilles (right, linked to
+    # Jacques), Easy (left): the acceptance criterion, on the synthesizer's own signals
+    synth = pytest.importorskip("importers.synth.session")
+    s = synth.synthesize("opening", 0)
+    rows = detect_turns(s.t, s.chassis_ay, distance=s.chassis_distance, lap=s.lap).to_pylist()
+    assert [r["direction"] for r in rows] == ["left", "right", "right", "left"]
+    assert [r["turn_id"] for r in rows] == ["T01", "T02", "T03", "T04"]
+    # Jacques and Gilles: two turns, one complex; the Kink and Easy stand alone
+    assert [r["complex"] for r in rows] == ["T01", "T02", "T02", "T04"]
+    assert not any(r["chicane"] or r["partial"] for r in rows)
+    assert all(abs(r["peak_ay"]) > 4.0 for r in rows)  # real corners, not vibration

@@ -1,0 +1,649 @@
+"""The nightly run: every new session of a folder, metrics into a history, trends, regressions.
+
+:func:`run_nightly` runs each session of ``sessions_dir`` that the history does not hold yet
+for this configuration (parallel across cores, one process per session), appends its per-turn
+metrics to a DuckDB history (``history.duckdb``), writes a report page per session and an index
+page with the trends over nights, and flags regressions: a metric of a scheme on a turn worse,
+this night, than its median over the previous ``regression_window`` nights by more than
+``regression_margin`` (relative) and the absolute floor of its unit.
+
+History tables (DuckDB)::
+
+    sessions  (session_sha, config_hash) primary key; night, name, path, created_utc,
+              n_turns, report
+    metrics   (session_sha, config_hash, scheme, occurrence) primary key; night, name,
+              turn_id, lap, direction, t_entry, s_apex and every metric of reports.metrics
+    failures  (night, session_sha, config_hash) primary key; name, path, error
+
+Inserting with ``INSERT OR IGNORE`` on those keys makes a rerun add nothing twice; a session
+is not run again once the history holds it for the same configuration hash.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import datetime as _dt
+import json
+import math
+import multiprocessing as mp
+import os
+import traceback
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import duckdb
+import numpy as np
+import pyarrow as pa
+
+from replay.errors import AsreplayError, InputError, OutputError
+from replay.progress import Progress, ensure
+from reports.metrics import COLUMNS, MetricsConfig, metrics_schema
+
+SESSION_SUFFIXES = (".mcap", ".parquet", ".arrow", ".feather", ".csv", ".mat", ".mf4", ".mdf")
+"""File suffixes treated as sessions (anything else in the folder is ignored)."""
+
+HIGHER_IS_BETTER = frozenset({"corr_total", "corr_at_lag"})
+
+_METRIC_COLS = [n for n in COLUMNS if n not in ("scheme",)]
+
+
+@dataclass(frozen=True)
+class Regression:
+    """One metric of one scheme on one turn, worse than its trailing median."""
+
+    scheme: str
+    turn_id: str
+    metric: str
+    value: float
+    reference: float
+    nights: int
+
+    @property
+    def change(self) -> float:
+        """Relative change against the reference (positive = worse)."""
+        if self.reference == 0 or not math.isfinite(self.reference):
+            return math.inf
+        sign = -1.0 if self.metric in HIGHER_IS_BETTER else 1.0
+        return sign * (self.value - self.reference) / abs(self.reference)
+
+
+@dataclass
+class SessionOutcome:
+    """What happened to one session file this night."""
+
+    path: Path
+    name: str
+    status: str  # "ran", "known" (already in the history), "failed"
+    sha256: str = ""
+    error: str = ""
+    n_turns: int = 0
+    report: Path | None = None
+    best: str = ""
+
+
+@dataclass
+class NightlyOutcome:
+    """The night's result; ``exit_code`` is 0 when clean, 1 on any regression or failure."""
+
+    night: str
+    config_hash: str
+    out_dir: Path
+    history: Path
+    index: Path
+    sessions: list[SessionOutcome] = field(default_factory=list)
+    regressions: list[Regression] = field(default_factory=list)
+
+    @property
+    def failures(self) -> list[SessionOutcome]:
+        return [s for s in self.sessions if s.status == "failed"]
+
+    @property
+    def exit_code(self) -> int:
+        return 1 if self.failures or self.regressions else 0
+
+
+# ---------------------------------------------------------------------------------------------
+# history store
+
+
+def _sql_type(t: pa.DataType) -> str:
+    if pa.types.is_integer(t):
+        return "BIGINT"
+    if pa.types.is_floating(t):
+        return "DOUBLE"
+    return "VARCHAR"
+
+
+def open_history(path: Path) -> duckdb.DuckDBPyConnection:
+    """Open (creating if needed) the DuckDB history at ``path``."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        con = duckdb.connect(str(path))
+    except (OSError, duckdb.Error) as exc:
+        raise OutputError(f"cannot open the nightly history {path}: {exc}") from exc
+    schema = metrics_schema()
+    metric_cols = ", ".join(
+        f'"{f.name}" {_sql_type(f.type)}'
+        for f in schema
+        if f.name
+        not in ("turn_id", "occurrence", "lap", "direction", "t_entry", "s_apex", "scheme")
+        and f.name in COLUMNS
+    )
+    con.execute(
+        "CREATE TABLE IF NOT EXISTS sessions (session_sha VARCHAR, config_hash VARCHAR, "
+        "night VARCHAR, name VARCHAR, path VARCHAR, created_utc VARCHAR, n_turns BIGINT, "
+        "report VARCHAR, PRIMARY KEY (session_sha, config_hash))"
+    )
+    con.execute(
+        "CREATE TABLE IF NOT EXISTS metrics (session_sha VARCHAR, config_hash VARCHAR, "
+        "scheme VARCHAR, occurrence BIGINT, night VARCHAR, name VARCHAR, turn_id VARCHAR, "
+        f"lap BIGINT, direction VARCHAR, t_entry DOUBLE, s_apex DOUBLE, {metric_cols}, "
+        "PRIMARY KEY (session_sha, config_hash, scheme, occurrence))"
+    )
+    con.execute(
+        "CREATE TABLE IF NOT EXISTS failures (night VARCHAR, session_sha VARCHAR, "
+        "config_hash VARCHAR, name VARCHAR, path VARCHAR, error VARCHAR, "
+        "PRIMARY KEY (night, session_sha, config_hash))"
+    )
+    return con
+
+
+def _known(con: duckdb.DuckDBPyConnection, config_hash: str) -> set[str]:
+    rows = con.execute("SELECT session_sha FROM sessions WHERE config_hash = ?", [config_hash])
+    return {r[0] for r in rows.fetchall()}
+
+
+def _store(
+    con: duckdb.DuckDBPyConnection,
+    night: str,
+    config_hash: str,
+    outcome: SessionOutcome,
+    metrics: pa.Table,
+    created: str,
+) -> None:
+    n = metrics.num_rows
+    extra = pa.table(
+        {
+            "session_sha": [outcome.sha256] * n,
+            "config_hash": [config_hash] * n,
+            "night": [night] * n,
+            "name": [outcome.name] * n,
+        }
+    )
+    keep = ["scheme", "occurrence", "turn_id", "lap", "direction", "t_entry", "s_apex"] + [
+        c for c in _METRIC_COLS if c in metrics.column_names
+    ]
+    rows = pa.Table.from_arrays(
+        extra.columns + [metrics.column(c) for c in keep], names=extra.column_names + keep
+    )
+    cols = ", ".join(f'"{c}"' for c in rows.column_names)
+    con.execute("BEGIN TRANSACTION")
+    try:
+        con.register("new_metrics", rows)
+        con.execute(f"INSERT OR IGNORE INTO metrics ({cols}) SELECT {cols} FROM new_metrics")
+        con.unregister("new_metrics")
+        con.execute(
+            "INSERT OR IGNORE INTO sessions VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            [
+                outcome.sha256,
+                config_hash,
+                night,
+                outcome.name,
+                str(outcome.path),
+                created,
+                outcome.n_turns,
+                str(outcome.report) if outcome.report else None,
+            ],
+        )
+        con.execute("COMMIT")
+    except BaseException:
+        con.execute("ROLLBACK")
+        raise
+
+
+# ---------------------------------------------------------------------------------------------
+# one session (runs in a worker process)
+
+
+def _session_name(path: Path, sha: str) -> str:
+    return f"{path.stem}-{sha[:8]}"
+
+
+def _run_one(path: str, sha: str, out_dir: str, config: Any) -> dict[str, Any]:
+    """Import, run, report one session; never raises (a failure is returned as text)."""
+    p = Path(path)
+    name = _session_name(p, sha)
+    try:
+        from importers import load_session
+        from replay.pipeline import run_results
+        from replay.results import write_run
+        from reports.html import rank_schemes, run_metrics, write_session_report
+
+        s = config.session
+        session = load_session(
+            p,
+            mapping=s.mapping or None,
+            rate_hz=s.rate_hz,
+            time_source=s.time_source,
+            recover=s.recover,
+            allow_gaps=s.allow_gaps,
+            max_gap_s=s.max_gap_s,
+        )
+        results = run_results(session, config)
+        results.run_info["input"] = {"path": str(p), "sha256": sha, "mapping": s.mapping or None}
+        results.run_info["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        runs = Path(out_dir) / "runs"
+        write_run(results, runs / name)
+        report = write_session_report(results, Path(out_dir) / "sessions" / f"{name}.html")
+        metrics, mcfg = run_metrics(results)
+        ranking = rank_schemes(results, metrics, mcfg)
+        return {
+            "ok": True,
+            "metrics": metrics,
+            "report": str(report),
+            "n_turns": int(len(set(metrics.column("occurrence").to_pylist())))
+            if metrics.num_rows
+            else 0,
+            "best": ranking[0]["scheme"] if ranking and ranking[0].get("rank") == 1 else "",
+        }
+    except AsreplayError as exc:
+        return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+    except Exception as exc:  # an unexpected bug must not stop the other sessions either
+        tb = traceback.format_exception_only(type(exc), exc)
+        return {"ok": False, "error": "unexpected " + "".join(tb).strip()}
+
+
+# ---------------------------------------------------------------------------------------------
+# regressions and trends
+
+
+def _night_values(
+    con: duckdb.DuckDBPyConnection, metrics_list: Sequence[str]
+) -> dict[tuple[str, str, str], dict[str, float]]:
+    """(scheme, turn_id, metric) -> {night: mean over that night's sessions and laps}."""
+    out: dict[tuple[str, str, str], dict[str, float]] = {}
+    for metric in metrics_list:
+        rows = con.execute(
+            f'SELECT scheme, turn_id, night, avg("{metric}") FROM metrics '
+            f'WHERE "{metric}" IS NOT NULL AND isfinite("{metric}") '
+            "GROUP BY scheme, turn_id, night"
+        ).fetchall()
+        for scheme, turn_id, night, value in rows:
+            out.setdefault((scheme, turn_id, metric), {})[night] = float(value)
+    return out
+
+
+def _floor(metric: str, config: MetricsConfig) -> float:
+    unit = COLUMNS[metric][0]
+    if unit == "Pa":
+        return config.regression_min_abs_pa
+    if unit == "s":
+        return config.regression_min_abs_s
+    return 0.0
+
+
+def find_regressions(
+    con: duckdb.DuckDBPyConnection, night: str, config: MetricsConfig
+) -> list[Regression]:
+    """Every (scheme, turn, metric) of ``night`` worse than its trailing median.
+
+    The reference is the median of the per-night means over the ``regression_window`` nights
+    before ``night`` (nights sort as text: ISO dates). A value is a regression when it is worse
+    than the reference by more than ``regression_margin`` times the reference's magnitude and by
+    more than the unit's absolute floor (``regression_min_abs_pa``, ``regression_min_abs_s``).
+    """
+    found = []
+    values = _night_values(con, config.regression_metrics)
+    for (scheme, turn_id, metric), by_night in sorted(values.items()):
+        if night not in by_night:
+            continue
+        prev = sorted(n for n in by_night if n < night)[-config.regression_window :]
+        if not prev:
+            continue
+        ref = float(np.median([by_night[n] for n in prev]))
+        value = by_night[night]
+        worse = (ref - value) if metric in HIGHER_IS_BETTER else (value - ref)
+        if worse > config.regression_margin * abs(ref) and worse > _floor(metric, config):
+            found.append(Regression(scheme, turn_id, metric, value, ref, len(prev)))
+    return found
+
+
+# ---------------------------------------------------------------------------------------------
+# the index page
+
+
+def _index_html(
+    con: duckdb.DuckDBPyConnection, outcome: NightlyOutcome, config: MetricsConfig
+) -> str:
+    from reports import html as H
+
+    nights = [
+        r[0] for r in con.execute("SELECT DISTINCT night FROM metrics ORDER BY night").fetchall()
+    ]
+    if outcome.night not in nights:
+        nights.append(outcome.night)
+        nights.sort()
+    per_night = con.execute(
+        "SELECT night, count(*), sum(n_turns) FROM sessions GROUP BY night ORDER BY night"
+    ).fetchall()
+    failed = dict(con.execute("SELECT night, count(*) FROM failures GROUP BY night").fetchall())
+    # regressions of every night (so the trend table shows where they started)
+    reg_by_night = {n: len(find_regressions(con, n, config)) for n in nights}
+
+    body = []
+    state = (
+        '<span class="badge ok">clean</span>'
+        if outcome.exit_code == 0
+        else f'<span class="badge bad">{len(outcome.regressions)} regression(s), '
+        f"{len(outcome.failures)} failure(s)</span>"
+    )
+    body.append(
+        f"<section><h2>Night {H._esc(outcome.night)} {state}</h2>"
+        f'<p class="note">configuration {H._esc(outcome.config_hash[:12])}; history '
+        f"{H._esc(outcome.history.name)}; a regression is a metric worse than its median over "
+        f"the previous {config.regression_window} night(s) by more than "
+        f"{100 * config.regression_margin:.0f} % and {config.regression_min_abs_pa:.0f} Pa / "
+        f"{config.regression_min_abs_s:.2f} s; metrics checked: "
+        f"{H._esc(', '.join(config.regression_metrics))}.</p></section>"
+    )
+    rows = []
+    attrs = []
+    for s in outcome.sessions:
+        link = (
+            f'<a href="{H._esc(os.path.relpath(s.report, outcome.out_dir))}">report</a>'
+            if s.report
+            else "–"
+        )
+        rows.append(
+            (
+                H._esc(s.name),
+                H._esc(s.status),
+                str(s.n_turns) if s.status != "failed" else "–",
+                H._esc(s.best or "–"),
+                link,
+                f'<td class="wrap">{H._esc(s.error)}</td>',
+            )
+        )
+        attrs.append(' class="failed"' if s.status == "failed" else "")
+    body.append(
+        '<section id="sessions"><h2>Sessions of this night</h2>'
+        + H._table(
+            ["session", "status", "turns", "best scheme", "page", "error"],
+            rows,
+            left=2,
+            row_attrs=attrs,
+        )
+        + '<p class="note">status: ran (new tonight), known (already in the history for this '
+        "configuration: not run again), failed (the others went on).</p></section>"
+    )
+    reg_rows = []
+    for r in sorted(outcome.regressions, key=lambda r: (-r.change, r.scheme, r.turn_id)):
+        unit = COLUMNS[r.metric][0]
+        scale, shown = (1e-3, "kPa") if unit == "Pa" else (1.0, unit)
+        reg_rows.append(
+            (
+                f"{H._swatch(H._color_of(r.scheme))}{H._esc(r.scheme)}",
+                H._esc(r.turn_id),
+                H._esc(r.metric),
+                f"{H._fmt(r.value, scale)} {shown}",
+                f"{H._fmt(r.reference, scale)} {shown}",
+                f'<td class="worse">{100 * r.change:+.0f} %</td>'
+                if math.isfinite(r.change)
+                else '<td class="worse">new (was 0)</td>',
+                str(r.nights),
+            )
+        )
+    counts: dict[str, int] = {}
+    for r in outcome.regressions:
+        counts[r.scheme] = counts.get(r.scheme, 0) + 1
+    by_scheme = ", ".join(
+        f"{H._esc(k)} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1])
+    )
+    body.append(
+        '<section id="regressions"><h2>Regressions</h2>'
+        + (f'<p class="note">per scheme: {by_scheme}; worst first.</p>' if counts else "")
+        + (
+            H._table(
+                ["scheme", "turn", "metric", "tonight", "trailing median", "change", "nights"],
+                reg_rows,
+                left=3,
+            )
+            if reg_rows
+            else '<p class="note">None.</p>'
+        )
+        + "</section>"
+    )
+    sess_by_night = {n: (c, t) for n, c, t in per_night}
+    night_rows = [
+        (
+            H._esc(n),
+            str(sess_by_night.get(n, (0, 0))[0]),
+            str(sess_by_night.get(n, (0, 0))[1] or 0),
+            str(failed.get(n, 0)),
+            f'<td class="{"worse" if reg_by_night.get(n) else ""}">{reg_by_night.get(n, 0)}</td>',
+        )
+        for n in nights
+    ]
+    body.append(
+        '<section id="nights"><h2>Nights</h2>'
+        + H._table(["night", "sessions", "turns", "failed", "regressions"], night_rows)
+    )
+    # trends: per scheme, the night's mean of each checked metric over all turns
+    plots = []
+    for metric in config.regression_metrics:
+        rows_m = con.execute(
+            f'SELECT scheme, night, avg("{metric}") FROM metrics WHERE "{metric}" IS NOT NULL '
+            f'AND isfinite("{metric}") GROUP BY scheme, night ORDER BY scheme, night'
+        ).fetchall()
+        by_scheme: dict[str, dict[str, float]] = {}
+        for scheme, n, v in rows_m:
+            by_scheme.setdefault(scheme, {})[n] = float(v)
+        if not by_scheme:
+            continue
+        unit = COLUMNS[metric][0]
+        scale, shown = (1e-3, "kPa") if unit == "Pa" else (1.0, unit)
+        plots.append(
+            {
+                "id": f"trend-{metric}",
+                "title": f"{metric}: mean over turns, per night",
+                "ylabel": shown,
+                "xlabel": "night",
+                "group": "trend",
+                "shade": False,
+                "categories": nights,
+                "height": 240,
+                "x": list(range(len(nights))),
+                "series": [
+                    {
+                        "label": scheme,
+                        "color": H._color_of(scheme),
+                        "width": 1.8,
+                        "points": True,
+                        "y": [(round(vals[n] * scale, 4) if n in vals else None) for n in nights],
+                    }
+                    for scheme, vals in sorted(by_scheme.items())
+                ],
+            }
+        )
+    body.append(
+        '<h3>Trends</h3><div class="grid2">'
+        + "".join(f'<div class="plot" id="{p["id"]}"></div>' for p in plots)
+        + "</div></section>"
+    )
+    data = {"plots": plots, "turns": [], "map": None, "t_range": [0, max(len(nights) - 1, 1)]}
+    return H._page("asreplay nightly", f"night {outcome.night}", "".join(body), data)
+
+
+# ---------------------------------------------------------------------------------------------
+# the night
+
+
+def find_sessions(sessions_dir: Path) -> list[Path]:
+    """Session files under ``sessions_dir`` (recursively, hidden files skipped), sorted."""
+    if not sessions_dir.is_dir():
+        raise InputError(f"{sessions_dir}: not a folder of sessions")
+    return sorted(
+        p
+        for p in sessions_dir.rglob("*")
+        if p.is_file()
+        and p.suffix.lower() in SESSION_SUFFIXES
+        and not any(part.startswith(".") for part in p.relative_to(sessions_dir).parts)
+    )
+
+
+def run_nightly(
+    sessions_dir: str | Path,
+    out_dir: str | Path,
+    history: str | Path | None = None,
+    config: Any | None = None,
+    jobs: int | None = None,
+    progress: Progress | None = None,
+    *,
+    night: str | None = None,
+) -> NightlyOutcome:
+    """Run every new session of ``sessions_dir``; update the history, the pages, the verdict.
+
+    Parameters
+    ----------
+    sessions_dir : folder of session logs (see :data:`SESSION_SUFFIXES`), searched recursively
+    out_dir : where ``index.html``, ``sessions/<name>.html`` and ``runs/<name>/`` go
+    history : the DuckDB history file (default ``out_dir/history.duckdb``)
+    config : a ``replay.config.RunConfig`` (default: the defaults); its ``metrics`` table holds
+        the regression thresholds
+    jobs : worker processes (default: the number of cores; 1 runs in this process)
+    progress : receives one stage advanced per session, and a notice per failure
+    night : the night's label (default: today's UTC date, ``YYYY-MM-DD``); nights sort as text
+
+    Returns
+    -------
+    NightlyOutcome
+        ``exit_code`` 1 when a session failed or a regression was found, else 0.
+    """
+    from replay.config import RunConfig, config_hash
+
+    sessions_dir, out_dir = Path(sessions_dir), Path(out_dir)
+    config = config if config is not None else RunConfig()
+    cfg_hash = config_hash(config)
+    night = night or _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d")
+    history_path = Path(history) if history is not None else out_dir / "history.duckdb"
+    prog = ensure(progress)
+    files = find_sessions(sessions_dir)
+
+    from importers import file_sha256
+
+    outcome = NightlyOutcome(
+        night=night,
+        config_hash=cfg_hash,
+        out_dir=out_dir,
+        history=history_path,
+        index=out_dir / "index.html",
+    )
+    con = open_history(history_path)
+    try:
+        known = _known(con, cfg_hash)
+        todo: list[SessionOutcome] = []
+        for p in files:
+            try:
+                sha = file_sha256(p)
+            except (OSError, AsreplayError) as exc:
+                outcome.sessions.append(
+                    SessionOutcome(p, p.stem, "failed", error=f"cannot read: {exc}")
+                )
+                continue
+            s = SessionOutcome(p, _session_name(p, sha), "known" if sha in known else "ran", sha)
+            if s.status == "known":
+                row = con.execute(
+                    "SELECT n_turns, report FROM sessions WHERE session_sha = ? AND config_hash = ?",
+                    [sha, cfg_hash],
+                ).fetchone()
+                if row:
+                    s.n_turns = int(row[0] or 0)
+                    s.report = Path(row[1]) if row[1] else None
+            else:
+                todo.append(s)
+            outcome.sessions.append(s)
+
+        workers = jobs if jobs is not None else (os.cpu_count() or 1)
+        with prog.stage(f"nightly {night}: {len(todo)} new session(s)", total=len(todo)) as bar:
+            if workers <= 1 or len(todo) <= 1:
+                for s in todo:
+                    _finish(
+                        con,
+                        night,
+                        cfg_hash,
+                        s,
+                        _run_one(str(s.path), s.sha256, str(out_dir), config),
+                        prog,
+                    )
+                    bar.advance(1)
+            else:
+                ctx = mp.get_context("spawn")  # no fork of a process holding a DuckDB handle
+                with cf.ProcessPoolExecutor(
+                    max_workers=min(workers, len(todo)), mp_context=ctx
+                ) as pool:
+                    futures = {
+                        pool.submit(_run_one, str(s.path), s.sha256, str(out_dir), config): s
+                        for s in todo
+                    }
+                    for fut in cf.as_completed(futures):
+                        s = futures[fut]
+                        try:
+                            result = fut.result()
+                        except Exception as exc:  # a worker died (killed, out of memory)
+                            result = {"ok": False, "error": f"worker failed: {exc}"}
+                        _finish(con, night, cfg_hash, s, result, prog)
+                        bar.advance(1)
+        outcome.regressions = find_regressions(con, night, config.metrics)
+        text = _index_html(con, outcome, config.metrics)
+    finally:
+        con.close()
+    from reports.html import _write
+
+    _write(outcome.index, text)
+    summary = {
+        "night": night,
+        "config_hash": cfg_hash,
+        "exit_code": outcome.exit_code,
+        "sessions": [
+            {"name": s.name, "status": s.status, "error": s.error, "path": str(s.path)}
+            for s in outcome.sessions
+        ],
+        "regressions": [
+            {
+                "scheme": r.scheme,
+                "turn_id": r.turn_id,
+                "metric": r.metric,
+                "value": r.value,
+                "reference": r.reference,
+            }
+            for r in outcome.regressions
+        ],
+    }
+    _write(out_dir / "nightly.json", json.dumps(summary, indent=2) + "\n")
+    return outcome
+
+
+def _finish(
+    con: duckdb.DuckDBPyConnection,
+    night: str,
+    cfg_hash: str,
+    s: SessionOutcome,
+    result: dict[str, Any],
+    prog: Progress,
+) -> None:
+    if not result.get("ok"):
+        s.status = "failed"
+        s.error = str(result.get("error", "unknown error"))
+        con.execute(
+            "INSERT OR IGNORE INTO failures VALUES (?, ?, ?, ?, ?, ?)",
+            [night, s.sha256, cfg_hash, s.name, str(s.path), s.error],
+        )
+        prog.notice(f"{s.path.name}: {s.error}")
+        return
+    s.report = Path(result["report"])
+    s.n_turns = int(result["n_turns"])
+    s.best = str(result.get("best", ""))
+    created = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    _store(con, night, cfg_hash, s, result["metrics"], created)
