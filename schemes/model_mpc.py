@@ -344,9 +344,10 @@ def _condensed(
     return A, B, condense(A, B, n, we, wp, wr, ts)
 
 
-def _preview(r_c: np.ndarray, k: int, n: int, log: bool) -> np.ndarray:
+def _preview(r_c: np.ndarray, k: int, n: int, log: bool) -> np.ndarray | float:
+    """The reference over the horizon at step k (a scalar when held)."""
     if not log:
-        return np.full(n, r_c[k])
+        return float(r_c[k])
     idx = np.minimum(np.arange(k + 1, k + 1 + n), r_c.shape[0] - 1)
     return np.asarray(r_c[idx])
 

@@ -248,25 +248,33 @@ class DaqpSolver:
         self.ms = n if bounds.has_rate else 0
         self.model: Any = daqp.Model()
         self.ready = False
+        # limit vectors filled in place each step (rate rows constant, p0 rows shift by p0_0:
+        # the first row of A is [1, 0, 0], so Phi_p x0 = p0_0 for every j)
+        m = self.ms + self.A.shape[0]
+        self.up, self.lo = np.empty(m), np.empty(m)
+        self.up[: self.ms], self.lo[: self.ms] = bounds.delta_max, -bounds.delta_max
+        self.p0_hi = float(_finite(np.array(bounds.p0_max)))
+        self.p0_lo = float(_finite(np.array(bounds.p0_min)))
+        self.f = np.empty(n)
+        self.fr_sum = qp.F_r.sum(axis=1)
 
     def _limits(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        b = self.bounds
-        up: list[np.ndarray] = []
-        lo: list[np.ndarray] = []
-        if self.ms:
-            up.append(np.full(self.n, b.delta_max))
-            lo.append(np.full(self.n, -b.delta_max))
         if self.A.shape[0]:
-            shift = self.qp.Phi_p @ x0
-            up.append(_finite(b.p0_max - shift))
-            lo.append(_finite(b.p0_min - shift))
-        if not up:
-            return np.zeros(0), np.zeros(0)
-        return np.concatenate(up), np.concatenate(lo)
+            p = float(x0[0])
+            self.up[self.ms :] = self.p0_hi - p
+            self.lo[self.ms :] = self.p0_lo - p
+        return self.up, self.lo
 
-    def solve(self, x0: np.ndarray, rho: np.ndarray) -> tuple[np.ndarray, int]:
-        """Optimal increments and the number of active-set iterations for state x0, preview rho."""
-        f = self.qp.F_x @ x0 + self.qp.F_r @ rho
+    def solve(self, x0: np.ndarray, rho: np.ndarray | float) -> tuple[np.ndarray, int]:
+        """Optimal increments and the number of active-set iterations for state x0.
+
+        ``rho`` is the reference preview (N values) or a scalar held over the horizon.
+        """
+        f = np.dot(self.qp.F_x, x0, out=self.f)
+        if np.ndim(rho) == 0:
+            f += self.fr_sum * float(rho)
+        else:
+            f += self.qp.F_r @ rho
         up, lo = self._limits(x0)
         if not self.ready:
             flag, _ = self.model.setup(self.qp.H, f, self.A, up, lo)
@@ -278,7 +286,7 @@ class DaqpSolver:
         x, _, flag, info = self.model.solve()
         if flag < 1:
             raise ConfigError(f"DAQP did not solve the MPC QP (exit flag {flag})")
-        return np.asarray(x, dtype=np.float64), int(info["iterations"])
+        return np.array(x, dtype=np.float64), int(info["iterations"])  # copy: DAQP reuses x
 
 
 class OsqpSolver:
@@ -350,12 +358,16 @@ class OsqpSolver:
         self.eps_abs, self.eps_rel = eps_abs, eps_rel
         self.ready = False
 
-    def solve(self, x0: np.ndarray, rho: np.ndarray) -> tuple[np.ndarray, int]:
-        """Optimal increments and the number of ADMM iterations for state x0, preview rho."""
+    def solve(self, x0: np.ndarray, rho: np.ndarray | float) -> tuple[np.ndarray, int]:
+        """Optimal increments and the number of ADMM iterations for state x0, preview rho.
+
+        ``rho`` is the reference preview (N values) or a scalar held over the horizon.
+        """
         n = self.n
         q = np.zeros(self.nv)
+        rho_v = np.broadcast_to(np.asarray(rho, dtype=np.float64), (n,))
         # d/dx of w_e (rho_j - cz.x_j)^2 = -2 w_e rho_j cz
-        q[n:] = np.kron(-2.0 * self.we * np.asarray(rho), self.cz)
+        q[n:] = np.kron(-2.0 * self.we * rho_v, self.cz)
         lo, up = self.lo.copy(), self.up.copy()
         ax0 = self.A_d @ x0
         lo[:3] = ax0
