@@ -398,12 +398,12 @@ def _index_html(
     counts: dict[str, int] = {}
     for r in outcome.regressions:
         counts[r.scheme] = counts.get(r.scheme, 0) + 1
-    by_scheme = ", ".join(
+    per_scheme = ", ".join(
         f"{H._esc(k)} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1])
     )
     body.append(
         '<section id="regressions"><h2>Regressions</h2>'
-        + (f'<p class="note">per scheme: {by_scheme}; worst first.</p>' if counts else "")
+        + (f'<p class="note">per scheme: {per_scheme}; worst first.</p>' if counts else "")
         + (
             H._table(
                 ["scheme", "turn", "metric", "tonight", "trailing median", "change", "nights"],
