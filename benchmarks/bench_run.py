@@ -87,6 +87,7 @@ def main() -> int:
     from schemes.registry import SCHEME_IDS
 
     duration = args.minutes * 60.0
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="asreplay-bench-run-") as tmp:
         tmpd = Path(tmp)
         t0 = time.perf_counter()
@@ -99,6 +100,7 @@ def main() -> int:
             write_table(synthetic_session(duration).table, src)
             # the generator's arrays are gone; measure the run's own memory from here
         t_make = time.perf_counter() - t0
+        print(f"input written in {t_make:.1f} s")
         size_mb = Path(src).stat().st_size / 1e6
         rss_before = peak_rss_gb()
 
@@ -116,13 +118,16 @@ def main() -> int:
     timings = res.run_info["timings_s"]
     n = res.session.table.num_rows
     mpc = res.run_info["summary"].get("model_mpc", {}).get("solve_time", {})
-    rows = [(k, v) for k, v in timings.items() if k != "total"]
+    rss_stage = res.run_info.get("peak_rss_mb", {})
+    rows = [
+        (k, v, rss_stage.get(k, float("nan")) / 1e3) for k, v in timings.items() if k != "total"
+    ]
     print(
         f"session: {duration:.0f} s at 1 kHz = {n} samples ({args.source}, {size_mb:.0f} MB input)"
     )
-    print(f"{'stage':<40} {'time [s]':>10}")
-    for k, v in rows:
-        print(f"{k:<40} {v:>10.2f}")
+    print(f"{'stage':<40} {'time [s]':>10} {'peak RSS after [GB]':>20}")
+    for k, v, r in rows:
+        print(f"{k:<40} {v:>10.2f} {r:>20.2f}")
     print(f"{'total wall (run_session)':<40} {wall:>10.2f}")
     print(f"peak RSS {rss:.2f} GB (before the run: {rss_before:.2f} GB); output {out_mb:.0f} MB")
     if mpc:
@@ -139,7 +144,8 @@ def main() -> int:
             "",
             f"Measured {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')} on "
             f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
-            f"the machine is shared with other work, so figures are an upper bound.",
+            f"load average before the run {load_before:.1f} (the machine is shared with other "
+            "work: figures are an upper bound).",
             "",
             f"Session: {duration:.0f} s at 1 kHz ({n} samples, {args.source}: "
             f"{'in-memory generator written as canonical Parquet' if args.source == 'memory' else 'importers.synth MCAP'}, "
@@ -149,10 +155,10 @@ def main() -> int:
             "Floor: < 60 s wall, < 4 GB peak RSS. "
             f"**Result: {wall:.1f} s, {rss:.2f} GB peak RSS: {'met' if ok else 'NOT met'}.**",
             "",
-            "| stage | time [s] |",
-            "|---|---:|",
-            *(f"| {k} | {v:.2f} |" for k, v in rows),
-            f"| **total (run_session wall)** | **{wall:.2f}** |",
+            "| stage | time [s] | peak RSS after it [GB] |",
+            "|---|---:|---:|",
+            *(f"| {k} | {v:.2f} | {r:.2f} |" for k, v, r in rows),
+            f"| **total (run_session wall)** | **{wall:.2f}** | **{rss:.2f}** |",
             "",
             f"Output folder: {out_mb:.0f} MB (zstd Parquet).",
         ]
@@ -166,7 +172,7 @@ def main() -> int:
             "",
             "`scheme.<id>` includes the common-ground evaluation of that scheme (valve lag, bladder",
             "forward model, tactile high-pass); `write` is the atomic write of every Parquet file",
-            "and run.json; `input_hash` is the SHA-256 of the input file.",
+            "and run.json; `import` includes the SHA-256 of the input file (computed beside it).",
         ]
         (ROOT / "benchmarks" / "run.md").write_text("\n".join(lines) + "\n")
         print("wrote benchmarks/run.md")

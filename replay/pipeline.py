@@ -20,6 +20,7 @@ import math
 import platform
 import time
 from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -79,10 +80,28 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def _release_memory() -> None:
+    """Hand Arrow's freed blocks back to the OS (mimalloc keeps them otherwise).
+
+    The importer's intermediate tables would otherwise stay resident for the whole run: about
+    a quarter of the peak memory of a one-hour session.
+    """
+    pa.default_memory_pool().release_unused()
+
+
+def _peak_rss_mb() -> float:
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not on Windows
+        return math.nan
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+
+
 class _Timer:
     def __init__(self, progress: Progress) -> None:
         self.progress = progress
         self.timings: dict[str, float] = {}
+        self.peak_rss_mb: dict[str, float] = {}
 
     @contextmanager
     def stage(self, key: str, label: str) -> Iterator[None]:
@@ -91,6 +110,8 @@ class _Timer:
             yield
             bar.advance(1)
         self.timings[key] = round(time.perf_counter() - t0, 6)
+        _release_memory()
+        self.peak_rss_mb[key] = round(_peak_rss_mb(), 1)
 
 
 def _finite_stats(x: np.ndarray) -> dict[str, float]:
@@ -188,7 +209,8 @@ def run_results(
     RunResults
         ``run_info`` has ``versions``, ``config`` (every parameter), ``config_hash``,
         ``schemes``, ``session`` (metadata, samples, rate, duration), ``timings_s`` per stage,
-        ``summary`` per scheme (:func:`scheme_summary`), ``notes``.
+        ``summary`` per scheme (:func:`scheme_summary`), ``peak_rss_mb`` (the process's peak
+        resident memory after each stage [MiB]), ``notes``.
 
     Raises
     ------
@@ -230,6 +252,7 @@ def run_results(
         **timer.timings,
         "total": round(time.perf_counter() - t_start, 6),
     }
+    results.run_info["peak_rss_mb"] = timer.peak_rss_mb
     results.run_info["notes"] = notes
     for note in notes:
         ensure(progress).notice(note)
@@ -293,13 +316,16 @@ def run_session(
         raise InputError(f"{session_path}: no such session file")
     prog = ensure(progress)
     t0 = time.perf_counter()
-    with prog.stage("import", total=1) as bar:
-        session = _import(session_path, config, mapping)
-        bar.advance(1)
+    # the input hash (hashlib releases the GIL) runs beside the import
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        sha_job = pool.submit(file_sha256, session_path)
+        with prog.stage("import", total=1) as bar:
+            session = _import(session_path, config, mapping)
+            bar.advance(1)
+        sha = sha_job.result()
+    _release_memory()
     t_import = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    sha = file_sha256(session_path)
-    t_hash = time.perf_counter() - t0
+    rss_import = _peak_rss_mb()
     results = run_results(session, config, ids, progress)
     results.run_info["input"] = {
         "path": str(session_path),
@@ -310,7 +336,10 @@ def run_session(
     results.run_info["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     timings = results.run_info["timings_s"]
     timings["import"] = round(t_import, 6)
-    timings["input_hash"] = round(t_hash, 6)
+    results.run_info["peak_rss_mb"] = {
+        "import": round(rss_import, 1),
+        **results.run_info["peak_rss_mb"],
+    }
     t0 = time.perf_counter()
     with prog.stage("write", total=1) as bar:
         # run.json is written in this stage, so its own write time is only in memory

@@ -124,7 +124,8 @@ def test_run_session_writes_everything(tmp_path, session_file):
     assert info["input"]["sha256"] == hashlib.sha256(session_file.read_bytes()).hexdigest()
     assert info["schemes"] == ["actual", "model_feedforward"]
     assert info["config"] == config_to_dict(RunConfig())
-    assert {"import", "models", "scheme.actual", "input_hash"} <= set(info["timings_s"])
+    assert {"import", "models", "scheme.actual", "turns", "metrics"} <= set(info["timings_s"])
+    assert info["peak_rss_mb"]["import"] > 0
     assert set(info["versions"]) >= {"asreplay", "numpy", "scipy", "pyarrow", "numba", "rerun"}
     back = load_run(out)
     for sid in ("actual", "model_feedforward"):
