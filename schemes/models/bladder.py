@@ -98,7 +98,7 @@ def _positive_root(q: FloatArray, eps: FloatArray, r0: float) -> FloatArray:
     ``eps x^2 = q x + q r0`` bounds it. Vectorized: converged entries drop out.
     """
     x = np.maximum(np.sqrt(2.0 * q), np.cbrt(2.0 * q * r0))
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         # a tighter bound when eps dominates: eps x^2 >= q x + q r0 for x >= this
         xe = (q + np.sqrt(q * q + 4.0 * eps * q * r0)) / (2.0 * eps)
     x = np.where(eps > 0, np.minimum(x, np.where(np.isfinite(xe), xe, np.inf)), x)

@@ -158,10 +158,13 @@ def _run(
         # substeps: <= max_step and short against the local mechanical rates (RK4 stability)
         d2 = d * d
         rate = (c2 * d2 + c0 + s1) / m + math.sqrt((3.0 * k2 * d2 + k0 + s0) / m)
-        nsub = max(math.ceil(dt / max_step), math.ceil(dt * rate / 0.5), 1)
-        hs = dt / nsub
         f0, df = fext[k], fext[k + 1] - fext[k]
         g0, dg = gn[k], gn[k + 1] - gn[k]
+        # ... and resolve fast changes of the friction scale (a jump of a_x across 0 by braking
+        # changes the bristle rate sigma0 |v| / g twentyfold within one sample)
+        gjump = abs(dg) / min(g0, g0 + dg) / 0.05
+        nsub = max(math.ceil(dt / max_step), math.ceil(dt * rate / 0.5), math.ceil(gjump), 1)
+        hs = dt / nsub
         for j in range(nsub):
             l0 = j / nsub
             lm = (j + 0.5) / nsub

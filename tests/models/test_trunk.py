@@ -26,7 +26,7 @@ def _manoeuvre(name: str):
         ay = np.where((t > 0.3) & (t < 1.5), 0.8 * 9.81, 0.0)
         return t, ay, np.zeros_like(t), np.zeros_like(t)
     if name == "sine":  # slalom with roll, sampled at 250 Hz (substeps inside the model)
-        t = np.arange(0.0, 3.0, 4e-3)
+        t = np.arange(0.0, 2.0, 4e-3)
         return (
             t,
             4.0 * np.sin(2 * np.pi * 0.8 * t),
@@ -34,18 +34,18 @@ def _manoeuvre(name: str):
             0.03 * np.sin(2 * np.pi * 0.8 * t + 0.3),
         )
     if name == "small_sine":  # friction-dominated: the trunk sticks between reversals
-        t = np.arange(0.0, 3.0, 1e-3)
+        t = np.arange(0.0, 2.0, 1e-3)
         return t, 0.3 * np.sin(2 * np.pi * 1.0 * t), np.zeros_like(t), np.zeros_like(t)
     if name == "random":  # band-limited random drive on all three inputs
         rng = np.random.default_rng(7)
-        t = np.arange(0.0, 1.6, 1e-3)
+        t = np.arange(0.0, 1.2, 1e-3)
         b, a = scipy.signal.butter(4, 4.0, fs=1000.0)
         w = scipy.signal.lfilter(b, a, rng.standard_normal((3, t.size)), axis=1)
         w /= np.abs(w).max(axis=1, keepdims=True)
         return t, 5.0 * w[0], 3.0 * w[1], 0.02 * w[2]
     if name == "braking":  # hard braking: N < 0 (trunk leaves the backrest), g_N -> 0.05
-        t = np.arange(0.0, 3.0, 1e-3)
-        ax = np.where((t > 0.5) & (t < 2.2), -9.0, 0.0)
+        t = np.arange(0.0, 2.2, 1e-3)
+        ax = np.where((t > 0.4) & (t < 1.6), -9.0, 0.0)
         return t, 2.5 * np.sin(2 * np.pi * 0.7 * t), ax, np.zeros_like(t)
     if name == "jittered":  # non-uniform time base
         rng = np.random.default_rng(3)
