@@ -234,3 +234,23 @@ def test_models_perceived_columns_give_the_same_reference():
     # W_hp is linear: W_hp p_ch - W_hp p_cu = W_hp (p_ch - p_cu) up to round-off
     p0 = plain["p0"].to_numpy()
     np.testing.assert_allclose(fast["p0"].to_numpy(), p0, rtol=0, atol=1e-9 * np.abs(p0).max())
+
+
+@pytest.mark.parametrize("rate_hz", [200.0, 120.0, 400.0])  # no control instant half-way
+def test_other_log_rates(rate_hz):
+    """Log slower than, equal to or not a multiple of the control rate: one record per step,
+    on the nearest sample (the slowest kept when several steps share one)."""
+    t = np.arange(0.0, 2.0, 1.0 / rate_hz)
+    p_ch = 2e4 * np.sin(2 * np.pi * 0.5 * t)
+    res = solve_mpc(t, p_ch, 0.3 * p_ch)
+    steps = res.rate.size
+    assert steps == math.ceil((t[-1] - t[0]) / 0.005 - 1e-9)
+    models = pa.table(
+        {"t": t, "chassis_p_lat": p_ch, "cueing_p_lat": 0.3 * p_ch, "cueing_d": 0.0 * t}
+    )
+    st = model_mpc(None, models, Cfg(MpcConfig()))["solve_time_s"].to_numpy()
+    # the samples nearest the control instants t0 + 5 ms k, k < steps
+    near = np.unique(np.clip(np.rint(np.arange(steps) * 0.005 * rate_hz), 0, t.size - 1))
+    assert np.flatnonzero(np.isfinite(st)).tolist() == near.astype(int).tolist()
+    # p0 at the log samples is the ramp between the control instants
+    np.testing.assert_allclose(res.p0, np.interp(t, res.t_control, res.states[:, 0]), atol=1e-8)
