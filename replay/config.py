@@ -29,28 +29,20 @@ from typing import Any
 import tomli_w
 
 from replay.errors import ConfigError
-from replay.params import Validated, from_mapping, param, to_mapping
+from replay.params import Validated, from_mapping, param
 from reports.metrics import MetricsConfig
 from reports.turns import TurnConfig
 from schemes.actual import ActualConfig, actual_preset
 from schemes.actual_enhanced import ActualEnhancedConfig
 from schemes.haptic_feedforward import HapticFeedforwardConfig
 from schemes.model_feedforward import FeedforwardConfig, ModelFeedforwardConfig
+from schemes.model_mpc import MpcConfig
 from schemes.models.parameters import (
     BladderParameters,
     FilterParameters,
     HapticParameters,
     TrunkParameters,
 )
-
-try:  # the MPC core lands separately; until then its table is empty
-    from schemes.model_mpc import MpcConfig
-except ImportError:  # pragma: no cover - transitional
-
-    @dataclass(frozen=True)
-    class MpcConfig(Validated):  # type: ignore[no-redef]
-        """Model-based MPC (3.3, 3.21): not available in this build."""
-
 
 __all__ = [
     "RunConfig",
@@ -178,9 +170,22 @@ def load_config(path: str | Path) -> RunConfig:
     return config_from_mapping(data, str(path))
 
 
+def _plain(obj: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if dataclasses.is_dataclass(v):
+            out[f.name] = _plain(v)
+        elif isinstance(v, tuple):
+            out[f.name] = list(v)
+        else:
+            out[f.name] = v
+    return out
+
+
 def config_to_dict(cfg: RunConfig | None = None) -> dict[str, Any]:
-    """Every parameter of ``cfg`` (defaults included) as plain JSON/TOML-ready data."""
-    return to_mapping(cfg if cfg is not None else RunConfig())
+    """Every parameter of ``cfg``, defaults included, as JSON-ready data (unset values: None)."""
+    return _plain(cfg if cfg is not None else RunConfig())
 
 
 def config_hash(cfg: RunConfig | None = None) -> str:

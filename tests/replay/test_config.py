@@ -62,12 +62,16 @@ def test_non_default_round_trip(tmp_path):
             '[actual]\npreset = "vi-offline-2018"\ntrunk_gain = 1.1\n'
             "[bladder]\nceiling_pa = 1.2e5\n"
             '[model_feedforward]\npolicy = "consistency"\n'
-            "[filters]\ntau_lp = 0.05\n",
+            "[filters]\ntau_lp = 0.05\n"
+            '[model_mpc]\nhorizon = 30\nrate_max = 2.0e6\npreview = "log"\n',
         )
     )
     again = load_config(write(tmp_path, default_config_toml(cfg)))
     assert again == cfg
     assert again.bladder.ceiling_pa == 1.2e5 and again.actual.trunk_gain == 1.1
+    assert again.model_mpc.horizon == 30 and again.model_mpc.rate_max == 2.0e6
+    # an unset optional value is recorded as None (JSON null) in the run's configuration
+    assert config_to_dict(RunConfig())["model_mpc"]["rate_max"] is None
 
 
 @pytest.mark.parametrize(
@@ -80,6 +84,10 @@ def test_non_default_round_trip(tmp_path):
         ('[actual]\npreset = "vi-2019"\n', r"\[actual\]\.preset = 'vi-2019'"),
         ('[model_feedforward]\npolicy = "best"\n', r"policy = 'best' is not one of"),
         ("[filters]\ntau_hp = 0\n", r"\[filters\]\.tau_hp = 0"),
+        (
+            "[model_mpc]\nhorizn = 10\n",
+            r"unknown key \[model_mpc\]\.horizn; did you mean 'horizon'",
+        ),
         ("[bladder]\nceiling_pa = 1.0e4\n", r"ceiling_pa = 10000.0 must be > offset_pa"),
         ("[actual]\ncutoff_lat_hz = 120.0\n", r"cutoff_lat_hz = 120.0 must be below half"),
     ],
