@@ -103,6 +103,29 @@ class NightlyOutcome:
     def exit_code(self) -> int:
         return 1 if self.failures or self.regressions else 0
 
+    def render(self, max_regressions: int = 10) -> str:
+        """A plain-text summary for the terminal (the CLI prints it)."""
+        ran = sum(s.status == "ran" for s in self.sessions)
+        known = sum(s.status == "known" for s in self.sessions)
+        lines = [
+            f"night {self.night}: {ran} session(s) run, {known} already in the history, "
+            f"{len(self.failures)} failed, {len(self.regressions)} regression(s)"
+        ]
+        for s in self.failures:
+            lines.append(f"  FAILED {s.path}: {s.error}")
+        worst = sorted(self.regressions, key=lambda r: (-r.change, r.scheme, r.turn_id))
+        for r in worst[:max_regressions]:
+            change = f"{100 * r.change:+.0f} %" if math.isfinite(r.change) else "new"
+            lines.append(
+                f"  REGRESSION {r.scheme} {r.turn_id} {r.metric}: {r.value:.4g} vs trailing "
+                f"median {r.reference:.4g} ({change})"
+            )
+        if len(worst) > max_regressions:
+            lines.append(f"  … and {len(worst) - max_regressions} more (see the index page)")
+        lines.append(f"index   {self.index}")
+        lines.append(f"history {self.history}")
+        return "\n".join(lines)
+
 
 # ---------------------------------------------------------------------------------------------
 # history store

@@ -222,3 +222,11 @@ def test_index_page_in_chromium(nights: dict[str, Any], tmp_path: Path) -> None:
         n_reg = b.eval("document.querySelectorAll('#regressions tbody tr').length")
         assert n_reg == len(nights["second"].regressions)
         b.screenshot(tmp_path / "index.png")
+
+
+def test_render_names_failures_and_regressions(nights: dict[str, Any]) -> None:
+    text = nights["second"].render(max_regressions=3)
+    assert "2 session(s) run" in text and "1 failed" in text
+    assert "FAILED" in text and "corrupt.mcap" in text
+    assert text.count("REGRESSION") == 3
+    assert f"{len(nights['second'].regressions)} regression(s)" in text
