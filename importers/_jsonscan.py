@@ -5,8 +5,9 @@ dict per message: about 10^5 messages/s. Here a decompressed chunk is scanned on
 kernel that walks the record framing (MCAP spec, "Chunk" records) and a minimal JSON tokenizer
 over each message payload, writing only the requested numeric leaves into a float64 matrix.
 
-Field paths are identified by the 64-bit FNV-1a hash of their text (``a.b[2].c``), computed
-incrementally while walking the document, so arbitrary key order and extra keys are fine.
+Field paths are identified by a 64-bit FNV-style hash of their keys (8 bytes per multiply)
+and array indexes (:func:`path_hash`), computed incrementally while walking the document, so
+arbitrary key order and extra keys are fine. Keys containing JSON escapes are hashed raw.
 
 Numbers are parsed as ``mantissa * 10**exponent`` with up to 19 significant digits: exact (the
 classic fast path) when the mantissa is below 2**53 and |exponent| <= 22, otherwise within a
@@ -16,7 +17,7 @@ couple of ulp of the correctly rounded value, far below any sensor's resolution.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 FNV_OFFSET = np.uint64(0xCBF29CE484222325)
 FNV_PRIME = np.uint64(0x100000001B3)
@@ -32,18 +33,40 @@ _NUMCHAR[[ord(c) for c in "0123456789.+-eE"]] = True
 _POW10 = np.array([10.0**k for k in range(309)], dtype=np.float64)
 
 
+def _mix(h: int, x: int) -> int:
+    return ((h ^ x) * 0x100000001B3) & _MASK
+
+
 def path_hash(path: str) -> int:
-    """FNV-1a of a field path's UTF-8 text, as the kernel computes it while walking a document."""
+    """Hash of a field path (``a.b[2].c``) as the kernel computes it while walking a document.
+
+    Per key: mix in KEY_TAG, the key's UTF-8 bytes as little-endian 8-byte words, its length;
+    per array index: mix in IDX_TAG ^ index; mix(h, x) = (h ^ x) * FNV_PRIME mod 2**64.
+    """
+    import re
+
     h = 0xCBF29CE484222325
-    for b in path.encode():
-        h ^= b
-        h = (h * 0x100000001B3) & _MASK
+    for key, idx in re.findall(r"([^.\[\]]+)|\[(\d+)\]", path):
+        if idx:
+            h = _mix(h, IDX_TAG ^ int(idx))
+        else:
+            raw = key.encode()
+            h = _mix(h, KEY_TAG)
+            for k in range(0, len(raw), 8):
+                h = _mix(h, int.from_bytes(raw[k : k + 8], "little"))
+            h = _mix(h, len(raw))
     return h
 
 
+KEY_TAG = 0x2F2F2F2F2F2F2F2F
+IDX_TAG = 0x9E3779B97F4A7C15
+_KEY_TAG = np.uint64(KEY_TAG)
+_IDX_TAG = np.uint64(IDX_TAG)
+
+
 @njit(cache=True, inline="always")
-def _fnv_byte(h: np.uint64, b: np.uint8) -> np.uint64:
-    return (h ^ np.uint64(b)) * FNV_PRIME
+def _mixn(h: np.uint64, x: np.uint64) -> np.uint64:
+    return (h ^ x) * FNV_PRIME
 
 
 @njit(cache=True, inline="always")
@@ -59,7 +82,7 @@ def _u16(buf: np.ndarray, p: int) -> int:
     return int(buf[p]) | (int(buf[p + 1]) << 8)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def scan_records(buf: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, int]:
     """Walk the records of a decompressed chunk.
 
@@ -170,7 +193,7 @@ def _parse_number(buf: np.ndarray, i: int, end: int) -> tuple[float, int]:
     return (-v if neg else v), i
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _skip_ws(buf: np.ndarray, i: int, end: int) -> int:
     while i < end and (buf[i] == 32 or buf[i] == 10 or buf[i] == 13 or buf[i] == 9):
         i += 1
@@ -178,13 +201,42 @@ def _skip_ws(buf: np.ndarray, i: int, end: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def _lookup(wanted: np.ndarray, nw: int, h: np.uint64, bloom: np.ndarray) -> int:
-    if not bloom[h & np.uint64(255)]:
+def _lookup(wanted: np.ndarray, s: int, nw: int, h: np.uint64, bloom: np.ndarray) -> int:
+    if not bloom[s, h >> np.uint64(56)]:
         return -1
     for k in range(nw):
-        if wanted[k] == h:
+        if wanted[s, k] == h:
             return k
     return -1
+
+
+@njit(cache=True, inline="always")
+def _parse_key(buf: np.ndarray, i: int, end: int, base: np.uint64) -> tuple[bool, np.uint64, int]:
+    """Parse ``"key" :`` at ``buf[i]``; return (ok, hash of base + key, index after the colon)."""
+    if i >= end or buf[i] != 34:
+        return False, base, i
+    start = i + 1
+    j = start
+    while j < end and buf[j] != 34:
+        if buf[j] == 92:  # escaped character: hashed raw
+            j += 1
+        j += 1
+    if j >= end:
+        return False, base, j
+    h = _mixn(base, _KEY_TAG)
+    w0 = start
+    while w0 < j:
+        word = np.uint64(0)
+        stop = min(w0 + 8, j)
+        for k in range(w0, stop):
+            word |= np.uint64(buf[k]) << np.uint64(8 * (k - w0))
+        h = _mixn(h, word)
+        w0 = stop
+    h = _mixn(h, np.uint64(j - start))
+    i = _skip_ws(buf, j + 1, end)
+    if i >= end or buf[i] != 58:  # ':'
+        return False, h, i
+    return True, h, i + 1
 
 
 @njit(cache=True)
@@ -193,23 +245,24 @@ def _parse_json(
     i: int,
     end: int,
     wanted: np.ndarray,
-    nw: int,
+    s: int,
     bloom: np.ndarray,
-    out: np.ndarray,
+    values: np.ndarray,
+    m: int,
     st_hash: np.ndarray,
     st_arr: np.ndarray,
     st_idx: np.ndarray,
 ) -> bool:
-    """Walk one JSON document in ``buf[i:end]``; store wanted numeric leaves into ``out``.
-
-    ``bloom[h & 255]`` is a quick reject for path hashes that are not wanted; ``st_*`` are the
-    container stack (preallocated by the caller, its size bounds the nesting depth).
+    """Walk one JSON document in ``buf[i:end]``; store the wanted numeric leaves of slot ``s``
+    into ``values[m]``. ``bloom[s, h >> 56]`` rejects most unwanted paths at once; ``st_*``
+    are the container stack (preallocated; its size bounds the nesting depth).
     """
+    nw = wanted.shape[1]
     max_depth = st_hash.size
     depth = 0
     hv = FNV_OFFSET  # path hash of the value about to be parsed
     while True:
-        # ---- parse a value whose path hash is hv
+        # ---- a value whose path hash is hv
         i = _skip_ws(buf, i, end)
         if i >= end:
             return False
@@ -228,17 +281,14 @@ def _parse_json(
                 i += 1
                 depth -= 1
             elif c == 91:
-                hv = _fnv_byte(st_hash[depth - 1], np.uint8(91))
-                hv = _fnv_byte(hv, np.uint8(48))
-                hv = _fnv_byte(hv, np.uint8(93))
+                hv = _mixn(hv, _IDX_TAG)
                 continue
             else:
-                # first key
-                ok, hv, i = _parse_key(buf, i, end, st_hash[depth - 1], depth == 1)
+                ok, hv, i = _parse_key(buf, i, end, hv)
                 if not ok:
                     return False
                 continue
-        elif c == 34:  # string: skip
+        elif c == 34:  # a string: skipped
             i += 1
             while i < end and buf[i] != 34:
                 if buf[i] == 92:
@@ -248,7 +298,7 @@ def _parse_json(
                 return False
             i += 1
         elif c == 116 or c == 102 or c == 110:  # true false null
-            k = _lookup(wanted, nw, hv, bloom)
+            k = _lookup(wanted, s, nw, hv, bloom)
             if c == 116:
                 val, step = 1.0, 4
             elif c == 102:
@@ -258,15 +308,15 @@ def _parse_json(
             if i + step > end:
                 return False
             if k >= 0:
-                out[k] = val
+                values[m, k] = val
             i += step
         else:
-            k = _lookup(wanted, nw, hv, bloom)
+            k = _lookup(wanted, s, nw, hv, bloom)
             if k >= 0:
                 val, j = _parse_number(buf, i, end)
                 if j < 0:
                     return False
-                out[k] = val
+                values[m, k] = val
                 i = j
             else:
                 j = i
@@ -287,19 +337,10 @@ def _parse_json(
                 i += 1
                 if st_arr[depth - 1]:
                     st_idx[depth - 1] += 1
-                    hv = _fnv_byte(st_hash[depth - 1], np.uint8(91))
-                    idx = st_idx[depth - 1]
-                    # digits of idx, most significant first
-                    div = 1
-                    while div * 10 <= idx:
-                        div *= 10
-                    while div > 0:
-                        hv = _fnv_byte(hv, np.uint8(48 + (idx // div) % 10))
-                        div //= 10
-                    hv = _fnv_byte(hv, np.uint8(93))
+                    hv = _mixn(st_hash[depth - 1], _IDX_TAG ^ np.uint64(st_idx[depth - 1]))
                 else:
                     i = _skip_ws(buf, i, end)
-                    ok, hv, i = _parse_key(buf, i, end, st_hash[depth - 1], depth == 1)
+                    ok, hv, i = _parse_key(buf, i, end, st_hash[depth - 1])
                     if not ok:
                         return False
                 break
@@ -312,34 +353,7 @@ def _parse_json(
                 return False
 
 
-@njit(cache=True)
-def _parse_key(
-    buf: np.ndarray, i: int, end: int, base: np.uint64, root: bool
-) -> tuple[bool, np.uint64, int]:
-    """Parse ``"key" :`` at ``buf[i]``; return (ok, hash of base.key, index after the colon)."""
-    h = base
-    if i >= end or buf[i] != 34:
-        return False, h, i
-    if not root:
-        h = _fnv_byte(h, np.uint8(46))  # '.'
-    i += 1
-    while i < end and buf[i] != 34:
-        if buf[i] == 92:
-            h = _fnv_byte(h, buf[i])
-            i += 1
-            if i >= end:
-                return False, h, i
-        h = _fnv_byte(h, buf[i])
-        i += 1
-    if i >= end:
-        return False, h, i
-    i = _skip_ws(buf, i + 1, end)
-    if i >= end or buf[i] != 58:  # ':'
-        return False, h, i
-    return True, h, i + 1
-
-
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def message_offsets(buf: np.ndarray, n_msgs: int) -> np.ndarray:
     """Byte offsets of the ``n_msgs`` Message records of a chunk (framing already checked)."""
     offs = np.empty(n_msgs, dtype=np.int64)
@@ -355,7 +369,7 @@ def message_offsets(buf: np.ndarray, n_msgs: int) -> np.ndarray:
     return offs
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True)
 def decode_messages(
     buf: np.ndarray,
     offsets: np.ndarray,
@@ -363,16 +377,15 @@ def decode_messages(
     json_slot: np.ndarray,
     wanted: np.ndarray,
     n_wanted: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Decode the Message records at ``offsets`` of a decompressed chunk.
 
     ``chan_slot[channel_id]`` is the output slot of a channel (-1: skip it); ``json_slot[slot]``
     says whether the slot is JSON (values parsed here) or not (payload offsets returned for a
     Python decoder). ``wanted[slot, k]`` are the path hashes wanted for the slot.
 
-    Returns ``(slot, log_time, values, data_offset, data_length, first_bad)`` for every message
-    (``slot`` -1 for skipped channels); ``first_bad`` is the index of the first message whose
-    JSON is malformed, -1 if none.
+    Returns ``(slot, log_time, values, data_offset, data_length, bad)`` for every message
+    (``slot`` -1 for skipped channels); ``bad`` flags messages whose JSON is malformed.
     """
     n_msgs = offsets.size
     slot = np.empty(n_msgs, dtype=np.int32)
@@ -385,10 +398,11 @@ def decode_messages(
     bloom = np.zeros((wanted.shape[0], 256), dtype=np.bool_)
     for s_ in range(wanted.shape[0]):
         for k in range(n_wanted[s_]):
-            bloom[s_, wanted[s_, k] & np.uint64(255)] = True
-    # blocks of messages, one container stack per block (numba threads share nothing else)
-    n_blocks = max(1, min(64, n_msgs // 256))
-    for b in prange(n_blocks):
+            bloom[s_, wanted[s_, k] >> np.uint64(56)] = True
+    # serial on purpose: a parallel region per chunk costs more than it saves when the
+    # cores are shared (measured 20 us/message under load); blocks keep the loop simple
+    n_blocks = 1
+    for b in range(n_blocks):
         st_hash = np.empty(64, dtype=np.uint64)
         st_arr = np.empty(64, dtype=np.bool_)
         st_idx = np.empty(64, dtype=np.int64)
@@ -407,22 +421,8 @@ def decode_messages(
             data_len[m] = length - 22
             if s >= 0 and json_slot[s]:
                 ok = _parse_json(
-                    buf,
-                    body + 22,
-                    end,
-                    wanted[s],
-                    n_wanted[s],
-                    bloom[s],
-                    values[m],
-                    st_hash,
-                    st_arr,
-                    st_idx,
+                    buf, body + 22, end, wanted, s, bloom, values, m, st_hash, st_arr, st_idx
                 )
                 if not ok:
                     bad[m] = True
-    first_bad = -1
-    for m in range(n_msgs):
-        if bad[m]:
-            first_bad = m
-            break
-    return slot, log_time, values, data_off, data_len, first_bad
+    return slot, log_time, values, data_off, data_len, bad

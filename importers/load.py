@@ -146,6 +146,8 @@ def load_session(
         raw = reader.read(needed)
     for w in caught:
         warnings.warn(str(w.message), w.category, stacklevel=2)
+    for text in reader.warnings:
+        warnings.warn(f"{path}: {text}", UserWarning, stacklevel=2)
     tunit = m.time_unit or reader.time_unit or "s"
     tfac = U.factor(tunit, "time", where=f"{where}: time column: ")
     if tfac != 1.0:

@@ -235,72 +235,107 @@ class McapReader(Reader):
             return None
         return np.frombuffer(raw, dtype=np.uint8)
 
-    def _chunk_records(self, buf: np.ndarray, pos: int) -> np.ndarray | None:
-        """Note the schemas/channels inside a chunk; return its message offsets."""
-        count, offs, ops, status = js.scan_records(buf)
-        raw = buf.tobytes() if offs.size else b""
-        for off, op in zip(offs.tolist(), ops.tolist(), strict=True):
-            (length,) = struct.unpack_from("<Q", raw, off + 1)
-            self._note_record(op, raw[off + 9 : off + 9 + length])
-        if status != js.OK:
-            self._damaged(f"chunk at byte {pos} has corrupt record framing")
-            # the messages before the bad record are intact
-        return js.message_offsets(buf, count)
-
     # -- iteration over message batches ---------------------------------------------------
+    def _stage1(self, op: int, body: bytes, pos: int) -> tuple[np.ndarray, Any] | None:
+        """Decompress a chunk and find its records (runs in a worker thread)."""
+        if op == OP_CHUNK:
+            buf = self._chunk_data(body, pos)
+            if buf is None:
+                return None
+        else:  # a message record outside any chunk
+            buf = np.frombuffer(struct.pack("<BQ", op, len(body)) + body, dtype=np.uint8)
+        return buf, js.scan_records(buf)
+
+    def _stage2(
+        self, buf: np.ndarray, pos: int, scan: Any, slots: dict[int, int], want_json: bool
+    ) -> Any:
+        """In file order: note the chunk's schemas/channels, then queue the decoding."""
+        count, offs, ops, status = scan
+        if offs.size:
+            raw = buf.tobytes()
+            for off, opc in zip(offs.tolist(), ops.tolist(), strict=True):
+                (length,) = struct.unpack_from("<Q", raw, off + 1)
+                self._note_record(opc, raw[off + 9 : off + 9 + length])
+            self._refresh(slots)
+        if status != js.OK:
+            # the messages before the bad record are intact
+            self._damaged(f"chunk at byte {pos} has corrupt record framing")
+        offsets = js.message_offsets(buf, count)
+        arr = self._arrays
+        json_slots = arr[1] if want_json else np.zeros_like(arr[1])
+        return offsets, (buf, offsets, arr[0], json_slots, arr[2], arr[3])
+
+    def _finish(self, buf: np.ndarray, offsets: np.ndarray, pos: int, out: Any) -> Any:
+        sl, lt, vals, doff, dlen, bad = out
+        if bad.any():
+            first = int(np.flatnonzero(bad)[0])
+            ch = self._channels.get(int(js._u16(buf, int(offsets[first]) + 9)))
+            self._damaged(
+                f"{int(bad.sum())} message(s) of the chunk at byte {pos} are not valid JSON "
+                f"(first: message {first} of the chunk, topic {ch.topic if ch else '?'})"
+            )
+            keep = ~bad
+            sl, lt, vals, doff, dlen = sl[keep], lt[keep], vals[keep], doff[keep], dlen[keep]
+        return buf, sl, lt, vals, doff, dlen
+
     def _batches(
         self, slots: dict[int, int], want_json: bool, stop: Any = None
     ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-        """Yield decoded message batches (per chunk, or per loose message record)."""
-        with open(self.path, "rb") as fh:
-            for op, body, pos in self._records(fh):
-                if op in (OP_SCHEMA, OP_CHANNEL):
-                    self._note_record(op, body)
-                    self._refresh(slots)
-                    continue
-                if op == OP_CHUNK:
-                    buf = self._chunk_data(body, pos)
-                    if buf is None:
-                        continue
-                elif op == OP_MESSAGE:
-                    buf = np.frombuffer(struct.pack("<BQ", op, len(body)) + body, dtype=np.uint8)
-                elif op == OP_DATA_END:
-                    # the summary repeats schemas/channels; nothing more to decode
-                    continue
-                else:
-                    continue
-                known = len(self._channels)
-                offsets = self._chunk_records(buf, pos)
-                if offsets is None or offsets.size == 0:
-                    continue
-                if len(self._channels) != known:
-                    self._refresh(slots)
-                arr = self._arrays
-                sl, lt, vals, doff, dlen, bad = js.decode_messages(
-                    buf,
-                    offsets,
-                    arr[0],
-                    arr[1] if want_json else np.zeros_like(arr[1]),
-                    arr[2],
-                    arr[3],
-                )
-                if bad >= 0:
-                    ch = self._channels.get(int(js._u16(buf, int(offsets[bad]) + 9)))
-                    topic = ch.topic if ch else "?"
-                    self._damaged(
-                        f"message {bad} of the chunk at byte {pos} (topic {topic}) is not valid JSON"
-                    )
-                    keep = np.arange(sl.size) != bad
-                    sl, lt, vals, doff, dlen = (
-                        sl[keep],
-                        lt[keep],
-                        vals[keep],
-                        doff[keep],
-                        dlen[keep],
-                    )
-                yield buf, sl, lt, vals, doff, dlen
-                if stop is not None and stop():
+        """Yield decoded message batches (per chunk, or per loose message record), in order.
+
+        Two worker threads decompress and decode chunks (zstandard and the numba kernels
+        release the GIL); schemas and channels are noted in file order between the two stages
+        so that a channel is known before any later chunk is decoded. At most ``window``
+        chunks are in flight: memory stays bounded for any file size.
+        """
+        from collections import deque
+        from concurrent.futures import ThreadPoolExecutor
+
+        window = 4
+        raw_q: deque[Any] = deque()
+        dec_q: deque[Any] = deque()
+        with ThreadPoolExecutor(max_workers=2) as pool, open(self.path, "rb") as fh:
+
+            def advance() -> None:
+                fut, pos = raw_q.popleft()
+                got = fut.result()
+                if got is None:
                     return
+                buf, scan = got
+                offsets, args = self._stage2(buf, pos, scan, slots, want_json)
+                if offsets.size:
+                    dec_q.append((pool.submit(js.decode_messages, *args), buf, offsets, pos))
+
+            def ready() -> Any:
+                fut, buf, offsets, pos = dec_q.popleft()
+                return self._finish(buf, offsets, pos, fut.result())
+
+            try:
+                for op, body, pos in self._records(fh):
+                    if op in (OP_SCHEMA, OP_CHANNEL):
+                        self._note_record(op, body)
+                        self._refresh(slots)
+                    elif op in (OP_CHUNK, OP_MESSAGE):
+                        raw_q.append((pool.submit(self._stage1, op, body, pos), pos))
+                    else:
+                        continue  # indexes, statistics, attachments, metadata, the summary
+                    while len(raw_q) > window:
+                        advance()
+                    while len(dec_q) > window:
+                        yield ready()
+                        if stop is not None and stop():
+                            return
+                while raw_q:
+                    advance()
+                    while len(dec_q) > window:
+                        yield ready()
+                while dec_q:
+                    yield ready()
+                    if stop is not None and stop():
+                        return
+            finally:
+                for fut, *_ in (*raw_q, *dec_q):
+                    fut.cancel()
 
     def _refresh(self, slots: dict[int, int]) -> None:
         """Rebuild the kernel's lookup arrays after channels appeared."""

@@ -7,6 +7,8 @@ for every group but the first.
 
 from __future__ import annotations
 
+import gc
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -40,7 +42,18 @@ class MdfReader(Reader):
             try:
                 self._mdf = MDF(self.path)
             except Exception as exc:  # asammdf raises many types for damaged files
-                raise SessionError(f"{self.path}: unreadable MDF file: {exc}") from exc
+                msg = f"{self.path}: unreadable MDF file: {type(exc).__name__}: {exc}"
+                # the half-built MDF object's __del__ fails (asammdf 8.8); collect it here,
+                # silently, rather than at some later unrelated moment
+                exc.__traceback__ = None
+                del exc
+                hook = sys.unraisablehook
+                sys.unraisablehook = lambda _u: None
+                try:
+                    gc.collect()
+                finally:
+                    sys.unraisablehook = hook
+                raise SessionError(msg) from None
             self.info["version"] = str(self._mdf.version)
         return self._mdf
 

@@ -148,3 +148,75 @@ def write_demo_mcap(
             w.add_message(ids[topic], log_time=tns, data=data, publish_time=tns, sequence=i)
         w.finish()
     return path
+
+
+# --- canonical tables in every format, each written by the format's own library -----------
+
+CANON_HZ = 200.0
+
+
+def canonical_columns(duration_s: float = 3.0, rate_hz: float = CANON_HZ) -> dict[str, np.ndarray]:
+    t = np.arange(int(round(duration_s * rate_hz)) + 1) / rate_hz
+    cols = {"t": t, **chassis(t), **cueing(t)}
+    p = seat(t) * 1e5  # Pa
+    for k in range(8):
+        cols[f"recorded_pc_{k + 1}"] = p[:, k]
+    return cols
+
+
+def write_parquet(path: Path, cols: dict[str, np.ndarray]) -> Path:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pq.write_table(pa.table(cols), path)
+    return path
+
+
+def write_feather(path: Path, cols: dict[str, np.ndarray]) -> Path:
+    import pyarrow as pa
+    import pyarrow.feather as feather
+
+    feather.write_feather(pa.table(cols), path)
+    return path
+
+
+def write_csv(path: Path, cols: dict[str, np.ndarray]) -> Path:
+    import pandas as pd
+
+    pd.DataFrame(cols).to_csv(path, index=False)  # repr floats: round-trip exact
+    return path
+
+
+def write_mat5(path: Path, cols: dict[str, np.ndarray]) -> Path:
+    from scipy.io import savemat
+
+    savemat(path, cols)
+    return path
+
+
+def write_mat73(path: Path, cols: dict[str, np.ndarray]) -> Path:
+    import hdf5storage
+
+    hdf5storage.savemat(str(path), cols, fmt="7.3", store_python_metadata=False)
+    return path
+
+
+def write_mdf(path: Path, cols: dict[str, np.ndarray]) -> Path:
+    from asammdf import MDF, Signal
+
+    mdf = MDF(version="4.10")
+    t = cols["t"]
+    mdf.append([Signal(v, t, name=k) for k, v in cols.items() if k != "t"], comment="asreplay tests")
+    mdf.save(path, overwrite=True)
+    mdf.close()
+    return path
+
+
+TABLE_WRITERS = {
+    "parquet": (write_parquet, ".parquet"),
+    "feather": (write_feather, ".arrow"),
+    "csv": (write_csv, ".csv"),
+    "mat5": (write_mat5, ".mat"),
+    "mat73": (write_mat73, ".mat"),
+    "mdf": (write_mdf, ".mf4"),
+}
