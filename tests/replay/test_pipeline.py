@@ -220,8 +220,14 @@ def test_bad_input_and_config_propagate(tmp_path, session_file):
     assert not (tmp_path / "out").exists()
 
 
-def test_run_demo_synthesizes_once_and_reuses(tmp_path):
-    res = pipeline.run_demo(tmp_path)
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    path = tmp_path_factory.mktemp("demo")
+    return path, pipeline.run_demo(path)
+
+
+def test_run_demo_synthesizes_once_and_reuses(demo):
+    tmp_path, res = demo
     assert (tmp_path / "demo.mcap").is_file()
     assert (tmp_path / "results" / "run.json").is_file()
     assert list(res.schemes) == list(SCHEME_IDS)
@@ -232,3 +238,28 @@ def test_run_demo_synthesizes_once_and_reuses(tmp_path):
     assert (tmp_path / "demo.mcap").stat().st_mtime_ns == mcap_bytes
     assert (tmp_path / "results" / "run.json").read_bytes() == stamp
     assert Path(tmp_path / "results" / "schemes" / "model_mpc.parquet").is_file()
+
+
+def test_actual_reproduces_the_recorded_vi_commands_of_the_demo(demo):
+    """The demo's /seat/command holds the VI baseline computed by the synthesizer's own copy
+    (importers/synth/seat.py, at 1 kHz on the unresampled accelerations, recorded at 100 Hz in
+    bar). MODEL.md: the offline model reproduces recorded valve commands within 0.006 bar; the
+    recording and resampling here (500 Hz accelerations, 100 Hz commands, linear interpolation
+    back to 1 kHz) cost about as much, so 99 % of samples must be within 0.006 bar and all
+    within 0.02 bar (the largest gaps are at the fast edges of the commands)."""
+    _, res = demo
+    actual = res.schemes["actual"]
+    for n, col in (
+        (2, "pc_trunk_left"),
+        (5, "pc_trunk_right"),
+        (1, "pc_leg_left"),
+        (6, "pc_leg_right"),
+        (3, "pc_back_left"),
+        (4, "pc_back_right"),
+    ):
+        err = np.abs(res.session.column(f"recorded_pc_{n}") - actual.column(col).to_numpy()) / 1e5
+        assert np.percentile(err, 99) < 0.006, (n, np.percentile(err, 99))
+        if n in (1, 2, 5, 6):
+            assert err.max() < 0.02, (n, err.max())
+    # the commands are not trivially zero: the trunk pair reaches the 1.5 bar saturation
+    assert res.session.column("recorded_pc_2").max() == pytest.approx(1.5e5)
