@@ -29,11 +29,18 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import scipy.signal
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from schemes.model_mpc import MpcConfig, model_mpc, solve_mpc  # noqa: E402
+from schemes.model_mpc import (  # noqa: E402
+    SOLVE_STATS_KEY,
+    MpcConfig,
+    MpcSolveStats,
+    model_mpc,
+    solve_mpc,
+)
 from schemes.models.parameters import BladderParameters, FilterParameters  # noqa: E402
 from schemes.qp import condense, mpc_model  # noqa: E402
 
@@ -56,7 +63,12 @@ def pressures(
     knots = np.arange(0.0, seconds + 4.0, 4.0)
     level = rng.uniform(-3.5e4, 3.5e4, knots.size)
     demand = np.interp(t, knots, level)
-    p_ch = demand + 3e3 * np.sin(2 * np.pi * 1.7 * t) + 500 * rng.standard_normal(n)
+    # road texture: white noise through a 2nd-order 5 Hz Butterworth (the trunk model's
+    # output is smooth), ~2 kPa RMS
+    sos = scipy.signal.butter(2, 5.0, fs=1000.0, output="sos")
+    texture = scipy.signal.sosfilt(sos, rng.standard_normal(n))
+    texture *= 2e3 / np.std(texture)
+    p_ch = demand + 3e3 * np.sin(2 * np.pi * 1.7 * t) + texture
     lag = 150
     p_cu = 0.35 * np.concatenate([np.zeros(lag), p_ch[:-lag]])
     d = np.clip(p_cu / 7e5, -0.05, 0.05)  # cueing trunk displacement [m], small
@@ -122,7 +134,7 @@ def solver_table(
     )
     d2 = solve_mpc(t2, c2, u2, MpcConfig(solver="daqp", **bounds))  # type: ignore[arg-type]
     dev = float(np.abs(res.p0 - d2.p0).max())
-    rows[-1] = (rows[-1][0], rows[-1][1], f"max |p0 - p0_DAQP| = {dev:.2g} Pa")
+    rows[-1] = (rows[-1][0], rows[-1][1], f"max abs(p0 - p0_DAQP) = {dev:.2g} Pa")
     return rows
 
 
@@ -146,6 +158,15 @@ def hour_table(hours: float) -> list[tuple[str, float]]:
     t0 = time.perf_counter()
     model_mpc(None, models, Cfg(MpcConfig(p0_bounds="bladder")))
     out.append(("model_mpc scheme, bladder bounds (auto)", time.perf_counter() - t0))
+    t0 = time.perf_counter()
+    tab = model_mpc(None, models, Cfg(MpcConfig(p0_bounds="bladder", rate_max=1.0e6)))
+    qp_steps = int(MpcSolveStats.from_json(tab.schema.metadata[SOLVE_STATS_KEY]).qp_steps)
+    out.append(
+        (
+            f"model_mpc scheme, bladder + 1 MPa/s rate bounds (auto, {qp_steps} DAQP steps)",
+            time.perf_counter() - t0,
+        )
+    )
     return out
 
 
@@ -273,7 +294,9 @@ def main() -> None:
         "",
         f"`.venv/bin/python benchmarks/bench_mpc.py` on {today}; {mach}.",
         "The machine is shared (2 cores, other jobs running): maxima and p99 include",
-        "scheduler noise; medians are the stable figure.",
+        "scheduler noise (a closed-form step takes ~10 ns, so every step counted over 5 ms",
+        "below was a preemption by another process, not computation); medians are the stable",
+        "figure.",
         "",
         "## Per-step solve time (120 s synthetic session, 24 k steps; OSQP on 10 s)",
         "",
@@ -294,6 +317,16 @@ def main() -> None:
         "Common-ground evaluation (valve lag on pc, bladder forward model, W_hp).",
         "",
         *ql,
+        "",
+        "## Findings",
+        "",
+        "- Preview: the log preview lowers the perceived error only a little (the reference is",
+        "  slow next to the 0.3 s horizon); `hold` stays the causal default.",
+        "- Bladder input: MODEL.md feeds `W_lp p0` to the bladder inverse (`bladder_input =",
+        '  "lagged"`, default), and the common-ground evaluation lags the inner pressure again,',
+        "  so the lag is applied twice and the MPC's lag compensation is undone. Feeding `p0`",
+        '  itself (`bladder_input = "command"`) lets the evaluation\'s valve lag play the role of',
+        "  the MPC's model lag: see the table above for the effect on the perceived error.",
         "",
         "## Choice",
         "",
