@@ -101,6 +101,9 @@ BYTES_PER_ROW = 26.0
 #: Rate of the 3D seat colours, the trunk pose and the car marker [Hz]: the viewer draws
 #: frames, not samples, and 50 frames/s is smooth; the plots keep the full rate.
 SEAT_RATE_HZ = 50.0
+#: Rows per ``send_columns`` call of a series: 600k-row chunks took 5x longer to write than
+#: 50k-row ones in our measurements (benchmarks/rerun.md), and the viewer pages them better.
+CHUNK_ROWS = 50_000
 #: Points of the track map per scheme (the worst error of each stretch is kept).
 TRACK_MAX_POINTS = 20_000
 #: Top of the seat's inner-pressure colour scale [Pa]: BladderParameters.ceiling_pa (1.5 bar).
@@ -226,21 +229,30 @@ def minmax_indices(values: np.ndarray, bucket: int) -> np.ndarray:
     """
     v = np.asarray(values, dtype=np.float64)
     n = v.size
-    finite = np.isfinite(v)
     if bucket <= 1:
-        return np.flatnonzero(finite).astype(np.int64)
-    m = -(-n // bucket)
-    padded = np.full(m * bucket, np.nan)
-    padded[:n] = v
-    blocks = padded.reshape(m, bucket)
-    ok = np.isfinite(blocks)
-    any_ok = ok.any(axis=1)
-    lo = np.where(ok, blocks, np.inf).argmin(axis=1)
-    hi = np.where(ok, blocks, -np.inf).argmax(axis=1)
-    base = np.arange(m, dtype=np.int64) * bucket
-    first = base + np.minimum(lo, hi)
-    second = base + np.maximum(lo, hi)
-    both = np.stack([first, second], axis=1)[any_ok]
+        return np.flatnonzero(np.isfinite(v)).astype(np.int64)
+    all_finite = bool(np.isfinite(v).all())
+    m = n // bucket
+    parts = [_block_extremes(v[: m * bucket].reshape(m, bucket), 0, bucket, all_finite)]
+    if m * bucket < n:  # the last, shorter stretch
+        parts.append(_block_extremes(v[m * bucket :].reshape(1, -1), m * bucket, bucket, False))
+    return np.concatenate(parts)
+
+
+def _block_extremes(blocks: np.ndarray, offset: int, bucket: int, all_finite: bool) -> np.ndarray:
+    """Sorted unique indices of each row's first minimum and first maximum (NaN ignored)."""
+    if blocks.size == 0:
+        return np.empty(0, dtype=np.int64)
+    if all_finite:  # the common case: no masked copies of a long series
+        lo, hi = blocks.argmin(axis=1), blocks.argmax(axis=1)
+        any_ok = np.ones(blocks.shape[0], dtype=bool)
+    else:
+        ok = np.isfinite(blocks)
+        any_ok = ok.any(axis=1)
+        lo = np.where(ok, blocks, np.inf).argmin(axis=1)
+        hi = np.where(ok, blocks, -np.inf).argmax(axis=1)
+    base = offset + np.arange(blocks.shape[0], dtype=np.int64) * bucket
+    both = np.stack([base + np.minimum(lo, hi), base + np.maximum(lo, hi)], axis=1)[any_ok]
     keep = np.ones(both.shape, dtype=bool)
     keep[:, 1] = both[:, 1] != both[:, 0]  # a flat stretch gives one sample, not a duplicate
     return both[keep].astype(np.int64)
@@ -579,7 +591,16 @@ class _Emitter:
                 return False  # e.g. p0 of a scheme that has none: no empty entity
             y = values[idx]
         self.static(s.path, rr.SeriesLines(names=s.name, colors=[s.color], widths=s.width))
-        self.send(s.path, self.indexes(clock, idx), rr.Scalars.columns(scalars=y), y.size)
+        t = clock.t_ns if idx is None else clock.t_ns[idx]
+        d = clock.distance_mm
+        if d is not None and idx is not None:
+            d = d[idx]
+        for start in range(0, y.size, CHUNK_ROWS):
+            sl = slice(start, start + CHUNK_ROWS)
+            indexes = [rr.TimeColumn(TIME, duration=t[sl].astype("timedelta64[ns]"))]
+            if d is not None:
+                indexes.append(rr.TimeColumn(DISTANCE, sequence=d[sl]))
+            self.send(s.path, indexes, rr.Scalars.columns(scalars=y[sl]), y[sl].size)
         return True
 
     # -- 3D seat
@@ -1116,10 +1137,16 @@ def _child_env(extra: Mapping[str, str] | None) -> dict[str, str]:
     return env
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+def _free_port(preferred: int = 0) -> int:
+    """``preferred`` if it is free on 127.0.0.1, else a free port (0: any free port)."""
+    for candidate in (preferred, 0) if preferred else (0,):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", candidate))
+            except OSError:
+                continue
+            return int(s.getsockname()[1])
+    raise OutputError("no free TCP port on 127.0.0.1 for the Rerun viewer")  # pragma: no cover
 
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
@@ -1284,8 +1311,8 @@ def spawn_viewer(
 def serve_web(
     results: RunResults,
     *,
-    port: int = 9090,
-    grpc_port: int = 9876,
+    port: int | None = None,
+    grpc_port: int | None = None,
     seat_scheme: str | None = None,
     max_full_rate_s: float = MAX_FULL_RATE_S,
     on_notice: Notice | None = None,
@@ -1297,9 +1324,10 @@ def serve_web(
 ) -> WebViewer:
     """Serve the recording in the Rerun web viewer on localhost (127.0.0.1 only).
 
-    Starts ``rerun --serve-web`` bound to 127.0.0.1 (web viewer on ``port``, gRPC proxy on
-    ``grpc_port``; 0 picks free ports), streams the recording to it, reports the URL through
-    ``on_notice`` and, with ``block``, serves until Ctrl-C.
+    Starts ``rerun --serve-web`` bound to 127.0.0.1 (web viewer on ``port``, default 9090 or a
+    free port when 9090 is taken; gRPC proxy on ``grpc_port``, default 9876 likewise; 0 picks a
+    free port), streams the recording to it, reports the URL through ``on_notice`` and, with
+    ``block``, serves until Ctrl-C.
 
     Returns
     -------
@@ -1310,8 +1338,8 @@ def serve_web(
     for note in plan.notices:
         if on_notice is not None:
             on_notice(note)
-    port = port or _free_port()
-    grpc_port = grpc_port or _free_port()
+    port = _free_port(9090) if port is None else (port or _free_port())
+    grpc_port = _free_port(9876) if grpc_port is None else (grpc_port or _free_port())
     hint = "Write the recording with `--save-rrd FILE.rrd` instead, or pick other ports."
     args = [
         _rerun_executable(),

@@ -494,11 +494,13 @@ def _naive_minmax(v: np.ndarray, bucket: int) -> set[int]:
 
 
 @pytest.mark.parametrize("bucket", [1, 2, 3, 7, 64])
-def test_minmax_indices_against_a_loop(bucket: int) -> None:
+@pytest.mark.parametrize("with_nan", [True, False])
+def test_minmax_indices_against_a_loop(bucket: int, with_nan: bool) -> None:
     rng = np.random.default_rng(bucket)
     v = rng.normal(size=1001)
-    v[rng.random(1001) < 0.1] = np.nan
-    v[500:520] = np.nan  # a whole NaN stretch
+    if with_nan:
+        v[rng.random(1001) < 0.1] = np.nan
+        v[500:520] = np.nan  # a whole NaN stretch
     v[600:640] = 3.0  # a flat stretch: one sample per bucket, no duplicate
     got = minmax_indices(v, bucket)
     assert np.all(np.diff(got) > 0)  # sorted, unique
