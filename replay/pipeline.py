@@ -17,10 +17,11 @@ import hashlib
 import importlib.metadata
 import json
 import math
+import os
 import platform
 import time
 from collections.abc import Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -185,11 +186,67 @@ def _turns_and_metrics(
         return turn_metrics(results, turns, config.metrics)
 
 
+# schemes that time themselves: run alone, so that other threads do not inflate the solve-time
+# distribution a replay reports against the live seat's budget
+_TIMED_SCHEMES = frozenset({"model_mpc"})
+
+
+def _run_schemes(
+    ids: list[str],
+    session: Session,
+    models: pa.Table,
+    config: RunConfig,
+    timer: _Timer,
+    n_threads: int,
+) -> dict[str, pa.Table]:
+    """Every scheme; the untimed ones on ``n_threads`` threads (NumPy and numba release the GIL).
+
+    Each scheme's own wall time is ``timings_s["scheme.<id>"]``; with threads those overlap and
+    ``timings_s["schemes"]`` is the stage's wall time.
+    """
+    out: dict[str, pa.Table] = {}
+    parallel = [s for s in ids if s not in _TIMED_SCHEMES]
+    alone = [s for s in ids if s in _TIMED_SCHEMES]
+
+    def one(scheme_id: str) -> tuple[str, pa.Table, float]:
+        t0 = time.perf_counter()
+        table = run_scheme(scheme_id, session, models, config)
+        return scheme_id, table, time.perf_counter() - t0
+
+    if parallel:
+        t0 = time.perf_counter()
+        label = parallel[0] if len(parallel) == 1 else f"schemes ({len(parallel)})"
+        with timer.progress.stage(label, total=len(parallel)) as bar:
+            if n_threads > 1 and len(parallel) > 1:
+                with ThreadPoolExecutor(max_workers=n_threads) as pool:
+                    futures = [pool.submit(one, s) for s in parallel]
+                    for fut in as_completed(futures):
+                        sid, table, dt = fut.result()
+                        out[sid] = table
+                        timer.timings[f"scheme.{sid}"] = round(dt, 6)
+                        bar.advance(1)
+            else:
+                for s in parallel:
+                    sid, table, dt = one(s)
+                    out[sid] = table
+                    timer.timings[f"scheme.{sid}"] = round(dt, 6)
+                    bar.advance(1)
+        timer.timings["schemes"] = round(time.perf_counter() - t0, 6)
+        _release_memory()
+        timer.peak_rss_mb["schemes"] = round(_peak_rss_mb(), 1)
+    for sid in alone:
+        with timer.stage(f"scheme.{sid}", sid):
+            out[sid] = run_scheme(sid, session, models, config)
+    return out
+
+
 def run_results(
     session: Session,
     config: RunConfig | None = None,
     schemes: Iterable[str] | None = None,
     progress: Progress | None = None,
+    *,
+    threads: int | None = None,
 ) -> RunResults:
     """Models, every scheme, turns and metrics of a session, in memory (no file IO).
 
@@ -202,7 +259,11 @@ def run_results(
     schemes : iterable of str, optional
         Scheme ids (default: all, see :data:`schemes.registry.SCHEME_IDS`).
     progress : Progress, optional
-        Receives one stage per step.
+        Receives one stage per step (the schemes without their own timing share one stage).
+    threads : int, optional
+        Threads for the trunk simulations and the schemes (default: cores, at most 2). The
+        MPC, which measures its own solve times, always runs alone. Results do not depend on
+        it.
 
     Returns
     -------
@@ -225,11 +286,10 @@ def run_results(
     notes: list[str] = []
     t_start = time.perf_counter()
     with timer.stage("models", "models (trunk, haptic, filters)"):
-        models = compute_models(session, config)
-    tables: dict[str, pa.Table] = {}
-    for scheme_id in ids:
-        with timer.stage(f"scheme.{scheme_id}", scheme_id):
-            tables[scheme_id] = run_scheme(scheme_id, session, models, config)
+        models = compute_models(session, config, threads=threads)
+    n_threads = threads if threads is not None else min(2, os.cpu_count() or 1)
+    done = _run_schemes(ids, session, models, config, timer, n_threads)
+    tables = {sid: done[sid] for sid in ids}  # the run order, whatever the finishing order
     results = RunResults(session=session, models=models, schemes=tables, turns=None)
     results.run_info = {
         "versions": versions(),

@@ -28,6 +28,7 @@ The default configuration is the ``vi-offline-2018`` preset without its 0.1 s de
 from __future__ import annotations
 
 import math
+import threading
 import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -278,11 +279,13 @@ OTHER_BLADDERS = (
 
 
 _cache: dict[str, Any] = {}
+_cache_lock = threading.RLock()  # re-entrant: the finalizer may run inside a locked call
 
 
 def _forget(key: int) -> None:
-    if _cache.get("key") == key:
-        _cache.clear()
+    with _cache_lock:
+        if _cache.get("key") == key:
+            _cache.clear()
 
 
 def vi_outputs(
@@ -294,6 +297,13 @@ def vi_outputs(
     ``actual`` and ``actual_enhanced`` share the six other bladders' columns instead of
     computing and storing them twice.
     """
+    with _cache_lock:  # actual and actual_enhanced may run on two threads: compute once
+        return _vi_outputs_locked(session, config, ceiling_pa)
+
+
+def _vi_outputs_locked(
+    session: Session, config: ActualConfig, ceiling_pa: float | None
+) -> dict[str, np.ndarray]:
     key = id(session.table)
     ref = _cache.get("table")
     if (
