@@ -69,7 +69,7 @@ def check_track(track: Track, where: str) -> None:
     bad_t = np.flatnonzero(~np.isfinite(t))
     if bad_t.size:
         i = int(bad_t[0])
-        raise SessionError(f"{label}: timestamp {i} is not finite ({t[i]!r})")
+        raise SessionError(f"{label}: timestamp {i} is not finite ({float(t[i])!r})")
     dt = np.diff(t)
     back = np.flatnonzero(dt < 0)
     if back.size:
@@ -89,7 +89,7 @@ def check_track(track: Track, where: str) -> None:
     if bad.size:
         i = int(bad[0])
         raise SessionError(
-            f"{label}: value {v[i]!r} at sample {i} (t = {t[i]:.6f} s); "
+            f"{label}: value {float(v[i])!r} at sample {i} (t = {t[i]:.6f} s); "
             f"{bad.size} non-finite sample(s) in all"
         )
 
