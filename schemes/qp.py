@@ -281,8 +281,10 @@ class DaqpSolver:
             if flag < 0:
                 raise ConfigError(f"DAQP setup failed (exit flag {flag}) for the MPC QP")
             self.ready = True
-        else:
+        elif up.size:
             self.model.update(f=f, bupper=up, blower=lo)
+        else:  # no bounds at all (comparison runs): DAQP refuses empty limit vectors here
+            self.model.update(f=f)
         x, _, flag, info = self.model.solve()
         if flag < 1:
             raise ConfigError(f"DAQP did not solve the MPC QP (exit flag {flag})")

@@ -286,3 +286,15 @@ def test_log_preview_anticipates_hold_does_not():
     e_hold = hold.reference_control - hold.perceived_model
     e_log = log.reference_control - log.perceived_model
     assert np.sqrt(np.mean(e_log**2)) < 0.7 * np.sqrt(np.mean(e_hold**2))
+
+
+def test_all_solvers_agree_without_bounds():
+    """DAQP and OSQP on the unbounded QP reproduce the closed-form closed loop."""
+    t = np.arange(0.0, 0.5, 0.001)
+    p = 2e4 * np.sin(2 * np.pi * t)
+    cf = solve_mpc(t, p, 0 * p, MpcConfig(solver="closed_form"))
+    for solver, tol in (("daqp", 1e-5), ("osqp", 1e-2)):
+        # DAQP solves the unconstrained QP by one Cholesky (round-off on ~1e4 Pa); OSQP to its
+        # eps_abs 1e-3 per step, accumulated over the run: 1e-2 Pa
+        other = solve_mpc(t, p, 0 * p, MpcConfig(solver=solver))
+        np.testing.assert_allclose(other.p0, cf.p0, rtol=0, atol=tol)
