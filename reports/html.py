@@ -107,14 +107,19 @@ def minmax_downsample(
     for y in ys:
         yb = padded(y)
         nan = np.isnan(yb)
-        all_nan = nan.all(axis=1)
-        i_min = np.argmin(np.where(nan, np.inf, yb), axis=1)
-        i_max = np.argmax(np.where(nan, -np.inf, yb), axis=1)
+        if nan.any():
+            all_nan = nan.all(axis=1)
+            i_min = np.argmin(np.where(nan, np.inf, yb), axis=1)
+            i_max = np.argmax(np.where(nan, -np.inf, yb), axis=1)
+        else:  # the common case: no copies
+            all_nan = None
+            i_min, i_max = np.argmin(yb, axis=1), np.argmax(yb, axis=1)
         v_min, v_max = yb[rows, i_min], yb[rows, i_max]
         first = np.where(i_min <= i_max, v_min, v_max)
         second = np.where(i_min <= i_max, v_max, v_min)
-        first[all_nan] = np.nan
-        second[all_nan] = np.nan
+        if all_nan is not None:
+            first[all_nan] = np.nan
+            second[all_nan] = np.nan
         y_out = np.empty(2 * buckets)
         y_out[0::2] = first
         y_out[1::2] = second
@@ -747,7 +752,8 @@ def _turn_table(
 
 
 def _detail_table(metrics: pa.Table) -> str:
-    cols = [c for c in metrics.column_names if c not in ("t_apex", "s_apex", "occurrence")]
+    skip = ("t_apex", "t_exit", "s_entry", "s_apex", "s_exit", "occurrence", "complex", "partial")
+    cols = [c for c in metrics.column_names if c not in skip]
     units = {
         **{k: u for k, (u, _) in TURN_COLUMNS.items()},
         **{k: u for k, (u, _) in COLUMNS.items()},

@@ -14,7 +14,7 @@ from scipy import signal
 from replay.errors import ConfigError, InputError, MissingChannelError
 from replay.params import Validated, param
 from replay.results import RunResults
-from reports.turns import TURN_COLUMNS
+from reports.turns import TURN_COLUMNS, TURN_SCHEMA
 
 RANK_METRICS = (
     "rms_err_perceived",
@@ -143,7 +143,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
 }
 
 _NOT_METRICS = ("scheme", "n_samples")
-_TURN_KEYS = ("turn_id", "occurrence", "lap", "direction", "t_entry", "t_apex", "t_exit", "s_apex")
+_TURN_KEYS = tuple(TURN_COLUMNS)  # turns.parquet carries every column of detect_turns
 
 
 def _interp_onto(t_ref: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -309,8 +309,8 @@ def turn_metrics(
     Returns
     -------
     One row per turn and scheme (turns in time order, the passive seat ``platform_only``
-    first, then the schemes in the order of ``results.schemes``): the turn's columns
-    ``turn_id, occurrence, lap, direction, t_entry, t_apex, t_exit, s_apex`` followed by the
+    first, then the schemes in the order of ``results.schemes``): every column of
+    :data:`reports.turns.TURN_COLUMNS` (the turn) followed by the
     metrics of :data:`COLUMNS`, all computed on the full-rate signals over the samples with
     ``t_entry <= t <= t_exit``. Durations count samples times the sample period.
     """
@@ -386,7 +386,7 @@ def turn_metrics(
                 config=config,
             )
             for key in _TURN_KEYS:
-                rows[key].append(turn[key])
+                rows[key].append(turn.get(key))
             rows["scheme"].append(scheme_id)
             for key, value in m.items():
                 rows[key].append(value)
@@ -395,18 +395,8 @@ def turn_metrics(
 
 def metrics_schema() -> pa.Schema:
     """Arrow schema of ``turns.parquet`` (units in the ``asreplay.units`` metadata key)."""
-    fields = [
-        pa.field("turn_id", pa.string()),
-        pa.field("occurrence", pa.int64()),
-        pa.field("lap", pa.int64()),
-        pa.field("direction", pa.string()),
-        pa.field("t_entry", pa.float64()),
-        pa.field("t_apex", pa.float64()),
-        pa.field("t_exit", pa.float64()),
-        pa.field("s_apex", pa.float64()),
-        pa.field("scheme", pa.string()),
-        pa.field("n_samples", pa.int64()),
-    ]
+    fields = [TURN_SCHEMA.field(name) for name in _TURN_KEYS]
+    fields += [pa.field("scheme", pa.string()), pa.field("n_samples", pa.int64())]
     for name in COLUMNS:
         if name in ("scheme", "n_samples"):
             continue
@@ -440,3 +430,11 @@ def _solve_column(table: pa.Table, t_ref: np.ndarray) -> np.ndarray:
     idx = np.clip(np.searchsorted(t_ref, t[finite]), 0, t_ref.size - 1)
     out[idx] = values[finite]
     return out
+
+
+def columns_markdown() -> str:
+    """The columns of ``turns.parquet`` as a Markdown table (kept in reports/README.md)."""
+    lines = ["| column | unit | meaning |", "|---|---|---|"]
+    for name, (unit, doc) in {**TURN_COLUMNS, **COLUMNS}.items():
+        lines.append(f"| `{name}` | {unit or '–'} | {doc.replace('|', chr(92) + '|')} |")
+    return "\n".join(lines) + "\n"

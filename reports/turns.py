@@ -109,7 +109,7 @@ TURN_COLUMNS: dict[str, tuple[str, str]] = {
     "partial": ("", "the turn is cut by the start or the end of the session"),
 }
 
-_SCHEMA = pa.schema(
+TURN_SCHEMA = pa.schema(
     [
         ("turn_id", pa.string()),
         ("occurrence", pa.int64()),
@@ -253,7 +253,7 @@ def detect_turns(
         if lap_arr.shape != (n,):
             raise ModelInputError(f"detect_turns: lap has shape {lap_arr.shape}, t has ({n},)")
     if n < 2:
-        return _SCHEMA.empty_table()
+        return TURN_SCHEMA.empty_table()
 
     a_lp = lowpass_ay(t_arr, a, config)
     segs = _segments(a_lp, config)
@@ -273,7 +273,7 @@ def detect_turns(
         merged.append(list(seg))
     kept = [seg for seg in merged if t_arr[seg[1] - 1] - t_arr[seg[0]] >= config.min_duration_s]
 
-    rows: dict[str, list[Any]] = {name: [] for name in _SCHEMA.names}
+    rows: dict[str, list[Any]] = {name: [] for name in TURN_SCHEMA.names}
     for k, (i0, i1) in enumerate(kept):
         last = i1 - 1
         apex = i0 + int(np.argmax(np.abs(a_lp[i0:i1])))
@@ -304,7 +304,7 @@ def detect_turns(
             group_start = k
     rows["complex"] = complexes
     rows["chicane"] = chicane
-    return pa.table(rows, schema=_SCHEMA)
+    return pa.table(rows, schema=TURN_SCHEMA)
 
 
 def _turn_ids(rows: dict[str, list[Any]], has_distance: bool, tolerance_m: float) -> list[str]:

@@ -196,3 +196,12 @@ def test_columns_documented_and_missing_column_named() -> None:
     )
     with pytest.raises(MissingChannelError, match="models: column 'chassis_p_lat_perceived'"):
         turn_metrics(broken, _turn(0.5, 0.8, 1.5))
+
+
+def test_readme_lists_every_column() -> None:
+    from pathlib import Path
+
+    from reports.metrics import columns_markdown
+
+    readme = (Path(__file__).parents[2] / "reports" / "README.md").read_text()
+    assert columns_markdown() in readme  # regenerate the block when COLUMNS change
