@@ -7,6 +7,8 @@ numpy.linalg.lstsq on a stacked least-squares system built by simulating unit re
 
 from __future__ import annotations
 
+import functools
+
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -55,19 +57,28 @@ def cvxpy_step(x0, rho, n, we, wp, wr, bounds: QpBounds | None, ts: float = TS):
     return np.asarray(u.value) * 1e3  # increments [Pa per step]
 
 
+@functools.lru_cache(maxsize=8)
+def _unit_responses(n: int, ts: float = TS) -> np.ndarray:
+    """(n, 3, n): state at step j+1 after a unit rate in step i only, simulated step by step."""
+    ad, bd = scipy_model(ts)
+    x = np.zeros((3, n))  # one column per experiment i
+    out = np.empty((n, 3, n))
+    for j in range(n):
+        x = ad @ x
+        x[:, j] += bd  # experiment j applies u = 1 during step j
+        out[j] = x
+    return out
+
+
 def lstsq_plan(x0, rho, n, we, wp, wr, ts: float = TS):
     """Unconstrained optimum of the same cost by lstsq on unit responses simulated step by step."""
-    ad, bd = scipy_model(ts)
-
-    def simulate(x_init, u):
-        xs, xk = [], np.array(x_init, dtype=float)
-        for uk in u:
-            xk = ad @ xk + bd * uk
-            xs.append(xk)
-        return np.array(xs)
-
-    free = simulate(x0, np.zeros(n))
-    resp = np.stack([simulate(np.zeros(3), np.eye(n)[i]) for i in range(n)], axis=-1)  # (n,3,n)
+    ad, _ = scipy_model(ts)
+    free = np.empty((n, 3))
+    xk = np.array(x0, dtype=float)
+    for j in range(n):
+        xk = ad @ xk
+        free[j] = xk
+    resp = _unit_responses(n, ts)
     rows = [np.sqrt(we) * (resp[:, 1, :] - resp[:, 2, :]), np.sqrt(wp) * resp[:, 0, :]]
     rhs = [np.sqrt(we) * (rho - (free[:, 1] - free[:, 2])), -np.sqrt(wp) * free[:, 0]]
     if wr > 0:
