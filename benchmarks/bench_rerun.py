@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import os
 import platform
 import resource
 import sys
@@ -118,6 +119,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path(__file__).with_name("rerun.md"))
     args = ap.parse_args()
 
+    load_before = os.getloadavg()
     rows_out = []
     for duration in args.durations:
         t0 = time.perf_counter()
@@ -150,6 +152,7 @@ def main() -> None:
         )
         for note in notices:
             print(f"         notice: {note}")
+    load_after = os.getloadavg()
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     cpu = "unknown"
     try:
@@ -165,7 +168,10 @@ def main() -> None:
         f"Measured {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC by "
         "`.venv/bin/python benchmarks/bench_rerun.py`, on "
         f"{platform.system()} {platform.machine()}, {cpu}, shared 2-core machine; Python "
-        f"{platform.python_version()}, rerun-sdk {version('rerun-sdk')}, numpy {np.__version__}.",
+        f"{platform.python_version()}, rerun-sdk {version('rerun-sdk')}, numpy {np.__version__}. "
+        f"Load average (1 min) {load_before[0]:.1f} before, {load_after[0]:.1f} after: other "
+        "jobs share the cores, so wall times vary run to run (we saw up to 2x); sizes and rows "
+        "do not.",
         "",
         f"Fabricated runs at {args.rate:.0f} Hz with all 7 schemes (actual and actual_enhanced "
         "drive 8 bladders, the others 2), lap distance and x/y: 70 scalar series, the 3D seat "

@@ -685,7 +685,11 @@ class _Emitter:
         n = x.size
         stride = max(1, -(-n // TRACK_MAX_POINTS))
         starts = np.arange(0, n, stride)
-        extent = float(np.nanmax(np.ptp(pos[np.isfinite(pos).all(axis=1)], axis=0), initial=1.0))
+        finite = np.isfinite(pos).all(axis=1)
+        if not finite.any():
+            plan.remarks.append("chassis_x/chassis_y have no finite sample: no track map.")
+            return None
+        extent = float(np.max(np.ptp(pos[finite], axis=0)))
         radius = max(extent / 600.0, 0.3)
         errors: dict[str, np.ndarray] = {}
         if plan.has_reference:
@@ -1075,12 +1079,19 @@ def write_recording(
         with atomic_file(target) as tmp:
             rec = _new_stream(plan)
             try:
+                if not rr.is_enabled(recording=rec):
+                    raise OutputError(
+                        f"cannot write {target}: Rerun logging is disabled in this environment "
+                        "(RERUN=off?); unset it to write the recording"
+                    )
                 rec.save(tmp)
                 entities, rows = _emit(rec, plan)
                 rec.flush()
             finally:
                 rec.disconnect()  # finalizes the file sink: footer written, file closed
             size = tmp.stat().st_size
+            if size == 0:
+                raise OutputError(f"the Rerun SDK wrote nothing to {target}")
     except (OSError, RuntimeError, ValueError) as exc:
         if isinstance(exc, (OutputError, InputError, ConfigError)):
             raise
@@ -1165,6 +1176,10 @@ def _tail(log: IO[bytes], limit: int = 1500) -> str:
     return "\n".join(errors or lines[-5:])[-limit:]
 
 
+#: Viewer processes this program started, with their log files (kept open for them).
+_CHILDREN: list[tuple[subprocess.Popen[bytes], IO[bytes]]] = []
+
+
 def _start(
     args: list[str],
     ports: Sequence[int],
@@ -1172,7 +1187,7 @@ def _start(
     env: Mapping[str, str] | None,
     timeout_s: float,
     hint: str,
-) -> subprocess.Popen[bytes]:
+) -> tuple[subprocess.Popen[bytes], IO[bytes]]:
     log = tempfile.TemporaryFile(prefix="asreplay-rerun-")  # noqa: SIM115 - lives with the child
     try:
         proc = subprocess.Popen(
@@ -1212,8 +1227,8 @@ def _start(
                 f"{': ' + detail if detail else ''}\n{hint}"
             )
         time.sleep(0.1)
-    proc._asreplay_log = log  # type: ignore[attr-defined]  # kept open for the child's lifetime
-    return proc
+    _CHILDREN.append((proc, log))  # referenced for the program's life: no "still running" warning
+    return proc, log
 
 
 def _stream(plan: _Plan, grpc_port: int) -> tuple[int, int]:
@@ -1289,13 +1304,11 @@ def spawn_viewer(
         "--hide-welcome-screen",
         "--expect-data-soon",
     ]
-    proc = _start(args, [grpc_port], "the Rerun viewer", env, startup_timeout_s, _SAVE_HINT)
+    proc, log = _start(args, [grpc_port], "the Rerun viewer", env, startup_timeout_s, _SAVE_HINT)
     entities, rows = _stream(plan, grpc_port)
     code = proc.poll()
     if code is not None and code != 0:
-        raise OutputError(
-            f"the Rerun viewer exited (code {code}): {_tail(proc._asreplay_log)}\n{_SAVE_HINT}"  # type: ignore[attr-defined]
-        )
+        raise OutputError(f"the Rerun viewer exited (code {code}): {_tail(log)}\n{_SAVE_HINT}")
     return RecordingInfo(
         path=None,
         entities=entities,
@@ -1353,7 +1366,9 @@ def serve_web(
         "--server-memory-limit",
         server_memory_limit,
     ]
-    proc = _start(args, [grpc_port, port], "the Rerun web server", env, startup_timeout_s, hint)
+    proc, _log = _start(
+        args, [grpc_port, port], "the Rerun web server", env, startup_timeout_s, hint
+    )
     try:
         entities, rows = _stream(plan, grpc_port)
     except BaseException:

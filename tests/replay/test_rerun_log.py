@@ -573,3 +573,10 @@ def test_blueprint_builds_for_every_scheme() -> None:
     run = fabricate_run(duration_s=0.5, schemes=tuple(SCHEME_COLORS))
     bp = build_blueprint(run, seat_scheme="haptic_feedforward")
     assert bp is not None
+
+
+def test_rerun_disabled_by_the_environment_is_an_error(tmp_path, small_run, monkeypatch) -> None:
+    monkeypatch.setenv("RERUN", "off")  # Rerun's own switch: would silently write nothing
+    with pytest.raises(OutputError, match="disabled"):
+        write_recording(small_run, tmp_path / "off.rrd")
+    assert list(tmp_path.iterdir()) == []
