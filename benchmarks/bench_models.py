@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import hashlib
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -115,6 +117,21 @@ def bench_trunk(rows: list[tuple[str, ...]], notes: list[str], cpu_best: dict[st
         )
         if not same:
             notes.append(f"trunk {variant}: two runs differ!")
+        digest = hashlib.sha256(b"".join(a.tobytes() for a in r1)).hexdigest()
+        other = subprocess.run(
+            [sys.executable, __file__, "--digest", variant],
+            capture_output=True, text=True, check=True,
+        ).stdout.strip()  # fmt: skip
+        rows.append(
+            (
+                "  determinism: sha256 of (d, v, z, p_lat), this and a fresh process",
+                "",
+                "",
+                f"{digest[:16]}… {'same' if other == digest else 'DIFFERENT: ' + other[:16]}",
+            )
+        )
+        if other != digest:
+            notes.append(f"trunk {variant}: a fresh process gives a different result!")
         ours = simulate_trunk(ts, ays, axs, rs, params, variant)
         for rtol in (1e-9, 1e-6):
             (d, v, z, p), e = timed(trunk_radau, ts, ays, axs, rs, params, variant, rtol=rtol)
@@ -210,7 +227,12 @@ def bench_filters(rows: list[tuple[str, ...]]) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-write", action="store_true", help="print only, do not write models.md")
+    ap.add_argument("--digest", metavar="VARIANT", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.digest:  # the fresh-process half of the determinism check
+        res = simulate_trunk(*drive(3600.0), TrunkParameters(), args.digest)
+        print(hashlib.sha256(b"".join(a.tobytes() for a in res)).hexdigest())
+        return 0
     info = machine()
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     rows: list[tuple[str, ...]] = []

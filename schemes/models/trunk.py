@@ -24,10 +24,13 @@ per-sample external force ``m a_y,drv - m g sin(phi)`` and of the friction scale
 (so a reference integrator can be given exactly the same inputs). The bristle equation is
 stiff (``sigma0 |v| / g`` reaches 1e3-1e5 1/s when the trunk is unloaded by braking) but linear
 in ``z`` for a frozen ``v``; it is advanced with its exact exponential solution inside each
-stage of a classical 4-stage Runge-Kutta step for ``(d, v)`` (a Lawson-type exponential
-integrator), so the step is stable at any stiffness. Each sample interval is split into
-substeps no longer than ``max_step`` and short against the local mechanical time constants.
-The loop is compiled with numba (no fast-math), so results are bit-for-bit repeatable.
+stage of Kutta's third-order Runge-Kutta step for ``(d, v)`` (stage times 0, h/2, h; an
+exponential integrator of Lawson type), and over the whole step with the Simpson means of ``v``
+and of the rate ``sigma0 |v| / g``, so the step is stable at any stiffness. Each sample
+interval is split into equal substeps no longer than ``max_step`` and short against the local
+mechanical time constants (``h * rate <= 0.5``). Agreement with ``solve_ivp`` Radau (rtol 1e-9)
+on the same inputs is ~1e-5 of the peak pressure at 1 kHz (tests/models/test_trunk.py). The
+loop is compiled with numba (no fast-math), so results are bit-for-bit repeatable.
 
 References
 ----------
@@ -155,15 +158,12 @@ def _run(
     out_p[0] = 0.0
     for k in range(n - 1):
         dt = t[k + 1] - t[k]
-        # substeps: <= max_step and short against the local mechanical rates (RK4 stability)
+        # substeps: <= max_step and short against the local mechanical rates (RK3 stability)
         d2 = d * d
         rate = (c2 * d2 + c0 + s1) / m + math.sqrt((3.0 * k2 * d2 + k0 + s0) / m)
         f0, df = fext[k], fext[k + 1] - fext[k]
         g0, dg = gn[k], gn[k + 1] - gn[k]
-        # ... and resolve fast changes of the friction scale (a jump of a_x across 0 by braking
-        # changes the bristle rate sigma0 |v| / g twentyfold within one sample)
-        gjump = abs(dg) / min(g0, g0 + dg) / 0.05
-        nsub = max(math.ceil(dt / max_step), math.ceil(dt * rate / 0.5), math.ceil(gjump), 1)
+        nsub = max(math.ceil(dt / max_step), math.ceil(dt * rate / 0.5), 1)
         hs = dt / nsub
         for j in range(nsub):
             l0 = j / nsub

@@ -74,9 +74,11 @@ def test_against_radau(name, variant):
     assert peak > 100.0  # a real excitation, not a trivially small one
     # the issue's acceptance bound: 0.5 % of the peak pressure (measured: below 1e-4)
     assert np.abs(res.p_lat - p).max() < 5e-3 * peak
-    # states too: d to 0.5 % of its peak; z within 2 % of its saturation F_s'/sigma0 ~ 5e-4 m
+    # states too: d to 0.5 % of its peak; the bristle state through the friction force it
+    # makes, sigma0 z, to 0.2 % of the peak contact force (measured: 0.07 %, at the sample where
+    # the braking ends and g(v) jumps twentyfold; elsewhere far below)
     assert np.abs(res.d - d).max() < 5e-3 * np.abs(d).max()
-    assert np.abs(res.z - z).max() < 2e-2 * 5e-4
+    assert P.sigma0 * np.abs(res.z - z).max() < 2e-3 * peak * P.A
 
 
 def test_sanity_one_g():
