@@ -4,15 +4,17 @@ Topics, schemas and fields are those of docs/ARCHITECTURE.md ("Demo session topi
 ``asreplay`` import preset reads. Every message has a ``header.stamp`` (the sample's time) and a
 ``log_time`` 2 ms later (a fixed transport latency, so the two time sources differ measurably);
 ``publish_time`` equals ``log_time``. Chunks are zstd-compressed, with message indexes and the
-summary (statistics, chunk indexes), written by :class:`mcap.writer.Writer`.
+summary (statistics, chunk indexes): the layout of :class:`mcap.writer.Writer`, byte for byte,
+written by :class:`importers.synth._mcapbulk.BulkWriter`, which takes messages by the block
+(``bulk=False`` uses ``Writer.add_message`` itself; the tests check both give the same bytes).
 
 The file is deterministic: same track, seed and duration → the same bytes (every timestamp is
 derived from the sample index and a fixed epoch; nothing reads the wall clock). It is written to
 a temporary file beside the target and renamed onto it.
 
 Speed: messages are formatted with ``%`` templates on rows of floats (several times faster than
-``json.dumps`` of nested dicts) and written block by block, so memory stays bounded by one
-block of text.
+``json.dumps`` of nested dicts) and written block by block, so the text in memory stays bounded
+by one block.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from importers.synth._mcapbulk import BulkWriter
 from importers.synth.seat import BAR
 from importers.synth.session import SynthSession, synthesize
 from replay.errors import OutputError
@@ -154,6 +157,8 @@ _PLATFORM = (
     '"orientation":{"roll":%.9g,"pitch":%.9g}}'
 )
 _SEAT = _STAMP + 'seat"},"inner_pressure_bar":[' + ",".join(["%.9g"] * 8) + "]}"
+_TEMPLATES = {VEHICLE_TOPIC: _VEHICLE, PLATFORM_TOPIC: _PLATFORM, SEAT_TOPIC: _SEAT}
+LIBRARY = "asreplay synth (python mcap)"
 
 
 def _rows(session: SynthSession, topic: str, idx: np.ndarray) -> list[list[float]]:
@@ -186,15 +191,54 @@ def _rows(session: SynthSession, topic: str, idx: np.ndarray) -> list[list[float
     return out
 
 
-def write_session(session: SynthSession, path: Path) -> Path:
-    """Write ``session`` as MCAP at ``path`` (atomically); return the path."""
+def _block(
+    session: SynthSession, start: int, stop: int, channels: dict[str, int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[bytes]]:
+    """Messages of base samples [start, stop) in file order: time, then vehicle, platform, seat.
+
+    Returns channel ids, sequence numbers, log times [ns] and payloads.
+    """
+    keys, chans, seqs, payloads = [], [], [], []
+    for rank, topic in enumerate((VEHICLE_TOPIC, PLATFORM_TOPIC, SEAT_TOPIC)):
+        dec = DECIMATION[topic]
+        first = -(-start // dec) * dec
+        idx = np.arange(first, stop, dec, dtype=np.int64)
+        tmpl = _TEMPLATES[topic]
+        # one encode per block; payloads never contain a newline
+        text = "\n".join([tmpl % tuple(row) for row in _rows(session, topic, idx)])
+        payloads.extend(text.encode().split(b"\n") if idx.size else [])
+        keys.append(idx * 3 + rank)
+        chans.append(np.full(idx.size, channels[topic], dtype=np.uint16))
+        seqs.append(idx // dec)
+    key = np.concatenate(keys)
+    order = np.argsort(key, kind="stable")
+    log_time = (key[order] // 3) * 1_000_000 + (EPOCH_SEC * 1_000_000_000 + LATENCY_NS)
+    return (
+        np.concatenate(chans)[order],
+        np.concatenate(seqs)[order].astype(np.uint32),
+        log_time.astype(np.uint64),
+        [payloads[k] for k in order.tolist()],
+    )
+
+
+def write_session(
+    session: SynthSession, path: Path, *, chunk_size: int = 1024 * 1024, bulk: bool = True
+) -> Path:
+    """Write ``session`` as MCAP at ``path`` (atomically); return the path.
+
+    ``bulk=False`` adds the messages one by one through :class:`mcap.writer.Writer` (the
+    reference; same bytes, several times slower).
+    """
     path = Path(path)
     n = session.t.size
-    templates = {VEHICLE_TOPIC: _VEHICLE, PLATFORM_TOPIC: _PLATFORM, SEAT_TOPIC: _SEAT}
     try:
         with atomic_file(path) as tmp, open(tmp, "wb") as stream:
-            writer = Writer(stream, compression=CompressionType.ZSTD)
-            writer.start(profile="", library="asreplay synth (python mcap)")
+            writer: BulkWriter | Writer
+            if bulk:
+                writer = BulkWriter(stream, chunk_size=chunk_size)
+            else:
+                writer = Writer(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+            writer.start(profile="", library=LIBRARY)
             channels = {}
             for topic, (name, schema) in SCHEMAS.items():
                 data = json.dumps(schema, sort_keys=True, separators=(",", ":")).encode()
@@ -218,29 +262,17 @@ def write_session(session: SynthSession, path: Path) -> Path:
                     "epoch_sec": str(EPOCH_SEC),
                 },
             )
-            seq = dict.fromkeys(channels, 0)
-            order = (VEHICLE_TOPIC, PLATFORM_TOPIC, SEAT_TOPIC)
             for start in range(0, n, BLOCK):
-                stop = min(start + BLOCK, n)
-                msgs: dict[str, dict[int, bytes]] = {}
-                for topic in order:
-                    dec = DECIMATION[topic]
-                    first = -(-start // dec) * dec
-                    idx = np.arange(first, stop, dec)
-                    tmpl = templates[topic]
-                    msgs[topic] = {
-                        int(i): (tmpl % tuple(row)).encode()
-                        for i, row in zip(idx.tolist(), _rows(session, topic, idx), strict=True)
-                    }
-                add = writer.add_message
-                # time order; at equal stamps vehicle, platform, seat
-                for i in range(start, stop):
-                    log_time = (EPOCH_SEC * 1_000_000_000) + i * 1_000_000 + LATENCY_NS
-                    for topic in order:
-                        payload = msgs[topic].get(i)
-                        if payload is not None:
-                            add(channels[topic], log_time, payload, log_time, seq[topic])
-                            seq[topic] += 1
+                ch, seq, log_time, payloads = _block(
+                    session, start, min(start + BLOCK, n), channels
+                )
+                if isinstance(writer, BulkWriter):
+                    writer.add_messages(ch, seq, log_time, log_time, payloads)
+                else:
+                    for c, q, lt, p in zip(
+                        ch.tolist(), seq.tolist(), log_time.tolist(), payloads, strict=True
+                    ):
+                        writer.add_message(c, lt, p, lt, q)
             writer.finish()
     except OSError as exc:
         if isinstance(exc, OutputError):

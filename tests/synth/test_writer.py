@@ -43,6 +43,22 @@ def test_same_seed_same_bytes(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.mcap", "b.mcap", "c.mcap"]
 
 
+@pytest.mark.parametrize("chunk_size", [20_000, 1024 * 1024])
+def test_bulk_writer_gives_the_mcap_writers_bytes(tmp_path: Path, chunk_size: int) -> None:
+    # independent source: mcap.writer.Writer.add_message, one message at a time; small chunks
+    # exercise chunk boundaries inside and across the writer's blocks
+    from importers.synth import synthesize, write_session
+
+    s = synthesize("opening", 1, duration_s=25.0)
+    a = write_session(s, tmp_path / "bulk.mcap", chunk_size=chunk_size)
+    b = write_session(s, tmp_path / "ref.mcap", chunk_size=chunk_size, bulk=False)
+    assert a.read_bytes() == b.read_bytes()
+    with a.open("rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    assert len(summary.chunk_indexes) > (3 if chunk_size < 100_000 else 1)
+
+
 def test_default_opening_file(tmp_path: Path) -> None:
     path = write_demo_session(tmp_path / "demo.mcap")
     with path.open("rb") as fh:
@@ -59,6 +75,12 @@ def test_default_opening_file(tmp_path: Path) -> None:
     assert all(ci.message_index_offsets for ci in summary.chunk_indexes)
     # the file stays small enough to ship as a demo (zstd on JSON)
     assert path.stat().st_size < 6_000_000
+    # the streaming reader (no index) with CRC validation reads every message back
+    from mcap.reader import NonSeekingReader
+
+    with path.open("rb") as fh:
+        n = sum(1 for _ in NonSeekingReader(fh, validate_crcs=True).iter_messages())
+    assert n == 15001 + 30001 + 3001
 
 
 def test_topics_schemas_and_fields(short: tuple[Path, SynthSession]) -> None:
@@ -81,7 +103,7 @@ def test_topics_schemas_and_fields(short: tuple[Path, SynthSession]) -> None:
             schema = summary.schemas[ch.schema_id]
             assert schema.encoding == "jsonschema"
             json.loads(schema.data)  # valid JSON
-        first = {}
+        first: dict[str, dict] = {}
         for _schema, ch, msg in reader.iter_messages():
             first.setdefault(ch.topic, json.loads(msg.data))
     v = first[VEHICLE_TOPIC]
