@@ -124,7 +124,13 @@ def solver_table(
         ("DAQP every step, p0 + rate bounds", MpcConfig(solver="daqp", **bounds)),  # type: ignore[arg-type]
     ]:
         res = solve_mpc(t, p_ch, p_cu, cfg)
-        rows.append((label, summarize(res.solve_time_s), f"QP steps {res.stats.qp_steps}"))
+        note = f"QP steps {res.stats.qp_steps}"
+        if res.stats.qp_steps:
+            note += (
+                f", iterations median {res.stats.qp_iterations_median:g}"
+                f" max {res.stats.qp_iterations_max}"
+            )
+        rows.append((label, summarize(res.solve_time_s), note))
     ref = python_reference(t, p_ch, p_cu)
     rows.append(("reference: same closed form, Python loop (log)", summarize(ref), ""))
     t2, c2, u2, _ = pressures(seconds_osqp, 1)
@@ -134,7 +140,11 @@ def solver_table(
     )
     d2 = solve_mpc(t2, c2, u2, MpcConfig(solver="daqp", **bounds))  # type: ignore[arg-type]
     dev = float(np.abs(res.p0 - d2.p0).max())
-    rows[-1] = (rows[-1][0], rows[-1][1], f"max abs(p0 - p0_DAQP) = {dev:.2g} Pa")
+    note = (
+        f"ADMM iterations median {res.stats.qp_iterations_median:g}; "
+        f"max abs(p0 - p0_DAQP) = {dev:.2g} Pa"
+    )
+    rows[-1] = (rows[-1][0], rows[-1][1], note)
     return rows
 
 

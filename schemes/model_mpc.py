@@ -167,6 +167,9 @@ class MpcSolveStats:
     """Steps whose solve took longer than the control sample time."""
     timer: str
     """How the times were measured (cycle counter or perf_counter_ns)."""
+    qp_iterations_median: float = math.nan
+    """Median solver iterations over the QP steps (DAQP active-set changes, OSQP ADMM steps)."""
+    qp_iterations_max: int = 0
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
@@ -353,7 +356,12 @@ def _preview(r_c: np.ndarray, k: int, n: int, log: bool) -> np.ndarray | float:
 
 
 def _stats(
-    solver: str, times: np.ndarray, qp_steps: int, deadline: float, timer: str
+    solver: str,
+    times: np.ndarray,
+    qp_steps: int,
+    deadline: float,
+    timer: str,
+    iters: np.ndarray,
 ) -> MpcSolveStats:
     ok = times[np.isfinite(times)]
     if ok.size == 0:
@@ -373,6 +381,8 @@ def _stats(
         total_s=float(ok.sum()),
         missed_deadlines=int(np.count_nonzero(ok > deadline)),
         timer=timer,
+        qp_iterations_median=float(np.median(iters)) if iters.size else math.nan,
+        qp_iterations_max=int(iters.max()) if iters.size else 0,
     )
 
 
@@ -462,6 +472,7 @@ def solve_mpc(
     cycles = np.zeros(nsteps, dtype=np.int64)
     qp_ns = np.zeros(nsteps, dtype=np.int64)
     qp_step = np.zeros(nsteps, dtype=bool)
+    iters = np.zeros(nsteps, dtype=np.int64)
     x = np.zeros(3)
     Kc = np.ascontiguousarray(qp.K)
     Lc = np.ascontiguousarray(qp.L)
@@ -496,7 +507,7 @@ def solve_mpc(
             assert qsolver is not None
             rho = _preview(r_c, k, n, log)
             t0 = time.perf_counter_ns()
-            plan, _ = qsolver.solve(x, rho)
+            plan, iters[k] = qsolver.solve(x, rho)
             qp_ns[k] = time.perf_counter_ns() - t0
             qp_step[k] = True
             deltas[k] = plan[0]
@@ -515,7 +526,7 @@ def solve_mpc(
         for k in range(nsteps):
             t0 = time.perf_counter_ns()
             rho = _preview(r_c, k, n, log)
-            plan, _ = qsolver2.solve(x, rho)
+            plan, iters[k] = qsolver2.solve(x, rho)
             qp_ns[k] = time.perf_counter_ns() - t0
             deltas[k] = plan[0]
             x = A @ x + B * plan[0]
@@ -524,7 +535,7 @@ def solve_mpc(
         times = qp_ns * 1e-9
         timer = f"perf_counter_ns around each {solver} call (preview and linear term included)"
 
-    stats = _stats(solver, times, int(qp_step.sum()), ts, timer)
+    stats = _stats(solver, times, int(qp_step.sum()), ts, timer, iters[qp_step])
     p0, p0_lag = _log_rate(tt, t_c, states, deltas / ts, filters.tau_lp)
     return MpcResult(
         t=tt,
