@@ -14,6 +14,10 @@ History tables (DuckDB)::
     metrics   (session_sha, config_hash, scheme, occurrence) primary key; night, name,
               turn_id, lap, direction, t_entry, s_apex and every metric of reports.metrics
     failures  (night, session_sha, config_hash) primary key; name, path, error
+    corners   (track, turn_id) primary key; direction, s_ref: the corner reference of each
+              track (:func:`track_key`); every session's turn ids are matched against it
+              (:func:`reports.turns.match_corners`), so a corner keeps its id across sessions
+              even when a session misses a corner
 
 Inserting with ``INSERT OR IGNORE`` on those keys makes a rerun add nothing twice; a session
 is not run again once the history holds it for the same configuration hash.
@@ -40,6 +44,7 @@ import pyarrow as pa
 from replay.errors import AsreplayError, InputError, OutputError
 from replay.progress import Progress, ensure
 from reports.metrics import COLUMNS, MetricsConfig, metrics_schema
+from reports.turns import match_corners
 
 SESSION_SUFFIXES = (".mcap", ".parquet", ".arrow", ".feather", ".csv", ".mat", ".mf4", ".mdf")
 """File suffixes treated as sessions (anything else in the folder is ignored)."""
@@ -166,6 +171,10 @@ def open_history(path: Path) -> duckdb.DuckDBPyConnection:
         "PRIMARY KEY (session_sha, config_hash, scheme, occurrence))"
     )
     con.execute(
+        "CREATE TABLE IF NOT EXISTS corners (track VARCHAR, turn_id VARCHAR, direction VARCHAR, "
+        "s_ref DOUBLE, PRIMARY KEY (track, turn_id))"
+    )
+    con.execute(
         "CREATE TABLE IF NOT EXISTS failures (night VARCHAR, session_sha VARCHAR, "
         "config_hash VARCHAR, name VARCHAR, path VARCHAR, error VARCHAR, "
         "PRIMARY KEY (night, session_sha, config_hash))"
@@ -234,8 +243,34 @@ def _session_name(path: Path, sha: str) -> str:
     return f"{path.stem}-{sha[:8]}"
 
 
-def _run_one(path: str, sha: str, out_dir: str, config: Any) -> dict[str, Any]:
-    """Import, run, report one session; never raises (a failure is returned as text)."""
+def track_key(session: Any) -> str | None:
+    """Which corner reference a session's turn ids are matched against (None: no matching).
+
+    The session metadata's ``track`` when it has one, else its lap length class (the largest
+    lap distance rounded to 100 m, for sessions with lap distance); sessions of different keys
+    never share corner ids.
+    """
+    meta = session.metadata or {}
+    if isinstance(meta.get("track"), str) and meta["track"]:
+        return str(meta["track"])
+    if session.has("chassis_distance"):
+        d = session.column("chassis_distance")
+        return f"lap~{round(float(np.max(d)), -2):.0f}m"
+    return None
+
+
+def _run_one(
+    path: str,
+    sha: str,
+    out_dir: str,
+    config: Any,
+    corners: dict[str, list[dict[str, Any]]] | None = None,
+) -> dict[str, Any]:
+    """Import, run, report one session; never raises (a failure is returned as text).
+
+    The turn ids are matched against ``corners`` (the history's reference for the session's
+    track) before the run folder and the page are written, so they agree with the history.
+    """
     p = Path(path)
     name = _session_name(p, sha)
     try:
@@ -243,6 +278,7 @@ def _run_one(path: str, sha: str, out_dir: str, config: Any) -> dict[str, Any]:
         from replay.pipeline import run_results
         from replay.results import write_run
         from reports.html import rank_schemes, run_metrics, write_session_report
+        from reports.turns import match_corners
 
         s = config.session
         session = load_session(
@@ -255,6 +291,12 @@ def _run_one(path: str, sha: str, out_dir: str, config: Any) -> dict[str, Any]:
             max_gap_s=s.max_gap_s,
         )
         results = run_results(session, config)
+        track = track_key(session)
+        if track is not None and results.turns is not None and results.turns.num_rows:
+            results.turns, _ = match_corners(
+                results.turns, (corners or {}).get(track, []), config.turns.match_tolerance_m
+            )
+        results.run_info["track_key"] = track
         results.run_info["input"] = {"path": str(p), "sha256": sha, "mapping": s.mapping or None}
         results.run_info["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         runs = Path(out_dir) / "runs"
@@ -264,6 +306,7 @@ def _run_one(path: str, sha: str, out_dir: str, config: Any) -> dict[str, Any]:
         ranking = rank_schemes(results, metrics, mcfg)
         return {
             "ok": True,
+            "track": track,
             "metrics": metrics,
             "report": str(report),
             "n_turns": int(len(set(metrics.column("occurrence").to_pylist())))
@@ -588,18 +631,23 @@ def run_nightly(
                 todo.append(s)
             outcome.sessions.append(s)
 
+        corners: dict[str, list[dict[str, Any]]] = {}
+        for track, tid, direction, s_ref in con.execute(
+            "SELECT track, turn_id, direction, s_ref FROM corners ORDER BY track, s_ref"
+        ).fetchall():
+            corners.setdefault(track, []).append(
+                {"turn_id": tid, "direction": direction, "s_ref": s_ref}
+            )
+        tolerance = config.turns.match_tolerance_m
+
+        def finish(s: SessionOutcome, result: dict[str, Any]) -> None:
+            _finish(con, night, cfg_hash, s, result, prog, corners, tolerance)
+
         workers = jobs if jobs is not None else (os.cpu_count() or 1)
         with prog.stage(f"nightly {night}: {len(todo)} new session(s)", total=len(todo)) as bar:
             if workers <= 1 or len(todo) <= 1:
                 for s in todo:
-                    _finish(
-                        con,
-                        night,
-                        cfg_hash,
-                        s,
-                        _run_one(str(s.path), s.sha256, str(out_dir), config),
-                        prog,
-                    )
+                    finish(s, _run_one(str(s.path), s.sha256, str(out_dir), config, corners))
                     bar.advance(1)
             else:
                 ctx = mp.get_context("spawn")  # no fork of a process holding a DuckDB handle
@@ -607,7 +655,9 @@ def run_nightly(
                     max_workers=min(workers, len(todo)), mp_context=ctx
                 ) as pool:
                     futures = {
-                        pool.submit(_run_one, str(s.path), s.sha256, str(out_dir), config): s
+                        pool.submit(
+                            _run_one, str(s.path), s.sha256, str(out_dir), config, corners
+                        ): s
                         for s in todo
                     }
                     for fut in cf.as_completed(futures):
@@ -616,7 +666,7 @@ def run_nightly(
                             result = fut.result()
                         except Exception as exc:  # a worker died (killed, out of memory)
                             result = {"ok": False, "error": f"worker failed: {exc}"}
-                        _finish(con, night, cfg_hash, s, result, prog)
+                        finish(s, result)
                         bar.advance(1)
         outcome.regressions = find_regressions(con, night, config.metrics)
         text = _index_html(con, outcome, config.metrics)
@@ -655,6 +705,8 @@ def _finish(
     s: SessionOutcome,
     result: dict[str, Any],
     prog: Progress,
+    corners: dict[str, list[dict[str, Any]]],
+    tolerance: float,
 ) -> None:
     if not result.get("ok"):
         s.status = "failed"
@@ -669,4 +721,16 @@ def _finish(
     s.n_turns = int(result["n_turns"])
     s.best = str(result.get("best", ""))
     created = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-    _store(con, night, cfg_hash, s, result["metrics"], created)
+    metrics = result["metrics"]
+    track = result.get("track")
+    if track is not None and metrics.num_rows:
+        # again, against the reference as it is now: a session finished earlier tonight may
+        # have added corners (a no-op when the worker already matched them)
+        metrics, added = match_corners(metrics, corners.get(track, []), tolerance)
+        for c in added:
+            con.execute(
+                "INSERT OR IGNORE INTO corners VALUES (?, ?, ?, ?)",
+                [track, c["turn_id"], c["direction"], c["s_ref"]],
+            )
+            corners.setdefault(track, []).append(c)
+    _store(con, night, cfg_hash, s, metrics, created)

@@ -344,3 +344,77 @@ def session_turns(session: Session, config: TurnConfig = TurnConfig()) -> pa.Tab
         lap=session.column("lap") if session.has("lap") else None,
         config=config,
     )
+
+
+def corner_table(turns: pa.Table) -> list[dict[str, Any]]:
+    """The corners of a turn (or metrics) table: ``turn_id, direction, s_ref`` (median apex [m])."""
+    groups: dict[str, dict[str, Any]] = {}
+    for tid, direction, s_apex in zip(
+        turns.column("turn_id").to_pylist(),
+        turns.column("direction").to_pylist(),
+        turns.column("s_apex").to_pylist(),
+        strict=True,
+    ):
+        g = groups.setdefault(tid, {"turn_id": tid, "direction": direction, "s": []})
+        g["s"].append(math.nan if s_apex is None else float(s_apex))
+    out = []
+    for g in groups.values():
+        s = np.asarray(g.pop("s"))
+        g["s_ref"] = float(np.median(s)) if s.size and np.all(np.isfinite(s)) else math.nan
+        out.append(g)
+    return sorted(out, key=lambda c: (c["s_ref"], c["turn_id"]))
+
+
+def match_corners(
+    turns: pa.Table, reference: list[dict[str, Any]], tolerance_m: float
+) -> tuple[pa.Table, list[dict[str, Any]]]:
+    """Rename a session's turn ids after a reference set of corners of the same track.
+
+    Each corner of ``turns`` (see :func:`corner_table`) takes the id of the reference corner of
+    the same direction whose ``s_ref`` [m] is nearest, within ``tolerance_m``, one to one,
+    nearest pairs first; a corner the reference lacks gets the next free ``T<n>`` id. This keeps
+    a corner's id across sessions even when a session misses a corner (which would shift ids
+    numbered by position). Without lap distance (``s_ref`` NaN) nothing is renamed.
+
+    Returns
+    -------
+    ``(turns with turn_id and complex renamed, the corners to add to the reference)``.
+    """
+    mine = corner_table(turns)
+    reference = [c for c in reference if math.isfinite(c["s_ref"])]
+    if not mine or not all(math.isfinite(c["s_ref"]) for c in mine):
+        return turns, []
+    if not reference:
+        return turns, mine
+    pairs = sorted(
+        (abs(a["s_ref"] - b["s_ref"]), a["turn_id"], b["turn_id"])
+        for a in mine
+        for b in reference
+        if a["direction"] == b["direction"]
+        and math.isfinite(b["s_ref"])
+        and abs(a["s_ref"] - b["s_ref"]) <= tolerance_m
+    )
+    rename: dict[str, str] = {}
+    used: set[str] = set()
+    for _, a_id, b_id in pairs:
+        if a_id in rename or b_id in used:
+            continue
+        rename[a_id] = b_id
+        used.add(b_id)
+    taken = {c["turn_id"] for c in reference}
+    numbers = [int(t[1:]) for t in taken if t[:1] == "T" and t[1:].isdigit()]
+    next_number = max(numbers, default=0) + 1
+    added = []
+    for c in mine:
+        if c["turn_id"] not in rename:
+            new_id = f"T{next_number:02d}"
+            next_number += 1
+            rename[c["turn_id"]] = new_id
+            added.append({**c, "turn_id": new_id})
+    out = turns
+    for col in ("turn_id", "complex"):
+        if col in turns.column_names:
+            values = [rename.get(v, v) for v in turns.column(col).to_pylist()]
+            i = turns.column_names.index(col)
+            out = out.set_column(i, turns.schema.field(col), pa.array(values, pa.string()))
+    return out, added

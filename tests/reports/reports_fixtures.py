@@ -59,6 +59,7 @@ def make_run(
     run_info: dict[str, Any] | None = None,
     noise: float = 0.0,
     seed: int = 0,
+    bumps: Any = OPENING,
 ) -> RunResults:
     """A RunResults with the opening repeated ``laps`` times.
 
@@ -75,7 +76,7 @@ def make_run(
     lap = np.floor(t / lap_len).astype(np.int64)
     tl = t - lap * lap_len
     rng = np.random.default_rng(seed)
-    ay = profile(tl, OPENING) + noise * rng.standard_normal(t.size)
+    ay = profile(tl, bumps) + noise * rng.standard_normal(t.size)
     speed = 40.0
     dist = tl * speed
     cols: dict[str, Any] = {"t": t}

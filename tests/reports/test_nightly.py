@@ -10,7 +10,7 @@ import duckdb
 import numpy as np
 import pytest
 from browser import CANVAS_CHECK, Browser, find_chromium
-from reports_fixtures import make_run
+from reports_fixtures import OPENING, make_run
 
 from importers import load_session, write_session_parquet
 from replay.config import config_from_mapping
@@ -30,6 +30,10 @@ def nights(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         for seed in seeds:
             run = make_run(rate=500.0, noise=0.3, seed=seed)
             write_session_parquet(run.session, root / night / f"lap{seed}.parquet")
+    # a driver who takes the Kink flat out without enough a_y to count: T01 is missing, the
+    # other corners must keep their ids T02..T04 (not shift to T01..T03)
+    no_kink = make_run(rate=500.0, noise=0.3, seed=4, bumps=((3.0, 3.0, 1.5), *OPENING[1:]))
+    write_session_parquet(no_kink.session, root / "n2" / "nokink.parquet")
     (root / "n2" / "corrupt.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)  # truncated
     (root / "n2" / "notes.txt").write_text("not a session")  # ignored
     out = root / "out"
@@ -67,10 +71,11 @@ def test_worse_configuration_flagged(nights: dict[str, Any]) -> None:
     second = nights["second"]
     assert second.exit_code == 1
     by_status = {s.path.name: s for s in second.sessions}
-    assert set(by_status) == {"lap2.parquet", "lap3.parquet", "corrupt.mcap"}  # notes.txt ignored
+    assert set(by_status) == {"lap2.parquet", "lap3.parquet", "nokink.parquet", "corrupt.mcap"}
     assert by_status["corrupt.mcap"].status == "failed"
     assert "corrupt.mcap" in by_status["corrupt.mcap"].error
     assert by_status["lap2.parquet"].status == by_status["lap3.parquet"].status == "ran"
+    # notes.txt is not a session: ignored
     flagged = {(r.scheme, r.turn_id, r.metric): r for r in second.regressions}
     for turn in ("T01", "T02", "T03", "T04"):
         assert ("model_feedforward", turn, "rms_err_perceived") in flagged
@@ -81,7 +86,7 @@ def test_worse_configuration_flagged(nights: dict[str, Any]) -> None:
     r = flagged[("model_feedforward", "T02", "rms_err_perceived")]
     values = []
     for s in by_status.values():
-        if s.status != "ran":
+        if s.status != "ran" or s.path.name == "nokink.parquet":
             continue
         run = load_run(nights["out"] / "runs" / s.name)
         m = turn_metrics(run, session_turns(run.session), nights["worse"].metrics).to_pylist()
@@ -90,6 +95,15 @@ def test_worse_configuration_flagged(nights: dict[str, Any]) -> None:
             for row in m
             if row["scheme"] == "model_feedforward" and row["turn_id"] == "T02"
         ]
+    # (the no-kink session's T02 is the same corner: the mean is over all three sessions)
+    nokink = load_run(nights["out"] / "runs" / by_status["nokink.parquet"].name)
+    m = turn_metrics(nokink, session_turns(nokink.session), nights["worse"].metrics).to_pylist()
+    values += [
+        row["rms_err_perceived"]
+        for row in m
+        if row["scheme"] == "model_feedforward" and row["turn_id"] == "T01"  # its own numbering
+    ]
+    assert len(values) == 3
     assert r.value == pytest.approx(np.mean(values), rel=1e-9)
     assert r.nights == 1 and r.value > 1.1 * r.reference
     summary = json.loads((nights["out"] / "nightly.json").read_text())
@@ -104,6 +118,27 @@ def test_worse_configuration_flagged(nights: dict[str, Any]) -> None:
         con.close()
 
 
+def test_missed_corner_keeps_the_other_ids(nights: dict[str, Any]) -> None:
+    second = nights["second"]
+    name = next(s.name for s in second.sessions if s.path.name == "nokink.parquet")
+    con = duckdb.connect(str(second.history), read_only=True)
+    try:
+        ids = con.execute(
+            "SELECT DISTINCT turn_id, min(s_apex) FROM metrics WHERE name = ? GROUP BY turn_id ORDER BY 1",
+            [name],
+        ).fetchall()
+        corners = con.execute("SELECT turn_id, direction FROM corners ORDER BY turn_id").fetchall()
+    finally:
+        con.close()
+    # alone, the session numbers its corners T01..T03; matched to the history: T02..T04
+    assert [i for i, _ in ids] == ["T02", "T03", "T04"]
+    assert [round(s) for _, s in ids] == [360, 540, 800]
+    assert corners == [("T01", "left"), ("T02", "right"), ("T03", "right"), ("T04", "left")]
+    # and its own page uses the matched ids too
+    page = (nights["out"] / "sessions" / f"{name}.html").read_text()
+    assert ">T04<" in page
+
+
 def test_rerun_same_night_adds_nothing(nights: dict[str, Any]) -> None:
     out, second = nights["out"], nights["second"]
     before = {t: _count(second.history, t) for t in ("metrics", "sessions", "failures")}
@@ -112,7 +147,7 @@ def test_rerun_same_night_adds_nothing(nights: dict[str, Any]) -> None:
     )
     after = {t: _count(second.history, t) for t in ("metrics", "sessions", "failures")}
     assert after == before
-    assert sorted(s.status for s in again.sessions) == ["failed", "known", "known"]
+    assert sorted(s.status for s in again.sessions) == ["failed", "known", "known", "known"]
     assert {(r.scheme, r.turn_id, r.metric) for r in again.regressions} == {
         (r.scheme, r.turn_id, r.metric) for r in second.regressions
     }
@@ -217,7 +252,7 @@ def test_index_page_in_chromium(nights: dict[str, Any], tmp_path: Path) -> None:
         assert len(canvases) == 4  # one trend per checked metric
         for c in canvases:
             assert c["width"] > 300 and c["painted"] > 300, c
-        assert b.eval("document.querySelectorAll('#sessions tbody tr').length") == 3
+        assert b.eval("document.querySelectorAll('#sessions tbody tr').length") == 4
         assert b.eval("document.querySelectorAll('#sessions tbody tr.failed').length") == 1
         n_reg = b.eval("document.querySelectorAll('#regressions tbody tr').length")
         assert n_reg == len(nights["second"].regressions)
@@ -226,7 +261,7 @@ def test_index_page_in_chromium(nights: dict[str, Any], tmp_path: Path) -> None:
 
 def test_render_names_failures_and_regressions(nights: dict[str, Any]) -> None:
     text = nights["second"].render(max_regressions=3)
-    assert "2 session(s) run" in text and "1 failed" in text
+    assert "3 session(s) run" in text and "1 failed" in text
     assert "FAILED" in text and "corrupt.mcap" in text
     assert text.count("REGRESSION") == 3
     assert f"{len(nights['second'].regressions)} regression(s)" in text

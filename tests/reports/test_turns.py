@@ -221,3 +221,24 @@ def test_demo_opening_is_four_turns_two_each_side() -> None:
     assert [r["complex"] for r in rows] == ["T01", "T02", "T02", "T04"]
     assert not any(r["chicane"] or r["partial"] for r in rows)
     assert all(abs(r["peak_ay"]) > 4.0 for r in rows)  # real corners, not vibration
+
+
+def test_match_corners_keeps_ids_when_a_corner_is_missed() -> None:
+    from reports.turns import corner_table, match_corners
+
+    t = _t(24.0)
+    full = detect_turns(t, profile(t, OPENING), distance=t * 40.0, config=SHARP)
+    # no Kink, and a new left kink at 22.5 s (900 m) this track's reference does not have
+    other = ((3.0, 3.0, 1.0), *OPENING[1:], (22.5, 2.0, 3.0))
+    missed = detect_turns(t, profile(t, other), distance=t * 40.0 + 7.0, config=SHARP)
+    assert missed.column("turn_id").to_pylist() == ["T01", "T02", "T03", "T04"]
+    renamed, added = match_corners(missed, corner_table(full), 60.0)
+    assert renamed.column("turn_id").to_pylist() == ["T02", "T03", "T04", "T05"]
+    assert [(c["turn_id"], c["direction"], round(c["s_ref"])) for c in added] == [
+        ("T05", "left", 907)
+    ]
+    # the first session of a track defines the reference; without distance nothing changes
+    same, first = match_corners(full, [], 60.0)
+    assert same is full and [c["turn_id"] for c in first] == ["T01", "T02", "T03", "T04"]
+    no_s = detect_turns(t, profile(t, other), config=SHARP)
+    assert match_corners(no_s, corner_table(full), 60.0) == (no_s, [])
