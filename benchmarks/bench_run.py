@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
 import os
 import platform
 import resource
+import subprocess
 import sys
 import tempfile
 import time
@@ -71,9 +73,13 @@ def synthetic_session(duration_s: float, rate_hz: float = 1000.0, seed: int = 0)
     return make_session(cols, {"source": f"benchmarks/bench_run.py synthetic {duration_s:.0f} s"})
 
 
-def peak_rss_gb() -> float:
-    # ru_maxrss is in KiB on Linux
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e9
+def _cli(args: list[str]) -> float:
+    """Run ``asreplay ARGS`` as a child process; its wall time [s]."""
+    exe = Path(sys.executable).with_name("asreplay")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "replay.cli"]
+    t0 = time.perf_counter()
+    subprocess.run([*cmd, *args], check=True, cwd=ROOT)
+    return time.perf_counter() - t0
 
 
 def main() -> int:
@@ -83,11 +89,9 @@ def main() -> int:
     ap.add_argument("--no-write", action="store_true", help="do not update benchmarks/run.md")
     args = ap.parse_args()
 
-    from replay.pipeline import run_session
     from schemes.registry import SCHEME_IDS
 
     duration = args.minutes * 60.0
-    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="asreplay-bench-run-") as tmp:
         tmpd = Path(tmp)
         t0 = time.perf_counter()
@@ -98,44 +102,57 @@ def main() -> int:
         else:
             src = tmpd / "bench.parquet"
             write_table(synthetic_session(duration).table, src)
-            # the generator's arrays are gone; measure the run's own memory from here
-        t_make = time.perf_counter() - t0
-        print(f"input written in {t_make:.1f} s")
+        print(f"input written in {time.perf_counter() - t0:.1f} s")
         size_mb = Path(src).stat().st_size / 1e6
-        rss_before = peak_rss_gb()
+        # warm-up on 10 s: numba's on-disk caches are compiled, as on a user's second run
+        warm = tmpd / "warm.parquet"
+        write_table(synthetic_session(10.0).table, warm)
+        _cli(["run", str(warm), "--out", str(tmpd / "warm-run"), "--quiet"])
+        rss_warm = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024 / 1e9
 
-        # warm the numba caches so compilation is not counted as run time (a user's second run)
-        from replay.pipeline import run_results
-
-        run_results(synthetic_session(2.0), schemes=None)
-
-        t0 = time.perf_counter()
-        res = run_session(src, tmpd / "run")
-        wall = time.perf_counter() - t0
-        rss = peak_rss_gb()
+        load_before = os.getloadavg()[0]
+        wall = _cli(["run", str(src), "--out", str(tmpd / "run"), "--quiet"])
+        # the largest child's peak: the one-hour run (the warm-up peaks far lower)
+        rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024 / 1e9
+        info = json.loads((tmpd / "run" / "run.json").read_text())
         out_mb = sum(p.stat().st_size for p in (tmpd / "run").rglob("*") if p.is_file()) / 1e6
 
-    timings = res.run_info["timings_s"]
-    n = res.session.table.num_rows
-    mpc = res.run_info["summary"].get("model_mpc", {}).get("solve_time", {})
-    rss_stage = res.run_info.get("peak_rss_mb", {})
+    timings = info["timings_s"]
+    n = info["session"]["samples"]
+    mpc = info["summary"].get("model_mpc", {}).get("solve_time", {})
+    rss_stage = info.get("peak_rss_mb", {})
+
+    def order(key: str) -> tuple[int, str]:
+        head = ["import", "models"]
+        tail = ["schemes", "scheme.model_mpc", "turns", "metrics"]
+        if key in head:
+            return head.index(key), key
+        if key in tail:
+            return 100 + tail.index(key), key
+        return 50, key
+
     rows = [
-        (k, v, rss_stage.get(k, float("nan")) / 1e3) for k, v in timings.items() if k != "total"
+        (k, v, rss_stage.get(k, float("nan")) / 1e3)
+        for k, v in sorted(timings.items(), key=lambda kv: order(kv[0]))
+        if k != "total"
     ]
+    rest = wall - timings.get("total", 0.0) - timings.get("import", 0.0)
+    rows.append(("rest: interpreter start, imports, write", rest, float("nan")))
     print(
         f"session: {duration:.0f} s at 1 kHz = {n} samples ({args.source}, {size_mb:.0f} MB input)"
     )
     print(f"{'stage':<40} {'time [s]':>10} {'peak RSS after [GB]':>20}")
     for k, v, r in rows:
         print(f"{k:<40} {v:>10.2f} {r:>20.2f}")
-    print(f"{'total wall (run_session)':<40} {wall:>10.2f}")
-    print(f"peak RSS {rss:.2f} GB (before the run: {rss_before:.2f} GB); output {out_mb:.0f} MB")
+    print(f"{'asreplay run (process wall)':<40} {wall:>10.2f}")
+    print(f"peak RSS {rss:.2f} GB (warm-up run: {rss_warm:.2f} GB); output {out_mb:.0f} MB")
     if mpc:
         print(
             f"MPC: {mpc.get('count', 0)} control steps, solve median {mpc['median_s'] * 1e6:.2f} us, "
             f"p99 {mpc['p99_s'] * 1e6:.2f} us, max {mpc['max_s'] * 1e6:.1f} us"
         )
     ok = wall < 60.0 and rss < 4.0
+    print(f"load average before the run: {load_before:.1f}")
     print("floor (< 60 s, < 4 GB):", "MET" if ok else "NOT MET")
 
     if not args.no_write:
@@ -147,18 +164,23 @@ def main() -> int:
             f"load average before the run {load_before:.1f} (the machine is shared with other "
             "work: figures are an upper bound).",
             "",
-            f"Session: {duration:.0f} s at 1 kHz ({n} samples, {args.source}: "
-            f"{'in-memory generator written as canonical Parquet' if args.source == 'memory' else 'importers.synth MCAP'}, "
-            f"{size_mb:.0f} MB), every scheme: {', '.join(SCHEME_IDS)}; MPC at its defaults "
-            f"({mpc.get('count', 0)} control steps). Numba caches warm (a second run).",
+            f"Command: `asreplay run SESSION --out DIR --quiet` in a child process. Session: "
+            f"{duration:.0f} s at 1 kHz ({n} samples; "
+            + (
+                "in-memory generator written as canonical Parquet"
+                if args.source == "memory"
+                else "importers.synth MCAP"
+            )
+            + f", {size_mb:.0f} MB), every scheme: {', '.join(SCHEME_IDS)}; MPC at its defaults "
+            f"({mpc.get('count', 0)} control steps). Numba caches warm (a 10 s run first).",
             "",
             "Floor: < 60 s wall, < 4 GB peak RSS. "
             f"**Result: {wall:.1f} s, {rss:.2f} GB peak RSS: {'met' if ok else 'NOT met'}.**",
             "",
-            "| stage | time [s] | peak RSS after it [GB] |",
+            "| stage (run.json) | time [s] | process peak RSS after it [GB] |",
             "|---|---:|---:|",
             *(f"| {k} | {v:.2f} | {r:.2f} |" for k, v, r in rows),
-            f"| **total (run_session wall)** | **{wall:.2f}** | **{rss:.2f}** |",
+            f"| **asreplay run, process wall** | **{wall:.2f}** | **{rss:.2f}** |",
             "",
             f"Output folder: {out_mb:.0f} MB (zstd Parquet).",
         ]
@@ -171,8 +193,12 @@ def main() -> int:
         lines += [
             "",
             "`scheme.<id>` includes the common-ground evaluation of that scheme (valve lag, bladder",
-            "forward model, tactile high-pass); `write` is the atomic write of every Parquet file",
-            "and run.json; `import` includes the SHA-256 of the input file (computed beside it).",
+            "forward model, tactile high-pass); the schemes other than the MPC run on two threads,",
+            "so their own times overlap and `schemes` is that stage's wall time; the MPC runs",
+            "alone (its solve times are measured). `import` includes the SHA-256 of the input",
+            "(computed beside it); `write` is the atomic write of every Parquet file and run.json",
+            "(not in run.json itself: it is measured while run.json is written). The process wall",
+            "time also counts the interpreter start and module imports.",
         ]
         (ROOT / "benchmarks" / "run.md").write_text("\n".join(lines) + "\n")
         print("wrote benchmarks/run.md")
