@@ -16,7 +16,8 @@ log (``"log"``; past the end of the log the last sample is held).
 Solvers (chosen by measurement, ``benchmarks/mpc.md``):
 
 * no bounds: the optimum is the linear time-invariant law ``delta = -K x + L rho``; its first
-  row is precomputed once and the receding-horizon loop runs compiled (numba), ~30 ns a step;
+  row is precomputed once and the receding-horizon loop runs compiled (numba), 10-50 ns a
+  step;
 * bounds (``auto``): the same loop computes the whole unconstrained plan and checks it against
   the bounds (a convex QP whose unconstrained minimizer is feasible is solved); only steps where
   a bound would be violated go to DAQP (dual active set, workspace reused, warm-started);
@@ -434,6 +435,17 @@ def solve_mpc(
     (p0 = 0, like the filters). Step k solves the QP of :mod:`schemes.qp` from the model state
     ``x_k`` with the preview ``rho_j = r(t_k)`` (hold) or ``r(t_k + jT)`` (log), j = 1..N,
     applies the first increment, and advances the exact discrete model.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0.0, 2.0, 0.001)
+    >>> p_ch = 2e4 * np.sin(2 * np.pi * 0.5 * t)  # chassis pressure [Pa]
+    >>> res = solve_mpc(t, p_ch, 0.3 * p_ch, MpcConfig(preview="log"))
+    >>> res.stats.steps, res.stats.solver
+    (400, 'closed_form')
+    >>> bool(np.abs(res.reference_control - res.perceived_model).max() < 0.1 * 2e4)
+    True
     """
     mpc = mpc or MpcConfig()
     filters = filters or FilterParameters()
