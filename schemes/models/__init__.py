@@ -15,6 +15,7 @@ from schemes.models.bladder import (
     contact_from_inner,
 )
 from schemes.models.filters import (
+    discretize,
     lti_filter,
     specific_force_y,
     tactile_highpass,
@@ -29,7 +30,7 @@ from schemes.models.parameters import (
     TrunkParameters,
 )
 from schemes.models.policies import POLICIES, consistency, split_splice, straight
-from schemes.models.trunk import TrunkResult, simulate_trunk
+from schemes.models.trunk import TrunkResult, contact_pressure, simulate_trunk
 
 __all__ = [
     "POLICIES",
@@ -43,6 +44,8 @@ __all__ = [
     "bladder_inverse",
     "consistency",
     "contact_from_inner",
+    "contact_pressure",
+    "discretize",
     "haptic_pressure",
     "haptic_pressure_filtered",
     "lti_filter",

@@ -51,7 +51,14 @@ from replay.errors import ConfigError, ModelInputError
 from schemes.models._validate import FloatArray, as_float_array, check_same_length, check_time
 from schemes.models.parameters import TrunkParameters
 
-__all__ = ["VARIANTS", "TrunkResult", "external_force", "friction_scale", "simulate_trunk"]
+__all__ = [
+    "VARIANTS",
+    "TrunkResult",
+    "contact_pressure",
+    "external_force",
+    "friction_scale",
+    "simulate_trunk",
+]
 
 VARIANTS = ("extended", "original")
 
@@ -101,7 +108,7 @@ def _stage(
     # LuGre: exact solution of z' = v - a z over tau with v, a frozen at this stage
     if fd > 0.0:
         r2 = (v / vs) ** 2
-        # beyond r2 = 50 the Stribeck term is 2e-22 of F_s - F_d: below rounding of g(v): it cannot change g(v)
+        # beyond r2 = 50 the Stribeck term is 2e-22 of F_s - F_d, below the rounding of g(v)
         gv = gn * (fd + (fs - fd) * math.exp(-r2)) if r2 < 50.0 else gn * fd
         a = s0 * abs(v) / gv
         zs = z0 + (v - a * z0) * tau * _phi1_step(a * tau)

@@ -8,6 +8,8 @@ import math
 import numpy as np
 import pytest
 import scipy.signal
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from models_reference import trunk_inputs, trunk_pressure, trunk_radau
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
@@ -178,3 +180,24 @@ def test_displacement_beyond_h_is_an_error():
         simulate_trunk(t, ay, z, z, p)
     idx = int(str(ei.value).split("first bad index ")[1].split(")")[0])
     assert 1000 < idx < 2000
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    amp=st.floats(0.1, 9.0),
+    freq=st.floats(0.1, 5.0),
+    brake=st.floats(-9.0, 3.0),
+    roll=st.floats(-0.05, 0.05),
+    variant=st.sampled_from(["extended", "original"]),
+)
+def test_property_mirror_symmetry(amp, freq, brake, roll, variant):
+    """Every force of 2.16 / 3.10 is odd in (d, v, z, a_y, phi): the mirrored manoeuvre gives
+    the mirrored trajectory, exactly (negation is exact in floating point)."""
+    t = np.arange(0.0, 1.0, 1e-3)
+    ay = amp * np.sin(2 * np.pi * freq * t) + 0.3 * amp
+    ax = np.full_like(t, brake)
+    ph = roll * np.cos(2 * np.pi * freq * t)
+    a = simulate_trunk(t, ay, ax, ph, variant=variant)
+    b = simulate_trunk(t, -ay, ax, -ph, variant=variant)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, -y)
