@@ -1017,10 +1017,12 @@ def compare_report_html(
     # overall: per scheme, the mean over aligned turns present in every run
     full_rows = [row for row in aligned if all(k is not None for k in row)]
     overall_rows = []
+    overall_rows_values: list[tuple[str, float]] = []
     for sid in common:
         vals = []
         for j in range(len(runs)):
             vals.append(_nanmean([mean_of(aggs[j][row[j]], sid) for row in full_rows]))  # type: ignore[index]
+        overall_rows_values.append((sid, vals[0]))
         cells = [f"{_swatch(_color_of(sid))}{_esc(sid)}"] + [_fmt(v, 1e-3) for v in vals]
         for j in range(1, len(runs)):
             d = vals[j] - vals[0]
@@ -1030,15 +1032,22 @@ def compare_report_html(
         whole = [session_errors(r).get(sid, math.nan) for r in runs]
         cells += [_fmt(w, 1e-3) for w in whole]
         overall_rows.append(cells)
+    letters = [chr(65 + i) if i < 26 else f"R{i + 1}" for i in range(len(runs))]
     overall_headers = (
         ["scheme"]
-        + [f"{_esc(lab)} [kPa]" for lab in labels]
-        + [f"Δ {_esc(lab)} − {_esc(labels[0])} [kPa]" for lab in labels[1:]]
-        + [f"session RMS perceived, {_esc(lab)} [kPa]" for lab in labels]
+        + [f"{x} [kPa]" for x in letters]
+        + [f"Δ {x} − {letters[0]} [kPa]" for x in letters[1:]]
+        + [f"session RMS perceived {x} [kPa]" for x in letters]
     )
+    # the default scheme of the aligned plot: the first run's best (the passive seat excluded)
+    ranked = sorted(
+        (r for r in overall_rows_values if r[0] != BASELINE and math.isfinite(r[1])),
+        key=lambda r: r[1],
+    )
+    default_scheme = ranked[0][0] if ranked else common[0]
 
     # per aligned turn
-    turn_headers = ["turn"] + [f"id {_esc(lab)}" for lab in labels] + ["dir", "apex [m]", "laps"]
+    turn_headers = ["turn"] + [f"id {x}" for x in letters] + ["dir", "apex [m]", "laps"]
     turn_headers += [f"{_swatch(_color_of(sid))}{_esc(sid)}" for sid in common]
     turn_rows = []
     compare_turns = []
@@ -1122,8 +1131,15 @@ def compare_report_html(
         else f"{len(runs)} sessions",
         f"; {len(full_rows)} turn(s) found in every run, {len(aligned) - len(full_rows)} in only some. "
         f"Values are the mean of <code>{_esc(metric)}</code> over the laps of each corner [kPa], "
-        f"lower is better; Δ is each run minus {_esc(labels[0])} (green: better). Per turn: "
-        f"{' → '.join(map(_esc, labels))} (Δ last − first, kPa).</p></section>",
+        f"lower is better; Δ is each run minus A (green: better). Per turn: "
+        f"{' → '.join(letters)} (Δ {letters[-1]} − A, kPa).</p>"
+        + "<p>"
+        + "; ".join(
+            f'<span class="swatch" style="background:{_RUN_COLORS[j % len(_RUN_COLORS)]}"></span>'
+            f"<b>{letters[j]}</b> = {_esc(lab)}"
+            for j, lab in enumerate(labels)
+        )
+        + "</p></section>",
         f'<section id="overall"><h2>Overall</h2>{_table(overall_headers, overall_rows)}</section>',
         f'<section id="turns"><h2>Per turn, aligned</h2><div class="scroll" id="turn-table">{_table(turn_headers, turn_rows, left=len(labels) + 2)}</div></section>',
         '<section id="aligned"><h2>The same turn in each run</h2><div class="controls"><label>turn <select id="cmp-turn">',
@@ -1132,7 +1148,7 @@ def compare_report_html(
         ),
         '</select></label><label>scheme <select id="cmp-scheme">',
         "".join(
-            f'<option value="{_esc(s)}"{" selected" if s == (common[1] if len(common) > 1 else common[0]) else ""}>{_esc(s)}</option>'
+            f'<option value="{_esc(s)}"{" selected" if s == default_scheme else ""}>{_esc(s)}</option>'
             for s in common
         ),
         '</select></label><span class="note">first lap of the corner in each run; solid: '
@@ -1175,7 +1191,7 @@ def compare_report_html(
         "map": None,
         "t_range": [0.0, 1.0],
         "compare": {
-            "runs": labels,
+            "runs": letters,
             "run_colors": list(_RUN_COLORS[: len(labels)])
             if len(labels) <= len(_RUN_COLORS)
             else [_RUN_COLORS[i % len(_RUN_COLORS)] for i in range(len(labels))],
