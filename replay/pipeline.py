@@ -31,7 +31,7 @@ import pyarrow as pa
 
 from importers.schema import Session
 from replay.config import RunConfig, config_hash, config_to_dict
-from replay.errors import InputError
+from replay.errors import InputError, OutputError
 from replay.progress import Progress, ensure
 from replay.results import RUN_JSON, RunResults, is_run_dir, load_run, write_run
 from schemes.registry import resolve_scheme_ids, run_scheme
@@ -334,6 +334,19 @@ def _import(session_path: Path, config: RunConfig, mapping: str | None) -> Sessi
     )
 
 
+def _check_replaceable(out_dir: Path) -> None:
+    """Refuse to replace anything but an earlier run folder (or an empty folder)."""
+    if not out_dir.exists():
+        return
+    if not out_dir.is_dir():
+        raise OutputError(f"--out {out_dir} exists and is not a folder")
+    if not is_run_dir(out_dir) and any(out_dir.iterdir()):
+        raise OutputError(
+            f"--out {out_dir} exists and is not an asreplay run folder (no {RUN_JSON}); "
+            "refusing to replace it: choose a new or empty folder"
+        )
+
+
 def run_session(
     session_path: str | Path,
     out_dir: str | Path,
@@ -349,8 +362,8 @@ def run_session(
     session_path : path
         A session log in any format an importer reads.
     out_dir : path
-        Run folder to write, atomically (replaced when it exists; nothing is left behind on
-        failure).
+        Run folder to write, atomically: an earlier run folder or an empty folder is replaced,
+        anything else is refused (OutputError); nothing is left behind on failure.
     config : RunConfig, optional
         Defaults when None.
     schemes : iterable of str, optional
@@ -374,6 +387,7 @@ def run_session(
     ids = resolve_scheme_ids(list(schemes) if schemes is not None else None)
     if not session_path.is_file():
         raise InputError(f"{session_path}: no such session file")
+    _check_replaceable(Path(out_dir))
     prog = ensure(progress)
     t0 = time.perf_counter()
     # the input hash (hashlib releases the GIL) runs beside the import

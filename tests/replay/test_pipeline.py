@@ -16,7 +16,7 @@ import schemes.registry as registry
 from importers.schema import make_session
 from replay import pipeline
 from replay.config import RunConfig, config_hash, config_to_dict
-from replay.errors import ConfigError, InputError
+from replay.errors import ConfigError, InputError, OutputError
 from replay.results import load_run, write_table
 from schemes.registry import SCHEME_IDS
 
@@ -176,6 +176,18 @@ def test_failing_scheme_leaves_no_partial_folder(tmp_path, session_file, monkeyp
         pipeline.run_session(session_file, out, schemes=["actual"])
     assert (out / "run.json").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_refuses_to_replace_a_folder_that_is_not_a_run(tmp_path, session_file):
+    precious = tmp_path / "docs"
+    precious.mkdir()
+    (precious / "thesis.txt").write_text("keep me")
+    with pytest.raises(OutputError, match="not an asreplay run folder"):
+        pipeline.run_session(session_file, precious, schemes=["actual"])
+    assert (precious / "thesis.txt").read_text() == "keep me"
+    (tmp_path / "empty").mkdir()
+    pipeline.run_session(session_file, tmp_path / "empty", schemes=["actual"])
+    assert (tmp_path / "empty" / "run.json").is_file()
 
 
 def test_ensure_results_reuses_matching_runs(tmp_path, session_file, monkeypatch):
