@@ -52,7 +52,7 @@ from schemes.models.trunk import simulate_trunk  # noqa: E402
 RATE = 1000.0
 
 
-def drive(seconds: float, seed: int = 0) -> tuple[np.ndarray, ...]:
+def drive(seconds: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Band-limited random driving at 1 kHz: lateral up to ~1 g, braking, roll of the body."""
     rng = np.random.default_rng(seed)
     n = int(round(seconds * RATE))
@@ -230,7 +230,8 @@ def main() -> int:
     ap.add_argument("--digest", metavar="VARIANT", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.digest:  # the fresh-process half of the determinism check
-        res = simulate_trunk(*drive(3600.0), TrunkParameters(), args.digest)
+        t, ay, ax, roll = drive(3600.0)
+        res = simulate_trunk(t, ay, ax, roll, TrunkParameters(), args.digest)
         print(hashlib.sha256(b"".join(a.tobytes() for a in res)).hexdigest())
         return 0
     info = machine()
