@@ -7,7 +7,7 @@ over each message payload, writing only the requested numeric leaves into a floa
 
 Field paths are identified by a 64-bit FNV-style hash of their keys (8 bytes per multiply)
 and array indexes (:func:`path_hash`), computed incrementally while walking the document, so
-arbitrary key order and extra keys are fine. Keys containing JSON escapes are hashed raw.
+arbitrary key order and extra keys are fine. Escaped keys (``\u00e4``...) are decoded first.
 
 Numbers are parsed as ``mantissa * 10**exponent`` with up to 19 significant digits: exact (the
 classic fast path) when the mantissa is below 2**53 and |exponent| <= 22, otherwise within a
@@ -211,28 +211,131 @@ def _lookup(wanted: np.ndarray, s: int, nw: int, h: np.uint64, bloom: np.ndarray
 
 
 @njit(cache=True, inline="always")
-def _parse_key(buf: np.ndarray, i: int, end: int, base: np.uint64) -> tuple[bool, np.uint64, int]:
-    """Parse ``"key" :`` at ``buf[i]``; return (ok, hash of base + key, index after the colon)."""
+def _hash_bytes(h: np.uint64, src: np.ndarray, start: int, stop: int) -> np.uint64:
+    """Mix ``src[start:stop]`` into ``h`` as KEY_TAG, little-endian 8-byte words, length."""
+    h = _mixn(h, _KEY_TAG)
+    w0 = start
+    while w0 < stop:
+        word = np.uint64(0)
+        hi = min(w0 + 8, stop)
+        for k in range(w0, hi):
+            word |= np.uint64(src[k]) << np.uint64(8 * (k - w0))
+        h = _mixn(h, word)
+        w0 = hi
+    return _mixn(h, np.uint64(stop - start))
+
+
+@njit(cache=True)
+def _hex4(buf: np.ndarray, i: int) -> int:
+    v = 0
+    for k in range(4):
+        c = buf[i + k]
+        if 48 <= c <= 57:
+            d = c - 48
+        elif 97 <= c <= 102:
+            d = c - 87
+        elif 65 <= c <= 70:
+            d = c - 55
+        else:
+            return -1
+        v = v * 16 + d
+    return v
+
+
+@njit(cache=True)
+def _unescape(buf: np.ndarray, start: int, stop: int, out: np.ndarray) -> int:
+    """Decode a JSON string body with escapes into UTF-8 bytes in ``out``; -1 if invalid."""
+    n = 0
+    i = start
+    while i < stop:
+        if n + 4 > out.size:
+            return -1
+        c = buf[i]
+        if c != 92:
+            out[n] = c
+            n += 1
+            i += 1
+            continue
+        if i + 1 >= stop:
+            return -1
+        e = buf[i + 1]
+        i += 2
+        if e == 117:  # \uXXXX, maybe a surrogate pair
+            if i + 4 > stop:
+                return -1
+            cp = _hex4(buf, i)
+            i += 4
+            if cp < 0:
+                return -1
+            if 0xD800 <= cp < 0xDC00 and i + 6 <= stop and buf[i] == 92 and buf[i + 1] == 117:
+                lo = _hex4(buf, i + 2)
+                if 0xDC00 <= lo < 0xE000:
+                    cp = 0x10000 + ((cp - 0xD800) << 10) + (lo - 0xDC00)
+                    i += 6
+            if cp < 0x80:
+                out[n] = cp
+                n += 1
+            elif cp < 0x800:
+                out[n] = 0xC0 | (cp >> 6)
+                out[n + 1] = 0x80 | (cp & 0x3F)
+                n += 2
+            elif cp < 0x10000:
+                out[n] = 0xE0 | (cp >> 12)
+                out[n + 1] = 0x80 | ((cp >> 6) & 0x3F)
+                out[n + 2] = 0x80 | (cp & 0x3F)
+                n += 3
+            else:
+                out[n] = 0xF0 | (cp >> 18)
+                out[n + 1] = 0x80 | ((cp >> 12) & 0x3F)
+                out[n + 2] = 0x80 | ((cp >> 6) & 0x3F)
+                out[n + 3] = 0x80 | (cp & 0x3F)
+                n += 4
+        else:
+            if e == 98:
+                out[n] = 8
+            elif e == 102:
+                out[n] = 12
+            elif e == 110:
+                out[n] = 10
+            elif e == 114:
+                out[n] = 13
+            elif e == 116:
+                out[n] = 9
+            elif e == 34 or e == 92 or e == 47:
+                out[n] = e
+            else:
+                return -1
+            n += 1
+    return n
+
+
+@njit(cache=True, inline="always")
+def _parse_key(
+    buf: np.ndarray, i: int, end: int, base: np.uint64, scratch: np.ndarray
+) -> tuple[bool, np.uint64, int]:
+    """Parse ``"key" :`` at ``buf[i]``; return (ok, hash of base + key, index after the colon).
+
+    Keys are hashed as their decoded UTF-8 (escapes such as ``\u00e4`` decoded first).
+    """
     if i >= end or buf[i] != 34:
         return False, base, i
     start = i + 1
     j = start
+    escaped = False
     while j < end and buf[j] != 34:
-        if buf[j] == 92:  # escaped character: hashed raw
+        if buf[j] == 92:
+            escaped = True
             j += 1
         j += 1
     if j >= end:
         return False, base, j
-    h = _mixn(base, _KEY_TAG)
-    w0 = start
-    while w0 < j:
-        word = np.uint64(0)
-        stop = min(w0 + 8, j)
-        for k in range(w0, stop):
-            word |= np.uint64(buf[k]) << np.uint64(8 * (k - w0))
-        h = _mixn(h, word)
-        w0 = stop
-    h = _mixn(h, np.uint64(j - start))
+    if escaped:
+        n = _unescape(buf, start, j, scratch)
+        if n < 0:
+            return False, base, j
+        h = _hash_bytes(base, scratch, 0, n)
+    else:
+        h = _hash_bytes(base, buf, start, j)
     i = _skip_ws(buf, j + 1, end)
     if i >= end or buf[i] != 58:  # ':'
         return False, h, i
@@ -252,6 +355,7 @@ def _parse_json(
     st_hash: np.ndarray,
     st_arr: np.ndarray,
     st_idx: np.ndarray,
+    scratch: np.ndarray,
 ) -> bool:
     """Walk one JSON document in ``buf[i:end]``; store the wanted numeric leaves of slot ``s``
     into ``values[m]``. ``bloom[s, h >> 56]`` rejects most unwanted paths at once; ``st_*``
@@ -284,7 +388,7 @@ def _parse_json(
                 hv = _mixn(hv, _IDX_TAG)
                 continue
             else:
-                ok, hv, i = _parse_key(buf, i, end, hv)
+                ok, hv, i = _parse_key(buf, i, end, hv, scratch)
                 if not ok:
                     return False
                 continue
@@ -340,7 +444,7 @@ def _parse_json(
                     hv = _mixn(st_hash[depth - 1], _IDX_TAG ^ np.uint64(st_idx[depth - 1]))
                 else:
                     i = _skip_ws(buf, i, end)
-                    ok, hv, i = _parse_key(buf, i, end, st_hash[depth - 1])
+                    ok, hv, i = _parse_key(buf, i, end, st_hash[depth - 1], scratch)
                     if not ok:
                         return False
                 break
@@ -406,6 +510,7 @@ def decode_messages(
         st_hash = np.empty(64, dtype=np.uint64)
         st_arr = np.empty(64, dtype=np.bool_)
         st_idx = np.empty(64, dtype=np.int64)
+        scratch = np.empty(4096, dtype=np.uint8)  # decoded escaped keys
         lo = b * n_msgs // n_blocks
         hi = (b + 1) * n_msgs // n_blocks
         for m in range(lo, hi):
@@ -421,7 +526,18 @@ def decode_messages(
             data_len[m] = length - 22
             if s >= 0 and json_slot[s]:
                 ok = _parse_json(
-                    buf, body + 22, end, wanted, s, bloom, values, m, st_hash, st_arr, st_idx
+                    buf,
+                    body + 22,
+                    end,
+                    wanted,
+                    s,
+                    bloom,
+                    values,
+                    m,
+                    st_hash,
+                    st_arr,
+                    st_idx,
+                    scratch,
                 )
                 if not ok:
                     bad[m] = True

@@ -174,6 +174,13 @@ def load_session(
     if simulate:
         from importers.synth.washout import simulate_platform
 
+        note = (
+            f"{path}: no platform (cueing_*) channels: the platform is simulated by the "
+            "built-in washout motion cueing (metadata platform_simulated = true)"
+        )
+        warnings.warn(note, UserWarning, stacklevel=2)
+        reader.warnings.append(note)
+
         platform = simulate_platform(
             out.t,
             cols["chassis_ax"],

@@ -93,10 +93,7 @@ class ChannelSpec:
         out = []
         for src in self.sources:
             base = f"{src}.{self.field}" if self.field else src
-            if self.derive:
-                names = [f"{base}.{c}" for c in "xyzw"]
-            else:
-                names = [base]
+            names = [f"{base}.{c}" for c in "xyzw"] if self.derive else [base]
             if self.remove_gravity:
                 q = f"{src}.{self.remove_gravity}"
                 names += [f"{q}.{c}" for c in "xyzw"]
@@ -370,7 +367,7 @@ def apply(
         if spec.remove_gravity:
             axis = spec.field.rsplit(".", 1)[-1]
             q = [raw[n].values for n in names[1:5]]
-            values = values - gravity_in_body(*q, axis=axis)
+            values = values - gravity_in_body(q[0], q[1], q[2], q[3], axis)
             info["remove_gravity"] = spec.remove_gravity
     if spec.scale != 1.0:
         values = values * spec.scale

@@ -101,12 +101,7 @@ def tokens(path: str) -> list[str | int]:
 
 def get_path(obj: Any, toks: Sequence[str | int]) -> Any:
     for tok in toks:
-        if isinstance(tok, int):
-            obj = obj[tok]
-        elif isinstance(obj, dict):
-            obj = obj[tok]
-        else:
-            obj = getattr(obj, tok)
+        obj = obj[tok] if isinstance(tok, int) or isinstance(obj, dict) else getattr(obj, tok)
     return obj
 
 
@@ -128,10 +123,10 @@ def flatten(obj: Any, prefix: str = "", out: dict[str, Any] | None = None) -> di
     elif hasattr(obj, "__slots__") and not isinstance(obj, np.ndarray):  # ROS 2 dynamic
         for k in obj.__slots__:
             flatten(getattr(obj, k), f"{prefix}.{k}" if prefix else k, out)
-    elif hasattr(obj, "__len__") and hasattr(obj, "__getitem__"):
-        if len(obj) <= 64:  # arrays of a few values (covariances, pressures); not images
-            for i in range(len(obj)):
-                flatten(obj[i], f"{prefix}[{i}]", out)
+    # arrays of a few values (covariances, pressures); not images or point clouds
+    elif hasattr(obj, "__len__") and hasattr(obj, "__getitem__") and len(obj) <= 64:
+        for i in range(len(obj)):
+            flatten(obj[i], f"{prefix}[{i}]", out)
     return out
 
 
@@ -151,6 +146,8 @@ class McapReader(Reader):
         self._listing: list[ChannelInfo] | None = None
         self._decoders: dict[int, Any] = {}
         self._size = self.path.stat().st_size
+        self._all_topics = False
+        self._topic_slot: dict[str, int] = {}
         self.damage: list[str] = []
 
     @classmethod
@@ -340,6 +337,8 @@ class McapReader(Reader):
     def _refresh(self, slots: dict[int, int]) -> None:
         """Rebuild the kernel's lookup arrays after channels appeared."""
         chan_slot = np.full(65536, -1, dtype=np.int32)
+        if self._all_topics:
+            self._topic_slot = {ch.topic: 0 for ch in self._channels.values()}
         for cid, ch in self._channels.items():
             if ch.topic in self._topic_slot:
                 chan_slot[cid] = self._topic_slot[ch.topic]
@@ -433,19 +432,12 @@ class McapReader(Reader):
 
     def _batches_all(self, slots: dict[int, int]) -> Iterator[Any]:
         """Batches with every channel in slot 0 and no JSON parsing (probing)."""
-        self._topic_slot = {ch.topic: 0 for ch in self._channels.values()}
-        orig_refresh = self._refresh
-
-        def refresh(sl: dict[int, int]) -> None:
-            self._topic_slot = {ch.topic: 0 for ch in self._channels.values()}
-            orig_refresh(sl)
-
-        self._refresh = refresh  # type: ignore[method-assign]
+        self._all_topics = True
         try:
             self._refresh(slots)
             yield from self._batches(slots, want_json=False)
         finally:
-            self._refresh = orig_refresh  # type: ignore[method-assign]
+            self._all_topics = False
 
     # -- decoding helpers -----------------------------------------------------------------
     def _decoder(self, ch: _Channel) -> Any:
@@ -464,7 +456,7 @@ class McapReader(Reader):
                 if schema
                 else None
             )
-            factories = []
+            factories: list[Any] = []
             try:
                 from mcap_ros2.decoder import DecoderFactory as Ros2
 

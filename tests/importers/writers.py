@@ -47,7 +47,10 @@ def seat(t: np.ndarray) -> np.ndarray:
 
 
 def _header(tns: int) -> dict:
-    return {"stamp": {"sec": tns // 1_000_000_000, "nanosec": tns % 1_000_000_000}, "frame_id": "base"}
+    return {
+        "stamp": {"sec": tns // 1_000_000_000, "nanosec": tns % 1_000_000_000},
+        "frame_id": "base",
+    }
 
 
 def vehicle_msg(v: dict[str, np.ndarray], i: int, tns: int, lap: int = 1) -> dict:
@@ -206,7 +209,9 @@ def write_mdf(path: Path, cols: dict[str, np.ndarray]) -> Path:
 
     mdf = MDF(version="4.10")
     t = cols["t"]
-    mdf.append([Signal(v, t, name=k) for k, v in cols.items() if k != "t"], comment="asreplay tests")
+    mdf.append(
+        [Signal(v, t, name=k) for k, v in cols.items() if k != "t"], comment="asreplay tests"
+    )
     mdf.save(path, overwrite=True)
     mdf.close()
     return path

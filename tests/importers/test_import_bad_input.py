@@ -39,7 +39,9 @@ def test_truncated_mcap_refused_then_recovered(tmp_path: Path) -> None:
     off, length = next(c for c in chunks if c[0] > 0.6 * len(data))
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: off + length // 2])
-    with pytest.raises(SessionError, match=r"cut\.mcap: record at byte \d+ .*truncated or corrupt.*recover=True"):
+    with pytest.raises(
+        SessionError, match=r"cut\.mcap: record at byte \d+ .*truncated or corrupt.*recover=True"
+    ):
         load_session(cut)
     with pytest.warns(UserWarning, match="recovering"):
         s = load_session(cut, recover=True)
@@ -50,7 +52,9 @@ def test_truncated_mcap_refused_then_recovered(tmp_path: Path) -> None:
     # duration (64 KiB of messages is < 0.3 s here) of the damage
     full = load_session(path)
     assert 0.4 * full.duration_s < s.duration_s < full.duration_s
-    np.testing.assert_array_equal(s.column("cueing_ay"), full.column("cueing_ay")[: s.table.num_rows])
+    np.testing.assert_array_equal(
+        s.column("cueing_ay"), full.column("cueing_ay")[: s.table.num_rows]
+    )
 
 
 def test_corrupt_chunk_refused_then_recovered(tmp_path: Path) -> None:
@@ -124,11 +128,14 @@ def test_unknown_unit_in_mapping(tmp_path: Path) -> None:
     mapping = tmp_path / "m.toml"
     mapping.write_text(
         "\n".join(
-            f'[channels.{c}]\nsource = "{c}"' + ('\nunit = "furlongs/fortnight^2"' if c == "chassis_ay" else "")
+            f'[channels.{c}]\nsource = "{c}"'
+            + ('\nunit = "furlongs/fortnight^2"' if c == "chassis_ay" else "")
             for c in ("chassis_ax", "chassis_ay", "chassis_az", "chassis_roll", "chassis_pitch")
         )
     )
-    with pytest.raises(SessionError, match=r"channels\.chassis_ay.*unknown unit 'furlongs/fortnight\^2'"):
+    with pytest.raises(
+        SessionError, match=r"channels\.chassis_ay.*unknown unit 'furlongs/fortnight\^2'"
+    ):
         load_session(path, mapping=mapping)
 
 
@@ -136,7 +143,10 @@ def test_wrong_dimension_unit(tmp_path: Path) -> None:
     path = W.write_parquet(tmp_path / "s.parquet", W.canonical_columns())
     mapping = tmp_path / "m.toml"
     mapping.write_text('[channels.chassis_ay]\nsource = "chassis_ay"\nunit = "bar"\n')
-    with pytest.raises(SessionError, match="'bar' is a pressure, but this channel is a acceleration|'bar' is a pressure"):
+    with pytest.raises(
+        SessionError,
+        match="'bar' is a pressure, but this channel is a acceleration|'bar' is a pressure",
+    ):
         load_session(path, mapping=mapping)
 
 
@@ -146,7 +156,11 @@ def test_unknown_unit_in_file(tmp_path: Path) -> None:
     cols = W.canonical_columns()
     mdf = MDF(version="4.10")
     mdf.append(
-        [Signal(v, cols["t"], name=k, unit="parsecs" if k == "chassis_az" else "") for k, v in cols.items() if k != "t"]
+        [
+            Signal(v, cols["t"], name=k, unit="parsecs" if k == "chassis_az" else "")
+            for k, v in cols.items()
+            if k != "t"
+        ]
     )
     path = tmp_path / "u.mf4"
     mdf.save(path, overwrite=True)
@@ -159,7 +173,10 @@ def test_nan_names_channel_and_sample(tmp_path: Path) -> None:
     cols = W.canonical_columns()
     cols["chassis_ay"][123] = np.nan
     path = W.write_csv(tmp_path / "s.csv", cols)
-    with pytest.raises(SessionError, match=r"s\.csv: channel chassis_ay \(chassis_ay\): value nan at sample 123 \(t = 0\.615000 s\)"):
+    with pytest.raises(
+        SessionError,
+        match=r"s\.csv: channel chassis_ay \(chassis_ay\): value nan at sample 123 \(t = 0\.615000 s\)",
+    ):
         load_session(path)
 
 
@@ -170,7 +187,10 @@ def test_nan_in_mcap_json(tmp_path: Path) -> None:
         return msg
 
     path = W.write_demo_mcap(tmp_path / "s.mcap", duration_s=1.0, mutate=nan_roll)
-    with pytest.raises(SessionError, match=r"channel cueing_roll \(/platform/state\.orientation\.roll\): value nan at sample 77"):
+    with pytest.raises(
+        SessionError,
+        match=r"channel cueing_roll \(/platform/state\.orientation\.roll\): value nan at sample 77",
+    ):
         load_session(path)
 
 
@@ -178,7 +198,10 @@ def test_time_going_backwards(tmp_path: Path) -> None:
     cols = W.canonical_columns()
     cols["t"][300], cols["t"][301] = cols["t"][301], cols["t"][300]
     path = W.write_parquet(tmp_path / "s.parquet", cols)
-    with pytest.raises(SessionError, match=r"time goes backwards at sample 301 \(t\[300\] = 1\.505000000 s, t\[301\] = 1\.500000000 s\)"):
+    with pytest.raises(
+        SessionError,
+        match=r"time goes backwards at sample 301 \(t\[300\] = 1\.505000000 s, t\[301\] = 1\.500000000 s\)",
+    ):
         load_session(path)
 
 
@@ -197,7 +220,9 @@ def test_time_going_backwards_in_mcap(tmp_path: Path) -> None:
             lt = 10**18 + i * 10_000_000 - (25_000_000 if i == 150 else 0)
             w.add_message(cid, lt, json.dumps(W.vehicle_msg(v, i, lt)).encode(), lt)
         w.finish()
-    with pytest.raises(SessionError, match=r"back\.mcap: channel chassis_ax .*time goes backwards at sample 150"):
+    with pytest.raises(
+        SessionError, match=r"back\.mcap: channel chassis_ax .*time goes backwards at sample 150"
+    ):
         load_session(path)
 
 
@@ -205,7 +230,10 @@ def test_duplicate_timestamps(tmp_path: Path) -> None:
     cols = W.canonical_columns()
     cols["t"][200] = cols["t"][199]
     path = W.write_csv(tmp_path / "s.csv", cols)
-    with pytest.raises(SessionError, match=r"duplicate timestamp at sample 200 \(t\[199\] = t\[200\] = 0\.995000000 s\)"):
+    with pytest.raises(
+        SessionError,
+        match=r"duplicate timestamp at sample 200 \(t\[199\] = t\[200\] = 0\.995000000 s\)",
+    ):
         load_session(path)
 
 
@@ -214,7 +242,9 @@ def test_gap_refused_then_reported(tmp_path: Path) -> None:
     keep = (cols["t"] < 1.0) | (cols["t"] > 1.2)  # samples 1.0 .. 1.2 s dropped: 0.995 -> 1.205
     cols = {k: v[keep] for k, v in cols.items()}
     path = W.write_parquet(tmp_path / "s.parquet", cols)
-    with pytest.raises(SessionError, match=r"gap of 0\.2100 s at sample 200 \(t = 0\.995000 \.\. 1\.205000 s\)"):
+    with pytest.raises(
+        SessionError, match=r"gap of 0\.2100 s at sample 200 \(t = 0\.995000 \.\. 1\.205000 s\)"
+    ):
         load_session(path)
     with pytest.warns(UserWarning, match="gap"):
         s = load_session(path, allow_gaps=True)
@@ -263,7 +293,9 @@ def test_nothing_half_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -
 
 
 @pytest.mark.bigfile
-@pytest.mark.skipif(os.environ.get("ASREPLAY_BIG_FILE_TEST") != "1", reason="set ASREPLAY_BIG_FILE_TEST=1")
+@pytest.mark.skipif(
+    os.environ.get("ASREPLAY_BIG_FILE_TEST") != "1", reason="set ASREPLAY_BIG_FILE_TEST=1"
+)
 def test_two_gigabyte_file_streams_in_bounded_memory(tmp_path: Path) -> None:
     """A 2 GiB MCAP imports with peak memory far below the file size (streamed by chunk).
 
@@ -306,12 +338,12 @@ def test_two_gigabyte_file_streams_in_bounded_memory(tmp_path: Path) -> None:
     size = path.stat().st_size
     assert size >= target
     code = (
-        "import sys, json; sys.path.insert(0, %r)\n"
+        f"import sys, json; sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})\n"
         "import importers\n"
-        "s = importers.load_session(%r)\n"
+        f"s = importers.load_session({str(path)!r})\n"
         "hwm = [int(l.split()[1]) * 1024 for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
         "print(json.dumps({'rows': s.table.num_rows, 'table': s.table.nbytes, 'hwm': hwm, 'dur': s.duration_s}))\n"
-    ) % (str(Path(__file__).resolve().parents[2]), str(path))
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert res["dur"] == pytest.approx(i - 0.001, abs=0.01)

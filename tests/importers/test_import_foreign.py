@@ -124,7 +124,9 @@ def write_rosbags_imu(folder: Path) -> Path:
                 stamp = int(tns[i]) - LATENCY_NS
                 q, f = tr["quat"][i], tr["force"][i]
                 msg = Imu(
-                    header=Header(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id=world),
+                    header=Header(
+                        stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id=world
+                    ),
                     orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]),
                     orientation_covariance=np.zeros(9),
                     angular_velocity=Vector3(x=0.0, y=0.0, z=float(tr["gyro_z"][i])),
@@ -147,9 +149,15 @@ def check_imu_session(path: Path, time_source: str = "log_time") -> None:
             # samples fall on the output clock; quaternion -> angles and gravity removal are
             # float64 round trips through scipy's Rotation: 1e-12
             np.testing.assert_allclose(
-                s.column(f"{world}_{c}"), truth[f"{world}_{c}"], rtol=0, atol=1e-12, err_msg=f"{world}_{c}"
+                s.column(f"{world}_{c}"),
+                truth[f"{world}_{c}"],
+                rtol=0,
+                atol=1e-12,
+                err_msg=f"{world}_{c}",
             )
-    np.testing.assert_allclose(s.column("chassis_yaw_rate"), W.chassis(t)["chassis_yaw_rate"], atol=1e-12)
+    np.testing.assert_allclose(
+        s.column("chassis_yaw_rate"), W.chassis(t)["chassis_yaw_rate"], atol=1e-12
+    )
 
 
 def test_ros2_imu_written_by_mcap_ros2(tmp_path: Path) -> None:
@@ -167,7 +175,10 @@ def test_header_stamps_differ_from_log_time(tmp_path: Path) -> None:
     path = write_ros2_imu_mcap(tmp_path / "imu.mcap")
     a = load_session(path, rate_hz=IMU_HZ)
     b = load_session(path, rate_hz=IMU_HZ, time_source="header")
-    assert a.metadata["reader"]["time_origin_ns"] - b.metadata["reader"]["time_origin_ns"] == LATENCY_NS
+    assert (
+        a.metadata["reader"]["time_origin_ns"] - b.metadata["reader"]["time_origin_ns"]
+        == LATENCY_NS
+    )
     assert b.metadata["time_source"] == "header"
 
 
@@ -200,20 +211,42 @@ def test_foxglove_protobuf(tmp_path: Path) -> None:
             js.timestamp.FromNanoseconds(lt)
             for name in ("surge", "sway", "heave"):
                 axis = {"surge": "ax", "sway": "ay", "heave": "az"}[name]
-                js.joints.append(JointState(name=name, position=0.0, acceleration=cue[f"cueing_{axis}"][i]))
+                js.joints.append(
+                    JointState(name=name, position=0.0, acceleration=cue[f"cueing_{axis}"][i])
+                )
             for name in ("roll", "pitch"):
                 js.joints.append(JointState(name=name, position=cue[f"cueing_{name}"][i]))
             w.write_message("/platform/joints", js, log_time=lt, publish_time=lt)
     mapping = tmp_path / "fox.toml"
     lines = ['name = "foxglove-test"']
     for c, axis in zip(("ax", "ay", "az"), "xyz", strict=True):
-        lines += [f"[channels.chassis_{c}]", 'source = "/vehicle/accel"', f'field = "{axis}"', 'unit = "m/s^2"']
+        lines += [
+            f"[channels.chassis_{c}]",
+            'source = "/vehicle/accel"',
+            f'field = "{axis}"',
+            'unit = "m/s^2"',
+        ]
     for c in ("roll", "pitch"):
-        lines += [f"[channels.chassis_{c}]", 'source = "/vehicle/pose"', 'field = "pose.orientation"', f'derive = "quaternion_{c}"']
+        lines += [
+            f"[channels.chassis_{c}]",
+            'source = "/vehicle/pose"',
+            'field = "pose.orientation"',
+            f'derive = "quaternion_{c}"',
+        ]
     for k, c in enumerate(("ax", "ay", "az")):
-        lines += [f"[channels.cueing_{c}]", 'source = "/platform/joints"', f'field = "joints[{k}].acceleration"', 'unit = "m/s^2"']
+        lines += [
+            f"[channels.cueing_{c}]",
+            'source = "/platform/joints"',
+            f'field = "joints[{k}].acceleration"',
+            'unit = "m/s^2"',
+        ]
     for k, c in enumerate(("roll", "pitch"), start=3):
-        lines += [f"[channels.cueing_{c}]", 'source = "/platform/joints"', f'field = "joints[{k}].position"', 'unit = "rad"']
+        lines += [
+            f"[channels.cueing_{c}]",
+            'source = "/platform/joints"',
+            f'field = "joints[{k}].position"',
+            'unit = "rad"',
+        ]
     mapping.write_text("\n".join(lines) + "\n")
     from replay.errors import SessionError
 
@@ -224,7 +257,9 @@ def test_foxglove_protobuf(tmp_path: Path) -> None:
     for world, truth in (("chassis", veh), ("cueing", cue)):
         for c in ("ax", "ay", "az", "roll", "pitch"):
             # protobuf doubles are exact; the angles go through the quaternion: 1e-12
-            np.testing.assert_allclose(s.column(f"{world}_{c}"), truth[f"{world}_{c}"][: s.table.num_rows], atol=1e-12)
+            np.testing.assert_allclose(
+                s.column(f"{world}_{c}"), truth[f"{world}_{c}"][: s.table.num_rows], atol=1e-12
+            )
     assert s.metadata["reader"]["topics"]["/platform/joints"]["schema"] == "foxglove.JointStates"
 
 
@@ -280,7 +315,9 @@ def test_mdf4_by_asammdf_with_units(tmp_path: Path) -> None:
     t2 = np.arange(1201) / 400.0
     vals2 = vi_values(t2)
     mdf.append([Signal(vals[n], t, name=n, unit=units[n]) for n in vals if n.startswith("chassis")])
-    mdf.append([Signal(vals2[n], t2, name=n, unit=units[n]) for n in vals2 if n.startswith("cueing")])
+    mdf.append(
+        [Signal(vals2[n], t2, name=n, unit=units[n]) for n in vals2 if n.startswith("cueing")]
+    )
     path = tmp_path / "vi.mf4"
     mdf.save(path, overwrite=True)
     mdf.close()

@@ -1,0 +1,102 @@
+"""The columnar JSON kernel against Python's json module (hypothesis-generated documents)."""
+
+from __future__ import annotations
+
+import json
+import struct
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from importers import _jsonscan as js
+from importers.mcap_file import flatten
+
+KEYS = st.text(
+    alphabet=st.characters(codec="utf-8", exclude_characters='.[]"\\'), min_size=1, max_size=12
+)
+LEAVES = (
+    st.floats(allow_nan=False, allow_infinity=False)
+    | st.integers(min_value=-(2**53), max_value=2**53)
+    | st.booleans()
+    | st.none()
+    | st.text(max_size=8)
+)
+DOCS = st.recursive(
+    LEAVES,
+    lambda kids: st.lists(kids, max_size=5) | st.dictionaries(KEYS, kids, max_size=5),
+    max_leaves=30,
+)
+
+
+def records(payloads: list[bytes], channel: int = 1) -> np.ndarray:
+    """Message records as they sit in a decompressed MCAP chunk (MCAP spec, opcode 0x05)."""
+    out = []
+    for i, data in enumerate(payloads):
+        body = struct.pack("<HIQQ", channel, i, 1000 + i, 1000 + i) + data
+        out.append(bytes([5]) + struct.pack("<Q", len(body)) + body)
+    return np.frombuffer(b"".join(out), dtype=np.uint8)
+
+
+def decode(payloads: list[bytes], paths: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    buf = records(payloads)
+    count, _offs, _ops, status = js.scan_records(buf)
+    assert status == js.OK and count == len(payloads)
+    chan = np.full(65536, -1, dtype=np.int32)
+    chan[1] = 0
+    wanted = np.zeros((1, max(len(paths), 1)), dtype=np.uint64)
+    wanted[0, : len(paths)] = [js.path_hash(p) for p in paths]
+    out = js.decode_messages(
+        buf, js.message_offsets(buf, count), chan, np.array([True]), wanted, np.array([len(paths)])
+    )
+    return out[2][:, : len(paths)], out[5]
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.dictionaries(KEYS, DOCS, min_size=1, max_size=6), st.sampled_from([None, 1]), st.booleans()
+)
+def test_kernel_matches_json_loads(doc: dict, indent: int | None, compact: bool) -> None:
+    text = json.dumps(doc, indent=indent, separators=(",", ":") if compact else None)
+    leaves = flatten(json.loads(text))
+    paths = list(leaves)
+    values, bad = decode([text.encode()], paths)
+    assert not bad.any()
+    expected = np.array([np.nan if v is None else float(v) for v in leaves.values()])
+    # numbers: mantissa * 10**e in float64, within 2 ulp of the correctly rounded value
+    # (see importers/_jsonscan.py); integers up to 2**53 and bools are exact
+    np.testing.assert_allclose(values[0], expected, rtol=4.5e-16, atol=0, equal_nan=True)
+
+
+@given(
+    st.lists(st.floats(allow_nan=False, allow_infinity=False, width=64), min_size=1, max_size=40)
+)
+def test_numbers_within_two_ulp(xs: list[float]) -> None:
+    text = json.dumps({"v": xs}).encode()
+    values, _ = decode([text], [f"v[{i}]" for i in range(len(xs))])
+    exp = np.array(xs)
+    with np.errstate(over="ignore"):  # spacing of the largest float is inf
+        ulp = np.spacing(np.abs(exp))
+    assert np.all(np.abs(values[0] - exp) <= 2 * ulp + 5e-324)
+
+
+def test_key_order_and_unwanted_keys_do_not_matter() -> None:
+    a = b'{"x": 1.5, "noise": {"deep": [1, 2, {"x": 9}]}, "y": [0.25, -2e-3]}'
+    b = b'{"y": [0.25, -2e-3], "x": 1.5, "extra": "s\\"}{["}'
+    values, bad = decode([a, b], ["x", "y[1]", "noise.deep[2].x"])
+    assert not bad.any()
+    np.testing.assert_array_equal(values[0], [1.5, -2e-3, 9.0])
+    np.testing.assert_array_equal(values[1], [1.5, -2e-3, np.nan])
+
+
+def test_malformed_json_is_flagged() -> None:
+    payloads = [b'{"x": 1}', b'{"x": 1', b'{"x": }', b'["x" 1]', b'{"x": 2}']
+    values, bad = decode(payloads, ["x"])
+    np.testing.assert_array_equal(bad, [False, True, True, True, False])
+    assert values[4, 0] == 2.0
+
+
+def test_truncated_record_framing() -> None:
+    buf = records([b'{"x": 1}', b'{"x": 2}'])
+    count, _, _, status = js.scan_records(buf[:-3])
+    assert status == js.BAD_FRAMING and count == 1
