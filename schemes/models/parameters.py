@@ -27,6 +27,9 @@ class TrunkParameters(Validated):
     M: float = param(50.0, "kg", "gravitational trunk mass (3.4-3.8, 2.9)", gt=0)
     m: float = param(67.0, "kg", "inertial trunk mass (= 4/3 M), 2.16", gt=0)
     h: float = param(0.45, "m", "height of the trunk centre of mass above the pivot (3.5)", gt=0)
+    L: float = param(
+        0.9, "m", "height of the driver (Appendix A; not used by the lateral model)", gt=0
+    )
     A: float = param(0.016, "m^2", "contact area of the trunk on the side bladder (2.17)", gt=0)
     alpha: float = param(
         math.radians(10.0),

@@ -23,7 +23,7 @@ def test_appendix_a_defaults():
     expected = {
         "M": 50.0, "m": 67.0, "h": 0.45, "A": 0.016, "sigma0": 1e4, "sigma1": 0.0,
         "v_s": 0.005, "F_s": 45.0, "F_d": 30.0, "K_grav": 0.03, "K_fric": 0.1, "k2": 3e6,
-        "k0": 100.0, "c2": 1e6, "c0": 200.0, "g": 9.81,
+        "k0": 100.0, "c2": 1e6, "c0": 200.0, "g": 9.81, "L": 0.9,
     }  # fmt: skip
     for key, value in expected.items():
         assert getattr(p, key) == value, key
