@@ -189,3 +189,23 @@ def test_compare_report_in_chromium(browser: Browser, tmp_path: Path) -> None:
     shot = browser.screenshot(tmp_path / "compare.png")
     _keep(shot)
     assert browser.errors == []
+
+
+@pytest.mark.browser
+def test_session_without_turns_or_map_in_chromium(browser: Browser, tmp_path: Path) -> None:
+    # a gentle drive: a_y never reaches enter_ay; no x/y position
+    run = make_run(bumps=((5.0, 3.0, 1.5), (15.0, 3.0, -1.5)), with_map=False)
+    assert session_turns(run.session).num_rows == 0
+    metrics, cfg = run_metrics(run)
+    ranking = rank_schemes(run, metrics, cfg)
+    # ranked by the whole-session RMS perceived error, still best first
+    scores = [r["score"] for r in ranking if r["rank"] is not None]
+    assert scores == sorted(scores) and "no turns detected" in ranking[0]["reasons"]
+    path = write_session_report(run, tmp_path / "straight.html")
+    browser.open(path)
+    browser.wait_for("window.asreplayReady === true")
+    assert browser.errors == []
+    ids = sorted(c["id"] for c in browser.eval(CANVAS_CHECK))
+    assert ids == ["plot-acc", "plot-pc", "plot-perceived", "plot-total"]  # no map
+    assert browser.eval("document.querySelectorAll('#turn-table tbody tr').length") == 0
+    assert "no chassis x/y position" in path.read_text()

@@ -167,7 +167,7 @@ def test_trailing_median_and_margin_by_hand(tmp_path: Path) -> None:
         for i, (night, value) in enumerate(nightly.items()):
             # two sessions per night whose mean is the night's value
             for k, v in enumerate((value - 10.0, value + 10.0)):
-                row = {c: None for c in metric_cols}
+                row: dict[str, float | None] = {c: None for c in metric_cols}
                 row.update(rms_err_perceived=v, n_samples=10)
                 cols = [
                     "session_sha",
