@@ -614,7 +614,7 @@ class _Emitter:
         stride = max(1, round(rate / SEAT_RATE_HZ))
         idx = np.arange(0, n, stride)
         self.static("/seat", rr.ViewCoordinates.FLU)
-        for num, (col, label, center, half) in BLADDERS.items():
+        for num, (col, _label, center, half) in BLADDERS.items():
             path = f"/seat/bladders/{num}"
             if col in tbl.column_names:
                 self.static(
@@ -622,7 +622,9 @@ class _Emitter:
                     rr.Boxes3D(
                         centers=[center],
                         half_sizes=[half],
-                        labels=[f"{label}"],
+                        labels=[
+                            str(num)
+                        ],  # the number of figure 2.1 (names in /about): no overlaps
                         fill_mode=rr.components.FillMode.Solid,
                     ),
                 )
@@ -637,7 +639,7 @@ class _Emitter:
                     rr.Boxes3D(
                         centers=[center],
                         half_sizes=[half],
-                        labels=[f"{label} (not driven by {sid})"],
+                        labels=[f"{num} (not driven by {sid})"],
                         colors=[(*FALLBACK_COLOR, 90)],
                         fill_mode=rr.components.FillMode.MajorWireframe,
                     ),
@@ -646,14 +648,13 @@ class _Emitter:
         mclock = plan.clocks["models"]
         midx = np.arange(0, mclock.t_ns.size, stride)
         for w, fill, alpha in (
-            ("cueing", rr.components.FillMode.Solid, 200),
+            ("cueing", rr.components.FillMode.Solid, 110),
             ("chassis", rr.components.FillMode.MajorWireframe, 255),
         ):
             col = f"{w}_d"
             if col not in models.column_names:
                 continue
             path = f"/seat/trunk/{w}"
-            label = "trunk (simulator)" if w == "cueing" else "trunk in the real car (target)"
             self.static(
                 path,
                 rr.Ellipsoids3D(
@@ -661,7 +662,6 @@ class _Emitter:
                     half_sizes=[TRUNK_HALF_SIZES],
                     colors=[(*WORLD_COLORS[w], alpha)],
                     fill_mode=fill,
-                    labels=[label],
                 ),
             )
             d = _col(models, col)[midx]
@@ -832,13 +832,13 @@ def _turn_events(turns: pa.Table | None) -> list[tuple[float, str, float, str]]:
 # blueprint
 
 
-def _ts(name: str, contents: Sequence[str]) -> rrb.TimeSeriesView:
+def _ts(name: str, contents: Sequence[str], legend: bool = True) -> rrb.TimeSeriesView:
     return rrb.TimeSeriesView(
         name=name,
         origin="/",
         contents=list(contents),
         axis_x=rrb.TimeAxis(link="LinkToGlobal"),  # every plot follows the same time window
-        plot_legend=rrb.PlotLegend(visible=True),
+        plot_legend=rrb.PlotLegend(visible=legend, corner="RightTop"),
     )
 
 
@@ -886,17 +886,19 @@ def build_blueprint(plan_or_results: Any, seat_scheme: str | None = None) -> rrb
     for sid in plan.results.schemes:
         columns.append(
             rrb.Vertical(
-                _ts(
-                    f"{sid}: contact pressures [kPa]",
+                _ts(  # narrow columns: no legend over the data; series names show on hover
+                    f"{sid}: p0, delivered, total, perceived y vs reference [kPa]",
                     ref
                     + only(
                         f"/schemes/{sid}/{c}"
                         for c in ("p0", "p0_delivered", "y_total", "y_perceived")
                     ),
+                    legend=False,
                 ),
                 _ts(
                     f"{sid}: inner pressures pc [bar]",
                     only(f"/schemes/{sid}/pc/{n}" for n in BLADDERS),
+                    legend=False,
                 ),
                 name=sid,
             )
@@ -905,7 +907,12 @@ def build_blueprint(plan_or_results: Any, seat_scheme: str | None = None) -> rrb
     sid = plan.seat_scheme
     seat_tab = rrb.Horizontal(
         rrb.Spatial3DView(
-            name=f"3D seat: {sid} (colour = inner pressure, 0–1.5 bar)", origin="/seat"
+            name=f"3D seat: {sid} (colour = inner pressure, 0–1.5 bar)",
+            origin="/seat",
+            # from the front left, above the knees: the driver's face, both trunk bladders
+            eye_controls=rrb.EyeControls3D(
+                position=(0.95, 0.75, 0.85), look_target=(0.05, 0.0, 0.3), eye_up=(0.0, 0.0, 1.0)
+            ),
         ),
         rrb.Vertical(
             _ts(
@@ -942,7 +949,7 @@ def build_blueprint(plan_or_results: Any, seat_scheme: str | None = None) -> rrb
     )
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=0),
-        rrb.TimePanel(timeline=TIME, state="expanded"),
+        rrb.TimePanel(timeline=TIME, state="collapsed"),  # the plots get the height
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         auto_views=False,
