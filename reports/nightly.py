@@ -10,7 +10,7 @@ this night, than its median over the previous ``regression_window`` nights by mo
 History tables (DuckDB)::
 
     sessions  (session_sha, config_hash) primary key; night, name, path, created_utc,
-              n_turns, report
+              n_turns, report, best (the session's best scheme)
     metrics   (session_sha, config_hash, scheme, occurrence) primary key; night, name,
               turn_id, lap, direction, t_entry, s_apex and every metric of reports.metrics
     failures  (night, session_sha, config_hash) primary key; name, path, error
@@ -162,7 +162,7 @@ def open_history(path: Path) -> duckdb.DuckDBPyConnection:
     con.execute(
         "CREATE TABLE IF NOT EXISTS sessions (session_sha VARCHAR, config_hash VARCHAR, "
         "night VARCHAR, name VARCHAR, path VARCHAR, created_utc VARCHAR, n_turns BIGINT, "
-        "report VARCHAR, PRIMARY KEY (session_sha, config_hash))"
+        "report VARCHAR, best VARCHAR, PRIMARY KEY (session_sha, config_hash))"
     )
     con.execute(
         "CREATE TABLE IF NOT EXISTS metrics (session_sha VARCHAR, config_hash VARCHAR, "
@@ -217,7 +217,7 @@ def _store(
         con.execute(f"INSERT OR IGNORE INTO metrics ({cols}) SELECT {cols} FROM new_metrics")
         con.unregister("new_metrics")
         con.execute(
-            "INSERT OR IGNORE INTO sessions VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT OR IGNORE INTO sessions VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
             [
                 outcome.sha256,
                 config_hash,
@@ -227,6 +227,7 @@ def _store(
                 created,
                 outcome.n_turns,
                 str(outcome.report) if outcome.report else None,
+                outcome.best or None,
             ],
         )
         con.execute("COMMIT")
@@ -621,12 +622,14 @@ def run_nightly(
             s = SessionOutcome(p, _session_name(p, sha), "known" if sha in known else "ran", sha)
             if s.status == "known":
                 row = con.execute(
-                    "SELECT n_turns, report FROM sessions WHERE session_sha = ? AND config_hash = ?",
+                    "SELECT n_turns, report, best FROM sessions "
+                    "WHERE session_sha = ? AND config_hash = ?",
                     [sha, cfg_hash],
                 ).fetchone()
                 if row:
                     s.n_turns = int(row[0] or 0)
                     s.report = Path(row[1]) if row[1] else None
+                    s.best = str(row[2] or "")
             else:
                 todo.append(s)
             outcome.sessions.append(s)

@@ -205,3 +205,10 @@ def test_readme_lists_every_column() -> None:
 
     readme = (Path(__file__).parents[2] / "reports" / "README.md").read_text()
     assert columns_markdown() in readme  # regenerate the block when COLUMNS change
+
+
+def test_lag_of_a_constant_window_is_nan() -> None:
+    x = np.ones(100)
+    y = np.sin(np.arange(100.0))
+    assert all(math.isnan(v) for v in lagged_correlation(x, y, 10, 90, 5))  # reference flat
+    assert all(math.isnan(v) for v in lagged_correlation(y, x, 10, 90, 5))  # signal flat

@@ -148,6 +148,7 @@ def test_rerun_same_night_adds_nothing(nights: dict[str, Any]) -> None:
     after = {t: _count(second.history, t) for t in ("metrics", "sessions", "failures")}
     assert after == before
     assert sorted(s.status for s in again.sessions) == ["failed", "known", "known", "known"]
+    assert all(s.best for s in again.sessions if s.status == "known")  # kept in the history
     assert {(r.scheme, r.turn_id, r.metric) for r in again.regressions} == {
         (r.scheme, r.turn_id, r.metric) for r in second.regressions
     }
