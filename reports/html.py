@@ -520,6 +520,12 @@ def _columns_legend() -> str:
 def _page(title: str, subtitle: str, body: str, data: dict[str, Any]) -> str:
     css = (_ASSETS / "uPlot.min.css").read_text() + "\n" + (_TEMPLATES / "report.css").read_text()
     uplot = (_ASSETS / "uPlot.iife.min.js").read_text()
+    licence_file = _ASSETS / "uPlot.LICENSE"
+    licence = (
+        licence_file.read_text().replace("--", "- -")
+        if licence_file.is_file()
+        else "The MIT License (MIT). Copyright (c) 2022 Leon Sorokin"
+    )
     script = (_TEMPLATES / "report.js").read_text()
     payload = json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -534,6 +540,7 @@ def _page(title: str, subtitle: str, body: str, data: dict[str, Any]) -> str:
         "comes from the full-rate data. Drag on a plot to zoom, double-click to reset; click a "
         "turn row to zoom to it.</footer>"
         f'<script id="asreplay-data" type="application/json">{payload}</script>'
+        f"<!-- uPlot 1.6.32, inlined below:\n{licence}\n-->"
         f"<script>{uplot}</script><script>{script}</script></body></html>\n"
     )
 
