@@ -1312,7 +1312,16 @@ def spawn_viewer(
         "--expect-data-soon",
     ]
     proc, log = _start(args, [grpc_port], "the Rerun viewer", env, startup_timeout_s, _SAVE_HINT)
-    entities, rows = _stream(plan, grpc_port)
+    try:
+        entities, rows = _stream(plan, grpc_port)
+    except OutputError as exc:
+        try:  # the viewer may have died while we streamed (no X server, no GPU)
+            code = proc.wait(2.0)
+        except subprocess.TimeoutExpired:
+            raise OutputError(f"{exc}\n{_SAVE_HINT}") from exc
+        raise OutputError(
+            f"the Rerun viewer exited (code {code}): {_tail(log)}\n{_SAVE_HINT}"
+        ) from exc
     code = proc.poll()
     if code is not None and code != 0:
         raise OutputError(f"the Rerun viewer exited (code {code}): {_tail(log)}\n{_SAVE_HINT}")
