@@ -104,6 +104,12 @@ def haptic_pressure_filtered(
     -------
     numpy.ndarray
         p^*_lat [Pa].
+
+    Notes
+    -----
+    The Butterworth filter is the analog prototype discretized exactly (first-order hold) for
+    the step of ``t`` and starts from rest, like the trunk model; a session that starts in a
+    turn shows the filter's step response over the first ~0.1 s.
     """
     p = trunk_params or TrunkParameters()
     h = haptic_params or HapticParameters()
