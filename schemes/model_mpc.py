@@ -20,7 +20,8 @@ Solvers (chosen by measurement, ``benchmarks/mpc.md``):
   step;
 * bounds (``auto``): the same loop computes the whole unconstrained plan and checks it against
   the bounds (a convex QP whose unconstrained minimizer is feasible is solved); only steps where
-  a bound would be violated go to DAQP (dual active set, workspace reused, warm-started);
+  a bound would be violated go to DAQP (dual active set, workspace reused, warm-started), which
+  keeps the following steps while some bound stays active;
 * ``daqp`` / ``osqp``: that solver on every step (comparison, validation).
 
 Between control steps ``p0`` ramps linearly (the rate is held, ZOH on ``dp0/dt``), which gives
@@ -517,15 +518,20 @@ def solve_mpc(
             if k >= nsteps:
                 break
             assert qsolver is not None
-            rho = _preview(r_c, k, n, log)
-            t0 = time.perf_counter_ns()
-            plan, iters[k] = qsolver.solve(x, rho)
-            qp_ns[k] = time.perf_counter_ns() - t0
-            qp_step[k] = True
-            deltas[k] = plan[0]
-            x = A @ x + B * plan[0]
-            states[k + 1] = x
-            k += 1
+            # DAQP from here while a bound stays active (its warm start makes those steps
+            # ~1 iteration); back to the compiled loop at the first step with none active
+            while True:
+                rho = _preview(r_c, k, n, log)
+                t0 = time.perf_counter_ns()
+                plan, iters[k] = qsolver.solve(x, rho)
+                qp_ns[k] = time.perf_counter_ns() - t0
+                qp_step[k] = True
+                deltas[k] = plan[0]
+                x = A @ x + B * plan[0]
+                states[k + 1] = x
+                k += 1
+                if k >= nsteps or not qsolver.active:
+                    break
         times = cycles * cyc_ns * 1e-9 + qp_ns * 1e-9
         if qp_step.any():
             timer += "; perf_counter_ns around each DAQP call"

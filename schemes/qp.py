@@ -257,6 +257,8 @@ class DaqpSolver:
         self.p0_lo = float(_finite(np.array(bounds.p0_min)))
         self.f = np.empty(n)
         self.fr_sum = qp.F_r.sum(axis=1)
+        self.active = False
+        """Whether a constraint was active at the last solution (non-zero multiplier)."""
 
     def _limits(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.A.shape[0]:
@@ -288,6 +290,7 @@ class DaqpSolver:
         x, _, flag, info = self.model.solve()
         if flag < 1:
             raise ConfigError(f"DAQP did not solve the MPC QP (exit flag {flag})")
+        self.active = bool(np.any(np.asarray(info["lam"]) != 0.0))
         return np.array(x, dtype=np.float64), int(info["iterations"])  # copy: DAQP reuses x
 
 
