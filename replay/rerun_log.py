@@ -1316,15 +1316,15 @@ def spawn_viewer(
         entities, rows = _stream(plan, grpc_port)
     except OutputError as exc:
         try:  # the viewer may have died while we streamed (no X server, no GPU)
-            code = proc.wait(2.0)
+            died = proc.wait(2.0)
         except subprocess.TimeoutExpired:
             raise OutputError(f"{exc}\n{_SAVE_HINT}") from exc
         raise OutputError(
-            f"the Rerun viewer exited (code {code}): {_tail(log)}\n{_SAVE_HINT}"
+            f"the Rerun viewer exited (code {died}): {_tail(log)}\n{_SAVE_HINT}"
         ) from exc
-    code = proc.poll()
-    if code is not None and code != 0:
-        raise OutputError(f"the Rerun viewer exited (code {code}): {_tail(log)}\n{_SAVE_HINT}")
+    status = proc.poll()
+    if status is not None and status != 0:
+        raise OutputError(f"the Rerun viewer exited (code {status}): {_tail(log)}\n{_SAVE_HINT}")
     return RecordingInfo(
         path=None,
         entities=entities,
