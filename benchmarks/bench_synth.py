@@ -74,9 +74,11 @@ else:
 t2 = time.perf_counter()
 n = s.t.size
 msgs = sum(len(range(0, n, d)) for d in DECIMATION.values())
+ru = resource.getrusage(resource.RUSAGE_SELF)
 print(json.dumps({{"synth_s": t1 - t0, "write_s": t2 - t1, "messages": msgs,
+                  "cpu_s": ru.ru_utime + ru.ru_stime,
                   "duration_s": s.duration_s, "bytes": out.stat().st_size,
-                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
+                  "peak_rss_mb": ru.ru_maxrss / 1024}}))
 """
 
 
@@ -111,19 +113,24 @@ def main() -> None:
             total = r["synth_s"] + r["write_s"]
             rows.append(
                 f"| {label} | {r['duration_s']:.0f} | {r['messages']:,} | {r['synth_s']:.2f} | "
-                f"{r['write_s']:.2f} | {total:.2f} | {r['messages'] / r['write_s'] / 1e3:.0f} | "
+                f"{r['write_s']:.2f} | {total:.2f} | {r['cpu_s']:.1f} | "
+                f"{r['messages'] / r['write_s'] / 1e3:.0f} | "
                 f"{r['bytes'] / 1e6:.1f} | {r['peak_rss_mb']:.0f} |"
             )
             print(rows[-1], flush=True)
     header = (
         "| case | session [s] | messages | synthesize [s] | write [s] | total [s] | "
-        "write k msg/s | file [MB] | peak RSS [MB] |\n|---|---|---|---|---|---|---|---|---|"
+        "process CPU [s] | write k msg/s | file [MB] | peak RSS [MB] |\n"
+        "|---|---|---|---|---|---|---|---|---|---|"
     )
     md = (
         "# Demo session synthesizer benchmark\n\n"
         f"`benchmarks/bench_synth.py`, {dt.date.today().isoformat()}, {platform.machine()} "
         f"{platform.processor() or ''}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}. Each case in a fresh process (numba cache warm).\n\n"
+        f"{platform.python_version()}, load average {os.getloadavg()[0]:.1f} at the end "
+        "(the machine is shared: wall times above CPU times mean the process waited for a "
+        "core). Each case in a fresh process (numba cache warm); times are wall clock, "
+        "process CPU includes the interpreter's start-up.\n\n"
         f"{header}\n" + "\n".join(rows) + "\n\n"
         "Targets: the 30 s opening well under 2 s; an hour under 90 s. The reference row builds "
         "every message as nested dicts and formats it with `json.dumps` (full float64 digits), "

@@ -167,26 +167,32 @@ def _rows(session: SynthSession, topic: str, idx: np.ndarray) -> list[list[float
     sec = (EPOCH_SEC + ns // 1_000_000_000).astype(np.float64)
     nsec = (ns % 1_000_000_000).astype(np.float64)
     s = session
+    # select the block's samples first, then convert (never the whole session per block)
     if topic == VEHICLE_TOPIC:
         cols = [
-            s.chassis_ax,
-            s.chassis_ay,
-            s.chassis_az,
-            s.chassis_roll,
-            s.chassis_pitch,
-            s.chassis_yaw,
-            s.chassis_yaw_rate,
-            s.chassis_speed,
-            s.chassis_x,
-            s.chassis_y,
-            s.chassis_distance,
-            s.lap,
+            c[idx]
+            for c in (
+                s.chassis_ax,
+                s.chassis_ay,
+                s.chassis_az,
+                s.chassis_roll,
+                s.chassis_pitch,
+                s.chassis_yaw,
+                s.chassis_yaw_rate,
+                s.chassis_speed,
+                s.chassis_x,
+                s.chassis_y,
+                s.chassis_distance,
+                s.lap,
+            )
         ]
     elif topic == PLATFORM_TOPIC:
-        cols = [s.cueing_ax, s.cueing_ay, s.cueing_az, s.cueing_roll, s.cueing_pitch]
+        cols = [
+            c[idx] for c in (s.cueing_ax, s.cueing_ay, s.cueing_az, s.cueing_roll, s.cueing_pitch)
+        ]
     else:
-        cols = [s.recorded_pc[:, j] / BAR for j in range(8)]
-    table = np.column_stack([sec, nsec] + [np.asarray(c, dtype=np.float64)[idx] for c in cols])
+        cols = list((s.recorded_pc[idx] / BAR).T)
+    table = np.column_stack([sec, nsec, *cols]).astype(np.float64, copy=False)
     out: list[list[float]] = table.tolist()
     return out
 
