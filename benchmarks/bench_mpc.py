@@ -180,7 +180,7 @@ def hour_table(hours: float) -> list[tuple[str, float]]:
     return out
 
 
-def quality_table(seconds: float) -> list[tuple[str, float, float]]:
+def quality_table(seconds: float) -> list[tuple[str, float, float, float]]:
     from importers.schema import make_session
     from replay.config import RunConfig
     from schemes.registry import run_scheme
@@ -211,6 +211,13 @@ def quality_table(seconds: float) -> list[tuple[str, float, float]]:
     base = RunConfig()
     models = compute_models(session, base)
     ref = models.column("chassis_p_lat_perceived").to_numpy()
+    # signed inner-pressure command of the straight policy p'_ch - p'_cu (no lag compensation),
+    # the timing reference for the MPC's commands
+    from schemes.evaluation import inner_pressures
+
+    deficit = models.column("chassis_p_lat").to_numpy() - models.column("cueing_p_lat").to_numpy()
+    pl, pr, _ = inner_pressures(deficit, models.column("cueing_d").to_numpy(), base.bladder)
+    deficit_pc = pl - pr
     rows = []
     for label, sid, mpc in [
         ("model_mpc hold, lagged (default)", "model_mpc", MpcConfig()),
@@ -224,7 +231,8 @@ def quality_table(seconds: float) -> list[tuple[str, float, float]]:
         y = tab.column("y_perceived").to_numpy()
         rms = float(np.sqrt(np.mean((y - ref) ** 2)))
         clip = float(np.mean(tab.column("pc_clipped").to_numpy()) * 100)
-        rows.append((label, rms, clip))
+        pc = tab.column("pc_trunk_left").to_numpy() - tab.column("pc_trunk_right").to_numpy()
+        rows.append((label, rms, clip, lead_ms(pc, deficit_pc)))
     rows.append(
         (
             "platform only (no seat)",
@@ -232,9 +240,24 @@ def quality_table(seconds: float) -> list[tuple[str, float, float]]:
                 np.sqrt(np.mean((models.column("cueing_p_lat_perceived").to_numpy() - ref) ** 2))
             ),
             0.0,
+            float("nan"),
         )
     )
     return rows
+
+
+def lead_ms(x: np.ndarray, y: np.ndarray, max_ms: int = 300) -> float:
+    """How far x leads y [ms] (argmax of their cross-correlation within +-max_ms, 1 kHz)."""
+    x = x - x.mean()
+    y = y - y.mean()
+    n = x.size
+    best, arg = -np.inf, 0
+    for lag in range(-max_ms, max_ms + 1):
+        c = float(np.dot(x[max(0, lag) : n + min(0, lag)], y[max(0, -lag) : n - max(0, lag)]))
+        if c > best:
+            best, arg = c, lag
+    # the best lag pairs x[i + lag] with y[i]: x leads y by -lag
+    return float(-arg)
 
 
 def machine() -> str:
@@ -287,15 +310,17 @@ def main() -> None:
     print(f"peak RSS {peak:.0f} MB")
     qual = quality_table(120.0)
     print(
-        f"\n{'tracking quality (120 s synthetic session)':45s} {'RMS err [Pa]':>12s} {'clipped %':>9s}"
+        f"\n{'tracking quality (120 s synthetic session)':45s} {'RMS err [Pa]':>12s} "
+        f"{'clipped %':>9s} {'pc lead [ms]':>12s}"
     )
     ql = [
-        "| scheme | RMS perceived error vs W_hp p'_ch [Pa] | samples clipped [%] |",
-        "|---|---:|---:|",
+        "| scheme | RMS perceived error vs W_hp p'_ch [Pa] | samples clipped [%] "
+        "| pc lead over the straight policy's pc [ms] |",
+        "|---|---:|---:|---:|",
     ]
-    for label, rms, clip in qual:
-        print(f"{label:45s} {rms:12.0f} {clip:9.2f}")
-        ql.append(f"| {label} | {rms:.0f} | {clip:.2f} |")
+    for label, rms, clip, lead in qual:
+        print(f"{label:45s} {rms:12.0f} {clip:9.2f} {lead:12.0f}")
+        ql.append(f"| {label} | {rms:.0f} | {clip:.2f} | {lead:.0f} |")
     if args.no_write:
         return
     today = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -336,7 +361,9 @@ def main() -> None:
         '  "lagged"`, default), and the common-ground evaluation lags the inner pressure again,',
         "  so the lag is applied twice and the MPC's lag compensation is undone. Feeding `p0`",
         '  itself (`bladder_input = "command"`) lets the evaluation\'s valve lag play the role of',
-        "  the MPC's model lag: see the table above for the effect on the perceived error.",
+        "  the MPC's model lag: see the table above for the effect on the perceived error. Only",
+        "  then do the MPC's inner pressures lead the feedforward's, as the thesis observes for",
+        '  its Fig. 5.17 ("slightly anticipating p_c^FF"); with `lagged` they do not.',
         "",
         "## Choice",
         "",
