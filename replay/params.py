@@ -112,8 +112,8 @@ def _coerce(where: str, tp: Any, value: Any) -> Any:
             raise ConfigError(f"{where} must be a list, got {value!r}")
         args = typing.get_args(tp)
         item = args[0] if args else Any
-        seq = [_coerce(f"{where}[{i}]", item, v) for i, v in enumerate(value)]
-        return tuple(seq) if origin is tuple else seq
+        items = [_coerce(f"{where}[{i}]", item, v) for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
     if tp is Any:
         return value
     if tp is float:
@@ -132,10 +132,10 @@ def _coerce(where: str, tp: Any, value: Any) -> Any:
         if not isinstance(value, str):
             raise ConfigError(f"{where} must be a string, got {value!r}")
         return value
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(value, Mapping):
             raise ConfigError(f"{where} must be a table, got {value!r}")
-        return from_mapping(tp, value, where)
+        return from_mapping(tp, value, where)  # type: ignore[type-var]
     return value
 
 
@@ -162,7 +162,7 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], where: str = "", base: T
             changes[key] = _coerce(f"{label}{key}", hints[key], value)
     try:
         if base is not None:
-            return dataclasses.replace(base, **changes)
+            return dataclasses.replace(base, **changes)  # type: ignore[type-var]
         return cls(**changes)
     except ConfigError as exc:
         msg = str(exc)
