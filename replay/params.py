@@ -110,8 +110,8 @@ def _coerce(where: str, tp: Any, value: Any) -> Any:
     if origin in (tuple, list):
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{where} must be a list, got {value!r}")
-        args = typing.get_args(tp)
-        item = args[0] if args else Any
+        item_types = typing.get_args(tp)
+        item = item_types[0] if item_types else Any
         items = [_coerce(f"{where}[{i}]", item, v) for i, v in enumerate(value)]
         return tuple(items) if origin is tuple else items
     if tp is Any:
