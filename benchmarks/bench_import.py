@@ -151,22 +151,22 @@ from importers.mcap_file import McapReader
 from pathlib import Path
 r = McapReader(Path({path!r}))
 names = [c.name for c in r.channels() if c.numeric and 'header' not in c.name]
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 raw = r.read(names)
-dt = time.perf_counter() - t0
-print(json.dumps({{"seconds": dt, "messages": r.info["messages_decoded"], "fields": len(names)}}))
+dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+print(json.dumps({{"seconds": dt, "cpu": cpu, "messages": r.info["messages_decoded"], "fields": len(names)}}))
 """
 
 REFERENCE = r"""
 import sys, time, json
 from mcap.reader import make_reader
-n = 0; t0 = time.perf_counter()
+n = 0; t0, c0 = time.perf_counter(), time.process_time()
 with open({path!r}, "rb") as fh:
     for _s, _c, m in make_reader(fh).iter_messages():
         d = json.loads(m.data); n += 1
         if n >= {limit}: break
-dt = time.perf_counter() - t0
-print(json.dumps({{"seconds": dt, "messages": n}}))
+dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+print(json.dumps({{"seconds": dt, "cpu": cpu, "messages": n}}))
 """
 
 LOAD = r"""
@@ -186,11 +186,11 @@ gc.collect()
 base = rss("VmRSS")
 # reset the high-water mark so VmHWM measures this load only
 open("/proc/self/clear_refs", "w").write("5")
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 s = importers.load_session({path!r})
-dt = time.perf_counter() - t0
+dt, cpu = time.perf_counter() - t0, time.process_time() - c0
 peak = rss("VmHWM")
-print(json.dumps({{"seconds": dt, "rows": s.table.num_rows, "columns": s.table.num_columns,
+print(json.dumps({{"seconds": dt, "cpu": cpu, "rows": s.table.num_rows, "columns": s.table.num_columns,
                   "table_bytes": s.table.nbytes, "base_rss": base, "peak_rss": peak}}))
 """
 
@@ -216,25 +216,33 @@ def main() -> None:
         ref = run(REFERENCE.format(path=str(path), limit=300_000))
         load = run(LOAD.format(root=str(ROOT), path=str(path)))
     dec_rate = dec["messages"] / dec["seconds"]
+    dec_cpu_rate = dec["messages"] / dec["cpu"]
     ref_rate = ref["messages"] / ref["seconds"]
+    ref_cpu_rate = ref["messages"] / ref["cpu"]
+    load_avg = os.getloadavg()
     mem_x = (load["peak_rss"] - load["base_rss"]) / load["table_bytes"]
     rows = [
         ("messages in the file", f"{n:,}", ""),
         ("file size", f"{size / 1e6:.0f} MB (zstd chunks)", ""),
         (
-            "columnar decode (importers.mcap_file)",
+            "columnar decode (importers.mcap_file), wall clock",
             f"{dec_rate / 1e6:.2f} M msg/s",
             f"floor {FLOOR_MSG_S / 1e6:.0f} M msg/s: {'PASS' if dec_rate >= FLOOR_MSG_S else 'FAIL'}",
         ),
         (
+            "columnar decode per CPU-second (all threads)",
+            f"{dec_cpu_rate / 1e6:.2f} M msg/s",
+            f"{dec['cpu']:.1f} CPU-s for {dec['seconds']:.1f} s wall",
+        ),
+        (
             "reference: mcap iter_messages + json.loads",
             f"{ref_rate / 1e6:.3f} M msg/s",
-            f"columnar is {dec_rate / ref_rate:.1f}x faster",
+            f"per CPU-s {ref_cpu_rate / 1e6:.3f} M; columnar {dec_rate / ref_rate:.1f}x faster (wall)",
         ),
         (
             "load_session wall time (decode + resample + validate)",
             f"{load['seconds']:.1f} s",
-            f"{n / load['seconds'] / 1e6:.2f} M msg/s end to end",
+            f"{n / load['seconds'] / 1e6:.2f} M msg/s end to end; {load['cpu']:.1f} CPU-s",
         ),
         (
             "canonical table",
@@ -264,7 +272,8 @@ def main() -> None:
         "",
         f"`benchmarks/bench_import.py --minutes {args.minutes:g}`, "
         f"{dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}, {cpu}, {os.cpu_count()} cores "
-        "(shared with other jobs while measured), Python "
+        "(shared with other jobs while measured: load average "
+        f"{load_avg[0]:.1f} / {load_avg[1]:.1f} / {load_avg[2]:.1f} at the end), Python "
         f"{platform.python_version()}.",
         "",
         "Session: demo layout (vehicle 500 Hz, platform 1 kHz, seat 100 Hz; JSON as `json.dumps` "

@@ -28,6 +28,8 @@ OK = 0
 BAD_FRAMING = 1
 BAD_JSON = 2
 
+TEMPLATE_BYTES = 8192  # messages up to this size (and TEMPLATE_NUMBERS numbers) get a template
+TEMPLATE_NUMBERS = 512
 _NUMCHAR = np.zeros(256, dtype=np.bool_)
 _NUMCHAR[[ord(c) for c in "0123456789.+-eE"]] = True
 _POW10 = np.array([10.0**k for k in range(309)], dtype=np.float64)
@@ -356,11 +358,19 @@ def _parse_json(
     st_arr: np.ndarray,
     st_idx: np.ndarray,
     scratch: np.ndarray,
-) -> bool:
+    rec: np.ndarray,
+) -> int:
     """Walk one JSON document in ``buf[i:end]``; store the wanted numeric leaves of slot ``s``
     into ``values[m]``. ``bloom[s, h >> 56]`` rejects most unwanted paths at once; ``st_*``
     are the container stack (preallocated; its size bounds the nesting depth).
+
+    Returns the number of numbers in the document (-1 if it is malformed); the first
+    ``rec.shape[0]`` of them are recorded as ``(start, end, wanted index or -1)`` rows in
+    ``rec`` (the message's template, see :func:`_match_template`), with wanted true/false/null
+    constants as ``(start, end, -(index + 2))``.
     """
+    nrec = 0
+    cap = rec.shape[0]
     nw = wanted.shape[1]
     max_depth = st_hash.size
     depth = 0
@@ -369,18 +379,18 @@ def _parse_json(
         # ---- a value whose path hash is hv
         i = _skip_ws(buf, i, end)
         if i >= end:
-            return False
+            return -1
         c = buf[i]
         if c == 123 or c == 91:  # '{' or '['
             if depth == max_depth:
-                return False
+                return -1
             st_hash[depth] = hv
             st_arr[depth] = c == 91
             st_idx[depth] = 0
             depth += 1
             i = _skip_ws(buf, i + 1, end)
             if i >= end:
-                return False
+                return -1
             if buf[i] == (93 if c == 91 else 125):  # empty container
                 i += 1
                 depth -= 1
@@ -390,7 +400,7 @@ def _parse_json(
             else:
                 ok, hv, i = _parse_key(buf, i, end, hv, scratch)
                 if not ok:
-                    return False
+                    return -1
                 continue
         elif c == 34:  # a string: skipped
             i += 1
@@ -399,7 +409,7 @@ def _parse_json(
                     i += 1
                 i += 1
             if i >= end:
-                return False
+                return -1
             i += 1
         elif c == 116 or c == 102 or c == 110:  # true false null
             k = _lookup(wanted, s, nw, hv, bloom)
@@ -410,32 +420,42 @@ def _parse_json(
             else:
                 val, step = np.nan, 4
             if i + step > end:
-                return False
+                return -1
             if k >= 0:
                 values[m, k] = val
+                # a wanted constant: the template compares its text and sets its value
+                if nrec < cap:
+                    rec[nrec, 0] = i
+                    rec[nrec, 1] = i + step
+                    rec[nrec, 2] = -(k + 2)
+                nrec += 1
             i += step
         else:
             k = _lookup(wanted, s, nw, hv, bloom)
             if k >= 0:
                 val, j = _parse_number(buf, i, end)
                 if j < 0:
-                    return False
+                    return -1
                 values[m, k] = val
-                i = j
             else:
                 j = i
                 while j < end and _NUMCHAR[buf[j]]:
                     j += 1
                 if j == i:
-                    return False
-                i = j
+                    return -1
+            if nrec < cap:
+                rec[nrec, 0] = i
+                rec[nrec, 1] = j
+                rec[nrec, 2] = k
+            nrec += 1
+            i = j
         # ---- after a value: close containers / move to the next member
         while True:
             if depth == 0:
-                return True
+                return nrec
             i = _skip_ws(buf, i, end)
             if i >= end:
-                return False
+                return -1
             c = buf[i]
             if c == 44:  # ','
                 i += 1
@@ -446,15 +466,82 @@ def _parse_json(
                     i = _skip_ws(buf, i, end)
                     ok, hv, i = _parse_key(buf, i, end, st_hash[depth - 1], scratch)
                     if not ok:
-                        return False
+                        return -1
                 break
             elif c == 125 or c == 93:
                 if (c == 93) != st_arr[depth - 1]:
-                    return False
+                    return -1
                 depth -= 1
                 i += 1
             else:
+                return -1
+
+
+@njit(cache=True, inline="always")
+def _match_template(
+    buf: np.ndarray,
+    i: int,
+    end: int,
+    tmpl: np.ndarray,
+    s: int,
+    tlen: int,
+    tnum: np.ndarray,
+    nnum: int,
+    values: np.ndarray,
+    m: int,
+) -> bool:
+    """Decode a message shaped like slot ``s``'s template, or return False.
+
+    A template is an earlier message of the slot with its numbers cut out: the bytes between
+    numbers (keys, punctuation, strings, true/false/null) must match exactly, so the
+    document has the same structure and its numbers the same paths; only the numbers are
+    parsed. Any difference (other keys, order, spacing, a changed string) returns False and
+    the caller parses the message in full. Serializers write messages of one topic
+    identically, which makes this the common case.
+    """
+    pos_t = 0
+    p = i
+    for q in range(nnum):
+        lit = tnum[s, q, 0] - pos_t
+        if p + lit > end:
+            return False
+        for j in range(lit):
+            if buf[p + j] != tmpl[s, pos_t + j]:
                 return False
+        p += lit
+        k = tnum[s, q, 2]
+        if k <= -2:  # a wanted true/false/null: same text as the template, known value
+            a, z = tnum[s, q, 0], tnum[s, q, 1]
+            if p + (z - a) > end:
+                return False
+            for j in range(z - a):
+                if buf[p + j] != tmpl[s, a + j]:
+                    return False
+            c = tmpl[s, a]
+            values[m, -k - 2] = 1.0 if c == 116 else (0.0 if c == 102 else np.nan)
+            p += z - a
+            pos_t = z
+            continue
+        if k >= 0:
+            val, p2 = _parse_number(buf, p, end)
+            if p2 < 0:
+                return False
+            values[m, k] = val
+        else:
+            p2 = p
+            while p2 < end and _NUMCHAR[buf[p2]]:
+                p2 += 1
+            if p2 == p:
+                return False
+        p = p2
+        pos_t = tnum[s, q, 1]
+    lit = tlen - pos_t
+    if p + lit != end:
+        return False
+    for j in range(lit):  # noqa: SIM110 - a plain loop: numba compiles it, not a generator
+        if buf[p + j] != tmpl[s, pos_t + j]:
+            return False
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -505,12 +592,18 @@ def decode_messages(
             bloom[s_, wanted[s_, k] >> np.uint64(56)] = True
     # serial on purpose: a parallel region per chunk costs more than it saves when the
     # cores are shared (measured 20 us/message under load); blocks keep the loop simple
+    n_slots = wanted.shape[0]
+    tmpl = np.empty((n_slots, TEMPLATE_BYTES), dtype=np.uint8)
+    tlen = np.full(n_slots, -1, dtype=np.int64)  # -1: no template yet
+    tnum = np.empty((n_slots, TEMPLATE_NUMBERS, 3), dtype=np.int64)
+    nnum = np.zeros(n_slots, dtype=np.int64)
     n_blocks = 1
     for b in range(n_blocks):
         st_hash = np.empty(64, dtype=np.uint64)
         st_arr = np.empty(64, dtype=np.bool_)
         st_idx = np.empty(64, dtype=np.int64)
         scratch = np.empty(4096, dtype=np.uint8)  # decoded escaped keys
+        rec = np.empty((TEMPLATE_NUMBERS, 3), dtype=np.int64)
         lo = b * n_msgs // n_blocks
         hi = (b + 1) * n_msgs // n_blocks
         for m in range(lo, hi):
@@ -525,7 +618,13 @@ def decode_messages(
             data_off[m] = body + 22
             data_len[m] = length - 22
             if s >= 0 and json_slot[s]:
-                ok = _parse_json(
+                start = body + 22
+                if tlen[s] >= 0 and _match_template(
+                    buf, start, end, tmpl, s, tlen[s], tnum, nnum[s], values, m
+                ):
+                    continue
+                values[m, :] = np.nan  # a failed template match may have written some
+                got = _parse_json(
                     buf,
                     body + 22,
                     end,
@@ -538,7 +637,20 @@ def decode_messages(
                     st_arr,
                     st_idx,
                     scratch,
+                    rec,
                 )
-                if not ok:
+                if got < 0:
                     bad[m] = True
+                elif got <= TEMPLATE_NUMBERS and end - start <= TEMPLATE_BYTES:
+                    # this message becomes the slot's template
+                    n = end - start
+                    tmpl[s, :n] = buf[start:end]
+                    tlen[s] = n
+                    for q in range(got):
+                        tnum[s, q, 0] = rec[q, 0] - start
+                        tnum[s, q, 1] = rec[q, 1] - start
+                        tnum[s, q, 2] = rec[q, 2]
+                    nnum[s] = got
+                else:
+                    tlen[s] = -1
     return slot, log_time, values, data_off, data_len, bad

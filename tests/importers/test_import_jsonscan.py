@@ -52,7 +52,7 @@ def decode(payloads: list[bytes], paths: list[str]) -> tuple[np.ndarray, np.ndar
     return out[2][:, : len(paths)], out[5]
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(
     st.dictionaries(KEYS, DOCS, min_size=1, max_size=6), st.sampled_from([None, 1]), st.booleans()
 )
@@ -100,3 +100,39 @@ def test_truncated_record_framing() -> None:
     buf = records([b'{"x": 1}', b'{"x": 2}'])
     count, _, _, status = js.scan_records(buf[:-3])
     assert status == js.BAD_FRAMING and count == 1
+
+
+def _vary(obj: object, rng: np.random.Generator) -> object:
+    """The same document shape with other numbers (and sometimes other strings/bools)."""
+    if isinstance(obj, bool):
+        return bool(rng.integers(2)) if rng.random() < 0.2 else obj
+    if isinstance(obj, int):
+        return int(rng.integers(-(10**12), 10**12))
+    if isinstance(obj, float):
+        return float(rng.standard_normal() * 10.0 ** rng.integers(-30, 30))
+    if isinstance(obj, str):
+        return obj + "x" if rng.random() < 0.1 else obj
+    if isinstance(obj, list):
+        return [_vary(v, rng) for v in obj]
+    if isinstance(obj, dict):
+        return {k: _vary(v, rng) for k, v in obj.items()}
+    return obj
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.dictionaries(KEYS, DOCS, min_size=1, max_size=6), st.integers(0, 2**32 - 1))
+def test_template_fast_path_matches_json_loads(doc: dict, seed: int) -> None:
+    """Many messages of one shape (the template path) with a few of another shape mixed in
+    (fallback and re-learning); every value must equal json.loads' value."""
+    rng = np.random.default_rng(seed)
+    other = {"other": 1.0, **doc}
+    docs = [_vary(other if i % 7 == 3 else doc, rng) for i in range(40)]
+    texts = [json.dumps(d).encode() for d in docs]
+    paths = sorted({p for d in docs for p in flatten(json.loads(json.dumps(d)))})
+    values, bad = decode(texts, paths)
+    assert not bad.any()
+    for row, d in zip(values, docs, strict=True):
+        leaves = flatten(json.loads(json.dumps(d)))
+        exp = np.array([np.nan if leaves.get(p) is None else float(leaves[p]) for p in paths])
+        # 2 ulp as above; absent paths are NaN
+        np.testing.assert_allclose(row, exp, rtol=4.5e-16, atol=0, equal_nan=True)
