@@ -275,3 +275,41 @@ def test_actual_reproduces_the_recorded_vi_commands_of_the_demo(demo):
             assert err.max() < 0.02, (n, err.max())
     # the commands are not trivially zero: the trunk pair reaches the 1.5 bar saturation
     assert res.session.column("recorded_pc_2").max() == pytest.approx(1.5e5)
+
+
+class _Recorder:
+    """A Progress that records stages, their totals and how far each advanced."""
+
+    def __init__(self) -> None:
+        self.stages: list[list] = []
+        self.notices: list[str] = []
+
+    def stage(self, name, total=None):
+        import contextlib
+
+        rec = [name, total, 0.0]
+        self.stages.append(rec)
+
+        class Handle:
+            def advance(self, amount=1.0):
+                rec[2] += amount
+
+        return contextlib.nullcontext(Handle())
+
+    def notice(self, message):
+        self.notices.append(message)
+
+
+def test_progress_stages_and_thread_independence(tmp_path, session_file):
+    rec = _Recorder()
+    res = pipeline.run_session(session_file, tmp_path / "run", progress=rec)
+    names = [s[0] for s in rec.stages]
+    assert names[:2] == ["import", "models (trunk, haptic, filters)"]
+    assert names[2] == f"schemes ({len(SCHEME_IDS) - 1})" and names[3] == "model_mpc"
+    assert names[-3:] == ["turns", "metrics", "write"]
+    assert all(done == (total or 1) for _, total, done in rec.stages)  # every bar completed
+    # one thread or two: the same numbers (schemes are pure functions)
+    single = pipeline.run_results(res.session, threads=1)
+    for sid in SCHEME_IDS:
+        assert _same(_solve_free(single.schemes[sid]), _solve_free(res.schemes[sid])), sid
+    assert _same(single.models, res.models)
