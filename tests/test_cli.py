@@ -151,3 +151,36 @@ def test_readme_demo_command_really_runs(tmp_path: Path) -> None:
     for name in ("demo.mcap", "demo.rrd", "report.html", "results/run.json"):
         assert (out / name).is_file(), f"make demo did not write {name}"
     assert "RMS perceived error" in proc.stdout
+
+
+def test_readme_mapping_example_imports_a_csv(tmp_path: Path) -> None:
+    """The README's mapping, used as a user would: on a CSV with those columns."""
+    import numpy as np
+
+    from importers import load_session
+
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"```toml\n(.*?)```", text, flags=re.S)
+    assert block is not None
+    mapping = tmp_path / "my-rig.toml"
+    mapping.write_text(block.group(1))
+    t = np.arange(0, 2.0, 0.01)
+    cols = {
+        "Time": t,
+        "Car.ax": 0.1 + 0 * t, "Car.ay": 0.5 * np.sin(t), "Car.az": 0 * t,
+        "Car.roll": 2.0 + 0 * t, "Car.pitch": 0 * t,
+        "Platform.ax": 0 * t, "Platform.ay": 0.2 + 0 * t, "Platform.az": 0 * t,
+        "Platform.roll": 0.01 + 0 * t, "Platform.pitch": 0 * t, "Car.v": 36.0 + 0 * t,
+    }
+    csv = tmp_path / "rig.csv"
+    csv.write_text(
+        ",".join(cols) + "\n"
+        + "\n".join(",".join(f"{v[i]:.9g}" for v in cols.values()) for i in range(len(t)))
+    )
+    session = load_session(csv, mapping=mapping, rate_hz=100.0)
+    # unit conversions the README promises: g -> m/s^2 (standard gravity), deg -> rad, sign,
+    # km/h -> m/s; to float formatting precision (9 significant digits)
+    assert np.allclose(session.column("chassis_ax"), 0.1 * 9.80665, rtol=1e-8)
+    assert np.allclose(session.column("chassis_roll"), -np.deg2rad(2.0), rtol=1e-8)
+    assert np.allclose(session.column("cueing_ay"), 0.2, rtol=1e-8)
+    assert np.allclose(session.column("chassis_speed"), 10.0, rtol=1e-8)
