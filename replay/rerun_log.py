@@ -117,16 +117,16 @@ PA_PER_BAR = 1.0e5
 #: 1/6 the legs' sides, 3/4 the back, 7/8 the seat pan.
 BLADDERS: dict[int, tuple[str, str, tuple[float, float, float], tuple[float, float, float]]] = {
     1: ("pc_leg_left", "1 leg left", (0.30, 0.20, 0.12), (0.13, 0.02, 0.05)),
-    2: ("pc_trunk_left", "2 trunk left", (0.02, 0.21, 0.42), (0.07, 0.02, 0.12)),
+    2: ("pc_trunk_left", "2 trunk left", (0.02, 0.21, 0.36), (0.07, 0.02, 0.12)),
     3: ("pc_back_left", "3 back left", (-0.08, 0.08, 0.40), (0.02, 0.07, 0.14)),
     4: ("pc_back_right", "4 back right", (-0.08, -0.08, 0.40), (0.02, 0.07, 0.14)),
-    5: ("pc_trunk_right", "5 trunk right", (0.02, -0.21, 0.42), (0.07, 0.02, 0.12)),
+    5: ("pc_trunk_right", "5 trunk right", (0.02, -0.21, 0.36), (0.07, 0.02, 0.12)),
     6: ("pc_leg_right", "6 leg right", (0.30, -0.20, 0.12), (0.13, 0.02, 0.05)),
     7: ("pc_seat_left", "7 seat pan left", (0.14, 0.09, 0.04), (0.14, 0.07, 0.02)),
     8: ("pc_seat_right", "8 seat pan right", (0.14, -0.09, 0.04), (0.14, 0.07, 0.02)),
 }
 #: The trunk: an ellipsoid between bladders 2 and 5, displaced laterally by d.
-TRUNK_CENTER = (0.04, 0.0, 0.45)
+TRUNK_CENTER = (0.04, 0.0, 0.33)  # sits on the seat pan, widest at the trunk bladders
 TRUNK_HALF_SIZES = (0.10, 0.17, 0.25)
 
 # Colour scales: viridis for inner pressure, green-yellow-red for perceived-pressure error.
