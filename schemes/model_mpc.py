@@ -437,6 +437,11 @@ def solve_mpc(
     ``x_k`` with the preview ``rho_j = r(t_k)`` (hold) or ``r(t_k + jT)`` (log), j = 1..N,
     applies the first increment, and advances the exact discrete model.
 
+    ``hold`` holds the perceived deficit ``r``, which also holds the platform's contribution;
+    the MATMPC set-up held the platform's accelerations instead and let its trunk model evolve
+    over the horizon. Over 0.3 s the difference is the trunk's response to a held input, which
+    a causal controller cannot know better without that model in the QP (it is nonlinear).
+
     Examples
     --------
     >>> import numpy as np

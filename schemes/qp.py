@@ -49,7 +49,8 @@ exceeds ``COND_LIMIT``, adds the ridge ``REG_REL * max(diag H)`` to the diagonal
 w_r = 0) ``cond(H)`` is 2.5e6 and no ridge is added; with ``w_p = w_r = 0`` it is 1.1e10 at
 N = 60 (no ridge: Cholesky is still accurate) and passes 1e12 for N of a few hundred, where
 the ridge is added. The plans then differ only along H's flat directions (oscillating
-increments that barely change the cost); the optimal cost is kept to 1e-6 relative (tests).
+increments that barely change the cost); the cost matches an SVD least-squares optimum to
+1e-7 of the zero plan's cost (tests).
 """
 
 from __future__ import annotations
