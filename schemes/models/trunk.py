@@ -103,11 +103,11 @@ def _phi1_step(x: float) -> float:  # pragma: no cover - compiled
 def _stage(
     d: float, v: float, z0: float, tau: float, fext: float, gn: float, prm: FloatArray, ext: bool
 ) -> tuple[float, float, float]:  # pragma: no cover - compiled
-    m, M, h, k2, k0, c2, c0 = prm[15], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6]
-    s0, s1, vs, fs, fd, kg, g = prm[7], prm[8], prm[16], prm[10], prm[11], prm[12], prm[13]
+    inv_m, M, h, k2, k0, c2, c0 = prm[15], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6]
+    s0, s1, inv_vs, fs, fd, kg, g = prm[7], prm[8], prm[16], prm[10], prm[11], prm[12], prm[13]
     # LuGre: exact solution of z' = v - a z over tau with v, a frozen at this stage
     if fd > 0.0:
-        r = v * vs  # vs holds 1 / v_s
+        r = v * inv_vs
         r2 = r * r
         # beyond r2 = 50 the Stribeck term is 2e-22 of F_s - F_d, below the rounding of g(v)
         gv = gn * (fd + (fs - fd) * math.exp(-r2)) if r2 < 50.0 else gn * fd
@@ -126,7 +126,7 @@ def _stage(
     else:
         ch = c2 * d2
         fgrav = 0.0
-    acc = (fext - (k2 * d2 + k0) * d - (ch + c0) * v - ffric + fgrav) * m  # m holds 1 / m
+    acc = (fext - (k2 * d2 + k0) * d - (ch + c0) * v - ffric + fgrav) * inv_m
     return acc, zs, a
 
 
