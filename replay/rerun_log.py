@@ -301,6 +301,7 @@ class _Plan:
     series: list[_Series]
     has_track: bool
     has_reference: bool
+    max_full_rate_s: float = MAX_FULL_RATE_S
     notices: list[str] = field(default_factory=list)
     remarks: list[str] = field(default_factory=list)  # for /about only
 
@@ -384,7 +385,7 @@ def _plan(results: RunResults, seat_scheme: str | None, max_full_rate_s: float) 
     if bucket > 1:
         rows = 2 * -(-n // bucket)
         notices.append(
-            f"the session lasts {duration / 60:.1f} min (> {max_full_rate_s / 60:.0f} min): the "
+            f"the session lasts {_minutes(duration)} (> {_minutes(max_full_rate_s)}): the "
             f"time series are min/max-decimated in buckets of {bucket} samples "
             f"(≤ {rows} rows per series instead of {n}; every peak is kept) to keep the "
             f"recording under about {SIZE_BUDGET_BYTES / 1e9:.0f} GB; the Parquet results keep "
@@ -400,9 +401,18 @@ def _plan(results: RunResults, seat_scheme: str | None, max_full_rate_s: float) 
         series=series,
         has_track=has_track,
         has_reference=has_reference,
+        max_full_rate_s=max_full_rate_s,
         notices=notices,
         remarks=remarks,
     )
+
+
+def _minutes(seconds: float) -> str:
+    """``10 min``, ``61.5 min``, or seconds below two minutes."""
+    if seconds < 120.0:
+        return f"{seconds:g} s"
+    m = seconds / 60.0
+    return f"{m:.0f} min" if abs(m - round(m)) < 0.05 else f"{m:.1f} min"
 
 
 def _getter(
@@ -972,7 +982,7 @@ def _about(plan: _Plan, track_top: float | None, n_turns: int) -> str:
     ]
     if plan.bucket > 1:
         lines.append(
-            f"- **Decimated**: longer than {MAX_FULL_RATE_S / 60:.0f} min, so every series keeps "
+            f"- **Decimated**: longer than {_minutes(plan.max_full_rate_s)}, so every series keeps "
             f"only the minimum and maximum of each {plan.bucket}-sample stretch (peaks kept, "
             "fine detail not). The Parquet results hold every sample."
         )

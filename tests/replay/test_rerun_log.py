@@ -580,3 +580,45 @@ def test_rerun_disabled_by_the_environment_is_an_error(tmp_path, small_run, monk
     with pytest.raises(OutputError, match="disabled"):
         write_recording(small_run, tmp_path / "off.rrd")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_seat_colour_scale_at_its_knots(tmp_path, small_run) -> None:
+    # viridis knots of the documented scale: 0 bar, 0.75 bar (middle), >= 1.5 bar (the ceiling)
+    n = small_run.session.t.size
+    tbl = small_run.schemes["actual"]
+    for col, value in (
+        ("pc_leg_left", 0.0),
+        ("pc_leg_right", 0.75e5),
+        ("pc_seat_left", 1.5e5),
+        ("pc_seat_right", 3.0e5),
+    ):
+        tbl = tbl.set_column(tbl.schema.get_field_index(col), col, pa.array(np.full(n, value)))
+    run = RunResults(
+        session=small_run.session,
+        models=small_run.models,
+        schemes={**small_run.schemes, "actual": tbl},
+    )
+    write_recording(run, tmp_path / "knots.rrd")
+    rrd = read_rrd(tmp_path / "knots.rrd")
+    for num, rgb in (
+        (1, (68, 1, 84)),
+        (6, (33, 145, 140)),
+        (7, (253, 231, 37)),
+        (8, (253, 231, 37)),
+    ):
+        colors = flat(rrd[f"/seat/bladders/{num}"]["Boxes3D:colors"])
+        assert np.all(colors == _rgba(rgb)), num
+
+
+def test_full_rate_limit_is_a_parameter(tmp_path, small_run) -> None:
+    notices: list[str] = []
+    info = write_recording(
+        small_run, tmp_path / "short.rrd", max_full_rate_s=1.0, on_notice=notices.append
+    )
+    n = small_run.session.t.size  # 3 s at 1 kHz: decimated to the rows of 1 s
+    assert info.decimated and info.bucket == math.ceil(n / (1000 / 2))
+    assert "3 s (> 1 s)" in notices[0]
+    rrd = read_rrd(tmp_path / "short.rrd")
+    assert len(rrd["/world/chassis/accel/y"]["Scalars:scalars"]) <= 1000
+    with pytest.raises(ConfigError, match="max_full_rate_s"):
+        write_recording(small_run, tmp_path / "bad.rrd", max_full_rate_s=0.0)
