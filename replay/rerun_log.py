@@ -1165,6 +1165,14 @@ def _child_env(extra: Mapping[str, str] | None) -> dict[str, str]:
     return env
 
 
+def _has_display(env: Mapping[str, str] | None = None) -> bool:
+    """Whether a window can open (Linux: DISPLAY or WAYLAND_DISPLAY; other systems: yes)."""
+    if not sys.platform.startswith("linux"):
+        return True
+    merged = {**os.environ, **(env or {})}
+    return bool(merged.get("DISPLAY") or merged.get("WAYLAND_DISPLAY"))
+
+
 def _free_port(preferred: int = 0) -> int:
     """``preferred`` if it is free on 127.0.0.1, else a free port (0: any free port)."""
     for candidate in (preferred, 0) if preferred else (0,):
@@ -1298,10 +1306,7 @@ def spawn_viewer(
         How long to wait for the viewer to listen [s].
     """
     plan = _plan(results, seat_scheme, max_full_rate_s)
-    merged = {**os.environ, **(env or {})}
-    if sys.platform.startswith("linux") and not (
-        merged.get("DISPLAY") or merged.get("WAYLAND_DISPLAY")
-    ):
+    if not _has_display(env):
         raise OutputError(
             "cannot open the Rerun viewer: there is no display (neither DISPLAY nor "
             f"WAYLAND_DISPLAY is set). {_SAVE_HINT}"
@@ -1416,7 +1421,7 @@ def serve_web(
     viewer = WebViewer(url=url, grpc_url=grpc_url, process=proc, info=info)
     if on_notice is not None:
         on_notice(f"Rerun web viewer: {url}" + (" (Ctrl-C to stop)" if block else ""))
-    if open_browser:
+    if open_browser and _has_display(env):  # else webbrowser may start lynx in the terminal
         webbrowser.open(url)
     if block:
         viewer.wait()
