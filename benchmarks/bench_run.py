@@ -111,7 +111,10 @@ def main() -> int:
         rss_warm = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024 / 1e9
 
         load_before = os.getloadavg()[0]
+        ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         wall = _cli(["run", str(src), "--out", str(tmpd / "run"), "--quiet"])
+        ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
         # the largest child's peak: the one-hour run (the warm-up peaks far lower)
         rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024 / 1e9
         info = json.loads((tmpd / "run" / "run.json").read_text())
@@ -145,6 +148,7 @@ def main() -> int:
     for k, v, r in rows:
         print(f"{k:<40} {v:>10.2f} {r:>20.2f}")
     print(f"{'asreplay run (process wall)':<40} {wall:>10.2f}")
+    print(f"CPU time of the run (user + sys): {cpu:.1f} s")
     print(f"peak RSS {rss:.2f} GB (warm-up run: {rss_warm:.2f} GB); output {out_mb:.0f} MB")
     if mpc:
         print(
@@ -181,6 +185,9 @@ def main() -> int:
             "|---|---:|---:|",
             *(f"| {k} | {v:.2f} | {r:.2f} |" for k, v, r in rows),
             f"| **asreplay run, process wall** | **{wall:.2f}** | **{rss:.2f}** |",
+            "",
+            f"CPU time of the run (user + sys, all threads): {cpu:.1f} s: the load-independent "
+            "figure; on an idle machine the wall time is at most this (threads overlap parts).",
             "",
             f"Output folder: {out_mb:.0f} MB (zstd Parquet).",
         ]
