@@ -188,7 +188,11 @@ class McapReader(Reader):
                     f"{self._size - pos - 9} remain: the file is truncated or corrupt"
                 )
                 return
-            body = fh.read(length)
+            if op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_FOOTER):
+                body = fh.read(length)
+            else:  # attachments, indexes, metadata...: skipped without reading them
+                fh.seek(length, 1)
+                body = b""
             yield op, body, pos
             pos += 9 + length
             if op == OP_FOOTER:
@@ -409,7 +413,10 @@ class McapReader(Reader):
         spans: dict[int, list[int]] = {}
 
         def all_seen() -> bool:
-            return have_summary and all(c in self._first for c in self._channels)
+            # channels the statistics say are empty need no first message
+            return have_summary and all(
+                c in self._first or self._counts.get(c, 1) == 0 for c in self._channels
+            )
 
         self._refresh(slots)
         for buf, _sl, lt, _v, doff, dlen in self._batches_all(slots):

@@ -52,6 +52,11 @@ class ParquetReader(Reader):
         if self._cols is not None:
             return self._cols
         table = self._table()
+        prev = (table.schema.metadata or {}).get(b"asreplay")
+        if prev:  # a session written by asreplay: keep where it came from
+            import json
+
+            self.info["previous_import"] = json.loads(prev)
         cols = _Columns()
         seen: dict[str, int] = {}
         for fld, col in zip(table.schema, table.columns, strict=True):

@@ -173,3 +173,19 @@ def test_rate_and_metadata(tmp_path: Path) -> None:
     assert "Butterworth" in meta["resampling"]["method"]
     assert meta["resampling"]["channels"]["cueing_ay"]["source_rate_hz"] == pytest.approx(1000.0)
     assert meta["gaps"] == [] and meta["platform_simulated"] is False
+
+
+def test_written_session_reimports_identically(tmp_path: Path) -> None:
+    """import -> write_session_parquet -> import: same columns, provenance kept."""
+    from importers import write_session_parquet
+
+    src = W.write_demo_mcap(tmp_path / "s.mcap", duration_s=2.0)
+    first = load_session(src)
+    out = write_session_parquet(first, tmp_path / "session.parquet")
+    again = load_session(out)
+    assert again.metadata["mapping"]["name"] == "canonical"
+    assert again.table.column_names == first.table.column_names
+    for name in first.table.column_names:
+        # same clock (k / rate) and samples on it: bit-identical
+        np.testing.assert_array_equal(again.column(name), first.column(name), err_msg=name)
+    assert again.metadata["reader"]["previous_import"]["sha256"] == first.metadata["sha256"]
