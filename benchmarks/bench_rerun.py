@@ -197,7 +197,14 @@ def main() -> None:
         "decimated so each series holds no more rows than a 10-minute one, hence the one-hour "
         "recording weighs about what the 10-minute one does. A row costs ~26 bytes on disk "
         "(16-byte row id, two 8-byte timeline values and the float64, LZ4-compressed by the "
-        "SDK); the budget rule in `replay/rerun_log.py` (`BYTES_PER_ROW`) uses this figure.",
+        "SDK); the budget rule in `replay/rerun_log.py` (`BYTES_PER_ROW`) uses this figure. "
+        "A 10-minute session at 1 kHz with all seven schemes therefore weighs ~1.1 GB at full "
+        "rate; the one-hour one stays under 1 GB.",
+        "",
+        "Chunk size (measured once on 2026-12-15, not re-run by this script): sending each "
+        "series as one 600 000-row chunk took 52.9 s for the 10-minute session; 50 000-row "
+        "chunks (`CHUNK_ROWS`) took 10-21 s under the same kind of load. 20 000-row chunks "
+        "were slower again (more calls), so 50 000 it is.",
         "",
     ]
     args.out.write_text("\n".join(lines))
