@@ -308,6 +308,13 @@ def run_results(
         "platform_only": {"rms_error_pa": _baseline_rms(models)},
         **{sid: scheme_summary(models, tab) for sid, tab in tables.items()},
     }
+    if "model_mpc" in tables:
+        # a live seat has one control period per QP: would this replay have kept up?
+        budget = float(config.model_mpc.sample_time_s)
+        solve = tables["model_mpc"].column("solve_time_s").to_numpy()
+        stats = results.run_info["summary"]["model_mpc"]["solve_time"]
+        stats["budget_s"] = budget
+        stats["missed_deadlines"] = int(np.count_nonzero(solve[np.isfinite(solve)] > budget))
     results.run_info["timings_s"] = {
         **timer.timings,
         "total": round(time.perf_counter() - t_start, 6),

@@ -100,6 +100,10 @@ def test_run_results_in_memory_summary():
     assert info["summary"]["actual"]["time_saturated_s"] > 0
     mpc = info["summary"]["model_mpc"]["solve_time"]
     assert mpc["count"] > 0 and 0 < mpc["median_s"] <= mpc["p99_s"] <= mpc["max_s"]
+    solve = res.schemes["model_mpc"].column("solve_time_s").to_numpy()
+    # one QP per 5 ms control step over the 5 s (5001 samples) session
+    assert mpc["count"] == np.isfinite(solve).sum() == (len(solve) - 1) // 5
+    assert mpc["missed_deadlines"] == int((solve[np.isfinite(solve)] > 0.005).sum())
     # the turn metrics ran: one row per turn and scheme (+ the passive seat)
     assert info["turn_count"] >= 1
     assert res.turns is not None
