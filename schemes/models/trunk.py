@@ -29,7 +29,7 @@ exponential integrator of Lawson type), and over the whole step with the Simpson
 and of the rate ``sigma0 |v| / g``, so the step is stable at any stiffness. Each sample
 interval is split into equal substeps no longer than ``max_step`` and short against the local
 mechanical time constants (``h * rate <= 0.5``). Agreement with ``solve_ivp`` Radau (rtol 1e-9)
-on the same inputs is ~1e-5 of the peak pressure at 1 kHz (tests/models/test_trunk.py). The
+on the same inputs is ~1e-5 of the peak pressure at 1 kHz (tests/models/test_models_trunk.py). The
 loop is compiled with numba (no fast-math), so results are bit-for-bit repeatable.
 
 References
