@@ -20,7 +20,7 @@ from rerun.chunk import RrdReader
 
 from importers.schema import make_session
 from replay import rerun_log
-from replay.errors import ConfigError, OutputError
+from replay.errors import ConfigError, InputError, OutputError
 from replay.palette import REFERENCE_COLOR, SCHEME_COLORS, WORLD_COLORS
 from replay.rerun_log import BLADDERS, build_blueprint, minmax_indices, write_recording
 from replay.results import RunResults
@@ -622,3 +622,25 @@ def test_full_rate_limit_is_a_parameter(tmp_path, small_run) -> None:
     assert len(rrd["/world/chassis/accel/y"]["Scalars:scalars"]) <= 1000
     with pytest.raises(ConfigError, match="max_full_rate_s"):
         write_recording(small_run, tmp_path / "bad.rrd", max_full_rate_s=0.0)
+
+
+def test_bad_results_tables_are_named(tmp_path, small_run) -> None:
+    t = small_run.models.column("t").to_numpy().copy()
+    t[5] = t[4]  # time stands still at row 5
+    models = small_run.models.set_column(0, "t", pa.array(t))
+    bad = RunResults(session=small_run.session, models=models, schemes=small_run.schemes)
+    with pytest.raises(InputError, match=r"models: time 't' .* row 5"):
+        write_recording(bad, tmp_path / "bad.rrd")
+    no_t = RunResults(
+        session=small_run.session,
+        models=small_run.models,
+        schemes={"actual": small_run.schemes["actual"].drop_columns(["t"])},
+    )
+    with pytest.raises(InputError, match="scheme 'actual' has no time column"):
+        write_recording(no_t, tmp_path / "bad.rrd")
+    with pytest.raises(InputError, match="no scheme results"):
+        write_recording(
+            RunResults(session=small_run.session, models=small_run.models, schemes={}),
+            tmp_path / "bad.rrd",
+        )
+    assert list(tmp_path.iterdir()) == []
