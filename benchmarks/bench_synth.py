@@ -7,8 +7,8 @@ RSS), in a temporary folder:
 * ``lap``: one flying lap of the 5.05 km track;
 * ``hour``: ``--minutes`` (default 60) of laps, 5.76 M messages for an hour; target < 90 s;
 * the straightforward reference, side by side on the opening: the same messages built as
-  nested dicts and formatted with ``json.dumps`` (what the writer's ``%`` templates replace),
-  written with the same ``mcap`` Writer.
+  nested dicts, formatted with ``json.dumps`` and added one by one with
+  ``mcap.writer.Writer.add_message`` (what the templates and the bulk writer replace).
 
 Run: ``.venv/bin/python benchmarks/bench_synth.py [--minutes 60]``; writes benchmarks/synth.md.
 """
@@ -132,10 +132,13 @@ def main() -> None:
         "core). Each case in a fresh process (numba cache warm); times are wall clock, "
         "process CPU includes the interpreter's start-up.\n\n"
         f"{header}\n" + "\n".join(rows) + "\n\n"
-        "Targets: the 30 s opening well under 2 s; an hour under 90 s. The reference row builds "
-        "every message as nested dicts and formats it with `json.dumps` (full float64 digits), "
-        "the writer uses `%` templates with `%.9g` on rows of floats; both use `mcap.writer."
-        "Writer` with zstd chunks.\n"
+        "Targets: the 30 s opening well under 2 s; an hour under 90 s (on an idle machine: "
+        "compare the process CPU column). The reference row is the straightforward way: every "
+        "message built as nested dicts, formatted with `json.dumps` (full float64 digits) and "
+        "added one by one with `mcap.writer.Writer.add_message`. The synthesizer formats rows "
+        "of floats with `%` templates (`%.9g`) and adds them by the block with "
+        "`importers.synth._mcapbulk.BulkWriter`, which writes the same bytes as `Writer` "
+        "(tests/synth/test_writer.py compares them).\n"
     )
     (ROOT / "benchmarks" / "synth.md").write_text(md)
     print(md)

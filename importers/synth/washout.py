@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.signal import bilinear, lfilter, lfilter_zi
+from scipy.signal import bilinear, lfilter
 
 from replay.errors import ModelInputError
 from replay.params import Validated, param
@@ -148,10 +148,15 @@ def _check(t: np.ndarray, channels: dict[str, np.ndarray]) -> float:
     return float(step)
 
 
-def _filter(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """lfilter starting in steady state on ``x[0]`` (the platform at rest, input held)."""
-    y, _ = lfilter(b, a, x, zi=lfilter_zi(b, a) * x[0])
-    return np.asarray(y)
+def _filter(b: np.ndarray, a: np.ndarray, x: np.ndarray, dc: float) -> np.ndarray:
+    """lfilter starting in steady state on ``x[0]`` (the platform at rest, input held).
+
+    Filters the deviation from ``x[0]`` from a zero state and adds back the DC gain ``dc``
+    (0 for the high-passes, 1 for the low-pass) times ``x[0]``: exact, where ``lfilter_zi``
+    (or sum(b)/sum(a)) of a third-order high-pass with poles near z = 1 leaves ~1e-7.
+    """
+    x0 = float(x[0])
+    return np.asarray(lfilter(b, a, x - x0)) + dc * x0
 
 
 def translation_filter(params: WashoutParameters, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
@@ -255,14 +260,14 @@ def simulate_platform_states(
             (fz, params.scale_z, params.z_max),
         )
     ):
-        a_cmd = _filter(b, a, k * f)
+        a_cmd = _filter(b, a, k * f, 0.0)
         accel[j], vel[j], pos[j] = _limit_translation(
             a_cmd, dt, lim, params.v_max, params.a_max, params.brake_accel
         )
 
     bl, al = tilt_filter(params, rate)
-    fx_lp = _filter(bl, al, params.tilt_scale * fx)
-    fy_lp = _filter(bl, al, params.tilt_scale * fy)
+    fx_lp = _filter(bl, al, params.tilt_scale * fx, 1.0)
+    fy_lp = _filter(bl, al, params.tilt_scale * fy, 1.0)
     tilt_roll_target = np.arcsin(np.clip(fy_lp / g, -1.0, 1.0))
     tilt_pitch_target = -np.arcsin(np.clip(fx_lp / g, -1.0, 1.0))
     step = params.tilt_rate_limit * dt
@@ -275,7 +280,10 @@ def simulate_platform_states(
 
     br, ar = rotation_filter(params, rate)
     rotation = np.vstack(
-        [_filter(br, ar, params.rot_scale * phi), _filter(br, ar, params.rot_scale * theta)]
+        [
+            _filter(br, ar, params.rot_scale * phi, 0.0),
+            _filter(br, ar, params.rot_scale * theta, 0.0),
+        ]
     )
     attitude = np.clip(tilt + rotation, -params.angle_max, params.angle_max)
     return PlatformMotion(

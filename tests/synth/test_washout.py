@@ -40,6 +40,25 @@ def test_translation_channel_matches_the_continuous_filter() -> None:
     assert np.abs(ref).max() > 0.05  # the input is not trivially filtered away
 
 
+def test_at_rest_stays_at_rest() -> None:
+    # a car standing still: specific force (0, 0, g). The filters start in steady state on
+    # the first sample, so gravity gives no vertical transient and nothing moves
+    t = clock(5.0)
+    z = zeros_like(t)
+    out = simulate_platform(t, z, z, z, z, z)
+    for key in CUEING_KEYS:
+        assert np.abs(out[key]).max() < 1e-12, key
+    # on a 5 % hill: a sustained forward specific force -g·sin(θ) (uphill, nose up, θ < 0),
+    # cued by tilt only, rate-limited from the start value (a steady state too)
+    theta = np.full_like(t, -math.atan(0.05))
+    m = simulate_platform_states(t, z, z, z, z, theta)
+    assert np.abs(m.accel).max() < 1e-9
+    fx = -G * math.sin(theta[0])
+    assert m.tilt[1][-1] == pytest.approx(
+        -math.asin(WashoutParameters().tilt_scale * fx / G), rel=1e-9
+    )
+
+
 def test_translation_washes_out_under_a_step() -> None:
     p = WashoutParameters()
     t = clock(60.0)
