@@ -7,7 +7,7 @@ Measures, side by side in one run, samples per second of
    end to end through ``simulate_trunk``, twice (the two runs must be bit-identical), against
    ``scipy.integrate.solve_ivp`` (Radau, rtol 1e-9 — the accuracy reference of the tests — and
    a looser rtol 1e-6) on a 2 s slice, scaled per sample; the accuracy of that slice is shown;
-2. the bladder inverse (vectorized Newton) on 1 M samples against ``numpy.roots`` per sample;
+2. the bladder inverse (compiled monotone Newton) on 3.6 M samples against ``numpy.roots`` per sample;
 3. the filters (vestibular, tactile high-pass, valve lag, 4.5 Butterworth) on 3.6 M samples
    against ``scipy.signal.lsim`` on 360 k samples, scaled per sample.
 
@@ -149,7 +149,7 @@ def bench_trunk(rows: list[tuple[str, ...]], notes: list[str], cpu_best: dict[st
 def bench_bladder(rows: list[tuple[str, ...]]) -> None:
     rng = np.random.default_rng(1)
     prm = BladderParameters()
-    n = 1_000_000
+    n = 3_600_000
     p0 = rng.uniform(0.0, 1.2e5, n)
     eps = np.where(rng.random(n) < 0.5, 0.0, rng.uniform(0.0, 0.02, n))
     bladder_inverse(p0[:10], eps[:10], prm)
@@ -157,7 +157,7 @@ def bench_bladder(rows: list[tuple[str, ...]]) -> None:
     rt = np.abs(bladder_forward(inv.delta_r, eps, prm) / np.where(p0 > 0, p0, 1.0) - 1.0)
     rows.append(
         (
-            "bladder_inverse (vectorized Newton), 1 M samples",
+            "bladder_inverse (compiled Newton), 3.6 M samples",
             f"{n / e:,.0f}",
             f"{e:.3f} s",
             f"round trip max rel err {rt[p0 > 0].max():.1e}",
@@ -271,7 +271,7 @@ def main() -> int:
         "every stage, inputs linearly interpolated between samples, substeps where the sample "
         "step is long or the friction scale jumps; the filters are exact first-order-hold "
         "discretizations run as a compiled state-space loop; the bladder inverse is a "
-        "vectorized monotone Newton iteration on the cubic 2.34. The references are what one "
+        "monotone Newton iteration on the cubic 2.34 from an upper bound, compiled. The references are what one "
         "would write first with scipy: solve_ivp Radau on the same interpolated inputs, "
         "numpy.roots per sample, scipy.signal.lsim.",
         "",

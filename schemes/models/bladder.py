@@ -19,8 +19,10 @@ Thesis section 2.3 (2.18-2.35); MODEL.md "Inflatable bladder model" (G_bl = 1.7e
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
+import numba
 import numpy as np
 
 from replay.errors import ModelInputError
@@ -88,36 +90,38 @@ def bladder_forward(
     return (2.0 * p.G_bl * dr / np.pi) * np.sqrt((dr + e) / (dr + p.r0))
 
 
-def _positive_root(q: FloatArray, eps: FloatArray, r0: float) -> FloatArray:
+@numba.njit(cache=True, nogil=True)
+def _positive_root(q: FloatArray, eps: FloatArray, r0: float) -> FloatArray:  # pragma: no cover
     """Unique positive root of ``f(x) = x^3 + eps x^2 - q x - q r0`` (q > 0, eps >= 0).
 
     ``f`` is convex for x > 0 and ``f(0) < 0``, so Newton's method started at an upper bound of
     the root decreases monotonically onto it; iteration stops when a step no longer decreases
     x (machine precision). Upper bounds: for ``x >= max(sqrt(2q), cbrt(2 q r0))``,
     ``x^3 >= q x + q r0`` so ``f(x) >= 0``; with eps > 0 also the positive root of
-    ``eps x^2 = q x + q r0`` bounds it. Vectorized: converged entries drop out.
+    ``eps x^2 = q x + q r0`` bounds it. Compiled loop, one sample at a time.
     """
-    x = np.maximum(np.sqrt(2.0 * q), np.cbrt(2.0 * q * r0))
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        # a tighter bound when eps dominates: eps x^2 >= q x + q r0 for x >= this
-        xe = (q + np.sqrt(q * q + 4.0 * eps * q * r0)) / (2.0 * eps)
-    x = np.where(eps > 0, np.minimum(x, np.where(np.isfinite(xe), xe, np.inf)), x)
-    active = np.ones(x.shape, dtype=bool)
-    for _ in range(_MAX_NEWTON):
-        xa, ea, qa = x[active], eps[active], q[active]
-        f = ((xa + ea) * xa - qa) * xa - qa * r0
-        df = (3.0 * xa + 2.0 * ea) * xa - qa
-        # convexity keeps x >= root, where f' > 0; guard against round-off at the root
-        step = np.where(df > 0, f / np.where(df > 0, df, 1.0), 0.0)
-        xn = xa - step
-        done = (step <= 0) | (xn >= xa)
-        xn = np.where(step > 0, xn, xa)
-        x[active] = xn
-        idx = np.flatnonzero(active)
-        active[idx[done]] = False
-        if not active.any():
-            break
-    return x
+    out = np.empty(q.shape[0])
+    for i in range(q.shape[0]):
+        qi = q[i]
+        ei = eps[i]
+        x = max(math.sqrt(2.0 * qi), (2.0 * qi * r0) ** (1.0 / 3.0))
+        if ei > 0.0:
+            xe = (qi + math.sqrt(qi * qi + 4.0 * ei * qi * r0)) / (2.0 * ei)
+            if xe < x:  # also false when xe overflowed to inf
+                x = xe
+        for _ in range(_MAX_NEWTON):
+            f = ((x + ei) * x - qi) * x - qi * r0
+            df = (3.0 * x + 2.0 * ei) * x - qi
+            if not (df > 0.0):
+                break
+            step = f / df
+            xn = x - step
+            # convexity keeps x >= root; a non-positive step or no decrease means converged
+            if not (step > 0.0) or not (xn < x):
+                break
+            x = xn
+        out[i] = x
+    return out
 
 
 def bladder_inverse(
@@ -155,7 +159,9 @@ def bladder_inverse(
     dr = np.zeros(pr.shape)
     pos = pr > _P0_ZERO
     if pos.any():
-        dr[pos] = _positive_root(q[pos], e[pos], p.r0)
+        dr[pos] = _positive_root(
+            np.ascontiguousarray(q[pos]), np.ascontiguousarray(e[pos]), float(p.r0)
+        )
     out: FloatArray = dr.reshape(shape)
     return BladderInverse(out, p.offset_pa + p.K_bl * out, out < p.max_delta_r)
 
