@@ -541,6 +541,19 @@ def _scheme_series(results: RunResults) -> list[_Series]:
 # emitting
 
 
+def _pieces(n: int, distance: np.ndarray | None) -> list[slice]:
+    """Row ranges of at most CHUNK_ROWS, also cut where the lap distance goes back (a new lap).
+
+    Every chunk is then sorted on both timelines, which the viewer's range queries need to
+    draw a series against lap distance (unsorted chunks plotted as stray segments).
+    """
+    cuts = set(range(0, n, CHUNK_ROWS))
+    if distance is not None and n > 1:
+        cuts.update((np.flatnonzero(np.diff(distance) < 0) + 1).tolist())
+    edges = sorted(cuts) + [n]
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
 def _rgba(rgb: RGB, alpha: int = 255) -> int:
     return (rgb[0] << 24) | (rgb[1] << 16) | (rgb[2] << 8) | alpha
 
@@ -605,8 +618,7 @@ class _Emitter:
         d = clock.distance_mm
         if d is not None and idx is not None:
             d = d[idx]
-        for start in range(0, y.size, CHUNK_ROWS):
-            sl = slice(start, start + CHUNK_ROWS)
+        for sl in _pieces(y.size, d):
             indexes = [rr.TimeColumn(TIME, duration=t[sl].astype("timedelta64[ns]"))]
             if d is not None:
                 indexes.append(rr.TimeColumn(DISTANCE, sequence=d[sl]))
@@ -995,7 +1007,9 @@ def _about(plan: _Plan, track_top: float | None, n_turns: int) -> str:
         "**kPa**. Inner bladder pressures pc: **bar**. Trunk displacement d: mm (positive = "
         "to the left, towards bladder 2). Accelerations: m/s² (ISO 8855, y left). Roll: deg.",
         "- Timelines: `time` (session time) and, when the session has lap distance, "
-        "`distance` in **millimetres** of lap distance (a sequence timeline).",
+        "`distance` in **millimetres** of lap distance (a sequence timeline; the viewer "
+        "opens it zoomed on the first metres: zoom out). On `distance` several laps overlay "
+        "and their lines join where the laps meet; pick a time range to see one lap.",
         "",
         "## 3D seat",
         "Bladders as in the thesis's figure 2.1: 2/5 trunk sides, 1/6 leg sides, 3/4 back, "

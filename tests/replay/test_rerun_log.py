@@ -644,3 +644,18 @@ def test_bad_results_tables_are_named(tmp_path, small_run) -> None:
             tmp_path / "bad.rrd",
         )
     assert list(tmp_path.iterdir()) == []
+
+
+def test_chunks_are_sorted_on_both_timelines(small_rrd) -> None:
+    info, _rrd, _, _ = small_rrd
+    seen = 0
+    for chunk in RrdReader(info.path).stream():
+        if chunk.entity_path != "/world/chassis/accel/y" or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        d = rb.column("distance").to_numpy()
+        t = rb.column("time").cast(pa.int64()).to_numpy()
+        assert np.all(np.diff(t) > 0) and np.all(np.diff(d) >= 0)  # cut at the lap reset
+        assert rb.num_rows <= rerun_log.CHUNK_ROWS
+        seen += 1
+    assert seen == 2  # the fabricated run has two laps
