@@ -6,6 +6,7 @@ with scipy's general-purpose tools (``solve_ivp`` Radau, ``numpy.roots``, ``scip
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -25,11 +26,21 @@ def trunk_inputs(ay, ax, roll, p: TrunkParameters):
 def trunk_rhs_factory(t, ay, ax, roll, p: TrunkParameters, variant: str, friction: bool = True):
     """Right-hand side of 2.16 / 3.10 with LuGre friction, inputs interpolated linearly."""
     fext_s, gn_s = trunk_inputs(ay, ax, roll, p)
+    # plain-Python linear interpolation (as np.interp, clamped at the ends): a scalar np.interp
+    # call per evaluation would dominate the reference's run time
+    tl, fl, gl = list(map(float, t)), list(map(float, fext_s)), list(map(float, gn_s))
+    last = len(tl) - 1
+
+    def interp(tt):
+        i = min(max(bisect.bisect_right(tl, tt) - 1, 0), last - 1) if last > 0 else 0
+        if last == 0:
+            return fl[0], gl[0]
+        w = min(max((tt - tl[i]) / (tl[i + 1] - tl[i]), 0.0), 1.0)
+        return fl[i] + w * (fl[i + 1] - fl[i]), gl[i] + w * (gl[i + 1] - gl[i])
 
     def rhs(tt, y):
         d, v, z = y
-        fext = np.interp(tt, t, fext_s)
-        gn = np.interp(tt, t, gn_s)
+        fext, gn = interp(tt)
         K = p.k2 * d**2 + p.k0
         if variant == "extended":
             C = (p.c2 * d**2 if d * v > 0 else 0.0) + p.c0
