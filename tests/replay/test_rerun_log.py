@@ -646,8 +646,9 @@ def test_bad_results_tables_are_named(tmp_path, small_run) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
-def test_chunks_are_sorted_on_both_timelines(small_rrd) -> None:
+def test_chunks_are_sorted_on_both_timelines(small_rrd, small_run) -> None:
     info, _rrd, _, _ = small_rrd
+    resets = int(np.sum(np.diff(small_run.session.column("chassis_distance")) < 0))
     seen = 0
     for chunk in RrdReader(info.path).stream():
         if chunk.entity_path != "/world/chassis/accel/y" or chunk.is_static:
@@ -658,4 +659,4 @@ def test_chunks_are_sorted_on_both_timelines(small_rrd) -> None:
         assert np.all(np.diff(t) > 0) and np.all(np.diff(d) >= 0)  # cut at the lap reset
         assert rb.num_rows <= rerun_log.CHUNK_ROWS
         seen += 1
-    assert seen == 2  # the fabricated run has two laps
+    assert resets >= 1 and seen == resets + 1  # one chunk per lap (each < CHUNK_ROWS here)
