@@ -422,7 +422,7 @@ def _parse_json(
             if i + step > end:
                 return -1
             if k >= 0:
-                values[m, k] = val
+                values[k, m] = val
                 # a wanted constant: the template compares its text and sets its value
                 if nrec < cap:
                     rec[nrec, 0] = i
@@ -436,7 +436,7 @@ def _parse_json(
                 val, j = _parse_number(buf, i, end)
                 if j < 0:
                     return -1
-                values[m, k] = val
+                values[k, m] = val
             else:
                 j = i
                 while j < end and _NUMCHAR[buf[j]]:
@@ -518,7 +518,7 @@ def _match_template(
                 if buf[p + j] != tmpl[s, a + j]:
                     return False
             c = tmpl[s, a]
-            values[m, -k - 2] = 1.0 if c == 116 else (0.0 if c == 102 else np.nan)
+            values[-k - 2, m] = 1.0 if c == 116 else (0.0 if c == 102 else np.nan)
             p += z - a
             pos_t = z
             continue
@@ -526,7 +526,7 @@ def _match_template(
             val, p2 = _parse_number(buf, p, end)
             if p2 < 0:
                 return False
-            values[m, k] = val
+            values[k, m] = val
         else:
             p2 = p
             while p2 < end and _NUMCHAR[buf[p2]]:
@@ -575,82 +575,85 @@ def decode_messages(
     says whether the slot is JSON (values parsed here) or not (payload offsets returned for a
     Python decoder). ``wanted[slot, k]`` are the path hashes wanted for the slot.
 
-    Returns ``(slot, log_time, values, data_offset, data_length, bad)`` for every message
-    (``slot`` -1 for skipped channels); ``bad`` flags messages whose JSON is malformed.
+    Returns ``(slot, log_time, values, data_offset, data_length, bad)`` for the kept messages,
+    grouped by slot (``slot`` sorted, file order within a slot); ``values`` is
+    ``(n_fields, n_kept)`` so that each field is contiguous; ``bad`` flags messages whose JSON
+    is malformed.
     """
     n_msgs = offsets.size
-    slot = np.empty(n_msgs, dtype=np.int32)
-    log_time = np.empty(n_msgs, dtype=np.int64)
+    n_slots = wanted.shape[0]
     kmax = max(wanted.shape[1], 1)
-    values = np.full((n_msgs, kmax), np.nan)
-    data_off = np.empty(n_msgs, dtype=np.int64)
-    data_len = np.empty(n_msgs, dtype=np.int64)
-    bad = np.full(n_msgs, False)
-    bloom = np.zeros((wanted.shape[0], 256), dtype=np.bool_)
-    for s_ in range(wanted.shape[0]):
+    # pass 1: which slot each message goes to, rows grouped by slot
+    msg_slot = np.empty(n_msgs, dtype=np.int32)
+    start = np.zeros(n_slots + 1, dtype=np.int64)
+    for m in range(n_msgs):
+        s = chan_slot[_u16(buf, offsets[m] + 9)]
+        msg_slot[m] = s
+        if s >= 0:
+            start[s + 1] += 1
+    for s in range(n_slots):
+        start[s + 1] += start[s]
+    n_keep = start[n_slots]
+    nxt = start[:n_slots].copy()
+    slot = np.empty(n_keep, dtype=np.int32)
+    log_time = np.empty(n_keep, dtype=np.int64)
+    values = np.full((kmax, n_keep), np.nan)
+    data_off = np.empty(n_keep, dtype=np.int64)
+    data_len = np.empty(n_keep, dtype=np.int64)
+    bad = np.full(n_keep, False)
+    bloom = np.zeros((n_slots, 256), dtype=np.bool_)
+    for s_ in range(n_slots):
         for k in range(n_wanted[s_]):
             bloom[s_, wanted[s_, k] >> np.uint64(56)] = True
-    # serial on purpose: a parallel region per chunk costs more than it saves when the
-    # cores are shared (measured 20 us/message under load); blocks keep the loop simple
-    n_slots = wanted.shape[0]
+    # templates: per slot, the last fully parsed message (see _match_template)
     tmpl = np.empty((n_slots, TEMPLATE_BYTES), dtype=np.uint8)
     tlen = np.full(n_slots, -1, dtype=np.int64)  # -1: no template yet
     tnum = np.empty((n_slots, TEMPLATE_NUMBERS, 3), dtype=np.int64)
     nnum = np.zeros(n_slots, dtype=np.int64)
-    n_blocks = 1
-    for b in range(n_blocks):
-        st_hash = np.empty(64, dtype=np.uint64)
-        st_arr = np.empty(64, dtype=np.bool_)
-        st_idx = np.empty(64, dtype=np.int64)
-        scratch = np.empty(4096, dtype=np.uint8)  # decoded escaped keys
-        rec = np.empty((TEMPLATE_NUMBERS, 3), dtype=np.int64)
-        lo = b * n_msgs // n_blocks
-        hi = (b + 1) * n_msgs // n_blocks
-        for m in range(lo, hi):
-            pos = offsets[m]
-            length = _u64(buf, pos + 1)
-            body = pos + 9
-            end = body + length
-            ch = _u16(buf, body)
-            s = chan_slot[ch]
-            slot[m] = s
-            log_time[m] = _u64(buf, body + 6)
-            data_off[m] = body + 22
-            data_len[m] = length - 22
-            if s >= 0 and json_slot[s]:
-                start = body + 22
-                if tlen[s] >= 0 and _match_template(
-                    buf, start, end, tmpl, s, tlen[s], tnum, nnum[s], values, m
-                ):
-                    continue
-                values[m, :] = np.nan  # a failed template match may have written some
-                got = _parse_json(
-                    buf,
-                    body + 22,
-                    end,
-                    wanted,
-                    s,
-                    bloom,
-                    values,
-                    m,
-                    st_hash,
-                    st_arr,
-                    st_idx,
-                    scratch,
-                    rec,
-                )
-                if got < 0:
-                    bad[m] = True
-                elif got <= TEMPLATE_NUMBERS and end - start <= TEMPLATE_BYTES:
-                    # this message becomes the slot's template
-                    n = end - start
-                    tmpl[s, :n] = buf[start:end]
-                    tlen[s] = n
-                    for q in range(got):
-                        tnum[s, q, 0] = rec[q, 0] - start
-                        tnum[s, q, 1] = rec[q, 1] - start
-                        tnum[s, q, 2] = rec[q, 2]
-                    nnum[s] = got
-                else:
-                    tlen[s] = -1
+    st_hash = np.empty(64, dtype=np.uint64)
+    st_arr = np.empty(64, dtype=np.bool_)
+    st_idx = np.empty(64, dtype=np.int64)
+    scratch = np.empty(4096, dtype=np.uint8)  # decoded escaped keys
+    rec = np.empty((TEMPLATE_NUMBERS, 3), dtype=np.int64)
+    # pass 2 (serial on purpose: a parallel region per chunk cost more than it saved on
+    # shared cores, 20 us/message measured; chunks run on two threads instead)
+    for m in range(n_msgs):
+        s = msg_slot[m]
+        if s < 0:
+            continue
+        r = nxt[s]
+        nxt[s] += 1
+        pos = offsets[m]
+        length = _u64(buf, pos + 1)
+        body = pos + 9
+        end = body + length
+        first = body + 22
+        slot[r] = s
+        log_time[r] = _u64(buf, body + 6)
+        data_off[r] = first
+        data_len[r] = length - 22
+        if not json_slot[s]:
+            continue
+        if tlen[s] >= 0 and _match_template(
+            buf, first, end, tmpl, s, tlen[s], tnum, nnum[s], values, r
+        ):
+            continue
+        values[:, r] = np.nan  # a failed template match may have written some
+        got = _parse_json(
+            buf, first, end, wanted, s, bloom, values, r, st_hash, st_arr, st_idx, scratch, rec
+        )
+        if got < 0:
+            bad[r] = True
+        elif got <= TEMPLATE_NUMBERS and end - first <= TEMPLATE_BYTES:
+            # this message becomes the slot's template
+            n = end - first
+            tmpl[s, :n] = buf[first:end]
+            tlen[s] = n
+            for q in range(got):
+                tnum[s, q, 0] = rec[q, 0] - first
+                tnum[s, q, 1] = rec[q, 1] - first
+                tnum[s, q, 2] = rec[q, 2]
+            nnum[s] = got
+        else:
+            tlen[s] = -1
     return slot, log_time, values, data_off, data_len, bad

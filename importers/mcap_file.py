@@ -270,13 +270,15 @@ class McapReader(Reader):
         sl, lt, vals, doff, dlen, bad = out
         if bad.any():
             first = int(np.flatnonzero(bad)[0])
-            ch = self._channels.get(int(js._u16(buf, int(offsets[first]) + 9)))
+            # the channel id sits 22 bytes before the payload; the index in file order
+            ch = self._channels.get(int(js._u16(buf, int(doff[first]) - 22)))
+            index = int(np.searchsorted(offsets, doff[first] - 31))
             self._damaged(
                 f"{int(bad.sum())} message(s) of the chunk at byte {pos} are not valid JSON "
-                f"(first: message {first} of the chunk, topic {ch.topic if ch else '?'})"
+                f"(first: message {index} of the chunk, topic {ch.topic if ch else '?'})"
             )
             keep = ~bad
-            sl, lt, vals, doff, dlen = sl[keep], lt[keep], vals[keep], doff[keep], dlen[keep]
+            sl, lt, vals, doff, dlen = sl[keep], lt[keep], vals[:, keep], doff[keep], dlen[keep]
         return buf, sl, lt, vals, doff, dlen
 
     def _batches(
@@ -577,27 +579,32 @@ class McapReader(Reader):
         msgs = 0
         for buf, sl, lt, vals, doff, dlen in self._batches(slots, want_json=True):
             msgs += sl.size
+            # rows come grouped by slot: each topic is one contiguous block (views, no copy)
+            bounds = np.searchsorted(sl, np.arange(len(topics) + 1))
             for i, tp in enumerate(topics):
-                sel = np.flatnonzero(sl == i)
-                if not sel.size:
+                lo, hi = int(bounds[i]), int(bounds[i + 1])
+                if hi == lo:
                     continue
                 if tp.json:
-                    tp.times.append(lt[sel])
-                    tp.values.append(vals[sel, : len(tp.paths)])
+                    tp.times.append(lt[lo:hi])
+                    tp.values.append(vals[: len(tp.paths), lo:hi])
                 else:
-                    self._decode_python(tp, buf, sel, lt, doff, dlen)
+                    self._decode_python(tp, buf, np.arange(lo, hi), lt, doff, dlen)
         out: dict[str, RawChannel] = {}
         t_ref: int | None = None
         for tp in topics:
             if tp.json:
                 t_ns = np.concatenate(tp.times) if tp.times else np.zeros(0, np.int64)
-                vals = np.concatenate(tp.values) if tp.values else np.zeros((0, len(tp.paths)))
+                # (fields, messages): each field's samples contiguous
+                vals = (
+                    np.concatenate(tp.values, axis=1) if tp.values else np.zeros((len(tp.paths), 0))
+                )
                 tp.times, tp.values = [], []
             else:
                 t_ns = np.asarray(tp.row_times, dtype=np.int64)
-                vals = np.asarray(tp.rows, dtype=np.float64).reshape(-1, len(tp.paths))
+                vals = np.asarray(tp.rows, dtype=np.float64).reshape(-1, len(tp.paths)).T.copy()
             if self.time_source == "header":
-                sec, nsec = vals[:, -2], vals[:, -1]
+                sec, nsec = vals[-2], vals[-1]
                 bad = np.flatnonzero(~(np.isfinite(sec) & np.isfinite(nsec)))
                 if bad.size:
                     raise SessionError(
@@ -611,7 +618,7 @@ class McapReader(Reader):
             for k, p in enumerate(tp.paths):
                 name = f"{tp.name}.{p}"
                 if name in wanted and name not in out:
-                    out[name] = RawChannel(t=t, values=np.ascontiguousarray(vals[:, k]))
+                    out[name] = RawChannel(t=t, values=vals[k])
             del vals
         self.info.update(
             time_source=self.time_source,

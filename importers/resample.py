@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import signal
 
 from replay.errors import SessionError
 
@@ -173,6 +172,8 @@ def resample(
         else:
             values = tr.values
             if src_rate > DOWNSAMPLE_MARGIN * rate_hz:
+                from scipy import signal  # imported here: importers loads without scipy
+
                 sos = signal.butter(
                     ANTI_ALIAS_ORDER, ANTI_ALIAS_FRACTION * rate_hz, fs=src_rate, output="sos"
                 )

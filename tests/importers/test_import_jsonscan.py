@@ -49,7 +49,7 @@ def decode(payloads: list[bytes], paths: list[str]) -> tuple[np.ndarray, np.ndar
     out = js.decode_messages(
         buf, js.message_offsets(buf, count), chan, np.array([True]), wanted, np.array([len(paths)])
     )
-    return out[2][:, : len(paths)], out[5]
+    return out[2][: len(paths)].T, out[5]
 
 
 @settings(max_examples=60, deadline=None)
