@@ -164,6 +164,8 @@ class RecordingInfo:
         Size of the written file [bytes] (0 when streamed).
     notices : tuple of str
         What the caller should tell the user (decimation, missing parts).
+    pid : int or None
+        Process id of the viewer :func:`spawn_viewer` started (it keeps running).
     """
 
     path: Path | None
@@ -175,6 +177,7 @@ class RecordingInfo:
     seat_scheme: str
     bytes: int = 0
     notices: tuple[str, ...] = ()
+    pid: int | None = None
 
 
 @dataclass
@@ -1299,6 +1302,7 @@ def spawn_viewer(
     memory_limit: str = "75%",
     env: Mapping[str, str] | None = None,
     startup_timeout_s: float = 20.0,
+    headless: bool = False,
 ) -> RecordingInfo:
     """Spawn the native Rerun viewer (listening on 127.0.0.1 only) and stream the recording.
 
@@ -1318,9 +1322,12 @@ def spawn_viewer(
         Extra environment for the viewer process.
     startup_timeout_s : float
         How long to wait for the viewer to listen [s].
+    headless : bool
+        Run the viewer without a window (``rerun --headless``: needs a GPU or a software
+        Vulkan driver, no display); for automated checks and screenshots.
     """
     plan = _plan(results, seat_scheme, max_full_rate_s)
-    if not _has_display(env):
+    if not headless and not _has_display(env):
         raise OutputError(
             "cannot open the Rerun viewer: there is no display (neither DISPLAY nor "
             f"WAYLAND_DISPLAY is set). {_SAVE_HINT}"
@@ -1339,6 +1346,7 @@ def spawn_viewer(
         memory_limit,
         "--hide-welcome-screen",
         "--expect-data-soon",
+        *(["--headless"] if headless else []),
     ]
     proc, log = _start(args, [grpc_port], "the Rerun viewer", env, startup_timeout_s, _SAVE_HINT)
     try:
@@ -1363,6 +1371,7 @@ def spawn_viewer(
         duration_s=plan.duration_s,
         seat_scheme=plan.seat_scheme,
         notices=tuple(plan.notices),
+        pid=proc.pid,
     )
 
 

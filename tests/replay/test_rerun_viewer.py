@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import socket
 import sys
+import time
 import urllib.request
 
 import numpy as np
@@ -111,3 +112,44 @@ def test_recording_of_a_real_pipeline_run(tmp_path) -> None:
         entries = {(r["turn_id"], r["t_entry"]) for r in turn_rows}
         assert len(rrd["/turns/log"]["TextLog:text"]) == 3 * len(entries)
     assert not info.decimated and info.seat_scheme == "actual"
+
+
+def _written(run, tmp_path):
+    path = tmp_path / "same.rrd"
+    rerun_log.write_recording(run, path)
+    return path
+
+
+def test_spawned_viewer_receives_the_recording(quiet_home, tmp_path) -> None:
+    """The streaming path, end to end, in a headless viewer (skipped without a graphics driver)."""
+    import rerun as rr
+
+    run = fabricate_run(duration_s=1.0)
+    port = rerun_log._free_port()
+    try:
+        info = rerun_log.spawn_viewer(run, port=port, headless=True, env=quiet_home)
+    except OutputError as exc:  # no Vulkan/GL adapter on this machine
+        pytest.skip(f"headless Rerun viewer unavailable: {str(exc)[:200]}")
+    viewer = rr.Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+    try:
+        state = viewer.get_state()
+        for _ in range(50):  # it may still be ingesting
+            if state.recordings:
+                break
+            time.sleep(0.1)
+            state = viewer.get_state()
+        (rec,) = state.recordings
+        names = {tl.name: tl for tl in rec.timelines}
+        assert set(names) >= {"time", "distance"}
+        # the time timeline spans the session: 0 .. 1 s in ns
+        assert names["time"].start == 0 and names["time"].end == 1_000_000_000
+        schema = viewer.get_recording_schema(rec.store_id, paths_only=True)
+        paths = {e.entity_path for e in schema.entities}
+        written = read_rrd(_written(run, tmp_path))  # the same run written to a file
+        expected = {p for p in written if p != "/__properties"}
+        assert len(expected) > 50 and paths >= expected
+        assert info.rows > 0 and info.path is None
+    finally:
+        (proc,) = [p for p, _log in rerun_log._CHILDREN if p.pid == info.pid]
+        proc.terminate()  # the viewer this test started, by its own handle
+        proc.wait(10)
