@@ -131,8 +131,14 @@ def test_spawned_viewer_receives_the_recording(quiet_home, tmp_path) -> None:
     except OutputError as exc:  # no Vulkan/GL adapter on this machine
         pytest.skip(f"headless Rerun viewer unavailable: {str(exc)[:200]}")
     viewer = rr.Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+    (proc,) = [p for p, _log in rerun_log._CHILDREN if p.pid == info.pid]
     try:
-        state = viewer.get_state()
+        try:
+            state = viewer.get_state()
+        except ConnectionError:
+            if proc.poll():  # it died after the data went in: no usable renderer here
+                pytest.skip("headless Rerun viewer died (no graphics driver)")
+            raise
         for _ in range(50):  # it may still be ingesting
             if state.recordings:
                 break
@@ -150,6 +156,5 @@ def test_spawned_viewer_receives_the_recording(quiet_home, tmp_path) -> None:
         assert len(expected) > 50 and paths >= expected
         assert info.rows > 0 and info.path is None
     finally:
-        (proc,) = [p for p, _log in rerun_log._CHILDREN if p.pid == info.pid]
         proc.terminate()  # the viewer this test started, by its own handle
         proc.wait(10)
