@@ -86,7 +86,11 @@ class TerminalUI:
             self.out.print("no scheme was run")
             return
         for key in rows[0]:
-            table.add_column(escape(str(key)), justify="left" if key == "scheme" else "right")
+            if key == "scheme":
+                # ids are what users type in --schemes: never cut them
+                table.add_column(escape(str(key)), justify="left", no_wrap=True)
+            else:
+                table.add_column(escape(str(key)), justify="right")
         for row in rows:
             table.add_row(*(escape(_fmt(v)) for v in row.values()))
         self.out.print(table)
