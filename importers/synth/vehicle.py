@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.interpolate import CubicHermiteSpline
 from scipy.ndimage import gaussian_filter1d
 from scipy.signal import bilinear, butter, lfilter, lfilter_zi, sosfilt
@@ -77,6 +78,42 @@ class SpeedProfile:
     lap_time: float
 
 
+@njit(cache=True)
+def _gg_passes(
+    v_lim: np.ndarray,
+    kappa: np.ndarray,
+    grade: np.ndarray,
+    ds: float,
+    v0: float,
+    ay_max: float,
+    a_trac: float,
+    a_brake: float,
+    power_to_mass: float,
+    drag: float,
+    g: float,
+    floor2: float,
+) -> np.ndarray:
+    """Forward (traction, power, drag, grade) then backward (braking) pass on the ellipse."""
+    n = v_lim.size
+    fwd = np.empty(n)
+    fwd[0] = v0
+    for i in range(n - 1):
+        v = fwd[i]
+        e = math.sqrt(max(1.0 - (v * v * kappa[i] / ay_max) ** 2, floor2))
+        a = min(a_trac, power_to_mass / max(v, 1.0)) * e
+        a -= drag * v * v + g * grade[i]
+        # downhill, gravity could add to the tyres' traction: the envelope bounds the result
+        a = min(a, a_trac * e)
+        fwd[i + 1] = min(v_lim[i + 1], math.sqrt(max(v * v + 2.0 * a * ds, 1.0)))
+    bwd = np.empty(n)
+    bwd[-1] = fwd[-1]
+    for i in range(n - 1, 0, -1):
+        v = bwd[i]
+        e = math.sqrt(max(1.0 - (v * v * kappa[i] / ay_max) ** 2, floor2))
+        bwd[i - 1] = min(fwd[i - 1], math.sqrt(v * v + 2.0 * a_brake * e * ds))
+    return bwd
+
+
 def speed_profile(
     geom: TrackGeometry,
     params: VehicleParameters = VehicleParameters(),
@@ -103,25 +140,21 @@ def speed_profile(
     v_lim = np.sqrt(ay_max / np.maximum(kappa_r, 1e-9))
     v_top = (params.power_to_mass / max(params.drag_per_mass, 1e-12)) ** (1 / 3)
     v_lim = np.minimum(v_lim, v_top)
-    n = len(v_lim)
-    fwd = np.empty(n)
-    fwd[0] = v_lim[0] if start_speed is None else min(start_speed, v_lim[0])
-    floor2 = params.ellipse_floor**2
-    for i in range(n - 1):
-        v = fwd[i]
-        e = math.sqrt(max(1.0 - (v * v * kappa_r[i] / ay_max) ** 2, floor2))
-        a = min(params.traction_limit_g * g, params.power_to_mass / max(v, 1.0)) * e
-        a -= params.drag_per_mass * v * v + g * grade_r[i]
-        # downhill, gravity could add to the tyres' traction: the envelope bounds the result
-        a = min(a, params.traction_limit_g * g * e)
-        fwd[i + 1] = min(v_lim[i + 1], math.sqrt(max(v * v + 2.0 * a * ds, 1.0)))
-    bwd = np.empty(n)
-    bwd[-1] = fwd[-1]
-    for i in range(n - 1, 0, -1):
-        v = bwd[i]
-        e = math.sqrt(max(1.0 - (v * v * kappa_r[i] / ay_max) ** 2, floor2))
-        a = params.braking_limit_g * g * e
-        bwd[i - 1] = min(fwd[i - 1], math.sqrt(v * v + 2.0 * a * ds))
+    v0 = v_lim[0] if start_speed is None else min(start_speed, v_lim[0])
+    bwd = _gg_passes(
+        v_lim,
+        kappa_r,
+        grade_r,
+        ds,
+        float(v0),
+        ay_max,
+        params.traction_limit_g * g,
+        params.braking_limit_g * g,
+        params.power_to_mass,
+        params.drag_per_mass,
+        g,
+        params.ellipse_floor**2,
+    )
     m = len(kappa)
     v_lap = bwd[m * (reps // 2) : m * (reps // 2 + 1) + 1] if geom.closed else bwd
     t = np.concatenate([[0.0], np.cumsum(2.0 * ds / (v_lap[1:] + v_lap[:-1]))])
