@@ -25,7 +25,14 @@ Entities (all scalar series logged with ``send_columns``, named with their unit)
 Units
     Contact (driver-side) pressures are shown in **kPa**, inner bladder pressures ``pc`` in
     **bar** (the unit of the seat's valves and of ``/seat/command``); the unit is in every series
-    name. Division by 1e3 / 1e5 is the only change made to the stored Pascal values.
+    name. Pressures are divided by 1e3 / 1e5, d multiplied by 1e3 (mm), roll converted to
+    degrees, MPC solve times multiplied by 1e3 (ms); nothing else changes the stored SI values,
+    and NaN samples (e.g. p0 where a scheme has none) are left out rather than logged.
+3D seat and track
+    The eight bladders of the thesis's figure 2.1 coloured by inner pressure (viridis,
+    0–1.5 bar) and the trunk displaced by d (solid: simulator, wireframe: real car), at 50 Hz;
+    the track drawn from chassis x/y, coloured per scheme by its worst |perceived y − reference|
+    over each stretch, with a car marker moving over time.
 Long sessions
     Up to ``max_full_rate_s`` (10 minutes) every sample is logged. Beyond, each series is cut
     into buckets and only each bucket's minimum and maximum samples are kept (min/max
