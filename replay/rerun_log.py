@@ -649,14 +649,13 @@ class _Emitter:
         for num, (col, _label, center, half) in BLADDERS.items():
             path = f"/seat/bladders/{num}"
             if col in tbl.column_names:
+                # labelled with the number of figure 2.1 only (names in /about): no overlaps
                 self.static(
                     path,
                     rr.Boxes3D(
                         centers=[center],
                         half_sizes=[half],
-                        labels=[
-                            str(num)
-                        ],  # the number of figure 2.1 (names in /about): no overlaps
+                        labels=[str(num)],
                         fill_mode=rr.components.FillMode.Solid,
                     ),
                 )
@@ -957,10 +956,8 @@ def build_blueprint(plan_or_results: Any, seat_scheme: str | None = None) -> rrb
     )
     tabs: list[Any] = [overview, perceived, schemes_tab, seat_tab]
     if plan.has_track:
-        track_contents = [
-            f"/track/error/{sid}" if plan.has_reference else "/track/error/none",
-            "/track/car",
-        ]
+        # the seat scheme's error map, or the plain map when there is no reference
+        track_contents = [f"/track/error/{sid}", "/track/error/none", "/track/car"]
         tabs.append(
             rrb.Horizontal(
                 rrb.Spatial2DView(
