@@ -660,3 +660,13 @@ def test_chunks_are_sorted_on_both_timelines(small_rrd, small_run) -> None:
         assert rb.num_rows <= rerun_log.CHUNK_ROWS
         seen += 1
     assert resets >= 1 and seen == resets + 1  # one chunk per lap (each < CHUNK_ROWS here)
+
+
+def test_without_the_perceived_reference(tmp_path, small_run) -> None:
+    models = small_run.models.drop_columns(["chassis_p_lat_perceived"])
+    run = RunResults(session=small_run.session, models=models, schemes=small_run.schemes)
+    write_recording(run, tmp_path / "noref.rrd")
+    rrd = read_rrd(tmp_path / "noref.rrd")
+    assert "/world/chassis/p_lat_perceived" not in rrd
+    assert "/track/error/none" in rrd and not any(e.startswith("/track/error/a") for e in rrd)
+    assert "no perceived-pressure reference" in rrd["/about"]["static"]["TextDocument:text"][0]
