@@ -172,6 +172,8 @@ class MpcSolveStats:
     qp_iterations_median: float = math.nan
     """Median solver iterations over the QP steps (DAQP active-set changes, OSQP ADMM steps)."""
     qp_iterations_max: int = 0
+    active_set_steps: int = 0
+    """Steps solved by the compiled active-set method (KKT-certified) instead of DAQP."""
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
@@ -249,6 +251,175 @@ def _ns_per_cycle() -> float:
 # ------------------------------------------------------------------------- compiled loop
 
 
+# Constraints of the bounded step QP as rows ``C delta <= d`` (j = 0..N-1): kind 0
+# ``delta_j <= dmax``, 1 ``-delta_j <= dmax``, 2 ``p0_(j+1) <= p0_max``, 3 ``-p0_(j+1) <= -p0_min``
+# with ``p0_(j+1) = p0_0 + sum_{i<=j} delta_i``.
+_TOL_PRIMAL = 1e-6
+"""Constraint violation accepted by the compiled active-set solver [Pa] (DAQP's primal_tol)."""
+
+
+@numba.njit(cache=True)
+def _gram(
+    ka: int, ja: int, kb: int, jb: int, Hi: np.ndarray, Hc: np.ndarray, Hcc: np.ndarray
+) -> float:
+    """``C_a H^-1 C_b'`` from precomputed cumulative sums of H^-1 (no matrix product)."""
+    sa = 1.0 if ka % 2 == 0 else -1.0
+    sb = 1.0 if kb % 2 == 0 else -1.0
+    if ka < 2 and kb < 2:
+        v = Hi[ja, jb]
+    elif ka >= 2 and kb < 2:
+        v = Hc[ja, jb]
+    elif ka < 2:
+        v = Hc[jb, ja]
+    else:
+        v = Hcc[ja, jb]
+    return sa * sb * v
+
+
+@numba.njit(cache=True)
+def _active_set(
+    x: np.ndarray,
+    f: np.ndarray,
+    p0_lo: float,
+    p0_hi: float,
+    dmax: float,
+    Hi: np.ndarray,
+    Hc: np.ndarray,
+    Hcc: np.ndarray,
+    wk: np.ndarray,
+    wj: np.ndarray,
+    nw: np.ndarray,
+    Lc: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """Bounded step QP by an active-set method started from the working set ``wk, wj[:nw[0]]``.
+
+    Each iteration solves the equality-constrained QP of the working set W exactly,
+    ``S mu = -(d_W + C_W g)``, ``delta = -g - H^-1 C_W' mu`` (``g = H^-1 f``,
+    ``S = C_W H^-1 C_W'`` gathered from cumulative sums of H^-1), drops the most negative
+    multiplier or adds the most violated constraint. It returns True only with the KKT
+    conditions of the convex QP verified (stationarity by construction, ``mu >= 0``, every
+    constraint outside the working set within ``_TOL_PRIMAL`` + 1e-9 of its bound, the
+    working-set rows equalities by construction), so ``out`` is then the optimum;
+    False (singular S, no progress within the iteration cap) leaves the step to DAQP. The final
+    working set is left in ``wk, wj, nw`` for the next step's warm start.
+    """
+    n = Hi.shape[0]
+    # accepted violation: DAQP's 1e-6 Pa plus 1e-9 of the bound (delta = -g - M mu cancels
+    # terms ~1e5 times larger than it, leaving ~1e-10 relative round-off on p0)
+    tol_d = _TOL_PRIMAL + 1e-9 * (dmax if dmax < 1e30 else 0.0)
+    tol_p = _TOL_PRIMAL + 1e-9 * max(min(abs(p0_lo), 1e30), min(abs(p0_hi), 1e30))
+    g = Hi @ f
+    cg = np.empty(n)
+    acc = 0.0
+    for i in range(n):
+        acc += g[i]
+        cg[i] = acc
+    rhs = np.empty(n)
+    mu = np.empty(n)
+    delta = np.empty(n)
+    inw = np.zeros((4, n), dtype=np.bool_)
+    # rows of the Cholesky factor Lc of S valid for the working set: S depends on W only, so
+    # the factor carries over from the previous step while W stays the same
+    factored = nw[2]
+    for _ in range(4 * n):
+        nw[1] += 1  # iteration counter (statistics)
+        w = nw[0]
+        for a in range(w):
+            ka, ja = wk[a], wj[a]
+            if ka == 0:
+                da, ca = dmax, g[ja]
+            elif ka == 1:
+                da, ca = dmax, -g[ja]
+            elif ka == 2:
+                da, ca = p0_hi - x[0], cg[ja]
+            else:
+                da, ca = x[0] - p0_lo, -cg[ja]
+            rhs[a] = -(da + ca)
+        # extend the factor by the rows added since the last factorization (O(w^2) each); a
+        # non-positive pivot means dependent rows: leave the step to DAQP
+        for a in range(factored, w):
+            for b in range(a + 1):
+                sab = _gram(wk[a], wj[a], wk[b], wj[b], Hi, Hc, Hcc)
+                for c in range(b):
+                    sab -= Lc[a, c] * Lc[b, c]
+                if b < a:
+                    Lc[a, b] = sab / Lc[b, b]
+                elif sab > 1e-12 * (1.0 + _gram(wk[a], wj[a], wk[a], wj[a], Hi, Hc, Hcc)):
+                    Lc[a, a] = np.sqrt(sab)
+                else:
+                    nw[2] = 0
+                    return False
+        factored = w
+        for a in range(w):  # forward then back substitution
+            acc = rhs[a]
+            for c in range(a):
+                acc -= Lc[a, c] * mu[c]
+            mu[a] = acc / Lc[a, a]
+        for a in range(w - 1, -1, -1):
+            acc = mu[a]
+            for c in range(a + 1, w):
+                acc -= Lc[c, a] * mu[c]
+            mu[a] = acc / Lc[a, a]
+        worst, arg = 0.0, -1
+        scale = 0.0
+        for a in range(w):
+            scale = max(scale, abs(mu[a]))
+        for a in range(w):
+            if mu[a] < worst - 1e-10 * scale:
+                worst, arg = mu[a], a
+        if arg >= 0:  # drop the most negative multiplier; rows from it on are refactored
+            for a in range(arg, w - 1):
+                wk[a], wj[a] = wk[a + 1], wj[a + 1]
+            nw[0] = w - 1
+            factored = arg
+            continue
+        # delta = -g - sum_a mu_a H^-1 C_a'; column of a rate row j: H^-1[:, j], of a p0 row
+        # j: sum_{l<=j} H^-1[:, l] = Hc[j, :]
+        for i in range(n):
+            delta[i] = -g[i]
+        for a in range(w):
+            sg = mu[a] if wk[a] % 2 == 0 else -mu[a]
+            if wk[a] < 2:
+                for i in range(n):
+                    delta[i] -= sg * Hi[i, wj[a]]
+            else:
+                for i in range(n):
+                    delta[i] -= sg * Hc[wj[a], i]
+        # most violated constraint
+        # most violated constraint outside the working set (its rows hold as equalities by
+        # construction, to round-off)
+        inw[:, :] = False
+        for a in range(w):
+            inw[wk[a], wj[a]] = True
+        wkind, wjj = -1, -1
+        worst = 0.0
+        p = x[0]
+        for i in range(n):
+            d = delta[i]
+            p += d
+            for kd, viol, tol in (
+                (0, d - dmax, tol_d),
+                (1, -d - dmax, tol_d),
+                (2, p - p0_hi, tol_p),
+                (3, p0_lo - p, tol_p),
+            ):
+                if viol > tol and viol - tol > worst and not inw[kd, i]:
+                    worst, wkind, wjj = viol - tol, kd, i
+        if wkind < 0:
+            for i in range(n):
+                out[i] = delta[i]
+            nw[2] = factored
+            return True
+        if w >= n:
+            nw[2] = factored
+            return False
+        wk[w], wj[w] = wkind, wjj
+        nw[0] = w + 1
+    nw[2] = factored
+    return False
+
+
 @numba.njit(cache=True)
 def _closed_loop(
     A: np.ndarray,
@@ -267,16 +438,30 @@ def _closed_loop(
     deltas: np.ndarray,
     states: np.ndarray,
     cycles: np.ndarray,
+    path: np.ndarray,
+    Fx: np.ndarray,
+    Fr: np.ndarray,
+    Hi: np.ndarray,
+    Hc: np.ndarray,
+    Hcc: np.ndarray,
+    wk: np.ndarray,
+    wj: np.ndarray,
+    nw: np.ndarray,
+    Lc: np.ndarray,
 ) -> int:
-    """Receding-horizon closed form from step k0; returns the first step whose plan breaks a bound.
+    """Receding horizon from step k0; returns the first step left to DAQP (or the last + 1).
 
     ``x`` is the model state at step k0 and is advanced in place. With ``check`` the whole
-    unconstrained plan is computed and checked; otherwise only its first increment.
+    unconstrained plan is computed and checked against the bounds: feasible, it is the optimum
+    (``path`` 0); otherwise the compiled active-set solver runs from the last working set
+    (``path`` 1) and, when it cannot certify an optimum, the step is returned. Without
+    ``check`` only the plan's first increment is computed.
     """
     n = L.shape[0]
     nsteps = deltas.shape[0]
     last = r_c.shape[0] - 1
     plan = np.empty(n)
+    f = np.empty(n)
     rows = n if check else 1
     for k in range(k0, nsteps):
         c0: int = _cycles()  # type: ignore[call-arg]
@@ -301,6 +486,18 @@ def _closed_loop(
                 if d > dmax or d < -dmax or p > p0_hi or p < p0_lo:
                     ok = False
                     break
+        path[k] = 0
+        if not ok:
+            for i in range(n):
+                acc = Fx[i, 0] * x[0] + Fx[i, 1] * x[1] + Fx[i, 2] * x[2]
+                for j in range(n):
+                    idx = k + 1 + j if log_preview else k
+                    if idx > last:
+                        idx = last
+                    acc += Fr[i, j] * r_c[idx]
+                f[i] = acc
+            ok = _active_set(x, f, p0_lo, p0_hi, dmax, Hi, Hc, Hcc, wk, wj, nw, Lc, plan)
+            path[k] = 1
         c1: int = _cycles()
         cycles[k] = c1 - c0
         if not ok:
@@ -312,6 +509,24 @@ def _closed_loop(
             x[i] = A[i, 0] * x0 + A[i, 1] * x1 + A[i, 2] * x2 + B[i] * d
             states[k + 1, i] = x[i]
     return nsteps
+
+
+def _working_set_from_daqp(
+    solver: DaqpSolver, delta: np.ndarray, x0: np.ndarray, wk: np.ndarray, wj: np.ndarray
+) -> int:
+    """Active constraints of DAQP's last solution as (kind, j) rows; returns their number."""
+    lam = solver.last_lam
+    p = x0[0] + np.cumsum(delta)
+    b = solver.bounds
+    nw = 0
+    for i in np.flatnonzero(lam != 0.0)[: wk.size]:
+        if i < solver.ms:  # simple bound on delta_i: the side it sits on
+            wk[nw], wj[nw] = (0 if delta[i] > 0 else 1), i
+        else:
+            j = int(i - solver.ms)
+            wk[nw], wj[nw] = (2 if abs(p[j] - b.p0_max) <= abs(p[j] - b.p0_min) else 3), j
+        nw += 1
+    return nw
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -498,45 +713,40 @@ def solve_mpc(
     cyc_ns = _ns_per_cycle()
     timer = "cycle counter (rdtsc), calibrated to perf_counter_ns"
 
+    path = np.zeros(nsteps, dtype=np.int8)
     if solver in ("closed_form", "auto(closed_form+daqp)"):
         qsolver = DaqpSolver(qp, bounds) if bounded else None
+        Hi = np.ascontiguousarray(np.linalg.inv(qp.H))
+        Hc = np.ascontiguousarray(np.cumsum(Hi, axis=0))  # Hc[i, l] = sum_{i'<=i} Hi[i', l]
+        Hcc = np.ascontiguousarray(np.cumsum(Hc, axis=1))
+        Fx, Fr = np.ascontiguousarray(qp.F_x), np.ascontiguousarray(qp.F_r)
+        wk = np.zeros(n, dtype=np.int64)
+        wj = np.zeros(n, dtype=np.int64)
+        # working-set size, active-set iterations, rows of the factor Lc valid for it
+        nw = np.zeros(3, dtype=np.int64)
+        s_factor = np.zeros((n, n))
         k = 0
         while k < nsteps:
             k = _closed_loop(
-                A,
-                B,
-                Kc,
-                Lc,
-                lsum,
-                r_c,
-                log,
-                k,
-                x,
-                bounded,
-                bounds.p0_min,
-                bounds.p0_max,
-                bounds.delta_max,
-                deltas,
-                states,
-                cycles,
-            )
+                A, B, Kc, Lc, lsum, r_c, log, k, x, bounded,
+                bounds.p0_min, bounds.p0_max, bounds.delta_max,
+                deltas, states, cycles, path, Fx, Fr, Hi, Hc, Hcc, wk, wj, nw, s_factor,
+            )  # fmt: skip
             if k >= nsteps:
                 break
             assert qsolver is not None
-            # DAQP from here while a bound stays active (its warm start makes those steps
-            # ~1 iteration); back to the compiled loop at the first step with none active
-            while True:
-                rho = _preview(r_c, k, n, log)
-                t0 = time.perf_counter_ns()
-                plan, iters[k] = qsolver.solve(x, rho)
-                qp_ns[k] = time.perf_counter_ns() - t0
-                qp_step[k] = True
-                deltas[k] = plan[0]
-                x = A @ x + B * plan[0]
-                states[k + 1] = x
-                k += 1
-                if k >= nsteps or not qsolver.active:
-                    break
+            rho = _preview(r_c, k, n, log)
+            t0 = time.perf_counter_ns()
+            plan, iters[k] = qsolver.solve(x, rho)
+            qp_ns[k] = time.perf_counter_ns() - t0
+            nw[0] = _working_set_from_daqp(qsolver, plan, x, wk, wj)  # warm start, not timed
+            nw[2] = 0  # a new working set: factor S again
+            qp_step[k] = True
+            path[k] = 2
+            deltas[k] = plan[0]
+            x = A @ x + B * plan[0]
+            states[k + 1] = x
+            k += 1
         times = cycles * cyc_ns * 1e-9 + qp_ns * 1e-9
         if qp_step.any():
             timer += "; perf_counter_ns around each DAQP call"
@@ -559,6 +769,7 @@ def solve_mpc(
         timer = f"perf_counter_ns around each {solver} call (preview and linear term included)"
 
     stats = _stats(solver, times, int(qp_step.sum()), ts, timer, iters[qp_step])
+    stats = dataclasses.replace(stats, active_set_steps=int(np.count_nonzero(path == 1)))
     p0, p0_lag = _log_rate(tt, t_c, states, deltas / ts, filters.tau_lp)
     return MpcResult(
         t=tt,

@@ -260,6 +260,8 @@ class DaqpSolver:
         self.fr_sum = qp.F_r.sum(axis=1)
         self.active = False
         """Whether a constraint was active at the last solution (non-zero multiplier)."""
+        self.last_lam = np.zeros(m)
+        """Multipliers of the last solution (simple bounds first, then the p0 rows)."""
 
     def _limits(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.A.shape[0]:
@@ -291,7 +293,8 @@ class DaqpSolver:
         x, _, flag, info = self.model.solve()
         if flag < 1:
             raise ConfigError(f"DAQP did not solve the MPC QP (exit flag {flag})")
-        self.active = bool(np.any(np.asarray(info["lam"]) != 0.0))
+        self.last_lam = np.array(info["lam"], dtype=np.float64)
+        self.active = bool(np.any(self.last_lam != 0.0))
         return np.array(x, dtype=np.float64), int(info["iterations"])  # copy: DAQP reuses x
 
 

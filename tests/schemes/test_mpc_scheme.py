@@ -145,7 +145,8 @@ def test_bladder_bound_keeps_pc_under_the_ceiling_with_eps_zero():
     # with eps = 0 the bound is exactly the ceiling: nothing asked above it (round-off only)
     assert table["pc_trunk_left"].to_numpy().max() <= b.ceiling_pa * (1 + 1e-9)
     stats = MpcSolveStats.from_json(table.schema.metadata[SOLVE_STATS_KEY])
-    assert stats.qp_steps > 0 and stats.solver.startswith("auto")
+    # the bound was active: those steps went to the compiled active set (or DAQP)
+    assert stats.qp_steps + stats.active_set_steps > 0 and stats.solver.startswith("auto")
 
 
 def test_command_mode_feeds_p0_itself():
