@@ -20,8 +20,11 @@ from replay.results import load_run, write_run
 @pytest.fixture
 def quiet_home(tmp_path):
     """Keep the viewer processes away from the user's config (analytics.json) and display."""
-    env = {"XDG_CONFIG_HOME": str(tmp_path / "config"), "XDG_DATA_HOME": str(tmp_path / "data")}
-    return env
+    return {
+        "XDG_CONFIG_HOME": str(tmp_path / "config"),
+        "XDG_DATA_HOME": str(tmp_path / "data"),
+        "XDG_CACHE_HOME": str(tmp_path / "cache"),  # e.g. Mesa's shader cache
+    }
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="display check is Linux's")
