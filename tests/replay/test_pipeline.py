@@ -95,7 +95,9 @@ def test_run_results_in_memory_summary():
         assert s["rms_error_pa"] == pytest.approx(np.sqrt(np.mean((y - ref) ** 2)), rel=1e-12)
         clipped = table.column("pc_clipped").to_numpy()
         assert s["time_saturated_s"] == pytest.approx(clipped.sum() * dt, rel=1e-9)
-        assert s["peak_pc_pa"] <= 5.0e4
+        assert s["peak_pc_pa"] <= 5.0e4  # every scheme, the MPC included, under the ceiling
+        for col in ("pc_trunk_left", "pc_trunk_right"):
+            assert table.column(col).to_numpy().min() >= 0.0, (sid, col)
     # the low ceiling binds for the VI baseline (1.5 bar saturation asks for more)
     assert info["summary"]["actual"]["time_saturated_s"] > 0
     mpc = info["summary"]["model_mpc"]["solve_time"]
