@@ -116,21 +116,31 @@ def solver_table(
     rows = []
     t, p_ch, p_cu, _ = pressures(seconds_fast, 1)
     bounds = dict(p0_bounds="bladder", rate_max=1.0e6)
+    prev = None
     for label, cfg in [
         ("closed form, no bounds (hold)", MpcConfig()),
         ("closed form, no bounds (log)", MpcConfig(preview="log")),
-        ("auto: closed form + DAQP, p0 bounds only", MpcConfig(p0_bounds="bladder")),
-        ("auto: closed form + DAQP, p0 + rate bounds", MpcConfig(**bounds)),  # type: ignore[arg-type]
+        ("auto, p0 bound (bladder) only", MpcConfig(p0_bounds="bladder")),
+        ("auto, p0 bound at +-15 kPa (often active)", MpcConfig(p0_bounds=(-1.5e4, 1.5e4))),
+        ("auto, p0 + rate bounds", MpcConfig(**bounds)),  # type: ignore[arg-type]
         ("DAQP every step, p0 + rate bounds", MpcConfig(solver="daqp", **bounds)),  # type: ignore[arg-type]
     ]:
         res = solve_mpc(t, p_ch, p_cu, cfg)
-        note = f"QP steps {res.stats.qp_steps}"
+        note = f"active-set steps {res.stats.active_set_steps}, DAQP steps {res.stats.qp_steps}"
         if res.stats.qp_steps:
             note += (
                 f", iterations median {res.stats.qp_iterations_median:g}"
                 f" max {res.stats.qp_iterations_max}"
             )
+        if cfg.solver == "daqp" and prev is not None:  # same optimum as the auto run before it
+            dev = float(np.abs(res.p0 - prev.p0).max())
+            rows[-1] = (
+                rows[-1][0],
+                rows[-1][1],
+                rows[-1][2] + f"; max abs(p0 - p0_DAQP) = {dev:.2g} Pa",
+            )
         rows.append((label, summarize(res.solve_time_s), note))
+        prev = res
     ref = python_reference(t, p_ch, p_cu)
     rows.append(("reference: same closed form, Python loop (log)", summarize(ref), ""))
     t2, c2, u2, _ = pressures(seconds_osqp, 1)
@@ -374,16 +384,18 @@ def main() -> None:
         "  the scheme is the bladder inverse and the common-ground evaluation (shared code).",
         "  Timings vary ~4x with the load of this shared machine.",
         "- Bounds: `auto` keeps the closed form and checks the whole unconstrained plan against",
-        "  the bounds (when it is feasible it is the optimum); only the steps where a bound is",
-        "  active go to DAQP (dual active set, workspace reused). DAQP solves a 60-variable step",
-        "  in tens of microseconds, far inside the 5 ms budget; OSQP needs hundreds of",
-        "  microseconds to milliseconds for the same optimum (first order, ill-conditioned",
-        "  Hessian, cond 2.5e6) and is kept only as a cross-check.",
-        "- A rate bound the unconstrained MPC exceeds most of the time (1 MPa/s here: the",
-        "  MATMPC weights, no rate weight, make p0 move ~9x faster than p'_ch - p'_cu to undo",
-        "  the valve lag) sends most steps to DAQP: ~30 s per hour on this machine (DAQP plus",
-        "  Python per step). Inside the 5 ms budget per step, but too slow for a 60 s",
-        "  one-hour run; a `weight_rate` > 0 or the p0 bound alone keep the compiled path.",
+        "  the bounds (when it is feasible it is the optimum). Where a bound is active, a",
+        "  compiled active-set method (warm-started from the previous step's working set, the",
+        "  Cholesky factor of its Gram matrix kept while the set does not change, the answer",
+        "  accepted only with the KKT conditions verified) solves the step in microseconds;",
+        "  DAQP (dual active set, C, workspace reused and warm-started, ~1 iteration a step)",
+        "  takes any step it cannot certify; on every step it is ~7x slower than the compiled",
+        "  path (its C solve plus the Python call). OSQP needs hundreds of microseconds to",
+        "  milliseconds for the same optimum (first order, Hessian cond 2.5e6) and is kept",
+        "  as a cross-check.",
+        "- A one-hour run with bounds active most of the time (1 MPa/s rate bound: the",
+        "  MATMPC weights, with no rate weight, make p0 move ~9x faster than p'_ch - p'_cu to",
+        "  undo the valve lag) stays within seconds (table above).",
         "",
     ]
     (ROOT / "benchmarks" / "mpc.md").write_text("\n".join(md))

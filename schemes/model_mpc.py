@@ -19,9 +19,12 @@ Solvers (chosen by measurement, ``benchmarks/mpc.md``):
   row is precomputed once and the receding-horizon loop runs compiled (numba), 10-50 ns a
   step;
 * bounds (``auto``): the same loop computes the whole unconstrained plan and checks it against
-  the bounds (a convex QP whose unconstrained minimizer is feasible is solved); only steps where
-  a bound would be violated go to DAQP (dual active set, workspace reused, warm-started), which
-  keeps the following steps while some bound stays active;
+  the bounds (a convex QP whose unconstrained minimizer is feasible is solved); where a bound
+  would be violated, a compiled active-set method takes over, warm-started from the previous
+  step's working set with the Cholesky factor of its Gram matrix kept across steps, and
+  accepts its answer only with the KKT conditions verified; a step it cannot certify goes to
+  DAQP (dual active set, workspace reused, warm-started), whose active set seeds the next
+  steps;
 * ``daqp`` / ``osqp``: that solver on every step (comparison, validation).
 
 Between control steps ``p0`` ramps linearly (the rate is held, ZOH on ``dp0/dt``), which gives
@@ -111,8 +114,9 @@ class MpcConfig(Validated):
     solver: str = param(
         "auto",
         "",
-        "QP solver: auto (closed form, DAQP only on steps where a bound is active), "
-        "closed_form (no bounds only), daqp or osqp (every step)",
+        "QP solver: auto (closed form; where a bound is active a compiled active-set method, "
+        "DAQP when it cannot certify the optimum), closed_form (no bounds only), daqp or osqp "
+        "(that solver on every step)",
         choices=("auto", "closed_form", "daqp", "osqp"),
     )
     bladder_input: str = param(
@@ -697,7 +701,7 @@ def solve_mpc(
     bounded = bounds.has_p0 or bounds.has_rate
     solver = mpc.solver
     if solver == "auto":
-        solver = "auto(closed_form+daqp)" if bounded else "closed_form"
+        solver = "auto(closed_form+active_set+daqp)" if bounded else "closed_form"
     log = mpc.preview == "log"
 
     deltas = np.zeros(nsteps)
@@ -714,7 +718,7 @@ def solve_mpc(
     timer = "cycle counter (rdtsc), calibrated to perf_counter_ns"
 
     path = np.zeros(nsteps, dtype=np.int8)
-    if solver in ("closed_form", "auto(closed_form+daqp)"):
+    if solver in ("closed_form", "auto(closed_form+active_set+daqp)"):
         qsolver = DaqpSolver(qp, bounds) if bounded else None
         Hi = np.ascontiguousarray(np.linalg.inv(qp.H))
         Hc = np.ascontiguousarray(np.cumsum(Hi, axis=0))  # Hc[i, l] = sum_{i'<=i} Hi[i', l]
