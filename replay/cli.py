@@ -38,8 +38,14 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 ConfigOpt = Annotated[
     Path | None,
-    typer.Option("--config", "-c", help="TOML configuration (see `asreplay config --defaults`).",
-                 exists=True, dir_okay=False, readable=True),
+    typer.Option(
+        "--config",
+        "-c",
+        help="TOML configuration (see `asreplay config --defaults`).",
+        exists=True,
+        dir_okay=False,
+        readable=True,
+    ),
 ]
 SchemesOpt = Annotated[
     str | None,
@@ -47,8 +53,11 @@ SchemesOpt = Annotated[
 ]
 MappingOpt = Annotated[
     str | None,
-    typer.Option("--mapping", "-m", help="Channel mapping: a preset name or a TOML file "
-                 "(default: detected from the file)."),
+    typer.Option(
+        "--mapping",
+        "-m",
+        help="Channel mapping: a preset name or a TOML file (default: detected from the file).",
+    ),
 ]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars or tables.")]
 
@@ -97,16 +106,34 @@ def _ui(quiet: bool) -> Any:
 @app.command("replay")
 @handle_errors
 def replay_cmd(
-    session: Annotated[Path, typer.Argument(help="Session log (MCAP, CSV, Parquet, .mat, MDF4) "
-                                            "or a run folder of `asreplay run`.")],
-    open_rerun: Annotated[bool, typer.Option("--open-rerun", help="Spawn the Rerun viewer.")] = False,
-    save_rrd: Annotated[Path | None, typer.Option("--save-rrd", help="Write the recording to "
-                                                  "this .rrd file (works headless).")] = None,
-    serve: Annotated[bool, typer.Option("--serve", help="Serve the web viewer on localhost.")] = False,
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Run folder to write or reuse "
-                                             "(default: SESSION's name + '.asreplay/' beside it).")] = None,
-    seat_scheme: Annotated[str | None, typer.Option("--seat-scheme", help="Scheme shown on the "
-                                                    "3D seat (default: actual).")] = None,
+    session: Annotated[
+        Path,
+        typer.Argument(
+            help="Session log (MCAP, CSV, Parquet, .mat, MDF4) or a run folder of `asreplay run`."
+        ),
+    ],
+    open_rerun: Annotated[
+        bool, typer.Option("--open-rerun", help="Spawn the Rerun viewer.")
+    ] = False,
+    save_rrd: Annotated[
+        Path | None,
+        typer.Option("--save-rrd", help="Write the recording to this .rrd file (works headless)."),
+    ] = None,
+    serve: Annotated[
+        bool, typer.Option("--serve", help="Serve the web viewer on localhost.")
+    ] = False,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            "-o",
+            help="Run folder to write or reuse (default: SESSION's name + '.asreplay/' beside it).",
+        ),
+    ] = None,
+    seat_scheme: Annotated[
+        str | None,
+        typer.Option("--seat-scheme", help="Scheme shown on the 3D seat (default: actual)."),
+    ] = None,
     config: ConfigOpt = None,
     schemes: SchemesOpt = None,
     mapping: MappingOpt = None,
@@ -128,8 +155,15 @@ def replay_cmd(
         _err("say where the recording goes: --open-rerun, --save-rrd FILE.rrd or --serve")
         raise typer.Exit(2)
     replay_session(
-        session, out_dir=out, config=_config(config), schemes=_schemes(schemes), mapping=mapping,
-        open_rerun=open_rerun, save_rrd=save_rrd, serve=serve, seat_scheme=seat_scheme,
+        session,
+        out_dir=out,
+        config=_config(config),
+        schemes=_schemes(schemes),
+        mapping=mapping,
+        open_rerun=open_rerun,
+        save_rrd=save_rrd,
+        serve=serve,
+        seat_scheme=seat_scheme,
         ui=_ui(quiet),
     )
 
@@ -137,9 +171,12 @@ def replay_cmd(
 @app.command("demo")
 @handle_errors
 def demo_cmd(
-    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for everything the demo "
-                                      "writes.")] = Path("demo-output"),
-    track: Annotated[str, typer.Option(help="Demo track: opening (30 s) or lap (5.05 km).")] = "opening",
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Folder for everything the demo writes.")
+    ] = Path("demo-output"),
+    track: Annotated[
+        str, typer.Option(help="Demo track: opening (30 s) or lap (5.05 km).")
+    ] = "opening",
     seed: Annotated[int, typer.Option(help="Random seed of the synthesized session.")] = 0,
     config: ConfigOpt = None,
     quiet: QuietOpt = False,
@@ -174,19 +211,30 @@ def run_cmd(
     from replay.pipeline import run_session
 
     ui = _ui(quiet)
-    results = run_session(session, out, config=_config(config), schemes=_schemes(schemes),
-                          mapping=mapping, progress=ui)
+    results = run_session(
+        session,
+        out,
+        config=_config(config),
+        schemes=_schemes(schemes),
+        mapping=mapping,
+        progress=ui,
+    )
     ui.summary(results, out)
 
 
 @app.command("synth")
 @handle_errors
 def synth_cmd(
-    output: Annotated[Path, typer.Option("--output", "-o", help="MCAP file to write.")] = Path("demo.mcap"),
-    track: Annotated[str, typer.Option(help="opening (Calabogie-like first 30 s) or lap.")] = "opening",
+    output: Annotated[Path, typer.Option("--output", "-o", help="MCAP file to write.")] = Path(
+        "demo.mcap"
+    ),
+    track: Annotated[
+        str, typer.Option(help="opening (Calabogie-like first 30 s) or lap.")
+    ] = "opening",
     seed: Annotated[int, typer.Option(help="Random seed (same seed, same file).")] = 0,
-    duration: Annotated[float | None, typer.Option(help="Duration [s]; laps repeat "
-                                                   "(default: the track once).")] = None,
+    duration: Annotated[
+        float | None, typer.Option(help="Duration [s]; laps repeat (default: the track once).")
+    ] = None,
 ) -> None:
     """Write a synthetic, deterministic simulator session as MCAP.
 
@@ -208,10 +256,12 @@ def import_cmd(
     mapping: MappingOpt = None,
     rate: Annotated[float, typer.Option(help="Output sample rate [Hz].")] = 1000.0,
     time_source: Annotated[str, typer.Option(help="MCAP time: log_time or header.")] = "log_time",
-    recover: Annotated[bool, typer.Option(help="Recover what is readable from a damaged "
-                                          "file.")] = False,
-    allow_gaps: Annotated[bool, typer.Option(help="Bridge gaps by interpolation (they are "
-                                             "recorded in the metadata).")] = False,
+    recover: Annotated[
+        bool, typer.Option(help="Recover what is readable from a damaged file.")
+    ] = False,
+    allow_gaps: Annotated[
+        bool, typer.Option(help="Bridge gaps by interpolation (they are recorded in the metadata).")
+    ] = False,
 ) -> None:
     """Import a log into the canonical session table (Parquet, SI units, one clock).
 
@@ -221,8 +271,15 @@ def import_cmd(
     """
     from replay.commands import import_to_parquet
 
-    path = import_to_parquet(session, out, mapping=mapping, rate_hz=rate, time_source=time_source,
-                             recover=recover, allow_gaps=allow_gaps)
+    path = import_to_parquet(
+        session,
+        out,
+        mapping=mapping,
+        rate_hz=rate,
+        time_source=time_source,
+        recover=recover,
+        allow_gaps=allow_gaps,
+    )
     typer.echo(f"wrote {path}")
 
 
@@ -246,10 +303,15 @@ def inspect_cmd(
 @app.command("config")
 @handle_errors
 def config_cmd(
-    defaults: Annotated[bool, typer.Option("--defaults", help="Print the whole default "
-                                           "configuration as TOML.")] = False,
-    check: Annotated[Path | None, typer.Option("--check", help="Validate this TOML file and "
-                                               "print the configuration it gives.")] = None,
+    defaults: Annotated[
+        bool, typer.Option("--defaults", help="Print the whole default configuration as TOML.")
+    ] = False,
+    check: Annotated[
+        Path | None,
+        typer.Option(
+            "--check", help="Validate this TOML file and print the configuration it gives."
+        ),
+    ] = None,
 ) -> None:
     """Print the default configuration, or check a configuration file.
 
@@ -271,9 +333,12 @@ def config_cmd(
 @app.command("report")
 @handle_errors
 def report_cmd(
-    source: Annotated[Path, typer.Argument(help="A run folder of `asreplay run`, or a session "
-                                           "log (run first).")],
-    output: Annotated[Path, typer.Option("--output", "-o", help="HTML file to write.")] = Path("report.html"),
+    source: Annotated[
+        Path, typer.Argument(help="A run folder of `asreplay run`, or a session log (run first).")
+    ],
+    output: Annotated[Path, typer.Option("--output", "-o", help="HTML file to write.")] = Path(
+        "report.html"
+    ),
     config: ConfigOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
@@ -293,9 +358,17 @@ def report_cmd(
 @handle_errors
 def compare_cmd(
     sources: Annotated[list[Path], typer.Argument(help="Two or more run folders or session logs.")],
-    output: Annotated[Path, typer.Option("--output", "-o", help="HTML file to write.")] = Path("compare.html"),
-    config: Annotated[list[Path] | None, typer.Option("--config", "-c", help="Configuration per "
-                      "source (repeat), e.g. one session under two configurations.")] = None,
+    output: Annotated[Path, typer.Option("--output", "-o", help="HTML file to write.")] = Path(
+        "compare.html"
+    ),
+    config: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--config",
+            "-c",
+            help="Configuration per source (repeat), e.g. one session under two configurations.",
+        ),
+    ] = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Compare sessions (or one session under several configurations) turn by turn.
@@ -315,15 +388,20 @@ def compare_cmd(
 @app.command("nightly")
 @handle_errors
 def nightly_cmd(
-    sessions_dir: Annotated[Path, typer.Argument(help="Folder of session logs.", exists=True,
-                                                 file_okay=False)],
-    out: Annotated[Path, typer.Option("--output", "-o", help="Report folder (index.html and one "
-                                      "page per session).")],
-    history: Annotated[Path | None, typer.Option(help="History store (DuckDB file; default "
-                                                 "OUT/history.duckdb).")] = None,
+    sessions_dir: Annotated[
+        Path, typer.Argument(help="Folder of session logs.", exists=True, file_okay=False)
+    ],
+    out: Annotated[
+        Path,
+        typer.Option("--output", "-o", help="Report folder (index.html and one page per session)."),
+    ],
+    history: Annotated[
+        Path | None, typer.Option(help="History store (DuckDB file; default OUT/history.duckdb).")
+    ] = None,
     config: ConfigOpt = None,
-    jobs: Annotated[int | None, typer.Option("--jobs", "-j", help="Parallel sessions "
-                                             "(default: cores).")] = None,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", "-j", help="Parallel sessions (default: cores).")
+    ] = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Process every new session of a folder; flag regressions against past nights.
@@ -336,14 +414,25 @@ def nightly_cmd(
     """
     from reports.nightly import run_nightly
 
-    outcome = run_nightly(sessions_dir, out, history=history, config=_config(config), jobs=jobs,
-                          progress=_ui(quiet))
+    outcome = run_nightly(
+        sessions_dir, out, history=history, config=_config(config), jobs=jobs, progress=_ui(quiet)
+    )
     typer.echo(outcome.render())
     raise typer.Exit(outcome.exit_code)
 
 
-_COMMANDS = {"replay", "demo", "run", "synth", "import", "inspect", "config", "report", "compare",
-             "nightly"}
+_COMMANDS = {
+    "replay",
+    "demo",
+    "run",
+    "synth",
+    "import",
+    "inspect",
+    "config",
+    "report",
+    "compare",
+    "nightly",
+}
 
 
 def _route(argv: list[str]) -> list[str]:

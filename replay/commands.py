@@ -84,7 +84,10 @@ def replay_session(
             )
             bar.advance(1)
         size_mb = info.bytes / 1e6
-        _info(ui, f"wrote {save_rrd} ({size_mb:.1f} MB, {info.entities} entities; open: rerun {save_rrd})")
+        _info(
+            ui,
+            f"wrote {save_rrd} ({size_mb:.1f} MB, {info.entities} entities; open: rerun {save_rrd})",
+        )
     if open_rerun:
         rerun_log.spawn_viewer(results, seat_scheme=seat_scheme, on_notice=progress.notice)
         _info(ui, "the Rerun viewer is open on the recording")
@@ -163,9 +166,11 @@ def compare_report(
             f"give no --config, one for all, or one per source: {len(configs)} for "
             f"{len(sources)} sources"
         )
-    paths: list[Path | None] = list(configs) if len(configs) == len(sources) else [
-        configs[0] if configs else None
-    ] * len(sources)
+    paths: list[Path | None] = (
+        list(configs)
+        if len(configs) == len(sources)
+        else [configs[0] if configs else None] * len(sources)
+    )
     runs, labels = [], []
     for source, cfg_path in zip(sources, paths, strict=True):
         cfg = load_config(cfg_path) if cfg_path is not None else None

@@ -72,7 +72,9 @@ def _check_field(owner: str, f: dataclasses.Field[Any], value: Any) -> None:
     ):
         bound = m.get(key)
         if bound is not None and not ok(bound):
-            raise ConfigError(f"{where} = {value!r} is out of range: must be {text} {bound}{unit}{doc}")
+            raise ConfigError(
+                f"{where} = {value!r} is out of range: must be {text} {bound}{unit}{doc}"
+            )
 
 
 class Validated:
@@ -139,7 +141,9 @@ def _coerce(where: str, tp: Any, value: Any) -> Any:
     return value
 
 
-def from_mapping(cls: type[T], data: Mapping[str, Any], where: str = "", base: T | None = None) -> T:
+def from_mapping(
+    cls: type[T], data: Mapping[str, Any], where: str = "", base: T | None = None
+) -> T:
     """Build ``cls`` from a TOML table, over ``base`` (default: the class defaults).
 
     Unknown keys are refused with a close match suggested; every error names

@@ -18,7 +18,9 @@ class StageHandle(Protocol):
 
 
 class Progress(Protocol):
-    def stage(self, name: str, total: float | None = None) -> contextlib.AbstractContextManager[StageHandle]: ...
+    def stage(
+        self, name: str, total: float | None = None
+    ) -> contextlib.AbstractContextManager[StageHandle]: ...
 
     def notice(self, message: str) -> None: ...
 

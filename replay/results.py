@@ -148,12 +148,12 @@ def load_run(run_dir: Path) -> RunResults:
     """Read a run folder back."""
     run_dir = Path(run_dir)
     if not is_run_dir(run_dir):
-        raise InputError(f"{run_dir} is not an asreplay run folder (no {RUN_JSON} / models.parquet)")
+        raise InputError(
+            f"{run_dir} is not an asreplay run folder (no {RUN_JSON} / models.parquet)"
+        )
     session = Session.from_table(pq.read_table(run_dir / "session.parquet"), str(run_dir))
     models = pq.read_table(run_dir / "models.parquet")
-    schemes = {
-        p.stem: pq.read_table(p) for p in sorted((run_dir / "schemes").glob("*.parquet"))
-    }
+    schemes = {p.stem: pq.read_table(p) for p in sorted((run_dir / "schemes").glob("*.parquet"))}
     turns_path = run_dir / "turns.parquet"
     turns = pq.read_table(turns_path) if turns_path.exists() else None
     info = json.loads((run_dir / RUN_JSON).read_text())

@@ -94,7 +94,9 @@ def test_unwritable_output_is_exit_4(tmp_path: Path, demo_mcap: Path) -> None:
 
 def test_run_then_report_then_replay_reuses_results(tmp_path: Path, demo_mcap: Path) -> None:
     run_dir = tmp_path / "run"
-    code, out = invoke("run", str(demo_mcap), "--out", str(run_dir), "-s", "actual,model_feedforward")
+    code, out = invoke(
+        "run", str(demo_mcap), "--out", str(run_dir), "-s", "actual,model_feedforward"
+    )
     assert code == 0, out
     assert "model_feedforward" in out and "RMS perceived error" in out
     assert sorted(p.name for p in (run_dir / "schemes").iterdir()) == [
@@ -105,8 +107,13 @@ def test_run_then_report_then_replay_reuses_results(tmp_path: Path, demo_mcap: P
     assert code == 0, out
     assert (tmp_path / "r.html").stat().st_size > 10_000
     code, out = invoke(
-        str(demo_mcap), "--out", str(run_dir), "-s", "actual,model_feedforward",
-        "--save-rrd", str(tmp_path / "s.rrd"),
+        str(demo_mcap),
+        "--out",
+        str(run_dir),
+        "-s",
+        "actual,model_feedforward",
+        "--save-rrd",
+        str(tmp_path / "s.rrd"),
     )
     assert code == 0, out
     assert "reusing" in out
@@ -145,7 +152,10 @@ def test_readme_demo_command_really_runs(tmp_path: Path) -> None:
     env = {**os.environ, "RERUN_ANALYTICS": "false"}
     proc = subprocess.run(
         ["make", "-s", "-C", str(ROOT), "demo", f"OUT={out}", f"PYTHON={sys.executable}"],
-        capture_output=True, text=True, env=env, timeout=600,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     for name in ("demo.mcap", "demo.rrd", "report.html", "results/run.json"):
@@ -167,14 +177,22 @@ def test_readme_mapping_example_imports_a_csv(tmp_path: Path) -> None:
     t = np.arange(0, 2.0, 0.01)
     cols = {
         "Time": t,
-        "Car.ax": 0.1 + 0 * t, "Car.ay": 0.5 * np.sin(t), "Car.az": 0 * t,
-        "Car.roll": 2.0 + 0 * t, "Car.pitch": 0 * t,
-        "Platform.ax": 0 * t, "Platform.ay": 0.2 + 0 * t, "Platform.az": 0 * t,
-        "Platform.roll": 0.01 + 0 * t, "Platform.pitch": 0 * t, "Car.v": 36.0 + 0 * t,
+        "Car.ax": 0.1 + 0 * t,
+        "Car.ay": 0.5 * np.sin(t),
+        "Car.az": 0 * t,
+        "Car.roll": 2.0 + 0 * t,
+        "Car.pitch": 0 * t,
+        "Platform.ax": 0 * t,
+        "Platform.ay": 0.2 + 0 * t,
+        "Platform.az": 0 * t,
+        "Platform.roll": 0.01 + 0 * t,
+        "Platform.pitch": 0 * t,
+        "Car.v": 36.0 + 0 * t,
     }
     csv = tmp_path / "rig.csv"
     csv.write_text(
-        ",".join(cols) + "\n"
+        ",".join(cols)
+        + "\n"
         + "\n".join(",".join(f"{v[i]:.9g}" for v in cols.values()) for i in range(len(t)))
     )
     session = load_session(csv, mapping=mapping, rate_hz=100.0)
