@@ -579,7 +579,8 @@ class McapReader(Reader):
         msgs = 0
         for buf, sl, lt, vals, doff, dlen in self._batches(slots, want_json=True):
             msgs += sl.size
-            # rows come grouped by slot: each topic is one contiguous block (views, no copy)
+            # rows come grouped by slot: each topic is one contiguous block; copied out so
+            # the chunk's matrix (sized for the widest topic) is freed now, not at the end
             bounds = np.searchsorted(sl, np.arange(len(topics) + 1))
             for i, tp in enumerate(topics):
                 lo, hi = int(bounds[i]), int(bounds[i + 1])
@@ -587,7 +588,7 @@ class McapReader(Reader):
                     continue
                 if tp.json:
                     tp.times.append(lt[lo:hi])
-                    tp.values.append(vals[: len(tp.paths), lo:hi])
+                    tp.values.append(vals[: len(tp.paths), lo:hi].copy())
                 else:
                     self._decode_python(tp, buf, np.arange(lo, hi), lt, doff, dlen)
         out: dict[str, RawChannel] = {}
