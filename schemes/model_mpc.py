@@ -162,7 +162,7 @@ class MpcSolveStats:
     solver: str
     steps: int
     qp_steps: int
-    """Steps handed to a QP solver (the others were solved in closed form)."""
+    """Steps handed to DAQP or OSQP (the others: closed form or the compiled active set)."""
     deadline_s: float
     median_s: float
     p99_s: float
