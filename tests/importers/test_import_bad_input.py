@@ -300,8 +300,8 @@ def test_two_gigabyte_file_streams_in_bounded_memory(tmp_path: Path) -> None:
     """A 2 GiB MCAP imports with peak memory far below the file size (streamed by chunk).
 
     Messages carry a 1 KiB padding string (a log with bulky fields we do not import), so the
-    file is 2 GiB while the session is ~1.9 M messages; measured in a subprocess from its
-    VmHWM so the test's own allocations do not count.
+    file is 2 GiB while the session is ~1.5 M messages; memory is measured in a subprocess
+    from its VmHWM (reset after imports) so the test's own allocations do not count.
     """
     import subprocess
     import sys
@@ -337,16 +337,27 @@ def test_two_gigabyte_file_streams_in_bounded_memory(tmp_path: Path) -> None:
         w.finish()
     size = path.stat().st_size
     assert size >= target
+    root = str(Path(__file__).resolve().parents[2])
     code = (
-        f"import sys, json; sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})\n"
-        "import importers\n"
+        f"import sys, json, pathlib, tempfile; sys.path.insert(0, {root!r})\n"
+        "import importers, importers.mcap_file\n"
+        "from tests.importers.writers import write_demo_mcap\n"
+        "with tempfile.TemporaryDirectory() as d:  # warm up imports and the numba cache\n"
+        "    importers.load_session(write_demo_mcap(pathlib.Path(d) / 'w.mcap', 1.0))\n"
+        "rss = lambda k: [int(l.split()[1]) * 1024 for l in open('/proc/self/status') if l.startswith(k)][0]\n"
+        "base = rss('VmRSS')\n"
+        "open('/proc/self/clear_refs', 'w').write('5')  # reset the high-water mark\n"
         f"s = importers.load_session({str(path)!r})\n"
-        "hwm = [int(l.split()[1]) * 1024 for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
-        "print(json.dumps({'rows': s.table.num_rows, 'table': s.table.nbytes, 'hwm': hwm, 'dur': s.duration_s}))\n"
+        "print(json.dumps({'rows': s.table.num_rows, 'table': s.table.nbytes, 'base': base,\n"
+        "                  'hwm': rss('VmHWM'), 'dur': s.duration_s}))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert res["dur"] == pytest.approx(i - 0.001, abs=0.01)
-    # bounded: the whole process (interpreter, libraries, session) stays under a quarter of
-    # the file; the canonical table itself is a few hundred MB at most
-    assert res["hwm"] < size / 4, res
+    grew = res["hwm"] - res["base"]
+    # bounded: what the import adds is a small multiple of the session it builds (raw
+    # channels + resampled columns, as in benchmarks/import.md), not of the 2 GiB file;
+    # holding the file (or its decoded messages) whole would need at least its size.
+    # Measured: +311 MB for a 139 MB table from a 2.15 GB file.
+    assert grew < 3 * res["table"], res
+    assert grew < size / 4, res
