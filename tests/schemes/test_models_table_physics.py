@@ -12,6 +12,7 @@ to the side of the seat that inflates.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 from pathlib import Path
@@ -22,6 +23,7 @@ import scipy.signal
 
 from importers.schema import make_session
 from replay.config import RunConfig
+from schemes.actual import ActualConfig, vi_baseline
 from schemes.models.trunk import simulate_trunk
 from schemes.registry import SCHEME_IDS, run_scheme
 from schemes.world_models import compute_models
@@ -175,3 +177,37 @@ def test_one_g_left_turn_presses_the_right_side_in_every_scheme(left_turn):
             # valve settled (7 s >> tau_lp) and forward(inverse) is exact: delivered = asked
             want = p_star if sid == "haptic_feedforward" else p_ch
             assert delivered == pytest.approx(want, rel=1e-9), sid
+
+
+def test_vi_seat_pan_pair_follows_the_vertical_axis():
+    """Seat pan (7, 8) with a non-zero gain: f_z = -a_z/g through the 5 Hz design run at 1 kHz.
+
+    The default seat gain is 0, so the other VI tests never see the vertical channel; scipy's
+    first-order Butterworth at 25 Hz (5 Hz designed for 200 Hz, run at 1 kHz, MODEL.md) and
+    the pair formula written out here are the reference.
+    """
+    n = 3001
+    t = np.arange(n) / 1000.0
+    az = 4.0 * np.sin(2 * np.pi * 2.0 * t) + 1.5 * np.sin(2 * np.pi * 31.0 * t)
+    ay = -5.0 * np.sin(2 * np.pi * 0.5 * t)
+    ax = np.zeros(n)
+    cfg = dataclasses.replace(ActualConfig(), seat_gain=0.5, seat_offset_bar=0.3, seat_asym=0.2)
+    out = vi_baseline(t, ax, ay, az, cfg)
+
+    def lowpass(x, fc):
+        b, a = scipy.signal.butter(1, fc, fs=1000.0)
+        return np.clip(scipy.signal.lfilter(b, a, x), -5.0, 5.0)
+
+    fz = lowpass(-az / G, 25.0)
+    fy = lowpass(-ay / G, 3.5)
+    base = 0.3 + 1.4 * 0.5 * np.sign(fz) * np.abs(fz) ** 1.1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ang = np.where((fz == 0) & (fy == 0), 0.0, np.arctan(fy / np.abs(fz)))
+    skew = base * 0.2 * (2 / np.pi) * ang
+    # same filters, coefficients from two formulas: round-off (1e-12 relative) with margin
+    for side, want in (("left", base + skew), ("right", base - skew)):
+        np.testing.assert_allclose(
+            out[f"pc_seat_{side}"], np.clip(want, 0.0, 1.5) * BAR, rtol=1e-9, atol=1e-6
+        )
+    # the 31 Hz component really distinguishes 25 Hz from the other axes' cut-offs
+    assert np.abs(lowpass(-az / G, 20.0) - fz).max() > 1e-3
