@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 FLOOR_MSG_S = 1e6
 FLOOR_MEM_X = 3.0
+ISSUE_REFERENCE_MSG_S = 130e3  # the pure-Python mcap reader, as measured in issue #3
 
 
 def write_session(path: Path, minutes: float) -> tuple[int, float]:
@@ -221,6 +222,9 @@ def main() -> None:
     ref_cpu_rate = ref["messages"] / ref["cpu"]
     load_avg = os.getloadavg()
     mem_x = (load["peak_rss"] - load["base_rss"]) / load["table_bytes"]
+    # the issue measured the reference at ~130 k msg/s; the ratio says how fast this machine
+    # (and its sharing) ran the same pure-Python loop here
+    speed = ISSUE_REFERENCE_MSG_S / ref_rate
     rows = [
         ("messages in the file", f"{n:,}", ""),
         ("file size", f"{size / 1e6:.0f} MB (zstd chunks)", ""),
@@ -238,6 +242,12 @@ def main() -> None:
             "reference: mcap iter_messages + json.loads",
             f"{ref_rate / 1e6:.3f} M msg/s",
             f"per CPU-s {ref_cpu_rate / 1e6:.3f} M; columnar {dec_rate / ref_rate:.1f}x faster (wall)",
+        ),
+        (
+            "columnar decode scaled to the issue's machine",
+            f"{dec_rate * speed / 1e6:.2f} M msg/s",
+            f"reference here {ref_rate / 1e3:.0f} k msg/s vs {ISSUE_REFERENCE_MSG_S / 1e3:.0f} k in the "
+            f"issue: x{speed:.2f} (an estimate, not a measurement)",
         ),
         (
             "load_session wall time (decode + resample + validate)",
@@ -282,6 +292,12 @@ def main() -> None:
         "| measure | value | note |",
         "|---|---|---|",
         *[f"| {a} | {b} | {c} |" for a, b, c in rows],
+        "",
+        "Two worker threads decompress and decode chunks (zstandard and the numba kernels "
+        "release the GIL); on a machine whose cores are busy with other jobs they run about as "
+        "fast as one, which is why wall-clock and per-CPU-second rates are both given. The "
+        "JSON payloads here are `json.dumps` output (17 significant digits); the demo writer's "
+        "`%.9g` numbers decode faster.",
         "",
         "Peak memory is the process's RSS high-water mark (`/proc/self/status` VmHWM, reset "
         "before the call) minus its RSS after imports and a warm-up import; it includes the "

@@ -144,9 +144,6 @@ def _registry() -> list[type[Reader]]:
     return [McapReader, ParquetReader, MdfReader, MatReader, CsvReader]
 
 
-READERS: dict[str, type[Reader]] = {}
-
-
 def open_reader(
     path: Path | str, *, time_source: str = "log_time", recover: bool = False
 ) -> Reader:
