@@ -107,3 +107,19 @@ def test_empty_file_is_refused(fmt: str, tmp_path: Path) -> None:
     empty.write_bytes(b"")
     with pytest.raises(SessionError, match="empty"):
         load_session(empty)
+
+
+@pytest.mark.parametrize(
+    ("compression", "chunked"), [("lz4", True), ("none", True), ("none", False)]
+)
+def test_mcap_layouts(compression: str, chunked: bool, tmp_path: Path) -> None:
+    """lz4 and uncompressed chunks, and messages outside any chunk, decode the same."""
+    ref = load_session(W.write_demo_mcap(tmp_path / "ref.mcap", duration_s=1.0))
+    path = W.write_demo_mcap(
+        tmp_path / "x.mcap", duration_s=1.0, compression=compression, chunked=chunked
+    )
+    s = load_session(path)
+    assert s.table.column_names == ref.table.column_names
+    for name in s.table.column_names:
+        # the same messages in another container: bit-identical columns
+        np.testing.assert_array_equal(s.column(name), ref.column(name), err_msg=name)

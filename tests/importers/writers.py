@@ -96,6 +96,7 @@ def write_demo_mcap(
     compression: str = "zstd",
     chunk_size: int = 256 * 1024,
     mutate=None,
+    chunked: bool = True,
 ) -> Path:
     """An MCAP in the demo layout of docs/ARCHITECTURE.md written with the ``mcap`` Writer.
 
@@ -106,7 +107,7 @@ def write_demo_mcap(
 
     comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
     with open(path, "wb") as fh:
-        w = Writer(fh, chunk_size=chunk_size, compression=comp[compression])
+        w = Writer(fh, chunk_size=chunk_size, compression=comp[compression], use_chunking=chunked)
         w.start(profile="", library="asreplay-tests")
         ids = {}
         for topic, name in (
