@@ -240,6 +240,29 @@ def _run_schemes(
     return out
 
 
+def _vi_rate_notes(ids: list[str], session: Session, config: RunConfig) -> list[str]:
+    """Say what the VI baseline's filters do when the session is not at 1 kHz.
+
+    Its coefficients are designed at ``filter_design_rate_hz`` and applied at every sample (as
+    the 2018 model ran them every 1 ms), so the physical cut-offs scale with the session rate.
+    """
+    cfg = config.actual
+    rate = float(session.rate_hz)
+    if not ({"actual", "actual_enhanced"} & set(ids)) or cfg.filter_design_rate_hz <= 0:
+        return []
+    if abs(rate - 1000.0) <= 1e-6 * rate:
+        return []
+    scale = rate / cfg.filter_design_rate_hz
+    return [
+        f"the VI baseline's low-pass filters are designed at {cfg.filter_design_rate_hz:g} Hz "
+        f"and run at every sample: at this session's {rate:g} Hz they act as "
+        f"{cfg.cutoff_lat_hz * scale:.3g}/{cfg.cutoff_lon_hz * scale:.3g}/"
+        f"{cfg.cutoff_vert_hz * scale:.3g} Hz (lateral/longitudinal/vertical), not the 2018 "
+        "model's 3.5/20/25 Hz at 1 kHz; set [session] rate_hz = 1000 to reproduce it, or "
+        "[actual] filter_design_rate_hz = 0 to design at the session rate"
+    ]
+
+
 def run_results(
     session: Session,
     config: RunConfig | None = None,
@@ -303,6 +326,7 @@ def run_results(
             "metadata": session.metadata,
         },
     }
+    notes.extend(_vi_rate_notes(ids, session, config))
     results.turns = _turns_and_metrics(results, config, timer, notes)
     results.run_info["summary"] = {
         "platform_only": {"rms_error_pa": _baseline_rms(models)},

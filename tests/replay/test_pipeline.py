@@ -319,3 +319,22 @@ def test_progress_stages_and_thread_independence(tmp_path, session_file):
     for sid in SCHEME_IDS:
         assert _same(_solve_free(single.schemes[sid]), _solve_free(res.schemes[sid])), sid
     assert _same(single.models, res.models)
+
+
+def test_vi_filters_at_another_session_rate_are_explained() -> None:
+    """At 500 Hz the 200 Hz-designed VI filters act at 2.5x the design cut-offs: say so."""
+    import numpy as np
+
+    from importers.schema import REQUIRED, make_session
+    from replay.pipeline import run_results
+
+    t = np.arange(0, 2.0, 0.002)
+    cols = {"t": t, **{c: np.zeros_like(t) for c in REQUIRED}}
+    res = run_results(make_session(cols), schemes=["actual"])
+    notes = res.run_info["notes"]
+    assert any("act as 1.75/10/12.5 Hz" in n for n in notes), notes
+    t1k = np.arange(0, 2.0, 0.001)
+    res1k = run_results(
+        make_session({"t": t1k, **{c: np.zeros_like(t1k) for c in REQUIRED}}), schemes=["actual"]
+    )
+    assert not any("VI baseline" in n for n in res1k.run_info["notes"])
