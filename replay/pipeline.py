@@ -532,7 +532,7 @@ def summary_rows(results: RunResults) -> list[dict[str, Any]]:
     """One row per scheme (the passive seat first) for the CLI's summary table.
 
     Keys: ``scheme``, ``RMS perceived error [kPa]`` (vs the chassis reference W_hp p'_ch),
-    ``peak pc [bar]``, ``time saturated [s]``, ``MPC solve p99 [ms]`` (NaN when not an MPC).
+    ``peak pc [bar]``, ``time saturated [s]``, ``MPC solve p99 [µs]`` (NaN when not an MPC).
     """
     rows = [
         {
@@ -540,7 +540,7 @@ def summary_rows(results: RunResults) -> list[dict[str, Any]]:
             "RMS perceived error [kPa]": _baseline_rms(results.models) / 1e3,
             "peak pc [bar]": math.nan,
             "time saturated [s]": math.nan,
-            "MPC solve p99 [ms]": math.nan,
+            "MPC solve p99 [µs]": math.nan,
         }
     ]
     for sid, table in results.schemes.items():
@@ -551,7 +551,7 @@ def summary_rows(results: RunResults) -> list[dict[str, Any]]:
                 "RMS perceived error [kPa]": s["rms_error_pa"] / 1e3,
                 "peak pc [bar]": s["peak_pc_pa"] / 1e5,
                 "time saturated [s]": s["time_saturated_s"],
-                "MPC solve p99 [ms]": s["solve_time"]["p99_s"] * 1e3,
+                "MPC solve p99 [µs]": s["solve_time"]["p99_s"] * 1e6,
             }
         )
     return rows

@@ -114,7 +114,7 @@ def test_run_results_in_memory_summary():
     assert rows[0]["scheme"].startswith("platform_only")
     assert [r["scheme"] for r in rows[1:]] == list(SCHEME_IDS)
     assert rows[1]["peak pc [bar]"] == pytest.approx(info["summary"]["actual"]["peak_pc_pa"] / 1e5)
-    assert np.isnan(rows[1]["MPC solve p99 [ms]"]) and rows[6]["MPC solve p99 [ms]"] > 0
+    assert np.isnan(rows[1]["MPC solve p99 [µs]"]) and rows[6]["MPC solve p99 [µs]"] > 0
 
 
 def test_run_session_writes_everything(tmp_path, session_file):
