@@ -8,6 +8,7 @@ platform if the log has none, validate, attach the metadata.
 from __future__ import annotations
 
 import hashlib
+import threading
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,13 +28,47 @@ CHASSIS = tuple(c for c in REQUIRED if c.startswith("chassis_"))
 _LIST_LIMIT = 80
 
 
-def file_sha256(path: Path | str, block: int = 1 << 20) -> str:
-    """SHA-256 of a file, hex, read in 1 MiB blocks (bounded memory for any size)."""
+def file_sha256(path: Path | str, block: int = 1 << 20, stop: threading.Event | None = None) -> str:
+    """SHA-256 of a file, hex, read in 1 MiB blocks (bounded memory for any size).
+
+    ``stop`` (set by another thread) abandons the work early; the result is then meaningless.
+    """
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while chunk := fh.read(block):
-            h.update(chunk)
+    try:
+        with open(path, "rb") as fh:
+            while chunk := fh.read(block):
+                h.update(chunk)
+                if stop is not None and stop.is_set():
+                    break
+    except OSError as exc:
+        raise SessionError(f"cannot read {path}: {exc.strerror or exc}") from None
     return h.hexdigest()
+
+
+class _BackgroundHash:
+    """The input's SHA-256 computed beside the import (hashlib releases the GIL)."""
+
+    def __init__(self, path: Path) -> None:
+        self._stop = threading.Event()
+        self._result: list[str | BaseException] = []
+        self._thread = threading.Thread(target=self._run, args=(path,), daemon=True)
+        self._thread.start()
+
+    def _run(self, path: Path) -> None:
+        try:
+            self._result.append(file_sha256(path, stop=self._stop))
+        except BaseException as exc:  # re-raised in the caller's thread by result()
+            self._result.append(exc)
+
+    def result(self) -> str:
+        self._thread.join()
+        value = self._result[0]
+        if isinstance(value, BaseException):
+            raise value
+        return value
+
+    def cancel(self) -> None:
+        self._stop.set()
 
 
 def _names(channels: list[ChannelInfo]) -> str:
@@ -134,6 +169,23 @@ def load_session(
     """
     path = Path(path)
     reader = open_reader(path, time_source=time_source, recover=recover)
+    sha = _BackgroundHash(path)
+    try:
+        return _load(path, reader, sha, mapping, rate_hz, time_source, allow_gaps, max_gap_s)
+    finally:
+        sha.cancel()  # a no-op once the hash is done; stops the thread on an error
+
+
+def _load(
+    path: Path,
+    reader: Reader,
+    sha: _BackgroundHash,
+    mapping: M.Mapping | str | Path | None,
+    rate_hz: float,
+    time_source: str,
+    allow_gaps: bool,
+    max_gap_s: float,
+) -> Session:
     where = str(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -204,7 +256,7 @@ def load_session(
     meta: dict[str, Any] = {
         "source": str(path.resolve()),
         "source_name": path.name,
-        "sha256": file_sha256(path),
+        "sha256": sha.result(),
         "size_bytes": path.stat().st_size,
         "format": reader.format,
         "mapping": m.to_dict(),

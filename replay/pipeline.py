@@ -13,7 +13,6 @@ passes ``replay.ui.TerminalUI``, which draws a rich bar per stage on a terminal)
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import importlib.metadata
 import json
 import math
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from importers import file_sha256
 from importers.schema import Session
 from replay.config import RunConfig, config_hash, config_to_dict
 from replay.errors import InputError, OutputError
@@ -67,18 +67,6 @@ def versions() -> dict[str, str]:
         except importlib.metadata.PackageNotFoundError:
             out[key] = "not installed"
     return out
-
-
-def file_sha256(path: str | Path) -> str:
-    """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks."""
-    h = hashlib.sha256()
-    try:
-        with open(path, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
-    except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
-    return h.hexdigest()
 
 
 def _release_memory() -> None:
@@ -421,13 +409,11 @@ def run_session(
     _check_replaceable(Path(out_dir))
     prog = ensure(progress)
     t0 = time.perf_counter()
-    # the input hash (hashlib releases the GIL) runs beside the import
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        sha_job = pool.submit(file_sha256, session_path)
-        with prog.stage("import", total=1) as bar:
-            session = _import(session_path, config, mapping)
-            bar.advance(1)
-        sha = sha_job.result()
+    with prog.stage("import", total=1) as bar:
+        session = _import(session_path, config, mapping)
+        bar.advance(1)
+    # the importer hashes the input beside its decoding
+    sha = str(session.metadata["sha256"])
     _release_memory()
     t_import = time.perf_counter() - t0
     rss_import = _peak_rss_mb()

@@ -189,3 +189,15 @@ def test_written_session_reimports_identically(tmp_path: Path) -> None:
         # same clock (k / rate) and samples on it: bit-identical
         np.testing.assert_array_equal(again.column(name), first.column(name), err_msg=name)
     assert again.metadata["reader"]["previous_import"]["sha256"] == first.metadata["sha256"]
+
+
+def test_session_hash_is_the_file_sha256(tmp_path) -> None:
+    """The importer's background hash equals hashlib's over the whole file."""
+    import hashlib
+
+    from importers import load_session
+    from importers.synth import write_demo_session
+
+    path = write_demo_session(tmp_path / "d.mcap", duration_s=3.0)
+    session = load_session(path)
+    assert session.metadata["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
