@@ -176,6 +176,33 @@ def load_session(
         sha.cancel()  # a no-op once the hash is done; stops the thread on an error
 
 
+# Simulator logs are sampled at tens of Hz at the very least; a clock this slow is a time
+# column in the wrong unit (milliseconds read as seconds), not a log worth resampling.
+MAX_TIME_STEP_S = 0.25
+
+
+def _check_time_step(raw: dict[str, Any], where: str, column: str | None, unit: str) -> None:
+    """Refuse a time axis whose median step is longer than :data:`MAX_TIME_STEP_S`.
+
+    The fastest channel decides (an MCAP has one clock per topic); the first 100 000 steps
+    are enough for the median and keep the check cheap on hour-long logs.
+    """
+    steps: dict[int, float] = {}
+    for rc in raw.values():
+        if id(rc.t) not in steps and rc.t.size > 1:
+            steps[id(rc.t)] = float(np.median(np.diff(rc.t[:100_001])))
+    if not steps:
+        return
+    step = min(steps.values())
+    if step > MAX_TIME_STEP_S:
+        raise SessionError(
+            f"{where}: time column {column!r}: the samples are {step:g} s apart (median), "
+            f"{1.0 / step:.3g} Hz with the time read in {unit!r}: too slow for a simulator log. "
+            "If the time is in milliseconds, say so: a units row with [ms] under the CSV "
+            'header, or unit = "ms" in the [time] table of a mapping (--mapping FILE.toml)'
+        )
+
+
 def _load(
     path: Path,
     reader: Reader,
@@ -206,6 +233,7 @@ def _load(
         scaled: dict[int, np.ndarray] = {}
         for rc in raw.values():
             rc.t = scaled.setdefault(id(rc.t), rc.t * tfac)
+    _check_time_step(raw, where, res.time_column if reader.tabular else time_source, tunit)
     tracks: list[Track] = []
     channel_info: dict[str, Any] = {}
     prefer_file = m.path.startswith("preset:")
