@@ -11,9 +11,10 @@ import functools
 import os
 import signal
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any, TextIO, TypeVar
 
 import typer
 
@@ -60,10 +61,36 @@ MappingOpt = Annotated[
     ),
 ]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars or tables.")]
+RecoverOpt = Annotated[
+    bool,
+    typer.Option(
+        "--recover", help="Read what is readable of a damaged log (\\[session] recover = true)."
+    ),
+]
+AllowGapsOpt = Annotated[
+    bool,
+    typer.Option(
+        "--allow-gaps",
+        help="Bridge gaps in the log by interpolation (\\[session] allow_gaps = true).",
+    ),
+]
 
 
 def _err(message: str) -> None:
     typer.echo(f"asreplay: error: {message}", err=True)
+
+
+def _warn(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: TextIO | None = None,
+    line: str | None = None,
+) -> None:
+    # an importer's warning (platform simulated, file recovered, gaps bridged) is news for the
+    # user, not a Python diagnostic: one line, no source path, shown even with --quiet
+    typer.echo(f"asreplay: warning: {message}", err=True)
 
 
 def handle_errors(fn: F) -> F:
@@ -72,7 +99,9 @@ def handle_errors(fn: F) -> F:
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
-            return fn(*args, **kwargs)
+            with warnings.catch_warnings():
+                warnings.showwarning = _warn
+                return fn(*args, **kwargs)
         except AsreplayError as exc:
             _err(str(exc))
             raise typer.Exit(exc.exit_code) from None
@@ -91,10 +120,23 @@ def _schemes(value: str | None) -> list[str] | None:
     return resolve_scheme_ids([s.strip() for s in value.split(",") if s.strip()])
 
 
-def _config(path: Path | None) -> Any:
-    from replay.config import load_config
+def _config(path: Path | None, *, recover: bool = False, allow_gaps: bool = False) -> Any:
+    """The configuration of ``--config`` (None: defaults), with ``--recover``/``--allow-gaps``
+    set in its ``[session]`` table (so they count in the configuration hash and run.json)."""
+    import dataclasses
 
-    return load_config(path) if path else None
+    from replay.config import RunConfig, load_config
+
+    cfg = load_config(path) if path else None
+    if not (recover or allow_gaps):
+        return cfg
+    base = cfg if cfg is not None else RunConfig()
+    session = dataclasses.replace(
+        base.session,
+        recover=base.session.recover or recover,
+        allow_gaps=base.session.allow_gaps or allow_gaps,
+    )
+    return dataclasses.replace(base, session=session)
 
 
 def _ui(quiet: bool) -> Any:
@@ -137,6 +179,8 @@ def replay_cmd(
     config: ConfigOpt = None,
     schemes: SchemesOpt = None,
     mapping: MappingOpt = None,
+    recover: RecoverOpt = False,
+    allow_gaps: AllowGapsOpt = False,
     quiet: QuietOpt = False,
 ) -> None:
     """Run every scheme on SESSION and show it in Rerun (the default command).
@@ -157,7 +201,7 @@ def replay_cmd(
     replay_session(
         session,
         out_dir=out,
-        config=_config(config),
+        config=_config(config, recover=recover, allow_gaps=allow_gaps),
         schemes=_schemes(schemes),
         mapping=mapping,
         open_rerun=open_rerun,
@@ -200,6 +244,8 @@ def run_cmd(
     config: ConfigOpt = None,
     schemes: SchemesOpt = None,
     mapping: MappingOpt = None,
+    recover: RecoverOpt = False,
+    allow_gaps: AllowGapsOpt = False,
     quiet: QuietOpt = False,
 ) -> None:
     """Run the models and every control scheme over SESSION; write Parquet results to OUT.
@@ -214,7 +260,7 @@ def run_cmd(
     results = run_session(
         session,
         out,
-        config=_config(config),
+        config=_config(config, recover=recover, allow_gaps=allow_gaps),
         schemes=_schemes(schemes),
         mapping=mapping,
         progress=ui,
@@ -233,7 +279,7 @@ def synth_cmd(
     ] = "opening",
     seed: Annotated[int, typer.Option(help="Random seed (same seed, same file).")] = 0,
     duration: Annotated[
-        float | None, typer.Option(help="Duration [s]; laps repeat (default: the track once).")
+        float | None, typer.Option(help="Duration \\[s]; laps repeat (default: the track once).")
     ] = None,
 ) -> None:
     """Write a synthetic, deterministic simulator session as MCAP.

@@ -68,11 +68,12 @@ class TerminalUI:
 
     def notice(self, message: str) -> None:
         if not self.quiet:
-            self.err.print(f"[yellow]note:[/yellow] {message}")
+            # messages carry paths and [table].key names: never read them as rich markup
+            self.err.print(f"[yellow]note:[/yellow] {escape(message)}")
 
     def info(self, message: str) -> None:
         if not self.quiet:
-            self.out.print(message)
+            self.out.print(escape(message))
 
     def summary(self, results: Any, out_dir: Path | None = None) -> None:
         """The per-scheme summary table (from ``replay.pipeline.summary_rows``)."""
