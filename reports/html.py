@@ -423,6 +423,34 @@ def _field_meta(cfg: Any, dotted: str) -> tuple[str, str, Any]:
     return "", "", None
 
 
+def session_caveats(run: RunResults) -> list[str]:
+    """What the reader must know before the numbers: the session is not all the simulator
+    recorded (platform simulated by the washout, a damaged file recovered, gaps bridged).
+
+    From the session metadata the importer wrote: ``platform_simulated`` in words, then every
+    import warning (the importer's own platform note is not repeated).
+    """
+    meta = run.session.metadata or {}
+    out = []
+    if meta.get("platform_simulated"):
+        out.append(
+            "The log has no platform channels: the platform motion was simulated by asreplay's "
+            "built-in classical washout. The platform-only baseline and every cueing-world value "
+            "are that model's, not what the simulator did."
+        )
+    for w in meta.get("warnings") or []:
+        if not (meta.get("platform_simulated") and "platform is simulated" in str(w)):
+            out.append(str(w))
+    return out
+
+
+def _caveats_html(items: Sequence[str]) -> str:
+    if not items:
+        return ""
+    lis = "".join(f"<li>{_esc(x)}</li>" for x in items)
+    return f'<div class="caveats"><b>Read this first</b><ul>{lis}</ul></div>'
+
+
 def _what_was_run(run: RunResults, label: str | None = None) -> str:
     info = run.run_info
     cfg, turn_cfg, metrics_cfg, note = _configs(run)
@@ -821,7 +849,8 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
         else "No scheme was run."
     )
     body = [
-        f'<section><h2>Summary</h2><p>{headline}</p><p class="note">{len(turns)} turn occurrence(s), '
+        f"<section><h2>Summary</h2>{_caveats_html(session_caveats(run))}"
+        f'<p>{headline}</p><p class="note">{len(turns)} turn occurrence(s), '
         f"{len({tr['turn_id'] for tr in turns})} distinct corner(s); ranking by "
         f"<code>{_esc(metrics_cfg.rank_metric)}</code>.</p></section>",
         f'<section id="ranking"><h2>Ranking of schemes</h2>{_ranking_table(ranking)}</section>',
@@ -1146,7 +1175,15 @@ def compare_report_html(
             f"<b>{letters[j]}</b> = {_esc(lab)}"
             for j, lab in enumerate(labels)
         )
-        + "</p></section>",
+        + "</p>"
+        + _caveats_html(
+            [
+                f"{lab}: {c[0].lower()}{c[1:]}"
+                for r, lab in zip(runs, labels, strict=True)
+                for c in session_caveats(r)
+            ]
+        )
+        + "</section>",
         f'<section id="overall"><h2>Overall</h2>{_table(overall_headers, overall_rows)}</section>',
         f'<section id="turns"><h2>Per turn, aligned</h2><div class="scroll" id="turn-table">{_table(turn_headers, turn_rows, left=len(labels) + 2)}</div></section>',
         '<section id="aligned"><h2>The same turn in each run</h2><div class="controls"><label>turn <select id="cmp-turn">',
