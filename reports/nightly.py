@@ -32,6 +32,7 @@ import math
 import multiprocessing as mp
 import os
 import traceback
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -282,15 +283,19 @@ def _run_one(
         from reports.turns import match_corners
 
         s = config.session
-        session = load_session(
-            p,
-            mapping=s.mapping or None,
-            rate_hz=s.rate_hz,
-            time_source=s.time_source,
-            recover=s.recover,
-            allow_gaps=s.allow_gaps,
-            max_gap_s=s.max_gap_s,
-        )
+        with warnings.catch_warnings():
+            # in a worker they would reach nobody; the metadata keeps them and they go back
+            # with the result, as notices of the caller's progress
+            warnings.simplefilter("ignore", UserWarning)
+            session = load_session(
+                p,
+                mapping=s.mapping or None,
+                rate_hz=s.rate_hz,
+                time_source=s.time_source,
+                recover=s.recover,
+                allow_gaps=s.allow_gaps,
+                max_gap_s=s.max_gap_s,
+            )
         results = run_results(session, config)
         track = track_key(session)
         if track is not None and results.turns is not None and results.turns.num_rows:
@@ -314,6 +319,7 @@ def _run_one(
             if metrics.num_rows
             else 0,
             "best": ranking[0]["scheme"] if ranking and ranking[0].get("rank") == 1 else "",
+            "warnings": [str(w) for w in session.metadata.get("warnings") or []],
         }
     except AsreplayError as exc:
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
@@ -720,6 +726,8 @@ def _finish(
         )
         prog.notice(f"{s.path.name}: {s.error}")
         return
+    for text in result.get("warnings") or []:
+        prog.notice(f"{s.path.name}: {text}")
     s.report = Path(result["report"])
     s.n_turns = int(result["n_turns"])
     s.best = str(result.get("best", ""))
