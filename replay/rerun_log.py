@@ -999,6 +999,12 @@ def _about(plan: _Plan, track_top: float | None, n_turns: int) -> str:
         f"- Session: `{source}`, {plan.duration_s:.1f} s at {plan.rate_hz:.0f} Hz.",
         f"- Schemes: {', '.join(res.schemes)}; 3D seat shows **{plan.seat_scheme}**.",
     ]
+    if meta.get("platform_simulated"):
+        lines.append(
+            "- **Platform simulated**: the log has no platform channels, so the cueing world "
+            "(platform motion, cueing trunk, platform-only baseline) is asreplay's built-in "
+            "classical washout, not what the simulator did."
+        )
     if plan.bucket > 1:
         lines.append(
             f"- **Decimated**: longer than {_minutes(plan.max_full_rate_s)}, so every series keeps "
