@@ -441,6 +441,16 @@ def session_caveats(run: RunResults) -> list[str]:
     for w in meta.get("warnings") or []:
         if not (meta.get("platform_simulated") and "platform is simulated" in str(w)):
             out.append(str(w))
+    gaps = [g for g in meta.get("gaps") or [] if isinstance(g, dict)]
+    if gaps:
+        worst = max(gaps, key=lambda g: float(g.get("duration_s", 0.0)))
+        spans = {(g.get("start_s"), g.get("end_s")) for g in gaps}
+        out.append(
+            f"{len(spans)} gap(s) in the log were bridged by interpolation "
+            f"({len(gaps)} channel gap(s) in all); the longest: {worst.get('channel')} "
+            f"{float(worst.get('duration_s', 0.0)):.3f} s from t = "
+            f"{float(worst.get('start_s', 0.0)):.3f} s. Values there are straight lines."
+        )
     return out
 
 

@@ -40,6 +40,17 @@ def test_simulated_platform_and_import_warnings_lead_the_summary(tmp_path: Path)
     assert summary.count("simulated") == 1
 
 
+def test_bridged_gaps_are_said(tmp_path: Path) -> None:
+    run = make_run()
+    gap = {"duration_s": 0.41, "start_s": 0.895, "end_s": 1.305, "sample": 179}
+    run.session.metadata["gaps"] = [
+        {**gap, "channel": c, "source": c} for c in ("chassis_ax", "chassis_ay")
+    ]
+    summary = _summary(write_session_report(run, tmp_path / "r.html").read_text())
+    assert "1 gap(s) in the log were bridged by interpolation (2 channel gap(s) in all)" in summary
+    assert "chassis_ax 0.410 s from t = 0.895 s" in summary
+
+
 def test_a_clean_session_has_no_caveats(tmp_path: Path) -> None:
     summary = _summary(write_session_report(make_run(), tmp_path / "r.html").read_text())
     assert 'class="caveats"' not in summary
