@@ -176,6 +176,19 @@ def load_session(
         sha.cancel()  # a no-op once the hash is done; stops the thread on an error
 
 
+def _file_time_unit(reader: Reader, column: str | None) -> str | None:
+    """The unit the file stores for its time column, when it is a known time unit."""
+    if not reader.tabular or column is None:
+        return None
+    unit = next((c.unit for c in reader.channels() if c.name == column), None)
+    if not unit:
+        return None
+    try:
+        return unit if U.dimension(unit) == "time" else None
+    except SessionError:
+        return None
+
+
 # Simulator logs are sampled at tens of Hz at the very least; a clock this slow is a time
 # column in the wrong unit (milliseconds read as seconds), not a log worth resampling.
 MAX_TIME_STEP_S = 0.25
@@ -228,6 +241,12 @@ def _load(
     for text in reader.warnings:
         warnings.warn(f"{path}: {text}", UserWarning, stacklevel=2)
     tunit = m.time_unit or reader.time_unit or "s"
+    # the time column follows the channels' rule (mapping.apply): a time unit stored in the
+    # file (a CSV units row) wins over a built-in preset's default and fills in for a mapping
+    # that names none; a stored unit that is not a time unit is left out as before
+    file_tunit = _file_time_unit(reader, res.time_column)
+    if file_tunit and (m.path.startswith("preset:") or not m.time_unit):
+        tunit = file_tunit
     tfac = U.factor(tunit, "time", where=f"{where}: time column: ")
     if tfac != 1.0:
         scaled: dict[int, np.ndarray] = {}

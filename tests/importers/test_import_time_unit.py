@@ -48,6 +48,25 @@ def test_time_in_milliseconds_with_its_unit_imports(tmp_path: Path) -> None:
     np.testing.assert_allclose(s.column("chassis_ay"), ref.column("chassis_ay"), rtol=1e-12)
 
 
+def test_a_units_row_in_ms_is_honoured_over_the_preset_default(tmp_path: Path) -> None:
+    # the canonical preset says seconds, but a unit stored in the file wins over a preset's
+    # default, for the time column as for every channel (README, importers.mapping.apply)
+    cols = W.canonical_columns(duration_s=2.0, rate_hz=500.0)
+    ref = load_session(W.write_csv(tmp_path / "s.csv", cols), rate_hz=500.0)
+    names = list(cols)
+    rows = [",".join(names), ",".join("[ms]" if n == "t" else "[]" for n in names)]
+    rows += [
+        ",".join(repr(float(cols[n][i] * (1000.0 if n == "t" else 1.0))) for n in names)
+        for i in range(cols["t"].size)
+    ]
+    path = tmp_path / "units.csv"
+    path.write_text("\n".join(rows) + "\n")
+    s = load_session(path, rate_hz=500.0)
+    assert s.metadata["time_unit"] == "ms"
+    np.testing.assert_allclose(s.t, ref.t, rtol=0, atol=1e-12)  # ms * 1e-3: 1 ulp
+    np.testing.assert_allclose(s.column("chassis_ay"), ref.column("chassis_ay"), rtol=1e-12)
+
+
 def test_a_slow_but_plausible_log_still_imports(tmp_path: Path) -> None:
     # 20 Hz (50 ms steps) is slow for a simulator but a real export rate: not refused
     cols = W.canonical_columns(duration_s=5.0, rate_hz=20.0)
