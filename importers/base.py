@@ -114,8 +114,9 @@ class Reader(ABC):
         if column is None:
             by_key = {normalize_name(n): n for n in names}
             for cand in TIME_NAMES:
-                if cand in by_key:
-                    column = by_key[cand]
+                # keys are normalized names: "time.time" is "time_time" there
+                if normalize_name(cand) in by_key:
+                    column = by_key[normalize_name(cand)]
                     break
             if column is None:
                 raise SessionError(

@@ -72,3 +72,20 @@ def test_a_slow_but_plausible_log_still_imports(tmp_path: Path) -> None:
     cols = W.canonical_columns(duration_s=5.0, rate_hz=20.0)
     s = load_session(W.write_csv(tmp_path / "slow.csv", cols), rate_hz=20.0)
     assert s.duration_s == pytest.approx(5.0, abs=1e-12)
+
+
+def test_inspect_finds_a_dotted_vi_grade_time_column(tmp_path: Path) -> None:
+    # VI-grade exports name the time "time.TIME"; inspect looked for it un-normalized, said
+    # "no time column found" and showed no rate or duration for any channel
+    from importers import inspect_session
+
+    t = np.arange(201) / 100.0
+    path = tmp_path / "vi.csv"
+    path.write_text(
+        "time.TIME;chassis_accelerations.lateral\n" + "".join(f"{x:.2f};{0.1 * x:.3f}\n" for x in t)
+    )
+    ins = inspect_session(path)
+    assert not [n for n in ins.notes if "no time column" in n]
+    assert ins.duration_s == pytest.approx(2.0, abs=1e-12)
+    # 200 intervals over 2 s
+    assert [c.rate_hz for c in ins.channels] == pytest.approx([100.0, 100.0], rel=1e-12)
