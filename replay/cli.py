@@ -18,7 +18,7 @@ from typing import Annotated, Any, TextIO, TypeVar
 
 import typer
 
-from replay.errors import AsreplayError
+from replay.errors import AsreplayError, ConfigError
 
 app = typer.Typer(
     name="asreplay",
@@ -198,11 +198,19 @@ def replay_cmd(
     if not (open_rerun or save_rrd or serve):
         _err("say where the recording goes: --open-rerun, --save-rrd FILE.rrd or --serve")
         raise typer.Exit(2)
+    ids = _schemes(schemes)
+    if seat_scheme is not None:
+        # checked before a run that may take minutes (a run folder's schemes are checked later)
+        from schemes.registry import resolve_scheme_ids
+
+        resolve_scheme_ids([seat_scheme])
+        if ids is not None and seat_scheme not in ids:
+            raise ConfigError(f"--seat-scheme {seat_scheme} is not among --schemes {','.join(ids)}")
     replay_session(
         session,
         out_dir=out,
         config=_config(config, recover=recover, allow_gaps=allow_gaps),
-        schemes=_schemes(schemes),
+        schemes=ids,
         mapping=mapping,
         open_rerun=open_rerun,
         save_rrd=save_rrd,
@@ -317,6 +325,10 @@ def import_cmd(
     """
     from replay.commands import import_to_parquet
 
+    if time_source not in ("log_time", "header"):
+        raise ConfigError(f"--time-source must be log_time or header, not {time_source!r}")
+    if not rate > 0:
+        raise ConfigError(f"--rate must be a positive sample rate [Hz], not {rate!r}")
     path = import_to_parquet(
         session,
         out,

@@ -107,3 +107,36 @@ def test_terminal_messages_keep_brackets_of_paths() -> None:
     buf = io.StringIO()
     TerminalUI(stream=buf).info("wrote runs/lap[s].rrd")
     assert "runs/lap[s].rrd" in buf.getvalue()
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--seat-scheme", "actul"], "did you mean 'actual'"),
+        (["-s", "actual", "--seat-scheme", "model_mpc"], "model_mpc"),
+    ],
+)
+def test_a_bad_seat_scheme_is_refused_before_the_run(
+    tmp_path: Path, extra: list[str], needle: str
+) -> None:
+    csv = _vehicle_only_csv(tmp_path / "s.csv")
+    run_dir = tmp_path / "r"
+    code, out, err = invoke(
+        str(csv), "--out", str(run_dir), "--save-rrd", str(tmp_path / "x.rrd"), "-q", *extra
+    )
+    assert code == 2, out + err
+    assert needle in err
+    # refused up front: nothing was run or written
+    assert not run_dir.exists() and not (tmp_path / "x.rrd").exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [(["--time-source", "stamp"], "--time-source"), (["--rate", "0"], "--rate")],
+)
+def test_bad_import_options_are_usage_errors(tmp_path: Path, extra: list[str], needle: str) -> None:
+    csv = _vehicle_only_csv(tmp_path / "s.csv")
+    code, out, err = invoke("import", str(csv), "--out", str(tmp_path / "s.parquet"), *extra)
+    assert code == 2, out + err  # a mistyped option, not a bad log (3)
+    assert needle in err
+    assert not (tmp_path / "s.parquet").exists()
