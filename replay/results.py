@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -118,6 +119,18 @@ def atomic_file(target: Path) -> Iterator[Path]:
         raise
 
 
+def _strict_json(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN: "not applicable") as None, so run.json is
+    JSON every parser reads (``NaN`` is Python's extension, refused by JSON.parse)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict_json(v) for v in obj]
+    return obj
+
+
 def write_run(results: RunResults, out_dir: Path) -> Path:
     """Write ``results`` as a run folder at ``out_dir``, atomically."""
     try:
@@ -130,7 +143,14 @@ def write_run(results: RunResults, out_dir: Path) -> Path:
             if results.turns is not None:
                 write_table(results.turns, tmp / "turns.parquet")
             (tmp / RUN_JSON).write_text(
-                json.dumps(results.run_info, indent=2, sort_keys=True, default=str) + "\n"
+                json.dumps(
+                    _strict_json(results.run_info),
+                    indent=2,
+                    sort_keys=True,
+                    default=str,
+                    allow_nan=False,
+                )
+                + "\n"
             )
     except OSError as exc:
         if isinstance(exc, OutputError):
