@@ -105,7 +105,8 @@ def choose_mapping(
         f"{reader.path}: no built-in mapping matches this file (tried "
         f"{', '.join(r.mapping.name for r in tried)}); closest: {best.mapping.name}, which "
         f"misses {', '.join(f'{c} ({best.missing[c][0]})' for c in CHASSIS if c in best.missing)}. "
-        f"The file has: {_names(listing)}. Write a mapping TOML (see importers/mapping.py)."
+        f"The file has: {_names(listing)}. Write a mapping TOML and give it with "
+        "--mapping FILE.toml (README, 'Importers and mappings')."
     )
 
 
