@@ -17,6 +17,18 @@ from replay.progress import ensure
 from replay.results import RunResults, is_run_dir, load_run
 
 
+def rerun_command() -> str:
+    """How to start the Rerun viewer from this shell: ``rerun`` when it is on PATH, else the
+    viewer installed beside this Python (``make demo`` does not activate the venv)."""
+    import shutil
+    import sys
+
+    if shutil.which("rerun"):
+        return "rerun"
+    beside = Path(sys.executable).parent / "rerun"
+    return str(beside) if beside.exists() else "rerun"
+
+
 def default_run_dir(session_path: Path, config: RunConfig | None = None) -> Path:
     """Where results of ``session_path`` go when no ``--out`` is given: the current folder.
 
@@ -86,7 +98,8 @@ def replay_session(
         size_mb = info.bytes / 1e6
         _info(
             ui,
-            f"wrote {save_rrd} ({size_mb:.1f} MB, {info.entities} entities; open: rerun {save_rrd})",
+            f"wrote {save_rrd} ({size_mb:.1f} MB, {info.entities} entities; "
+            f"open: {rerun_command()} {save_rrd})",
         )
     if open_rerun:
         rerun_log.spawn_viewer(results, seat_scheme=seat_scheme, on_notice=progress.notice)
@@ -128,7 +141,7 @@ def demo(
             [
                 f"session  {demo_session_path(out, track, seed)}",
                 f"results  {Path(out) / 'results'}/ (Parquet, run.json)",
-                f"rerun    {rrd}   (open: rerun {rrd})",
+                f"rerun    {rrd}   (open: {rerun_command()} {rrd})",
                 f"report   {report}",
             ]
         ),

@@ -140,3 +140,19 @@ def test_bad_import_options_are_usage_errors(tmp_path: Path, extra: list[str], n
     assert code == 2, out + err  # a mistyped option, not a bad log (3)
     assert needle in err
     assert not (tmp_path / "s.parquet").exists()
+
+
+def test_the_open_hint_names_a_rerun_that_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    import shutil
+    import sys
+
+    from replay.commands import rerun_command
+
+    venv_rerun = Path(sys.executable).parent / "rerun"
+    # the venv is not activated (make demo): `rerun` alone is not found, say the venv's path
+    monkeypatch.setenv("PATH", "/nonexistent")
+    assert shutil.which("rerun") is None
+    assert rerun_command() == str(venv_rerun)
+    # activated (or rerun installed on PATH): the short name
+    monkeypatch.setenv("PATH", str(venv_rerun.parent))
+    assert rerun_command() == "rerun"
