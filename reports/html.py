@@ -305,6 +305,14 @@ def _kpa(v: float) -> str:
     return "–" if not math.isfinite(v) else f"{v / 1e3:.2f} kPa"
 
 
+def _duration(seconds: float) -> str:
+    """3 significant digits in ns, µs or ms: a closed-form MPC step takes tens of ns."""
+    for scale, unit in ((1e-6, "ns"), (1e-3, "µs")):
+        if abs(seconds) < scale:
+            return f"{seconds / scale * 1e3:.3g} {unit}"
+    return f"{seconds * 1e3:.3g} ms"
+
+
 def _reasons(
     r: dict[str, Any], ranked: list[dict[str, Any]], base: dict[str, Any] | None, metric: str
 ) -> str:
@@ -342,7 +350,7 @@ def _reasons(
         parts.append(f"onset {1e3 * r['onset_delay_s']:.0f} ms after entry")
     if math.isfinite(r["solve_p99_s"]):
         parts.append(
-            f"solve p99 {1e3 * r['solve_p99_s']:.2f} ms, {int(r['missed_deadlines'])} missed deadlines"
+            f"solve p99 {_duration(r['solve_p99_s'])}, {int(r['missed_deadlines'])} missed deadlines"
         )
     return "; ".join(parts)
 
