@@ -37,6 +37,31 @@ app = typer.Typer(
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+
+def _version(value: bool) -> None:
+    if not value:
+        return
+    from replay.pipeline import versions
+
+    v = versions()
+    typer.echo(f"asreplay {v.pop('asreplay')}")
+    for name, ver in v.items():
+        typer.echo(f"{name} {ver}")
+    raise typer.Exit(0)
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", help="Print the versions and exit.", is_eager=True, callback=_version
+        ),
+    ] = False,
+) -> None:
+    """Replay Active Seat control schemes offline over driving-simulator sessions."""
+
+
 ConfigOpt = Annotated[
     Path | None,
     typer.Option(

@@ -156,3 +156,15 @@ def test_the_open_hint_names_a_rerun_that_runs(monkeypatch: pytest.MonkeyPatch) 
     # activated (or rerun installed on PATH): the short name
     monkeypatch.setenv("PATH", str(venv_rerun.parent))
     assert rerun_command() == "rerun"
+
+
+def test_version_names_asreplay_and_what_it_runs_on() -> None:
+    import importlib.metadata
+
+    code, out, _ = invoke("--version")
+    assert code == 0
+    first, *rest = out.splitlines()
+    assert first == f"asreplay {importlib.metadata.version('asreplay')}"
+    # the numerical stack a bug report needs (as run.json records it)
+    assert any(line.startswith("numpy ") for line in rest)
+    assert any(line.startswith("rerun ") for line in rest)
