@@ -142,8 +142,8 @@ def resample(
         raise SessionError(
             f"{where}: channel {g['channel']} ({g['source']}) has a gap of {g['duration_s']:.4f} s "
             f"at sample {g['sample']} (t = {g['start_s']:.6f} .. {g['end_s']:.6f} s), longer than "
-            f"max_gap_s = {max_gap_s} s; {len(gaps)} gap(s) in all (allow_gaps=True to bridge "
-            "them by interpolation)"
+            f"max_gap_s = {max_gap_s} s; {len(gaps)} gap(s) in all (allow_gaps=True / "
+            "--allow-gaps bridges them by interpolation)"
         )
     if gaps:
         warnings.warn(

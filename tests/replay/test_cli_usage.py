@@ -81,7 +81,7 @@ def test_run_allow_gaps_bridges_a_gap(tmp_path: Path) -> None:
     csv = _vehicle_only_csv(tmp_path / "gap.csv", gap=True)
     code, out, err = invoke("run", str(csv), "--out", str(tmp_path / "a"), "-q", "-s", "actual")
     assert code == 3
-    assert "gap" in err and "allow" in err
+    assert "gap" in err and "--allow-gaps" in err  # the error names the flag that exists
     code, out, err = invoke(
         "run", str(csv), "--out", str(tmp_path / "b"), "-q", "-s", "actual", "--allow-gaps"
     )
