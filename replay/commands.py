@@ -6,15 +6,46 @@ Each function takes paths and typed objects, reports through a :class:`replay.pr
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from importers.schema import Session
 from replay.config import RunConfig, config_hash, load_config
-from replay.errors import ConfigError, InputError
+from replay.errors import ConfigError, InputError, OutputError
 from replay.progress import ensure
 from replay.results import RunResults, is_run_dir, load_run
+
+
+def _inputs_of(results: RunResults) -> list[str]:
+    """The session log a run was made from (as given, and as the importer resolved it)."""
+    inp = results.run_info.get("input")
+    meta = results.session.metadata or {}
+    paths = [inp.get("path") if isinstance(inp, dict) else inp, meta.get("source")]
+    return [str(p) for p in paths if p]
+
+
+def refuse_overwriting_inputs(output: Path, inputs: Sequence[Any], what: str) -> None:
+    """An output must never replace a session log (often the only copy of a recording).
+
+    Raises
+    ------
+    OutputError
+        ``output`` is the same file as one of ``inputs``.
+    """
+    out = Path(output)
+    if not out.exists():
+        return
+    for p in inputs:
+        try:
+            same = p is not None and Path(p).exists() and os.path.samefile(out, p)
+        except OSError:
+            same = False
+        if same:
+            raise OutputError(
+                f"{what} {out} is the input {p}: refusing to overwrite it; choose another file"
+            )
 
 
 def rerun_command() -> str:
@@ -86,10 +117,13 @@ def replay_session(
     from replay import rerun_log
 
     progress = ensure(ui)
+    if save_rrd is not None:
+        refuse_overwriting_inputs(save_rrd, [session], "--save-rrd")
     results = results_for(
         session, out_dir=out_dir, config=config, schemes=schemes, mapping=mapping, ui=ui
     )
     if save_rrd is not None:
+        refuse_overwriting_inputs(save_rrd, _inputs_of(results), "--save-rrd")
         with progress.stage("write Rerun recording", total=1) as bar:
             info = rerun_log.write_recording(
                 results, save_rrd, seat_scheme=seat_scheme, on_notice=progress.notice
@@ -155,7 +189,9 @@ def session_report(
     """``asreplay report``: the HTML report of a run folder or a session log."""
     from reports.html import write_session_report
 
+    refuse_overwriting_inputs(output, [source], "--output")
     results = results_for(source, config=config, ui=ui)
+    refuse_overwriting_inputs(output, _inputs_of(results), "--output")
     with ensure(ui).stage("write HTML report", total=1) as bar:
         path = write_session_report(results, output)
         bar.advance(1)
@@ -184,6 +220,7 @@ def compare_report(
         if len(configs) == len(sources)
         else [configs[0] if configs else None] * len(sources)
     )
+    refuse_overwriting_inputs(output, list(sources), "--output")
     runs, labels = [], []
     for source, cfg_path in zip(sources, paths, strict=True):
         cfg = load_config(cfg_path) if cfg_path is not None else None
@@ -192,6 +229,8 @@ def compare_report(
         labels.append(f"{name} [{cfg_path.name}]" if cfg_path is not None else name)
     if len(set(labels)) < len(labels):
         labels = [f"{i + 1}: {label}" for i, label in enumerate(labels)]
+    for run in runs:
+        refuse_overwriting_inputs(output, _inputs_of(run), "--output")
     with ensure(ui).stage("write comparison report", total=1) as bar:
         path = write_compare_report(runs, labels, output)
         bar.advance(1)
@@ -211,6 +250,7 @@ def import_to_parquet(
     """``asreplay import``: a log to the canonical Parquet table (atomic)."""
     from importers import load_session, write_session_parquet
 
+    refuse_overwriting_inputs(out, [session], "--out")
     loaded: Session = load_session(
         session,
         mapping=mapping,

@@ -168,3 +168,22 @@ def test_version_names_asreplay_and_what_it_runs_on() -> None:
     # the numerical stack a bug report needs (as run.json records it)
     assert any(line.startswith("numpy ") for line in rest)
     assert any(line.startswith("rerun ") for line in rest)
+
+
+def test_no_output_overwrites_the_session_log(tmp_path: Path) -> None:
+    log = _vehicle_only_csv(tmp_path / "s.csv")
+    before = log.read_bytes()
+    run_dir = tmp_path / "s.asreplay"
+    cases = [
+        (str(log), "--out", str(run_dir), "--save-rrd", str(log), "-q", "-s", "actual"),
+        ("import", str(log), "--out", str(log)),
+        ("report", str(run_dir), "-o", str(log)),  # the run's own input
+        ("compare", str(run_dir), str(run_dir), "-o", str(log)),
+    ]
+    code, out, err = invoke("run", str(log), "--out", str(run_dir), "-q", "-s", "actual")
+    assert code == 0, out + err
+    for args in cases:
+        code, out, err = invoke(*args)
+        assert code == 4, (args, out + err)
+        assert "refusing to overwrite" in err and "s.csv" in err
+        assert log.read_bytes() == before, args
