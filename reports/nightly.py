@@ -553,17 +553,29 @@ def _index_html(
 # the night
 
 
-def find_sessions(sessions_dir: Path) -> list[Path]:
-    """Session files under ``sessions_dir`` (recursively, hidden files skipped), sorted."""
+def find_sessions(sessions_dir: Path, exclude: Sequence[Path] = ()) -> list[Path]:
+    """Session files under ``sessions_dir`` (recursively, hidden files skipped), sorted.
+
+    Nothing under ``exclude`` (the nightly's own output folder, when it is inside the sessions
+    folder) nor inside an asreplay run folder (one holding ``run.json``) is a session.
+    """
     if not sessions_dir.is_dir():
         raise InputError(f"{sessions_dir}: not a folder of sessions")
-    return sorted(
-        p
-        for p in sessions_dir.rglob("*")
-        if p.is_file()
-        and p.suffix.lower() in SESSION_SUFFIXES
-        and not any(part.startswith(".") for part in p.relative_to(sessions_dir).parts)
-    )
+    skip = [Path(e).resolve() for e in exclude]
+    out = []
+    for p in sessions_dir.rglob("*"):
+        if not (p.is_file() and p.suffix.lower() in SESSION_SUFFIXES):
+            continue
+        rel = p.relative_to(sessions_dir)
+        if any(part.startswith(".") for part in rel.parts):
+            continue
+        if any(p.resolve().is_relative_to(e) for e in skip):
+            continue
+        parents = [sessions_dir.joinpath(*rel.parts[:k]) for k in range(1, len(rel.parts))]
+        if any((d / "run.json").is_file() for d in parents):
+            continue
+        out.append(p)
+    return sorted(out)
 
 
 def run_nightly(
@@ -602,7 +614,7 @@ def run_nightly(
     night = night or _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d")
     history_path = Path(history) if history is not None else out_dir / "history.duckdb"
     prog = ensure(progress)
-    files = find_sessions(sessions_dir)
+    files = find_sessions(sessions_dir, exclude=[out_dir])
 
     from importers import file_sha256
 

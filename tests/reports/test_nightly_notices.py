@@ -50,3 +50,20 @@ def test_vehicle_only_session_gives_a_notice_not_a_python_warning(tmp_path: Path
         next(n for n in rec.notices if n.startswith("veh.parquet: "))
     ]
     assert not [w for w in caught if "platform is simulated" in str(w.message)]
+
+
+def test_an_output_folder_inside_the_sessions_folder_is_not_read_as_sessions(
+    tmp_path: Path,
+) -> None:
+    # `asreplay nightly /data/sessions -o /data/sessions/nightly`: the second night read the
+    # first night's run folders (session.parquet, models.parquet, ...) as new sessions
+    sessions = tmp_path / "sessions"
+    sessions.mkdir()
+    pq.write_table(make_run(rate=200.0).session.table, sessions / "lap.parquet")
+    out = sessions / "nightly"
+    first = run_nightly(sessions, out, jobs=1, night="2026-01-01")
+    assert [s.status for s in first.sessions] == ["ran"]
+    assert list((out / "runs").iterdir())  # the run folder is there, under the sessions
+    second = run_nightly(sessions, out, jobs=1, night="2026-01-02")
+    assert [(s.path.name, s.status) for s in second.sessions] == [("lap.parquet", "known")]
+    assert second.exit_code == 0
