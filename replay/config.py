@@ -59,7 +59,14 @@ __all__ = [
 class SessionConfig(Validated):
     """How the session log is imported (importers.load_session)."""
 
-    rate_hz: float = param(1000.0, "Hz", "rate of the canonical session clock", gt=0, le=1.0e5)
+    rate_hz: float = param(
+        1000.0,
+        "Hz",
+        "rate of the canonical session clock; at least 100 Hz, since the trunk, valve and "
+        "perception dynamics reach tens of hertz (1000 Hz reproduces the VI model)",
+        ge=100.0,
+        le=1.0e5,
+    )
     mapping: str = param(
         "", "", "channel mapping: a preset name or a TOML file; empty = detected from the file"
     )

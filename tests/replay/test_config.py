@@ -104,3 +104,16 @@ def test_unreadable_and_invalid_files(tmp_path):
         load_config(tmp_path / "missing.toml")
     with pytest.raises(ConfigError, match="invalid TOML"):
         load_config(write(tmp_path, "[actual\n"))
+
+
+def test_session_rate_below_100_hz_is_refused_naming_the_key(tmp_path) -> None:
+    """A 1 Hz clock would run the stiff trunk model and 10 Hz filters on nonsense."""
+    import pytest
+
+    from replay.config import load_config
+    from replay.errors import ConfigError
+
+    path = tmp_path / "c.toml"
+    path.write_text("[session]\nrate_hz = 1\n")
+    with pytest.raises(ConfigError, match=r"\[session\]\.rate_hz = 1\.0 is out of range"):
+        load_config(path)
