@@ -119,6 +119,8 @@ def replay_session(
     progress = ensure(ui)
     if save_rrd is not None:
         refuse_overwriting_inputs(save_rrd, [session], "--save-rrd")
+    if open_rerun:
+        rerun_log.check_viewer_can_open()  # say so now, not after a long run
     results = results_for(
         session, out_dir=out_dir, config=config, schemes=schemes, mapping=mapping, ui=ui
     )

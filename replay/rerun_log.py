@@ -1192,6 +1192,15 @@ def _child_env(extra: Mapping[str, str] | None) -> dict[str, str]:
     return env
 
 
+def check_viewer_can_open(env: Mapping[str, str] | None = None) -> None:
+    """Raise the :func:`spawn_viewer` error now, before a long run, when no window can open."""
+    if not _has_display(env):
+        raise OutputError(
+            "cannot open the Rerun viewer: there is no display (neither DISPLAY nor "
+            f"WAYLAND_DISPLAY is set). {_SAVE_HINT}"
+        )
+
+
 def _has_display(env: Mapping[str, str] | None = None) -> bool:
     """Whether a window can open (Linux: DISPLAY or WAYLAND_DISPLAY; other systems: yes)."""
     if not sys.platform.startswith("linux"):
@@ -1337,11 +1346,8 @@ def spawn_viewer(
         Vulkan driver, no display); for automated checks and screenshots.
     """
     plan = _plan(results, seat_scheme, max_full_rate_s)
-    if not headless and not _has_display(env):
-        raise OutputError(
-            "cannot open the Rerun viewer: there is no display (neither DISPLAY nor "
-            f"WAYLAND_DISPLAY is set). {_SAVE_HINT}"
-        )
+    if not headless:
+        check_viewer_can_open(env)
     for note in plan.notices:
         if on_notice is not None:
             on_notice(note)

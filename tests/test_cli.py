@@ -202,3 +202,16 @@ def test_readme_mapping_example_imports_a_csv(tmp_path: Path) -> None:
     assert np.allclose(session.column("chassis_roll"), -np.deg2rad(2.0), rtol=1e-8)
     assert np.allclose(session.column("cueing_ay"), 0.2, rtol=1e-8)
     assert np.allclose(session.column("chassis_speed"), 10.0, rtol=1e-8)
+
+
+def test_open_rerun_without_display_fails_before_running(
+    tmp_path: Path, demo_mcap: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No window can open: exit 4 at once, and no run folder is written for nothing."""
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    out = tmp_path / "run"
+    code, text = invoke(str(demo_mcap), "--open-rerun", "--out", str(out))
+    assert code == 4
+    assert "--save-rrd" in text
+    assert not out.exists()
