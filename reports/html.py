@@ -469,6 +469,41 @@ def _caveats_html(items: Sequence[str]) -> str:
     return f'<div class="caveats"><b>Read this first</b><ul>{lis}</ul></div>'
 
 
+def _import_items(meta: dict[str, Any]) -> list[tuple[str, Any]]:
+    """How the session was imported, in words: format, platform, clock, resampling, gaps."""
+    items: list[tuple[str, Any]] = []
+    if "format" in meta:
+        items.append(("session format", meta["format"]))
+    if "platform_simulated" in meta:
+        simulated = bool(meta["platform_simulated"])
+        items.append(
+            (
+                "motion platform",
+                "simulated by the built-in washout (the log has no platform channels)"
+                if simulated
+                else "recorded in the log",
+            )
+        )
+    if meta.get("format") == "mcap" and "time_source" in meta:
+        items.append(("MCAP time source", meta["time_source"]))
+    res = meta.get("resampling")
+    if isinstance(res, dict) and res.get("rate_hz"):
+        by_rate: dict[str, int] = {}
+        for ch in (res.get("channels") or {}).values():
+            src = ch.get("source_rate_hz") if isinstance(ch, dict) else None
+            name = f"{src:g} Hz" if isinstance(src, (int, float)) else "unknown rate"
+            by_rate[name] = by_rate.get(name, 0) + 1
+        sources = ", ".join(f"{n} channel(s) at {r}" for r, n in sorted(by_rate.items()))
+        text = f"onto {float(res['rate_hz']):g} Hz" + (f" from {sources}" if sources else "")
+        items.append(("resampling", text))
+        if res.get("method"):
+            items.append(("resampling method", str(res["method"])))
+    if "gaps" in meta:
+        gaps = meta["gaps"]
+        items.append(("gaps", "none" if not gaps else json.dumps(gaps, default=str)[:300]))
+    return items
+
+
 def _what_was_run(run: RunResults, label: str | None = None) -> str:
     info = run.run_info
     cfg, turn_cfg, metrics_cfg, note = _configs(run)
@@ -509,12 +544,7 @@ def _what_was_run(run: RunResults, label: str | None = None) -> str:
     versions = info.get("versions")
     if isinstance(versions, dict):
         items.append(("versions", ", ".join(f"{k} {v}" for k, v in versions.items())))
-    for key in ("format", "platform_simulated", "resampled", "gaps", "units", "time_source"):
-        if key in meta:
-            v = meta[key]
-            items.append(
-                (f"session {key}", v if isinstance(v, str) else json.dumps(v, default=str)[:300])
-            )
+    items.extend(_import_items(meta))
     out = [_kv(items)]
     if note:
         out.append(f'<p class="note">{_esc(note)}</p>')

@@ -63,3 +63,34 @@ def test_compare_names_the_run_whose_platform_was_simulated(tmp_path: Path) -> N
     summary = _summary(text)
     assert "desk: the log has no platform channels: the platform motion was simulated" in summary
     assert "rig:" not in summary
+
+
+def _what_was_run(text: str) -> str:
+    m = re.search(r'<section id="what"><h2>What was run</h2>(.*?)</section>', text, flags=re.S)
+    assert m is not None
+    return m.group(1)
+
+
+def test_what_was_run_says_how_the_session_was_imported(tmp_path: Path) -> None:
+    """Resampling by source rate, the platform in words, no empty rows for a CSV."""
+    run = make_run()
+    run.session.metadata.update(
+        format="csv",
+        platform_simulated=False,
+        time_source="log_time",  # an importer default: meaningless for a CSV, not shown
+        gaps=[],
+        resampling={
+            "rate_hz": 1000.0,
+            "method": "linear interpolation",
+            "channels": {
+                "chassis_ay": {"source_rate_hz": 500.0},
+                "chassis_ax": {"source_rate_hz": 500.0},
+                "cueing_ay": {"source_rate_hz": 1000.0},
+            },
+        },
+    )
+    what = _what_was_run(write_session_report(run, tmp_path / "r.html").read_text())
+    assert "onto 1000 Hz from 1 channel(s) at 1000 Hz, 2 channel(s) at 500 Hz" in what
+    assert "recorded in the log" in what
+    assert "MCAP time source" not in what
+    assert re.search(r"gaps</t[dh]>\s*<td[^>]*>none<", what), what
