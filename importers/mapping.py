@@ -140,6 +140,13 @@ def _suggest(key: str, choices: Sequence[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+def _mapping_unit(unit: str, dimension: str | None, where: str) -> None:
+    try:
+        U.factor(unit, dimension, where=where)
+    except SessionError as exc:
+        raise ConfigError(str(exc)) from None
+
+
 def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
     """Build a :class:`Mapping` from a parsed TOML document; errors name ``where``."""
     for key in doc:
@@ -192,15 +199,16 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
         if spec.remove_gravity and spec.field.rsplit(".", 1)[-1] not in ("x", "y", "z"):
             raise ConfigError(f"{w}: remove_gravity needs a field ending in .x, .y or .z")
         if spec.unit is not None:
-            # refuse unknown units and wrong dimensions when the mapping is read
-            U.factor(spec.unit, spec.dimension or None, where=f"{w}: ")
+            # refuse unknown units and wrong dimensions when the mapping is read: a mistake
+            # in the mapping file is a configuration error (exit 2), not a bad log (exit 3)
+            _mapping_unit(spec.unit, spec.dimension or None, f"{w}: ")
         channels[name] = spec
     time = doc.get("time") or {}
     tsrc = time.get("source", ())
     tsources = (tsrc,) if isinstance(tsrc, str) else tuple(tsrc)
     tunit = time.get("unit")
     if tunit is not None:
-        U.factor(tunit, "time", where=f"{where}: [time]: ")
+        _mapping_unit(tunit, "time", f"{where}: [time]: ")
     formats = doc.get("formats", [])
     return Mapping(
         name=str(doc.get("name", Path(where).stem)),

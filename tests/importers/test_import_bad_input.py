@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from importers import load_session, write_session_parquet
-from replay.errors import InputError, MissingChannelError, SessionError
+from replay.errors import ConfigError, InputError, MissingChannelError, SessionError
 from tests.importers import writers as W
 
 
@@ -133,8 +133,9 @@ def test_unknown_unit_in_mapping(tmp_path: Path) -> None:
             for c in ("chassis_ax", "chassis_ay", "chassis_az", "chassis_roll", "chassis_pitch")
         )
     )
+    # a mistake in the mapping file is a configuration error (exit 2), not a bad log (exit 3)
     with pytest.raises(
-        SessionError, match=r"channels\.chassis_ay.*unknown unit 'furlongs/fortnight\^2'"
+        ConfigError, match=r"channels\.chassis_ay.*unknown unit 'furlongs/fortnight\^2'"
     ):
         load_session(path, mapping=mapping)
 
@@ -144,7 +145,7 @@ def test_wrong_dimension_unit(tmp_path: Path) -> None:
     mapping = tmp_path / "m.toml"
     mapping.write_text('[channels.chassis_ay]\nsource = "chassis_ay"\nunit = "bar"\n')
     with pytest.raises(
-        SessionError,
+        ConfigError,  # the mapping is wrong, not the log
         match="'bar' is a pressure, but this channel is a acceleration|'bar' is a pressure",
     ):
         load_session(path, mapping=mapping)
