@@ -569,10 +569,32 @@ def test_unwritable_target(tmp_path, small_run) -> None:
         write_recording(small_run, blocker / "x.rrd")
 
 
-def test_blueprint_builds_for_every_scheme() -> None:
+def test_blueprint_builds_for_every_scheme(tmp_path) -> None:
+    """All seven schemes: each has its column of views and is in the perceived-pressure plot.
+
+    The blueprint is saved (``Blueprint.save``) and read back with ``RrdReader``, as a viewer
+    would load it; only building it would pass even if a scheme's views were left out.
+    """
     run = fabricate_run(duration_s=0.5, schemes=tuple(SCHEME_COLORS))
     bp = build_blueprint(run, seat_scheme="haptic_feedforward")
-    assert bp is not None
+    bp.save("asreplay", tmp_path / "bp.rbl")
+    reader = RrdReader(tmp_path / "bp.rbl")
+    (store,) = reader.blueprints()
+    names: list[str] = []
+    queries: list[str] = []
+    for chunk in reader.stream(store=store):
+        rb = chunk.to_record_batch()
+        for col, sink in (("ViewBlueprint:display_name", names), ("ViewContents:query", queries)):
+            if col in rb.schema.names:
+                for row in rb.column(col).to_pylist():
+                    sink.extend(str(q) for q in (row if isinstance(row, list) else [row]))
+    assert len(SCHEME_COLORS) == 7
+    for sid in SCHEME_COLORS:
+        assert f"{sid}: p0, delivered, total, perceived y vs reference [kPa]" in names, sid
+        assert f"{sid}: inner pressures pc [bar]" in names, sid
+        assert f"/schemes/{sid}/y_perceived" in queries, sid
+        assert f"/schemes/{sid}/pc/2" in queries and f"/schemes/{sid}/pc/5" in queries, sid
+    assert any(n.startswith("3D seat: haptic_feedforward") for n in names)
 
 
 def test_rerun_disabled_by_the_environment_is_an_error(tmp_path, small_run, monkeypatch) -> None:
