@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from models_reference import trunk_pressure
 
 from replay.errors import ConfigError
 from replay.params import describe, from_mapping, to_mapping
@@ -58,9 +59,17 @@ def test_ranges_and_mapping():
 
 
 def test_vectorized_pressure_equals_the_kernel():
+    """The compiled kernel's p_lat and contact_pressure against 2.17 / 3.9 written out in
+    tests/models/models_reference.py (F_grav as M g sin(beta) cos(beta), beta from atan,
+    where the module uses 0.5 sin(2 beta) and asin: the same value by another formula)."""
     t = np.arange(0.0, 2.0, 1e-3)
     ay = 6.0 * np.sin(2 * np.pi * 0.9 * t)
     for variant in ("extended", "original"):
         r = simulate_trunk(t, ay, np.zeros_like(t), np.zeros_like(t), variant=variant)
-        ref = contact_pressure(r.d, r.v, TrunkParameters(), variant)
+        ref = trunk_pressure(r.d, r.v, TrunkParameters(), variant)
+        assert np.abs(ref).max() > 1e4  # a real excitation: ~5e4 Pa peak at 0.6 g
+        # same value by two formulas: round-off (measured 4e-12 Pa on ~5e4 Pa); 1e-12 relative
+        # leaves margin, while K_grav off by 10 % already moves p_lat by 10 Pa
         np.testing.assert_allclose(r.p_lat, ref, rtol=1e-12, atol=1e-9)
+        vec = contact_pressure(r.d, r.v, TrunkParameters(), variant)
+        np.testing.assert_allclose(vec, ref, rtol=1e-12, atol=1e-9)
