@@ -86,7 +86,8 @@ def test_serve_web_on_localhost(quiet_home) -> None:
 
 
 def test_recording_of_a_real_pipeline_run(tmp_path) -> None:
-    pipeline = pytest.importorskip("replay.pipeline")
+    from replay import pipeline  # imported, not importorskip: a broken pipeline fails here
+
     session = fabricate_run(duration_s=3.0).session
     results = pipeline.run_results(session)  # every scheme, real models, turns and metrics
     run_dir = write_run(results, tmp_path / "run")

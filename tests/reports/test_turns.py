@@ -212,7 +212,8 @@ def test_bad_inputs_named() -> None:
 def test_demo_opening_is_four_turns_two_each_side() -> None:
     # the built-in Calabogie-like demo: Kink (left), Jacques (right), Gilles (right, linked to
     # Jacques), Easy (left): the acceptance criterion, on the synthesizer's own signals
-    synth = pytest.importorskip("importers.synth.session")
+    from importers.synth import session as synth  # imported, not importorskip: never skipped
+
     s = synth.synthesize("opening", 0)
     rows = detect_turns(s.t, s.chassis_ay, distance=s.chassis_distance, lap=s.lap).to_pylist()
     assert [r["direction"] for r in rows] == ["left", "right", "right", "left"]

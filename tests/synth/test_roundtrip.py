@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from importers import load_session
 from importers.synth import (
     DECIMATION,
     PLATFORM_TOPIC,
@@ -27,8 +28,6 @@ from importers.synth import (
     SynthSession,
     write_demo_session,
 )
-
-load_session = pytest.importorskip("importers").load_session
 
 TOPIC_OF = {
     **{
