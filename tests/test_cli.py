@@ -92,6 +92,31 @@ def test_unwritable_output_is_exit_4(tmp_path: Path, demo_mcap: Path) -> None:
     assert "cannot write" in out
 
 
+def test_ctrl_c_while_writing_is_exit_130_and_leaves_nothing(
+    tmp_path: Path, demo_mcap: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """README: exit 130 when interrupted, and a failed run leaves nothing behind. The
+    interrupt comes after session.parquet is already in the run's temporary folder."""
+    import replay.results as results
+
+    real = results.write_table
+    calls: list[Path] = []
+
+    def interrupted(table, path):
+        calls.append(Path(path))
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        real(table, path)
+
+    monkeypatch.setattr(results, "write_table", interrupted)
+    out = tmp_path / "run"
+    code, text = invoke("run", str(demo_mcap), "--out", str(out), "-q", "-s", "actual")
+    assert code == 130, text
+    assert "interrupted" in text
+    assert calls[0].name == "session.parquet" and len(calls) == 2  # written, then Ctrl-C
+    assert list(tmp_path.iterdir()) == []  # neither the run folder nor its temporary
+
+
 def test_run_then_report_then_replay_reuses_results(tmp_path: Path, demo_mcap: Path) -> None:
     run_dir = tmp_path / "run"
     code, out = invoke(
