@@ -223,6 +223,27 @@ def test_ensure_results_reuses_matching_runs(tmp_path, session_file, monkeypatch
     assert list(fourth.schemes) == ["actual", "model_feedforward"]
 
 
+def test_ensure_results_reruns_when_the_input_file_changes(tmp_path, monkeypatch):
+    """README: reuse needs the same input SHA-256; the same path with new content runs again."""
+    src = tmp_path / "session.parquet"
+    write_table(_session(seed=1).table, src)
+    out = tmp_path / "run"
+    first = pipeline.ensure_results(src, out, RunConfig(), ["actual"])
+    write_table(_session(seed=2).table, src)  # same name, same config, other samples
+    calls = []
+    real = pipeline.compute_models
+    monkeypatch.setattr(
+        pipeline, "compute_models", lambda *a, **k: calls.append(1) or real(*a, **k)
+    )
+    again = pipeline.ensure_results(src, out, RunConfig(), ["actual"])
+    assert calls == [1]  # recomputed, not reused
+    sha = hashlib.sha256(src.read_bytes()).hexdigest()
+    assert json.loads((out / "run.json").read_text())["input"]["sha256"] == sha
+    assert again.run_info["input"]["sha256"] == sha != first.run_info["input"]["sha256"]
+    # the noise of the cueing world differs: the results are the new file's
+    assert not np.array_equal(again.session.column("cueing_ay"), first.session.column("cueing_ay"))
+
+
 def test_bad_input_and_config_propagate(tmp_path, session_file):
     with pytest.raises(InputError, match="no such session file"):
         pipeline.run_session(tmp_path / "nope.parquet", tmp_path / "out")
