@@ -291,7 +291,9 @@ def test_receding_horizon_vs_batch_lstsq():
         rho = r_c[np.minimum(np.arange(k + 1, k + 1 + n), r_c.size - 1)]
         ref = lstsq_plan(res.states[k], rho, n, 100.0, 0.1, 0.0)
         assert abs(res.rate[k] * TS - ref[0]) <= 1e-6 * np.abs(ref).max() + 1e-9
-    # the recorded states are the exact discrete model driven by the applied rates
+    # the recorded states are the exact discrete model driven by the applied rates; both
+    # matrices are expm of the same system (1e-13 apart): measured 3e-12 Pa on 4e4 Pa over
+    # the 80 steps, so 1e-7 Pa (+ 1e-9 relative) is round-off with margin
     x = np.zeros(3)
     for k in range(steps):
         x = ad @ x + bd * res.rate[k]

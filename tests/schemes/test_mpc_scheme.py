@@ -253,5 +253,6 @@ def test_other_log_rates(rate_hz):
     # the samples nearest the control instants t0 + 5 ms k, k < steps
     near = np.unique(np.clip(np.rint(np.arange(steps) * 0.005 * rate_hz), 0, t.size - 1))
     assert np.flatnonzero(np.isfinite(st)).tolist() == near.astype(int).tolist()
-    # p0 at the log samples is the ramp between the control instants
+    # p0 at the log samples is the ramp between the control instants (p0_k + u_k tau in the
+    # scheme, np.interp of the states here): round-off, measured 5e-12 Pa on 1.5e4 Pa
     np.testing.assert_allclose(res.p0, np.interp(t, res.t_control, res.states[:, 0]), atol=1e-8)
