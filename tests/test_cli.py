@@ -240,3 +240,38 @@ def test_open_rerun_without_display_fails_before_running(
     assert code == 4
     assert "--save-rrd" in text
     assert not out.exists()
+
+
+def test_sigterm_during_a_run_is_exit_130_and_leaves_nothing(tmp_path: Path) -> None:
+    """A scheduler's SIGTERM behaves like Ctrl-C: exit 130, no run folder, no temporary."""
+    import signal
+    import time
+
+    import numpy as np
+
+    from importers import write_session_parquet
+    from importers.schema import REQUIRED, make_session
+
+    # one hour at 1 kHz: the run takes tens of seconds, so the signal lands mid-run, after
+    # the interpreter has started and installed its handler (a few seconds even under load)
+    t = np.arange(0, 3600.0, 0.001)
+    cols = {"t": t, **{c: np.zeros_like(t) for c in REQUIRED}}
+    cols["chassis_ay"] = 5.0 * np.sin(2 * np.pi * t / 20.0)
+    src = tmp_path / "in" / "s.parquet"
+    write_session_parquet(make_session(cols), src)
+    out = tmp_path / "out" / "run"
+    exe = Path(sys.executable).with_name("asreplay")
+    proc = subprocess.Popen(
+        [str(exe), "run", str(src), "--out", str(out), "-q"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(6.0)
+    assert proc.poll() is None, "the run finished before the signal: make the session longer"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert not out.exists()
+    leftovers = list(out.parent.iterdir()) if out.parent.exists() else []
+    assert leftovers == [], leftovers

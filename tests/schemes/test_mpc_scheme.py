@@ -256,3 +256,33 @@ def test_other_log_rates(rate_hz):
     # p0 at the log samples is the ramp between the control instants (p0_k + u_k tau in the
     # scheme, np.interp of the states here): round-off, measured 5e-12 Pa on 1.5e4 Pa
     np.testing.assert_allclose(res.p0, np.interp(t, res.t_control, res.states[:, 0]), atol=1e-8)
+
+
+def test_bladder_input_command_beats_the_double_lag() -> None:
+    """README: feeding p0 itself (not W_lp p0) to the bladder avoids the evaluation's second
+    valve lag, so the MPC's perceived error on common ground falls clearly (measured here
+    about 2x on the turns session; asserted with margin: at least 30 % lower)."""
+    import dataclasses
+
+    import numpy as np
+    from scheme_sessions import turns_session
+
+    from replay.config import RunConfig
+    from replay.pipeline import run_results
+
+    session = turns_session()
+
+    def rms(cfg: RunConfig) -> float:
+        res = run_results(session, cfg, ["model_mpc"], threads=1)
+        y = res.schemes["model_mpc"].column("y_perceived").to_numpy()
+        ref = res.models.column("chassis_p_lat_perceived").to_numpy()
+        return float(np.sqrt(np.mean((y - ref) ** 2)))
+
+    base = RunConfig()
+    lagged = rms(base)
+    command = rms(
+        dataclasses.replace(
+            base, model_mpc=dataclasses.replace(base.model_mpc, bladder_input="command")
+        )
+    )
+    assert command < 0.7 * lagged, (command, lagged)
