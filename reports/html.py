@@ -488,12 +488,15 @@ def _import_items(meta: dict[str, Any]) -> list[tuple[str, Any]]:
         items.append(("MCAP time source", meta["time_source"]))
     res = meta.get("resampling")
     if isinstance(res, dict) and res.get("rate_hz"):
-        by_rate: dict[str, int] = {}
+        by_rate: dict[float, int] = {}  # source rate (NaN: unknown) -> channels
         for ch in (res.get("channels") or {}).values():
             src = ch.get("source_rate_hz") if isinstance(ch, dict) else None
-            name = f"{src:g} Hz" if isinstance(src, (int, float)) else "unknown rate"
-            by_rate[name] = by_rate.get(name, 0) + 1
-        sources = ", ".join(f"{n} channel(s) at {r}" for r, n in sorted(by_rate.items()))
+            rate = float(src) if isinstance(src, (int, float)) else math.nan
+            by_rate[rate] = by_rate.get(rate, 0) + 1
+        sources = ", ".join(
+            f"{n} channel(s) at " + (f"{r:g} Hz" if r == r else "an unknown rate")
+            for r, n in sorted(by_rate.items(), key=lambda kv: (kv[0] != kv[0], -kv[0]))
+        )
         text = f"onto {float(res['rate_hz']):g} Hz" + (f" from {sources}" if sources else "")
         items.append(("resampling", text))
         if res.get("method"):
