@@ -35,21 +35,21 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from schemes.model_mpc import (  # noqa: E402
+    MODEL_MPC,
     SOLVE_STATS_KEY,
     MpcConfig,
     MpcSolveStats,
-    model_mpc,
     solve_mpc,
 )
 from schemes.models.parameters import BladderParameters, FilterParameters  # noqa: E402
 from schemes.qp import condense, mpc_model  # noqa: E402
+from schemes.spec import SchemeInputs, run_spec  # noqa: E402
 
 
-class Cfg:
-    def __init__(self, mpc: MpcConfig) -> None:
-        self.model_mpc = mpc
-        self.filters = FilterParameters()
-        self.bladder = BladderParameters()
+def model_mpc(models: pa.Table, mpc: MpcConfig) -> pa.Table:
+    """The ``model_mpc`` scheme table of a models table (the MPC reads nothing else)."""
+    inputs = SchemeInputs(models=models, bladder=BladderParameters(), filters=FilterParameters())
+    return run_spec(MODEL_MPC, inputs, mpc)
 
 
 def pressures(
@@ -163,7 +163,7 @@ def hour_table(hours: float) -> list[tuple[str, float]]:
     models = pa.table({"t": t, "chassis_p_lat": p_ch, "cueing_p_lat": p_cu, "cueing_d": d})
     out = []
     # load the compiled loops (this module's and the filters') from the cache first
-    model_mpc(None, models.slice(0, 2000), Cfg(MpcConfig()))
+    model_mpc(models.slice(0, 2000), MpcConfig())
     for preview in ("hold", "log"):
         t0 = time.perf_counter()
         res = solve_mpc(t, p_ch, p_cu, MpcConfig(preview=preview))
@@ -171,15 +171,15 @@ def hour_table(hours: float) -> list[tuple[str, float]]:
         out.append((f"  of which QP solves (sum of per-step times), {preview}", res.stats.total_s))
     for preview in ("hold", "log"):
         t0 = time.perf_counter()
-        model_mpc(None, models, Cfg(MpcConfig(preview=preview)))
+        model_mpc(models, MpcConfig(preview=preview))
         out.append(
             (f"model_mpc scheme incl. bladder + evaluation, {preview}", time.perf_counter() - t0)
         )
     t0 = time.perf_counter()
-    model_mpc(None, models, Cfg(MpcConfig(p0_bounds="bladder")))
+    model_mpc(models, MpcConfig(p0_bounds="bladder"))
     out.append(("model_mpc scheme, bladder bounds (auto)", time.perf_counter() - t0))
     t0 = time.perf_counter()
-    tab = model_mpc(None, models, Cfg(MpcConfig(p0_bounds="bladder", rate_max=1.0e6)))
+    tab = model_mpc(models, MpcConfig(p0_bounds="bladder", rate_max=1.0e6))
     qp_steps = int(MpcSolveStats.from_json(tab.schema.metadata[SOLVE_STATS_KEY]).qp_steps)
     out.append(
         (
@@ -193,7 +193,7 @@ def hour_table(hours: float) -> list[tuple[str, float]]:
 def quality_table(seconds: float) -> list[tuple[str, float, float, float]]:
     from importers.schema import make_session
     from replay.config import RunConfig
-    from schemes.registry import run_scheme
+    from replay.pipeline import run_scheme
     from schemes.world_models import compute_models
 
     rng = np.random.default_rng(5)

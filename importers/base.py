@@ -135,43 +135,6 @@ class Reader(ABC):
         return SessionError(f"{self.path}: no channel {name!r}; the file has: {have}")
 
 
-def _registry() -> list[type[Reader]]:
-    from importers.csv_file import CsvReader
-    from importers.mat_file import MatReader
-    from importers.mcap_file import McapReader
-    from importers.mdf_file import MdfReader
-    from importers.parquet_file import ParquetReader
-
-    return [McapReader, ParquetReader, MdfReader, MatReader, CsvReader]
-
-
-def open_reader(
-    path: Path | str, *, time_source: str = "log_time", recover: bool = False
-) -> Reader:
-    """The reader for ``path``, chosen by content (magic bytes) first, then by suffix."""
-    path = Path(path)
-    if time_source not in ("log_time", "header"):
-        raise SessionError(f"time_source must be 'log_time' or 'header', not {time_source!r}")
-    if not path.exists():
-        raise SessionError(f"{path}: no such file")
-    if path.is_dir():
-        raise SessionError(f"{path}: is a folder, not a session file")
-    size = path.stat().st_size
-    if size == 0:
-        raise SessionError(f"{path}: the file is empty (0 bytes)")
-    with open(path, "rb") as fh:
-        head = fh.read(1024)
-    classes = _registry()
-    for cls in classes:
-        if cls.sniff(path, head):
-            return cls(path, time_source=time_source, recover=recover)
-    for cls in classes:  # no signature (text, or damaged): trust the suffix
-        if path.suffix.lower() in cls.suffixes:
-            return cls(path, time_source=time_source, recover=recover)
-    formats = ", ".join(f"{c.format} ({' '.join(c.suffixes)})" for c in classes)
-    raise SessionError(f"{path}: unrecognised file format; supported: {formats}")
-
-
 @dataclass
 class _Columns:
     """Helper for tabular readers: column name -> 1-D array, with units."""

@@ -18,9 +18,11 @@ import numpy as np
 
 from importers import mapping as M
 from importers import units as U
-from importers.base import ChannelInfo, Reader, open_reader
+from importers.base import ChannelInfo, Reader
+from importers.readers import open_reader
 from importers.resample import Track, resample
 from importers.schema import OPTIONAL, RECORDED_PC, REQUIRED, Session, make_session
+from replay.atomic import atomic_file, write_table
 from replay.errors import MissingChannelError, SessionError
 
 CUEING = tuple(c for c in REQUIRED if c.startswith("cueing_"))
@@ -272,6 +274,8 @@ def _load(
     del tracks
     cols = out.columns
     if simulate:
+        # lazy: importing importers.synth loads the whole synthesizer (MCAP writer, numba
+        # kernels); only a log without platform channels needs its washout
         from importers.synth.washout import simulate_platform
 
         note = (
@@ -332,8 +336,6 @@ def _make(columns: dict[str, np.ndarray], meta: dict[str, Any], where: str) -> S
 
 def write_session_parquet(session: Session, path: Path | str) -> Path:
     """Write ``session`` (table and metadata) as Parquet, atomically."""
-    from replay.results import atomic_file, write_table
-
     path = Path(path)
     with atomic_file(path) as tmp:
         write_table(session.table, tmp)

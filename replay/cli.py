@@ -41,6 +41,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 def _version(value: bool) -> None:
     if not value:
         return
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.pipeline import versions
 
     v = versions()
@@ -140,6 +141,7 @@ def handle_errors(fn: F) -> F:
 def _schemes(value: str | None) -> list[str] | None:
     if not value:
         return None
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from schemes.registry import resolve_scheme_ids
 
     return resolve_scheme_ids([s.strip() for s in value.split(",") if s.strip()])
@@ -150,6 +152,7 @@ def _config(path: Path | None, *, recover: bool = False, allow_gaps: bool = Fals
     set in its ``[session]`` table (so they count in the configuration hash and run.json)."""
     import dataclasses
 
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.config import RunConfig, load_config
 
     cfg = load_config(path) if path else None
@@ -165,6 +168,7 @@ def _config(path: Path | None, *, recover: bool = False, allow_gaps: bool = Fals
 
 
 def _ui(quiet: bool) -> Any:
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.ui import TerminalUI
 
     return TerminalUI(quiet=quiet)
@@ -218,6 +222,7 @@ def replay_cmd(
 
         asreplay session.mcap --save-rrd session.rrd --schemes actual,model_mpc
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.commands import replay_session
 
     if not (open_rerun or save_rrd or serve):
@@ -226,6 +231,7 @@ def replay_cmd(
     ids = _schemes(schemes)
     if seat_scheme is not None:
         # checked before a run that may take minutes (a run folder's schemes are checked later)
+        # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
         from schemes.registry import resolve_scheme_ids
 
         resolve_scheme_ids([seat_scheme])
@@ -264,6 +270,7 @@ def demo_cmd(
 
         asreplay demo --out demo-output
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.commands import demo
 
     demo(Path(out), track=track, seed=seed, config=_config(config), ui=_ui(quiet))
@@ -287,6 +294,7 @@ def run_cmd(
 
         asreplay run session.mcap --out results/ --schemes actual,model_feedforward
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.pipeline import run_session
 
     ui = _ui(quiet)
@@ -321,6 +329,7 @@ def synth_cmd(
 
         asreplay synth --track lap --seed 1 -o lap.mcap
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from importers.synth import write_demo_session
 
     path = write_demo_session(output, track=track, seed=seed, duration_s=duration)
@@ -348,6 +357,7 @@ def import_cmd(
 
         asreplay import run42.mf4 --mapping vi-grade --out run42.parquet
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.commands import import_to_parquet
 
     if time_source not in ("log_time", "header"):
@@ -378,6 +388,7 @@ def inspect_cmd(
 
         asreplay inspect session.mcap
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from importers import inspect_session
 
     typer.echo(inspect_session(session, mapping=mapping).render())
@@ -402,6 +413,7 @@ def config_cmd(
 
         asreplay config --defaults > my.toml
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.config import default_config_toml, load_config
 
     if check is not None:
@@ -431,6 +443,7 @@ def report_cmd(
 
         asreplay report results/ -o report.html
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.commands import session_report
 
     path = session_report(source, output, config=_config(config), ui=_ui(quiet))
@@ -462,6 +475,7 @@ def compare_cmd(
 
         asreplay compare s.mcap s.mcap -c base.toml -c tuned.toml -o compare.html
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.commands import compare_report
 
     path = compare_report(sources, output, configs=config or [], ui=_ui(quiet))
@@ -495,6 +509,7 @@ def nightly_cmd(
 
         asreplay nightly /data/sessions -o /data/nightly
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from reports.nightly import run_nightly
 
     outcome = run_nightly(

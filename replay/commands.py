@@ -11,11 +11,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from importers import load_session, write_session_parquet
 from importers.schema import Session
 from replay.config import RunConfig, config_hash, load_config
 from replay.errors import ConfigError, InputError, OutputError
+from replay.pipeline import demo_session_path, ensure_results, run_demo
 from replay.progress import ensure
 from replay.results import RunResults, is_run_dir, load_run
+from reports.html import write_compare_report, write_session_report
 
 
 def _inputs_of(results: RunResults) -> list[str]:
@@ -82,8 +85,6 @@ def results_for(
     ui: Any = None,
 ) -> RunResults:
     """The results of ``source``: a run folder is read back; a session log is run (or reused)."""
-    from replay.pipeline import ensure_results
-
     source = Path(source)
     if is_run_dir(source):
         if config is not None or schemes:
@@ -114,6 +115,7 @@ def replay_session(
     ui: Any = None,
 ) -> RunResults:
     """``asreplay SESSION``: run (or reuse) every scheme, then record to Rerun."""
+    # lazy: the Rerun SDK is heavy and only the recording commands need it
     from replay import rerun_log
 
     progress = ensure(ui)
@@ -155,9 +157,8 @@ def demo(
     ui: Any = None,
 ) -> RunResults:
     """``asreplay demo``: synthesize the demo session (once), run everything, write all outputs."""
+    # lazy: the Rerun SDK is heavy and only the recording commands need it
     from replay import rerun_log
-    from replay.pipeline import demo_session_path, run_demo
-    from reports.html import write_session_report
 
     progress = ensure(ui)
     results = run_demo(out, track=track, seed=seed, config=config, progress=ui)
@@ -189,8 +190,6 @@ def session_report(
     source: Path, output: Path, *, config: RunConfig | None = None, ui: Any = None
 ) -> Path:
     """``asreplay report``: the HTML report of a run folder or a session log."""
-    from reports.html import write_session_report
-
     refuse_overwriting_inputs(output, [source], "--output")
     results = results_for(source, config=config, ui=ui)
     refuse_overwriting_inputs(output, _inputs_of(results), "--output")
@@ -208,8 +207,6 @@ def compare_report(
     ``configs`` is empty (every source as it is), one file (applied to every session log), or
     one per source (e.g. the same session under two configurations).
     """
-    from reports.html import write_compare_report
-
     if len(sources) < 2:
         raise ConfigError("compare needs at least two sources (run folders or session logs)")
     if len(configs) not in (0, 1, len(sources)):
@@ -250,8 +247,6 @@ def import_to_parquet(
     allow_gaps: bool = False,
 ) -> Path:
     """``asreplay import``: a log to the canonical Parquet table (atomic)."""
-    from importers import load_session, write_session_parquet
-
     refuse_overwriting_inputs(out, [session], "--out")
     loaded: Session = load_session(
         session,

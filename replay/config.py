@@ -21,7 +21,7 @@ import hashlib
 import json
 import tomllib
 import typing
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,17 +32,14 @@ from replay.errors import ConfigError
 from replay.params import Validated, from_mapping, param
 from reports.metrics import MetricsConfig
 from reports.turns import TurnConfig
-from schemes.actual import ActualConfig, actual_preset
-from schemes.actual_enhanced import ActualEnhancedConfig
-from schemes.haptic_feedforward import HapticFeedforwardConfig
-from schemes.model_feedforward import FeedforwardConfig, ModelFeedforwardConfig
-from schemes.model_mpc import MpcConfig
 from schemes.models.parameters import (
     BladderParameters,
     FilterParameters,
     HapticParameters,
     TrunkParameters,
 )
+from schemes.registry import REGISTRY
+from schemes.spec import SchemeSpec, SharedStage
 
 __all__ = [
     "RunConfig",
@@ -52,6 +49,7 @@ __all__ = [
     "config_to_dict",
     "default_config_toml",
     "load_config",
+    "with_scheme_tables",
 ]
 
 
@@ -81,45 +79,143 @@ class SessionConfig(Validated):
     recover: bool = param(False, "", "recover what is readable from a damaged file")
 
 
+T = typing.TypeVar("T")
+
+_TRAILING_TABLES = ("turns", "metrics")
+"""Tables written after the scheme tables in :func:`default_config_toml`."""
+
+
+def _scheme_tables(specs: Iterable[SchemeSpec]) -> dict[str, tuple[type, str]]:
+    """``table -> (parameter class, doc)`` of every scheme and shared stage, in run order."""
+    tables: dict[str, tuple[type, str]] = {}
+    for spec in specs:
+        owned = [(spec.table, spec.params, spec.doc)]
+        owned += [(stage.table, stage.params, "") for stage in spec.stages]
+        for table, cls, doc in owned:
+            if table in tables:
+                if tables[table][0] is not cls:
+                    raise TypeError(
+                        f"table [{table}] is declared with {tables[table][0].__name__} and "
+                        f"{cls.__name__}"
+                    )
+                continue
+            tables[table] = (cls, doc)
+    return tables
+
+
+def with_scheme_tables(specs: Iterable[SchemeSpec]) -> typing.Callable[[type[T]], type[T]]:
+    """Class decorator: a subclass of a configuration with one table per declared scheme.
+
+    Parameters
+    ----------
+    specs : iterable of SchemeSpec
+        The schemes (:data:`schemes.registry.REGISTRY`, or that plus a scheme under test); each
+        one's ``table`` and each of its shared stages' tables become a field holding their
+        parameter class, defaults included.
+
+    Returns
+    -------
+    callable
+        The decorator; the class it returns keeps the decorated class's name and methods and
+        knows its schemes (``SCHEME_SPECS``).
+    """
+    specs = tuple(specs)
+
+    def decorate(base: type[T]) -> type[T]:
+        fields = [
+            (table, cls, param(cls, "", doc)) for table, (cls, doc) in _scheme_tables(specs).items()
+        ]
+        cls = dataclasses.make_dataclass(
+            base.__name__,
+            fields,
+            bases=(base,),
+            frozen=True,
+            namespace={"__doc__": base.__doc__, "__module__": base.__module__},
+        )
+        cls.__qualname__ = base.__qualname__
+        cls.SCHEME_SPECS = {spec.id: spec for spec in specs}  # type: ignore[attr-defined]
+        return cls
+
+    return decorate
+
+
+@with_scheme_tables(REGISTRY)
 @dataclass(frozen=True)
 class RunConfig(Validated):
-    """Everything a run depends on besides the session (one TOML table per field)."""
+    """Everything a run depends on besides the session (one TOML table per field).
+
+    The model, session and report tables are fields here; every registered scheme (and
+    shared stage) adds the table it owns (``schemes.registry.REGISTRY``), read with
+    :meth:`scheme_params`.
+    """
 
     session: SessionConfig = param(SessionConfig, "", "session import")
     trunk: TrunkParameters = param(TrunkParameters, "", "trunk model (2.16, 3.10)")
     bladder: BladderParameters = param(BladderParameters, "", "bladder model (2.32-2.35)")
     filters: FilterParameters = param(FilterParameters, "", "perception and valve filters")
     haptic: HapticParameters = param(HapticParameters, "", "haptic pressure low-pass (4.5)")
-    actual: ActualConfig = param(ActualConfig, "", "VI baseline (2.2)")
-    actual_enhanced: ActualEnhancedConfig = param(
-        ActualEnhancedConfig, "", "enhanced actual control (4.6)"
-    )
-    model_feedforward: ModelFeedforwardConfig = param(
-        ModelFeedforwardConfig, "", "model-based feedforward, Split&Splice (3.2)"
-    )
-    model_feedforward_straight: FeedforwardConfig = param(
-        FeedforwardConfig, "", "model-based feedforward, straight policy (3.12)"
-    )
-    model_feedforward_consistency: FeedforwardConfig = param(
-        FeedforwardConfig, "", "model-based feedforward, consistency conditions (3.14)"
-    )
-    model_mpc: MpcConfig = param(MpcConfig, "", "model-based MPC (3.3, 3.21)")
-    haptic_feedforward: HapticFeedforwardConfig = param(
-        HapticFeedforwardConfig, "", "haptic feedforward (4.2.2)"
-    )
     turns: TurnConfig = param(TurnConfig, "", "turn detection")
     metrics: MetricsConfig = param(MetricsConfig, "", "per-turn metrics")
 
+    SCHEME_SPECS: typing.ClassVar[dict[str, SchemeSpec]] = {}
 
-def _table_classes() -> dict[str, type]:
-    hints = typing.get_type_hints(RunConfig)
-    return {f.name: hints[f.name] for f in dataclasses.fields(RunConfig)}
+    def scheme_spec(self, scheme_id: str) -> SchemeSpec:
+        """The declaration of a scheme this configuration has a table for.
+
+        Raises
+        ------
+        ConfigError
+            For a scheme id this configuration does not know.
+        """
+        try:
+            return self.SCHEME_SPECS[scheme_id]
+        except KeyError:
+            raise ConfigError(
+                f"unknown scheme {scheme_id!r} (known: {', '.join(self.SCHEME_SPECS)})"
+            ) from None
+
+    def scheme_params(self, scheme_id: str) -> Validated:
+        """The parameters of a scheme: its own table."""
+        params: Validated = getattr(self, self.scheme_spec(scheme_id).table)
+        return params
+
+    def stage_params(self, stage: SharedStage) -> Validated:
+        """The parameters of a shared stage: the table it declares."""
+        params: Validated = getattr(self, stage.table)
+        return params
 
 
-def config_from_mapping(data: Mapping[str, Any], source: str = "<config>") -> RunConfig:
+def _table_classes(config_class: type[RunConfig] = RunConfig) -> dict[str, type]:
+    hints = typing.get_type_hints(config_class)
+    return {f.name: hints[f.name] for f in dataclasses.fields(config_class)}
+
+
+def _presets(config_class: type[RunConfig]) -> dict[str, typing.Callable[[str], Any]]:
+    return {s.table: s.preset for s in config_class.SCHEME_SPECS.values() if s.preset is not None}
+
+
+def config_from_mapping(
+    data: Mapping[str, Any],
+    source: str = "<config>",
+    config_class: type[RunConfig] = RunConfig,
+) -> RunConfig:
     """A :class:`RunConfig` from a parsed TOML document (tables over the defaults).
 
-    ``[actual].preset`` selects the base of the ``[actual]`` table; its other keys override it.
+    A scheme table with a preset (``[actual].preset``) takes the named preset as its base;
+    its other keys override it.
+
+    Parameters
+    ----------
+    data : mapping
+        The parsed TOML document.
+    source : str
+        Where it comes from, for the messages.
+    config_class : type
+        :class:`RunConfig`, or a class built by :func:`with_scheme_tables` for more schemes.
+
+    Returns
+    -------
+    RunConfig
 
     Raises
     ------
@@ -127,7 +223,8 @@ def config_from_mapping(data: Mapping[str, Any], source: str = "<config>") -> Ru
         Naming ``source`` and ``[table].key`` for an unknown table or key, a mistyped or
         out-of-range value.
     """
-    classes = _table_classes()
+    classes = _table_classes(config_class)
+    presets = _presets(config_class)
     tables: dict[str, Any] = {}
     for name, table in data.items():
         if name not in classes:
@@ -140,16 +237,16 @@ def config_from_mapping(data: Mapping[str, Any], source: str = "<config>") -> Ru
             raise ConfigError(f"{source}: [{name}] must be a table, got {table!r}")
         try:
             base = None
-            if name == "actual":
+            if name in presets:
                 preset = table.get("preset", "default")
                 if not isinstance(preset, str):
-                    raise ConfigError(f"[actual].preset must be a string, got {preset!r}")
-                base = actual_preset(preset)
+                    raise ConfigError(f"[{name}].preset must be a string, got {preset!r}")
+                base = presets[name](preset)
             tables[name] = from_mapping(classes[name], table, name, base=base)
         except ConfigError as exc:
             raise ConfigError(f"{source}: {exc}") from None
     try:
-        return RunConfig(**tables)
+        return config_class(**tables)
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
 
@@ -192,7 +289,12 @@ def _plain(obj: Any) -> dict[str, Any]:
 
 def config_to_dict(cfg: RunConfig | None = None) -> dict[str, Any]:
     """Every parameter of ``cfg``, defaults included, as JSON-ready data (unset values: None)."""
-    return _plain(cfg if cfg is not None else RunConfig())
+    plain = _plain(cfg if cfg is not None else RunConfig())
+    # the order of the TOML file: model tables, scheme tables, report tables
+    return {
+        **{k: v for k, v in plain.items() if k not in _TRAILING_TABLES},
+        **{k: plain[k] for k in _TRAILING_TABLES if k in plain},
+    }
 
 
 def config_hash(cfg: RunConfig | None = None) -> str:
@@ -244,7 +346,11 @@ def default_config_toml(cfg: RunConfig | None = None) -> str:
         "# asreplay run configuration. Every key is shown with its default; a file only needs",
         "# the keys it changes. Units in brackets; SI unless a key's name says otherwise.",
     ]
-    for f in dataclasses.fields(cfg):
+    fields = dataclasses.fields(cfg)
+    # the scheme tables between the model tables and the report tables, as they always were
+    ordered = [f for f in fields if f.name not in _TRAILING_TABLES]
+    ordered += [f for name in _TRAILING_TABLES for f in fields if f.name == name]
+    for f in ordered:
         obj = getattr(cfg, f.name)
         cls_doc = (type(obj).__doc__ or "").strip().splitlines()
         doc = f.metadata.get("doc", "")

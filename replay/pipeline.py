@@ -28,21 +28,27 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from importers import file_sha256
+from importers import file_sha256, load_session
 from importers.schema import Session
 from replay.config import RunConfig, config_hash, config_to_dict
 from replay.errors import InputError, OutputError
 from replay.progress import Progress, ensure
 from replay.results import RUN_JSON, RunResults, is_run_dir, load_run, write_run
-from schemes.registry import resolve_scheme_ids, run_scheme
+from reports.metrics import turn_metrics
+from reports.turns import session_turns
+from schemes.registry import resolve_scheme_ids
+from schemes.spec import SchemeInputs, SharedStage, run_spec
 from schemes.world_models import compute_models
 
 __all__ = [
+    "compute_shared",
     "ensure_results",
     "file_sha256",
     "run_demo",
     "run_results",
+    "run_scheme",
     "run_session",
+    "scheme_inputs",
     "scheme_summary",
     "summary_rows",
     "versions",
@@ -158,15 +164,7 @@ def _baseline_rms(models: pa.Table) -> float:
     return float(np.sqrt(np.mean(err**2)))
 
 
-def _turns_and_metrics(
-    results: RunResults, config: RunConfig, timer: _Timer, notes: list[str]
-) -> pa.Table | None:
-    try:
-        from reports.metrics import turn_metrics
-        from reports.turns import session_turns
-    except ImportError as exc:  # the reports package is optional for a run
-        notes.append(f"turns and metrics skipped: {exc}")
-        return None
+def _turns_and_metrics(results: RunResults, config: RunConfig, timer: _Timer) -> pa.Table:
     with timer.stage("turns", "turns"):
         turns = session_turns(results.session, config.turns)
     results.run_info["turn_count"] = int(turns.num_rows)
@@ -174,9 +172,100 @@ def _turns_and_metrics(
         return turn_metrics(results, turns, config.metrics)
 
 
-# schemes that time themselves: run alone, so that other threads do not inflate the solve-time
-# distribution a replay reports against the live seat's budget
-_TIMED_SCHEMES = frozenset({"model_mpc"})
+def scheme_inputs(
+    session: Session,
+    models: pa.Table,
+    config: RunConfig,
+    shared: dict[str, Any] | None = None,
+) -> SchemeInputs:
+    """The inputs every scheme of a run gets: the models, the plant, the shared stages.
+
+    Parameters
+    ----------
+    session : Session
+        The canonical session.
+    models : pa.Table
+        Its world models (:func:`schemes.world_models.compute_models`).
+    config : RunConfig
+        Gives the bladder and filter parameters.
+    shared : dict, optional
+        Shared stage results already computed, by stage name.
+    """
+    return SchemeInputs(
+        models=models,
+        bladder=config.bladder,
+        filters=config.filters,
+        shared=dict(shared or {}),
+        session=session,
+    )
+
+
+def compute_shared(
+    ids: Iterable[str], session: Session, config: RunConfig
+) -> tuple[dict[str, Any], list[str]]:
+    """Every shared stage the schemes ``ids`` declare, computed once, and its run.json notes.
+
+    Returns
+    -------
+    shared : dict
+        Stage name -> result.
+    notes : list of str
+        What the stages say about this session (:attr:`schemes.spec.SharedStage.notes`).
+    """
+    shared: dict[str, Any] = {}
+    notes: list[str] = []
+    stages: dict[str, SharedStage] = {}
+    for scheme_id in ids:
+        for stage in config.scheme_spec(scheme_id).stages:
+            stages.setdefault(stage.name, stage)
+    for stage in stages.values():
+        params = config.stage_params(stage)
+        shared[stage.name] = stage.compute(session, params, config.bladder)
+        if stage.notes is not None:
+            notes.extend(stage.notes(float(session.rate_hz), params))
+    return shared, notes
+
+
+def run_scheme(
+    scheme_id: str,
+    session: Session,
+    models: pa.Table,
+    config: RunConfig | None = None,
+    shared: dict[str, Any] | None = None,
+) -> pa.Table:
+    """One scheme's table: its declaration run on common ground with its own table's parameters.
+
+    Parameters
+    ----------
+    scheme_id : str
+        A scheme the configuration knows (:data:`schemes.registry.SCHEME_IDS` by default).
+    session : Session
+        The canonical session.
+    models : pa.Table
+        Its world models.
+    config : RunConfig, optional
+        Defaults when None.
+    shared : dict, optional
+        Shared stage results; the ones the scheme declares are computed when absent.
+
+    Returns
+    -------
+    pa.Table
+        The scheme table (:func:`schemes.spec.run_spec`).
+
+    Raises
+    ------
+    ConfigError
+        An unknown scheme id.
+    """
+    config = config if config is not None else RunConfig()
+    spec = config.scheme_spec(scheme_id)
+    have = dict(shared or {})
+    if any(stage.name not in have for stage in spec.stages):
+        computed, _ = compute_shared([scheme_id], session, config)
+        have = {**computed, **have}
+    inputs = scheme_inputs(session, models, config, have)
+    return run_spec(spec, inputs, config.scheme_params(scheme_id))
 
 
 def _run_schemes(
@@ -186,19 +275,22 @@ def _run_schemes(
     config: RunConfig,
     timer: _Timer,
     n_threads: int,
+    shared: dict[str, Any],
 ) -> dict[str, pa.Table]:
     """Every scheme; the untimed ones on ``n_threads`` threads (NumPy and numba release the GIL).
 
-    Each scheme's own wall time is ``timings_s["scheme.<id>"]``; with threads those overlap and
-    ``timings_s["schemes"]`` is the stage's wall time.
+    A scheme that measures its own solve times (``SchemeSpec.timed``) runs alone, so that other
+    threads do not inflate the solve-time distribution a replay reports against the live seat's
+    budget. Each scheme's own wall time is ``timings_s["scheme.<id>"]``; with threads those
+    overlap and ``timings_s["schemes"]`` is the stage's wall time.
     """
     out: dict[str, pa.Table] = {}
-    parallel = [s for s in ids if s not in _TIMED_SCHEMES]
-    alone = [s for s in ids if s in _TIMED_SCHEMES]
+    parallel = [s for s in ids if not config.scheme_spec(s).timed]
+    alone = [s for s in ids if config.scheme_spec(s).timed]
 
     def one(scheme_id: str) -> tuple[str, pa.Table, float]:
         t0 = time.perf_counter()
-        table = run_scheme(scheme_id, session, models, config)
+        table = run_scheme(scheme_id, session, models, config, shared)
         return scheme_id, table, time.perf_counter() - t0
 
     if parallel:
@@ -224,31 +316,8 @@ def _run_schemes(
         timer.peak_rss_mb["schemes"] = round(_peak_rss_mb(), 1)
     for sid in alone:
         with timer.stage(f"scheme.{sid}", sid):
-            out[sid] = run_scheme(sid, session, models, config)
+            out[sid] = run_scheme(sid, session, models, config, shared)
     return out
-
-
-def _vi_rate_notes(ids: list[str], session: Session, config: RunConfig) -> list[str]:
-    """Say what the VI baseline's filters do when the session is not at 1 kHz.
-
-    Its coefficients are designed at ``filter_design_rate_hz`` and applied at every sample (as
-    the 2018 model ran them every 1 ms), so the physical cut-offs scale with the session rate.
-    """
-    cfg = config.actual
-    rate = float(session.rate_hz)
-    if not ({"actual", "actual_enhanced"} & set(ids)) or cfg.filter_design_rate_hz <= 0:
-        return []
-    if abs(rate - 1000.0) <= 1e-6 * rate:
-        return []
-    scale = rate / cfg.filter_design_rate_hz
-    return [
-        f"the VI baseline's low-pass filters are designed at {cfg.filter_design_rate_hz:g} Hz "
-        f"and run at every sample: at this session's {rate:g} Hz they act as "
-        f"{cfg.cutoff_lat_hz * scale:.3g}/{cfg.cutoff_lon_hz * scale:.3g}/"
-        f"{cfg.cutoff_vert_hz * scale:.3g} Hz (lateral/longitudinal/vertical), not the 2018 "
-        "model's 3.5/20/25 Hz at 1 kHz; set [session] rate_hz = 1000 to reproduce it, or "
-        "[actual] filter_design_rate_hz = 0 to design at the session rate"
-    ]
 
 
 def run_results(
@@ -292,14 +361,18 @@ def run_results(
         The session cannot feed the models (a model names the argument and first bad sample).
     """
     config = config if config is not None else RunConfig()
-    ids = resolve_scheme_ids(list(schemes) if schemes is not None else None)
+    ids = resolve_scheme_ids(
+        list(schemes) if schemes is not None else None, known=config.SCHEME_SPECS
+    )
     timer = _Timer(ensure(progress))
     notes: list[str] = []
     t_start = time.perf_counter()
     with timer.stage("models", "models (trunk, haptic, filters)"):
         models = compute_models(session, config, threads=threads)
     n_threads = threads if threads is not None else min(2, os.cpu_count() or 1)
-    done = _run_schemes(ids, session, models, config, timer, n_threads)
+    shared, stage_notes = compute_shared(ids, session, config)
+    done = _run_schemes(ids, session, models, config, timer, n_threads, shared)
+    del shared
     tables = {sid: done[sid] for sid in ids}  # the run order, whatever the finishing order
     results = RunResults(session=session, models=models, schemes=tables, turns=None)
     results.run_info = {
@@ -314,17 +387,20 @@ def run_results(
             "metadata": session.metadata,
         },
     }
-    notes.extend(_vi_rate_notes(ids, session, config))
-    results.turns = _turns_and_metrics(results, config, timer, notes)
+    notes.extend(stage_notes)
+    results.turns = _turns_and_metrics(results, config, timer)
     results.run_info["summary"] = {
         "platform_only": {"rms_error_pa": _baseline_rms(models)},
         **{sid: scheme_summary(models, tab) for sid, tab in tables.items()},
     }
-    if "model_mpc" in tables:
-        # a live seat has one control period per QP: would this replay have kept up?
-        budget = float(config.model_mpc.sample_time_s)
-        solve = tables["model_mpc"].column("solve_time_s").to_numpy()
-        stats = results.run_info["summary"]["model_mpc"]["solve_time"]
+    for sid, table in tables.items():
+        spec = config.scheme_spec(sid)
+        if spec.solve_budget_s is None or "solve_time_s" not in table.column_names:
+            continue
+        # a live seat has one control period per solve: would this replay have kept up?
+        budget = spec.solve_budget_s(config.scheme_params(sid))
+        solve = table.column("solve_time_s").to_numpy()
+        stats = results.run_info["summary"][sid]["solve_time"]
         stats["budget_s"] = budget
         stats["missed_deadlines"] = int(np.count_nonzero(solve[np.isfinite(solve)] > budget))
     results.run_info["timings_s"] = {
@@ -339,8 +415,6 @@ def run_results(
 
 
 def _import(session_path: Path, config: RunConfig, mapping: str | None) -> Session:
-    from importers import load_session
-
     s = config.session
     return load_session(
         session_path,
@@ -506,6 +580,7 @@ def run_demo(
     out_dir = Path(out_dir)
     path = demo_session_path(out_dir, track, seed)
     if not path.is_file():
+        # lazy: the synthesizer (MCAP writer, numba kernels) is needed only for the demo
         from importers.synth import write_demo_session
 
         with ensure(progress).stage("synthesize demo session", total=1) as bar:

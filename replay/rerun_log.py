@@ -70,6 +70,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from importers.schema import WORLDS
+from replay.atomic import atomic_file
 from replay.errors import ConfigError, InputError, OutputError
 from replay.palette import (
     FALLBACK_COLOR,
@@ -79,7 +80,7 @@ from replay.palette import (
     scheme_color,
     shade,
 )
-from replay.results import RunResults, atomic_file
+from replay.results import RunResults
 
 __all__ = [
     "DISTANCE",

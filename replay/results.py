@@ -16,13 +16,8 @@ failed run never leaves a partial folder; :func:`load_run` reads one back.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
-import shutil
-import tempfile
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,20 +26,21 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from importers.schema import Session
+from replay.atomic import atomic_dir, atomic_file, write_table
 from replay.errors import InputError, OutputError
 
+__all__ = [
+    "RUN_JSON",
+    "RunResults",
+    "atomic_dir",
+    "atomic_file",
+    "is_run_dir",
+    "load_run",
+    "write_run",
+    "write_table",
+]
+
 RUN_JSON = "run.json"
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _publish_mode(path: Path, directory: bool) -> None:
-    """mkstemp/mkdtemp create private (0600/0700) files; give the result the usual mode."""
-    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
 
 
 @dataclass
@@ -56,67 +52,6 @@ class RunResults:
     schemes: dict[str, pa.Table]
     turns: pa.Table | None = None
     run_info: dict[str, Any] = field(default_factory=dict)
-
-
-def write_table(table: pa.Table, path: Path) -> None:
-    """Parquet with settings fixed for byte-identical output run to run."""
-    pq.write_table(
-        table,
-        path,
-        compression="zstd",
-        use_dictionary=False,
-        write_statistics=True,
-        store_schema=True,
-    )
-
-
-@contextlib.contextmanager
-def atomic_dir(target: Path, overwrite: bool = True) -> Iterator[Path]:
-    """Yield a temporary folder beside ``target``; on success it replaces ``target``."""
-    target = Path(target)
-    parent = target.parent if str(target.parent) else Path(".")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=parent))
-    except OSError as exc:
-        raise OutputError(f"cannot write to {parent}: {exc.strerror or exc}") from exc
-    try:
-        yield tmp
-        _publish_mode(tmp, directory=True)
-        if target.exists():
-            if not overwrite:
-                raise OutputError(f"{target} exists (use --overwrite)")
-            old = target.with_name(f".{target.name}.old")
-            if old.exists():
-                shutil.rmtree(old)
-            target.rename(old)
-            tmp.rename(target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
-@contextlib.contextmanager
-def atomic_file(target: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``target``; on success it is renamed onto ``target``."""
-    target = Path(target)
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
-        os.close(fd)
-    except OSError as exc:
-        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from exc
-    tmp = Path(name)
-    try:
-        yield tmp
-        _publish_mode(tmp, directory=False)
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def _strict_json(obj: Any) -> Any:

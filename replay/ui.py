@@ -24,6 +24,7 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from replay.pipeline import summary_rows
 from replay.progress import StageHandle
 
 
@@ -79,8 +80,6 @@ class TerminalUI:
         """The per-scheme summary table (from ``replay.pipeline.summary_rows``)."""
         if self.quiet:
             return
-        from replay.pipeline import summary_rows
-
         rows = summary_rows(results)
         table = Table(title="asreplay summary" + (f" - {out_dir}" if out_dir else ""))
         if not rows:

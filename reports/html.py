@@ -22,9 +22,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from replay.errors import InputError, OutputError
+from replay.atomic import write_text
+from replay.config import config_from_mapping
+from replay.errors import InputError
 from replay.params import non_defaults
-from replay.results import RunResults, atomic_file
+from replay.results import RunResults
 from reports.metrics import BASELINE, COLUMNS, MetricsConfig, turn_metrics
 from reports.turns import TURN_COLUMNS, TurnConfig, session_turns
 
@@ -148,8 +150,6 @@ def _configs(run: RunResults) -> tuple[Any, TurnConfig, MetricsConfig, str | Non
             "run.json holds no configuration; defaults shown",
         )
     try:
-        from replay.config import config_from_mapping
-
         cfg = config_from_mapping(cfg_dict, "run.json")
         return cfg, cfg.turns, cfg.metrics, None
     except Exception as exc:  # an older or foreign run.json: show it raw, keep going
@@ -624,19 +624,6 @@ def _page(title: str, subtitle: str, body: str, data: dict[str, Any]) -> str:
     )
 
 
-def _write(path: str | Path, text: str) -> Path:
-    path = Path(path)
-    try:
-        with atomic_file(path) as tmp:
-            tmp.write_text(text, encoding="utf-8")
-            tmp.chmod(0o644)  # a report is meant to be shared (mkstemp makes it 0600)
-    except OutputError:
-        raise
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
-    return path
-
-
 # ---------------------------------------------------------------------------------------------
 # session report
 
@@ -968,7 +955,7 @@ def write_session_report(run: RunResults, path: str | Path, title: str | None = 
     per-turn table with the best scheme highlighted, interactive plots of a_y, physical and
     perceived pressure and bladder pc with the turns shaded, and every metric.
     """
-    return _write(path, session_report_html(run, title))
+    return write_text(path, session_report_html(run, title))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1319,4 +1306,4 @@ def write_compare_report(
     values and the difference to the first run, an aligned plot of any one turn and scheme in
     every run, the parameters that differ, and each run's perceived-pressure trace side by side.
     """
-    return _write(path, compare_report_html(runs, labels, title))
+    return write_text(path, compare_report_html(runs, labels, title))

@@ -15,6 +15,7 @@ from replay.errors import ConfigError, InputError, MissingChannelError
 from replay.params import Validated, param
 from replay.results import RunResults
 from reports.turns import TURN_COLUMNS, TURN_SCHEMA
+from schemes.models.parameters import BladderParameters
 
 RANK_METRICS = (
     "rms_err_perceived",
@@ -211,12 +212,7 @@ def _ceiling_pa(run_info: dict[str, Any]) -> float:
         bladder = cfg.get("bladder")
         if isinstance(bladder, dict) and isinstance(bladder.get("ceiling_pa"), (int, float)):
             return float(bladder["ceiling_pa"])
-    try:
-        from schemes.models.parameters import BladderParameters
-
-        return float(BladderParameters().ceiling_pa)
-    except ImportError:  # pragma: no cover - the physics package ships with asreplay
-        return 1.5e5
+    return float(BladderParameters().ceiling_pa)
 
 
 def _window_metrics(

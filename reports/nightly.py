@@ -42,8 +42,15 @@ import duckdb
 import numpy as np
 import pyarrow as pa
 
+from importers import file_sha256, load_session
+from replay.atomic import write_text
+from replay.config import RunConfig, config_hash
 from replay.errors import AsreplayError, InputError, OutputError
+from replay.pipeline import run_results
 from replay.progress import Progress, ensure
+from replay.results import write_run
+from reports import html as H
+from reports.html import rank_schemes, run_metrics, write_session_report
 from reports.metrics import COLUMNS, MetricsConfig, metrics_schema
 from reports.turns import match_corners
 
@@ -276,12 +283,6 @@ def _run_one(
     p = Path(path)
     name = _session_name(p, sha)
     try:
-        from importers import load_session
-        from replay.pipeline import run_results
-        from replay.results import write_run
-        from reports.html import rank_schemes, run_metrics, write_session_report
-        from reports.turns import match_corners
-
         s = config.session
         with warnings.catch_warnings():
             # in a worker they would reach nobody; the metadata keeps them and they go back
@@ -390,8 +391,6 @@ def find_regressions(
 def _index_html(
     con: duckdb.DuckDBPyConnection, outcome: NightlyOutcome, config: MetricsConfig
 ) -> str:
-    from reports import html as H
-
     nights = [
         r[0] for r in con.execute("SELECT DISTINCT night FROM metrics ORDER BY night").fetchall()
     ]
@@ -606,8 +605,6 @@ def run_nightly(
     NightlyOutcome
         ``exit_code`` 1 when a session failed or a regression was found, else 0.
     """
-    from replay.config import RunConfig, config_hash
-
     sessions_dir, out_dir = Path(sessions_dir), Path(out_dir)
     config = config if config is not None else RunConfig()
     cfg_hash = config_hash(config)
@@ -615,8 +612,6 @@ def run_nightly(
     history_path = Path(history) if history is not None else out_dir / "history.duckdb"
     prog = ensure(progress)
     files = find_sessions(sessions_dir, exclude=[out_dir])
-
-    from importers import file_sha256
 
     outcome = NightlyOutcome(
         night=night,
@@ -693,9 +688,7 @@ def run_nightly(
         text = _index_html(con, outcome, config.metrics)
     finally:
         con.close()
-    from reports.html import _write
-
-    _write(outcome.index, text)
+    write_text(outcome.index, text)
     summary = {
         "night": night,
         "config_hash": cfg_hash,
@@ -715,7 +708,7 @@ def run_nightly(
             for r in outcome.regressions
         ],
     }
-    _write(out_dir / "nightly.json", json.dumps(summary, indent=2) + "\n")
+    write_text(out_dir / "nightly.json", json.dumps(summary, indent=2) + "\n")
     return outcome
 
 

@@ -28,30 +28,30 @@ The default configuration is the ``vi-offline-2018`` preset without its 0.1 s de
 from __future__ import annotations
 
 import math
-import threading
-import weakref
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
 from scipy.signal import lfilter
 
 from importers.schema import Session
 from replay.errors import ConfigError
 from replay.params import Validated, param
-from schemes.evaluation import finish_scheme
-
-if TYPE_CHECKING:
-    from replay.config import RunConfig
+from schemes.models.parameters import BladderParameters
+from schemes.spec import SchemeInputs, SchemeOutput, SchemeSpec, SharedStage
 
 __all__ = [
+    "ACTUAL",
     "PRESETS",
+    "VI_BASELINE",
     "ActualConfig",
-    "actual",
+    "VIBaseline",
     "actual_preset",
     "butterworth1",
+    "run_actual",
     "vi_baseline",
+    "vi_outputs",
+    "vi_rate_notes",
 ]
 
 BAR = 1.0e5  # Pa per bar
@@ -278,41 +278,43 @@ OTHER_BLADDERS = (
 )
 
 
-_cache: dict[str, Any] = {}
-_cache_lock = threading.RLock()  # re-entrant: the finalizer may run inside a locked call
+@dataclass(frozen=True)
+class VIBaseline:
+    """The VI baseline of a session: the shared stage ``actual`` and ``actual_enhanced`` read.
+
+    Attributes
+    ----------
+    pressures : mapping
+        Inner pressure of every bladder [Pa] by column name (``pc_trunk_left`` ... as in
+        :func:`vi_baseline`), the six other bladders clipped to the bladder ceiling; read-only.
+    trunk_clipped : bool array
+        The unsaturated trunk pair asked for more than ``pc_max_bar``.
+    trunk_offset_pa : float
+        Offset of the trunk pair [Pa] (the lower saturation of ``actual_enhanced``).
+    """
+
+    pressures: Mapping[str, np.ndarray]
+    trunk_clipped: np.ndarray
+    trunk_offset_pa: float
 
 
-def _forget(key: int) -> None:
-    with _cache_lock:
-        if _cache.get("key") == key:
-            _cache.clear()
-
-
-def vi_outputs(
-    session: Session, config: ActualConfig, ceiling_pa: float | None = None
-) -> dict[str, np.ndarray]:
+def vi_outputs(session: Session, config: ActualConfig, bladder: BladderParameters) -> VIBaseline:
     """:func:`vi_baseline` on the session's chassis accelerations, other bladders at the ceiling.
 
-    The result of the last session is kept (read-only arrays) while that session lives, so
-    ``actual`` and ``actual_enhanced`` share the six other bladders' columns instead of
-    computing and storing them twice.
+    Parameters
+    ----------
+    session : Session
+        The canonical session (``chassis_ax``, ``chassis_ay``, ``chassis_az`` are used).
+    config : ActualConfig
+        The ``[actual]`` table.
+    bladder : BladderParameters
+        Its ``ceiling_pa`` [Pa] clips the six bladders that have no evaluation.
+
+    Returns
+    -------
+    VIBaseline
+        Read-only arrays: computed once per run and shared by two schemes, maybe on two threads.
     """
-    with _cache_lock:  # actual and actual_enhanced may run on two threads: compute once
-        return _vi_outputs_locked(session, config, ceiling_pa)
-
-
-def _vi_outputs_locked(
-    session: Session, config: ActualConfig, ceiling_pa: float | None
-) -> dict[str, np.ndarray]:
-    key = id(session.table)
-    ref = _cache.get("table")
-    if (
-        _cache.get("key") == key
-        and ref is not None
-        and ref() is session.table
-        and _cache.get("config") == (config, ceiling_pa)
-    ):
-        return dict(_cache["out"])
     out = vi_baseline(
         session.t,
         session.column("chassis_ax"),
@@ -320,42 +322,91 @@ def _vi_outputs_locked(
         session.column("chassis_az"),
         config,
     )
-    if ceiling_pa is not None and ceiling_pa < config.pc_max_bar * BAR:
+    ceiling_pa = bladder.ceiling_pa
+    if ceiling_pa < config.pc_max_bar * BAR:
         for name in OTHER_BLADDERS:
             out[name] = np.minimum(out[name], ceiling_pa)
     for arr in out.values():
         arr.flags.writeable = False
-    _cache.clear()
-    _cache.update(key=key, table=weakref.ref(session.table), config=(config, ceiling_pa), out=out)
-    weakref.finalize(session.table, _forget, key)
-    return dict(out)
+    clipped = out.pop("trunk_clipped")
+    return VIBaseline(
+        pressures=out, trunk_clipped=clipped, trunk_offset_pa=config.trunk_offset_bar * BAR
+    )
 
 
-def actual(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Table:
-    """Scheme ``actual``: the VI baseline on all eight bladders, evaluated on common ground.
+def vi_rate_notes(rate_hz: float, config: ActualConfig) -> list[str]:
+    """What the VI baseline's filters do when the session is not at 1 kHz (for run.json).
+
+    Its coefficients are designed at ``filter_design_rate_hz`` and applied at every sample (as
+    the 2018 model ran them every 1 ms), so the physical cut-offs scale with the session rate.
 
     Parameters
     ----------
-    session : Session
-        The canonical session (chassis accelerations are used; the platform is ignored).
-    models : pa.Table
-        The models table (for the evaluation).
-    config : RunConfig
-        ``config.actual`` (:class:`ActualConfig`), ``config.bladder`` (ceiling), ``config.filters``.
+    rate_hz : float
+        The session's sample rate [Hz].
+    config : ActualConfig
+        The ``[actual]`` table.
 
     Returns
     -------
-    pa.Table
-        The scheme table, ``p0`` NaN (the baseline has no contact pressure), plus the six other
-        bladders [Pa] clipped to the bladder ceiling.
+    list of str
+        One note, or none at 1 kHz or with ``filter_design_rate_hz = 0``.
     """
-    vi = vi_outputs(session, config.actual, config.bladder.ceiling_pa)
-    return finish_scheme(
-        models,
-        config,
-        pc_left=vi["pc_trunk_left"],
-        pc_right=vi["pc_trunk_right"],
-        p0=None,
-        pc_clipped=vi["trunk_clipped"],
-        extra={name: vi[name] for name in OTHER_BLADDERS},
+    rate = float(rate_hz)
+    if config.filter_design_rate_hz <= 0 or abs(rate - 1000.0) <= 1e-6 * rate:
+        return []
+    scale = rate / config.filter_design_rate_hz
+    return [
+        f"the VI baseline's low-pass filters are designed at {config.filter_design_rate_hz:g} Hz "
+        f"and run at every sample: at this session's {rate:g} Hz they act as "
+        f"{config.cutoff_lat_hz * scale:.3g}/{config.cutoff_lon_hz * scale:.3g}/"
+        f"{config.cutoff_vert_hz * scale:.3g} Hz (lateral/longitudinal/vertical), not the 2018 "
+        "model's 3.5/20/25 Hz at 1 kHz; set [session] rate_hz = 1000 to reproduce it, or "
+        "[actual] filter_design_rate_hz = 0 to design at the session rate"
+    ]
+
+
+VI_BASELINE = SharedStage(
+    name="vi_baseline",
+    table="actual",
+    params=ActualConfig,
+    compute=vi_outputs,
+    notes=vi_rate_notes,
+)
+"""The VI baseline as a shared stage: computed once, read by ``actual`` and ``actual_enhanced``."""
+
+
+def run_actual(inputs: SchemeInputs, params: ActualConfig) -> SchemeOutput:
+    """Scheme ``actual``: the VI baseline on all eight bladders.
+
+    Parameters
+    ----------
+    inputs : SchemeInputs
+        ``inputs.shared["vi_baseline"]`` (:class:`VIBaseline`) is used; the platform is ignored.
+    params : ActualConfig
+        The ``[actual]`` table (already applied by the shared stage).
+
+    Returns
+    -------
+    SchemeOutput
+        ``p0`` None (the baseline has no contact pressure), the six other bladders [Pa] as
+        extra columns.
+    """
+    vi: VIBaseline = inputs.shared[VI_BASELINE.name]
+    return SchemeOutput(
+        pc_left=vi.pressures["pc_trunk_left"],
+        pc_right=vi.pressures["pc_trunk_right"],
+        pc_clipped=vi.trunk_clipped,
+        extra={name: vi.pressures[name] for name in OTHER_BLADDERS},
     )
+
+
+ACTUAL = SchemeSpec(
+    id="actual",
+    params=ActualConfig,
+    run=run_actual,
+    doc="VI baseline (2.2)",
+    stages=(VI_BASELINE,),
+    preset=actual_preset,
+)
+"""Declaration of the scheme ``actual``."""

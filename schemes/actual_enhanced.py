@@ -15,20 +15,14 @@ six bladders are the VI baseline's.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
 
-from importers.schema import Session
 from replay.params import Validated, param
-from schemes.actual import BAR, OTHER_BLADDERS, vi_outputs
-from schemes.evaluation import finish_scheme
+from schemes.actual import OTHER_BLADDERS, VI_BASELINE, VIBaseline
+from schemes.spec import SchemeInputs, SchemeOutput, SchemeSpec
 
-if TYPE_CHECKING:
-    from replay.config import RunConfig
-
-__all__ = ["ActualEnhancedConfig", "actual_enhanced", "enhance"]
+__all__ = ["ACTUAL_ENHANCED", "ActualEnhancedConfig", "enhance", "run_actual_enhanced"]
 
 
 @dataclass(frozen=True)
@@ -74,38 +68,44 @@ def enhance(
     return left, right
 
 
-def actual_enhanced(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Table:
-    """Scheme ``actual_enhanced`` (4.6) on all eight bladders, evaluated on common ground.
+def run_actual_enhanced(inputs: SchemeInputs, params: ActualEnhancedConfig) -> SchemeOutput:
+    """Scheme ``actual_enhanced`` (4.6) on all eight bladders.
 
     Parameters
     ----------
-    session : Session
-    models : pa.Table
-        ``cueing_p_star_filtered`` or ``cueing_p_star`` is used.
-    config : RunConfig
-        ``config.actual_enhanced``, ``config.actual`` (the VI part), ``config.bladder``.
+    inputs : SchemeInputs
+        ``inputs.shared["vi_baseline"]`` (the ``[actual]`` VI part) and the models'
+        ``cueing_p_star_filtered`` or ``cueing_p_star`` are used.
+    params : ActualEnhancedConfig
+        The ``[actual_enhanced]`` table.
 
     Returns
     -------
-    pa.Table
-        The scheme table (``p0`` NaN) with the other six bladders as in ``actual``.
+    SchemeOutput
+        ``p0`` None, the other six bladders as in ``actual``.
     """
-    cfg: ActualEnhancedConfig = config.actual_enhanced
-    vi = vi_outputs(session, config.actual, config.bladder.ceiling_pa)
-    column = "cueing_p_star_filtered" if cfg.pressure_model == "filtered" else "cueing_p_star"
+    vi: VIBaseline = inputs.shared[VI_BASELINE.name]
+    column = "cueing_p_star_filtered" if params.pressure_model == "filtered" else "cueing_p_star"
     left, right = enhance(
-        vi["pc_trunk_left"],
-        vi["pc_trunk_right"],
-        models.column(column).to_numpy(),
-        cfg.V,
-        config.actual.trunk_offset_bar * BAR,
+        vi.pressures["pc_trunk_left"],
+        vi.pressures["pc_trunk_right"],
+        inputs.models.column(column).to_numpy(),
+        params.V,
+        vi.trunk_offset_pa,
     )
-    return finish_scheme(
-        models,
-        config,
+    return SchemeOutput(
         pc_left=left,
         pc_right=right,
-        p0=None,
-        pc_clipped=vi["trunk_clipped"],
-        extra={name: vi[name] for name in OTHER_BLADDERS},
+        pc_clipped=vi.trunk_clipped,
+        extra={name: vi.pressures[name] for name in OTHER_BLADDERS},
     )
+
+
+ACTUAL_ENHANCED = SchemeSpec(
+    id="actual_enhanced",
+    params=ActualEnhancedConfig,
+    run=run_actual_enhanced,
+    doc="enhanced actual control (4.6)",
+    stages=(VI_BASELINE,),
+)
+"""Declaration of the scheme ``actual_enhanced``."""

@@ -52,15 +52,6 @@ SCHEME_COLUMNS = (
 """Columns every scheme table starts with, in this order (docs/ARCHITECTURE.md)."""
 
 
-def _params(params: Any) -> tuple[BladderParameters, FilterParameters]:
-    """``(bladder, filters)`` from a RunConfig-like object (``.bladder``, ``.filters``) or None."""
-    if params is None:
-        return BladderParameters(), FilterParameters()
-    return getattr(params, "bladder", BladderParameters()), getattr(
-        params, "filters", FilterParameters()
-    )
-
-
 def compenetration(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Compenetration of the trunk into the left and right bladders (2.28-2.29).
 
@@ -135,7 +126,8 @@ def evaluate(
     pc_right: np.ndarray,
     cueing_d: np.ndarray,
     cueing_p_lat: np.ndarray,
-    params: Any = None,
+    bladder: BladderParameters | None = None,
+    filters: FilterParameters | None = None,
 ) -> dict[str, np.ndarray]:
     """What the driver on the platform gets from commanded inner pressures (common ground).
 
@@ -149,9 +141,10 @@ def evaluate(
         Cueing-world trunk displacement of the extended model [m] (for eps, 2.28-2.29).
     cueing_p_lat : array
         Cueing-world contact pressure of the extended trunk model, p'_lat,cu [Pa] (3.9).
-    params : RunConfig-like, optional
-        Anything with ``.bladder`` (BladderParameters) and ``.filters`` (FilterParameters);
-        None uses the defaults.
+    bladder : BladderParameters, optional
+        The bladders' forward model (default: :class:`BladderParameters` defaults).
+    filters : FilterParameters, optional
+        The valve lag and the tactile high-pass (default: :class:`FilterParameters` defaults).
 
     Returns
     -------
@@ -162,7 +155,8 @@ def evaluate(
     ----------
     MODEL.md "Comparing schemes on common ground"; thesis (2.32), (3.17), (3.19).
     """
-    bladder, filters = _params(params)
+    bladder = bladder if bladder is not None else BladderParameters()
+    filters = filters if filters is not None else FilterParameters()
     t = np.asarray(t, dtype=np.float64)
     for name, arr in (
         ("pc_left", pc_left),
@@ -192,8 +186,9 @@ def evaluate(
 
 def finish_scheme(
     models: pa.Table,
-    config: Any,
     *,
+    bladder: BladderParameters,
+    filters: FilterParameters,
     pc_left: np.ndarray,
     pc_right: np.ndarray,
     p0: np.ndarray | None = None,
@@ -208,8 +203,10 @@ def finish_scheme(
     models : pa.Table
         The models table of :func:`schemes.world_models.compute_models` (``t``, ``cueing_d``,
         ``cueing_p_lat`` are used).
-    config : RunConfig-like
-        ``.bladder`` gives the ceiling and the forward model, ``.filters`` the lags.
+    bladder : BladderParameters
+        The ceiling and the forward model.
+    filters : FilterParameters
+        The valve lag and the tactile high-pass of the evaluation.
     pc_left, pc_right : arrays
         Inner pressures the scheme asks for, bladders 2 and 5 [Pa], before the ceiling.
     p0 : array, optional
@@ -228,7 +225,6 @@ def finish_scheme(
         ``t, pc_trunk_left, pc_trunk_right, p0, p0_delivered, y_total, y_perceived, pc_clipped,
         bladder_valid`` then ``extra``.
     """
-    bladder, _ = _params(config)
     t = models.column("t").to_numpy()
     n = t.shape[0]
     pcl, clip_l = saturate(pc_left, bladder.ceiling_pa)
@@ -250,7 +246,8 @@ def finish_scheme(
         pcr,
         models.column("cueing_d").to_numpy(),
         models.column("cueing_p_lat").to_numpy(),
-        config,
+        bladder,
+        filters,
     )
     p0_arr = np.full(n, np.nan) if p0 is None else np.asarray(p0, dtype=np.float64)
     cols: dict[str, Any] = {

@@ -9,20 +9,15 @@ saturated to ``[0, ceiling]``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
 
-from importers.schema import Session
 from replay.params import Validated, param
-from schemes.evaluation import finish_scheme, inner_pressures
+from schemes.evaluation import inner_pressures
 from schemes.models.policies import POLICIES
+from schemes.spec import SchemeInputs, SchemeOutput, SchemeSpec
 
-if TYPE_CHECKING:
-    from replay.config import RunConfig
-
-__all__ = ["HapticFeedforwardConfig", "haptic_feedforward"]
+__all__ = ["HAPTIC_FEEDFORWARD", "HapticFeedforwardConfig", "run_haptic_feedforward"]
 
 
 @dataclass(frozen=True)
@@ -43,27 +38,36 @@ class HapticFeedforwardConfig(Validated):
     )
 
 
-def haptic_feedforward(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Table:
-    """Scheme ``haptic_feedforward`` (4.2.2), evaluated on common ground.
+def run_haptic_feedforward(inputs: SchemeInputs, params: HapticFeedforwardConfig) -> SchemeOutput:
+    """Scheme ``haptic_feedforward`` (4.2.2).
 
     Parameters
     ----------
-    session : Session
-    models : pa.Table
-        ``<world>_p_star_filtered`` (or ``<world>_p_star``) and ``chassis_f_vest`` are used.
-    config : RunConfig
-        ``config.haptic_feedforward``, ``config.bladder``.
+    inputs : SchemeInputs
+        The models' ``<world>_p_star_filtered`` (or ``<world>_p_star``) and ``chassis_f_vest``
+        and the bladder inverse are used.
+    params : HapticFeedforwardConfig
+        The ``[haptic_feedforward]`` table.
 
     Returns
     -------
-    pa.Table
-        The scheme table; ``p0`` is the policy's signed contact pressure [Pa].
+    SchemeOutput
+        ``p0`` is the policy's signed contact pressure [Pa].
     """
-    c: HapticFeedforwardConfig = config.haptic_feedforward
-    col = "p_star_filtered" if c.pressure_model == "filtered" else "p_star"
+    models = inputs.models
+    col = "p_star_filtered" if params.pressure_model == "filtered" else "p_star"
     p_ch = models.column(f"chassis_{col}").to_numpy()
     p_cu = models.column(f"cueing_{col}").to_numpy()
     f_vest = models.column("chassis_f_vest").to_numpy()
-    p0 = np.asarray(POLICIES[c.policy](p_ch, p_cu, f_vest), dtype=np.float64)
-    pc_l, pc_r, valid = inner_pressures(p0, None, config.bladder)  # eps = 0 (4.2.2)
-    return finish_scheme(models, config, pc_left=pc_l, pc_right=pc_r, p0=p0, bladder_valid=valid)
+    p0 = np.asarray(POLICIES[params.policy](p_ch, p_cu, f_vest), dtype=np.float64)
+    pc_l, pc_r, valid = inner_pressures(p0, None, inputs.bladder)  # eps = 0 (4.2.2)
+    return SchemeOutput(pc_left=pc_l, pc_right=pc_r, p0=p0, bladder_valid=valid)
+
+
+HAPTIC_FEEDFORWARD = SchemeSpec(
+    id="haptic_feedforward",
+    params=HapticFeedforwardConfig,
+    run=run_haptic_feedforward,
+    doc="haptic feedforward (4.2.2)",
+)
+"""Declaration of the scheme ``haptic_feedforward``."""

@@ -14,26 +14,25 @@ table), ``model_feedforward_straight`` and ``model_feedforward_consistency``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
 
-from importers.schema import Session
 from replay.params import Validated, param
-from schemes.evaluation import finish_scheme, inner_pressures
+from schemes.evaluation import inner_pressures
 from schemes.models.policies import POLICIES
-
-if TYPE_CHECKING:
-    from replay.config import RunConfig
+from schemes.spec import SchemeInputs, SchemeOutput, SchemeSpec
 
 __all__ = [
+    "MODEL_FEEDFORWARD",
+    "MODEL_FEEDFORWARD_CONSISTENCY",
+    "MODEL_FEEDFORWARD_STRAIGHT",
     "FeedforwardConfig",
     "ModelFeedforwardConfig",
     "feedforward_p0",
-    "model_feedforward",
-    "model_feedforward_consistency",
-    "model_feedforward_straight",
+    "run_model_feedforward",
+    "run_model_feedforward_consistency",
+    "run_model_feedforward_straight",
 ]
 
 
@@ -89,31 +88,91 @@ def feedforward_p0(models: pa.Table, policy: str, pressure_model: str = "extende
 
 
 def _feedforward(
-    models: pa.Table, config: Any, policy: str, pressure_model: str, use_eps: bool
-) -> pa.Table:
+    inputs: SchemeInputs, policy: str, pressure_model: str, use_eps: bool
+) -> SchemeOutput:
+    models = inputs.models
     p0 = feedforward_p0(models, policy, pressure_model)
     d = models.column("cueing_d").to_numpy() if use_eps else None
-    pc_l, pc_r, valid = inner_pressures(p0, d, config.bladder)
-    return finish_scheme(models, config, pc_left=pc_l, pc_right=pc_r, p0=p0, bladder_valid=valid)
+    pc_l, pc_r, valid = inner_pressures(p0, d, inputs.bladder)
+    return SchemeOutput(pc_left=pc_l, pc_right=pc_r, p0=p0, bladder_valid=valid)
 
 
-def model_feedforward(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Table:
-    """Scheme ``model_feedforward``: the policy of ``[model_feedforward]`` (Split&Splice)."""
-    c: ModelFeedforwardConfig = config.model_feedforward
-    return _feedforward(models, config, c.policy, c.pressure_model, c.compenetration)
+def run_model_feedforward(inputs: SchemeInputs, params: ModelFeedforwardConfig) -> SchemeOutput:
+    """Scheme ``model_feedforward``: the policy of ``[model_feedforward]`` (Split&Splice).
+
+    Parameters
+    ----------
+    inputs : SchemeInputs
+        The models' trunk pressures and ``chassis_f_vest``, the bladder inverse.
+    params : ModelFeedforwardConfig
+        The ``[model_feedforward]`` table.
+
+    Returns
+    -------
+    SchemeOutput
+        ``p0`` is the policy's signed contact pressure [Pa].
+    """
+    return _feedforward(inputs, params.policy, params.pressure_model, params.compenetration)
 
 
-def model_feedforward_straight(
-    session: Session, models: pa.Table, config: RunConfig | Any
-) -> pa.Table:
-    """Scheme ``model_feedforward_straight``: p0 = p'_ch - p'_cu (3.12)."""
-    c: FeedforwardConfig = config.model_feedforward_straight
-    return _feedforward(models, config, "straight", c.pressure_model, c.compenetration)
+def run_model_feedforward_straight(inputs: SchemeInputs, params: FeedforwardConfig) -> SchemeOutput:
+    """Scheme ``model_feedforward_straight``: p0 = p'_ch - p'_cu (3.12).
+
+    Parameters
+    ----------
+    inputs : SchemeInputs
+        The models' trunk pressures, the bladder inverse.
+    params : FeedforwardConfig
+        The ``[model_feedforward_straight]`` table.
+
+    Returns
+    -------
+    SchemeOutput
+        ``p0`` is the policy's signed contact pressure [Pa].
+    """
+    return _feedforward(inputs, "straight", params.pressure_model, params.compenetration)
 
 
-def model_feedforward_consistency(
-    session: Session, models: pa.Table, config: RunConfig | Any
-) -> pa.Table:
-    """Scheme ``model_feedforward_consistency``: the consistency conditions (3.14)."""
-    c: FeedforwardConfig = config.model_feedforward_consistency
-    return _feedforward(models, config, "consistency", c.pressure_model, c.compenetration)
+def run_model_feedforward_consistency(
+    inputs: SchemeInputs, params: FeedforwardConfig
+) -> SchemeOutput:
+    """Scheme ``model_feedforward_consistency``: the consistency conditions (3.14).
+
+    Parameters
+    ----------
+    inputs : SchemeInputs
+        The models' trunk pressures and ``chassis_f_vest``, the bladder inverse.
+    params : FeedforwardConfig
+        The ``[model_feedforward_consistency]`` table.
+
+    Returns
+    -------
+    SchemeOutput
+        ``p0`` is the policy's signed contact pressure [Pa].
+    """
+    return _feedforward(inputs, "consistency", params.pressure_model, params.compenetration)
+
+
+MODEL_FEEDFORWARD = SchemeSpec(
+    id="model_feedforward",
+    params=ModelFeedforwardConfig,
+    run=run_model_feedforward,
+    doc="model-based feedforward, Split&Splice (3.2)",
+)
+"""Declaration of the scheme ``model_feedforward``."""
+
+MODEL_FEEDFORWARD_STRAIGHT = SchemeSpec(
+    id="model_feedforward_straight",
+    params=FeedforwardConfig,
+    run=run_model_feedforward_straight,
+    doc="model-based feedforward, straight policy (3.12)",
+)
+"""Declaration of the scheme ``model_feedforward_straight``."""
+
+MODEL_FEEDFORWARD_CONSISTENCY = SchemeSpec(
+    id="model_feedforward_consistency",
+    params=FeedforwardConfig,
+    run=run_model_feedforward_consistency,
+    doc="model-based feedforward, consistency conditions (3.14)",
+)
+"""Declaration of the scheme ``model_feedforward_consistency``."""

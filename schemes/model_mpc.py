@@ -48,35 +48,33 @@ import json
 import math
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numba
 import numpy as np
-import pyarrow as pa
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
 from replay.errors import ConfigError, ModelInputError
 from replay.params import Validated, param
+from schemes.evaluation import inner_pressures
 from schemes.models._validate import as_float_array, check_same_length, check_time
 from schemes.models.bladder import bladder_forward
 from schemes.models.filters import tactile_highpass
 from schemes.models.parameters import BladderParameters, FilterParameters
 from schemes.qp import CondensedQP, DaqpSolver, OsqpSolver, QpBounds, condense, mpc_model
-
-if TYPE_CHECKING:
-    from importers.schema import Session
-    from replay.config import RunConfig
+from schemes.spec import SchemeInputs, SchemeOutput, SchemeSpec
 
 __all__ = [
+    "MODEL_MPC",
     "SOLVE_STATS_KEY",
     "MpcConfig",
     "MpcResult",
     "MpcSolveStats",
     "bladder_p0_limit",
-    "model_mpc",
     "mpc_bounds",
+    "run_model_mpc",
     "solve_mpc",
 ]
 
@@ -820,31 +818,25 @@ def _solve_time_column(t: np.ndarray, res: MpcResult) -> np.ndarray:
     return col
 
 
-def model_mpc(session: Session | Any, models: pa.Table, config: RunConfig | Any) -> pa.Table:
+def run_model_mpc(inputs: SchemeInputs, params: MpcConfig) -> SchemeOutput:
     """Scheme ``model_mpc``: the MPC of ``[model_mpc]`` on the models' p'_ch and p'_cu (3.3).
 
     Parameters
     ----------
-    session : Session
-        Unused (the models table carries everything); part of the scheme signature.
-    models : pa.Table
-        Models table (``t``, ``chassis_p_lat``, ``cueing_p_lat``, ``cueing_d``).
-    config : RunConfig
-        ``.model_mpc`` (:class:`MpcConfig`), ``.filters``, ``.bladder``.
+    inputs : SchemeInputs
+        The models table (``t``, ``chassis_p_lat``, ``cueing_p_lat``, ``cueing_d``, and the
+        perceived references when present), the filters and the bladders.
+    params : MpcConfig
+        The ``[model_mpc]`` table.
 
     Returns
     -------
-    pa.Table
-        The scheme table (``schemes.evaluation.finish_scheme``) plus ``solve_time_s`` [s]
-        (NaN except on the sample of each control step) and ``p0_bladder`` [Pa] (the contact
-        pressure handed to the bladder inverse); schema metadata ``mpc_solve_stats`` (JSON of
-        :class:`MpcSolveStats`).
+    SchemeOutput
+        Extra columns ``solve_time_s`` [s] (NaN except on the sample of each control step)
+        and ``p0_bladder`` [Pa] (the contact pressure handed to the bladder inverse); schema
+        metadata ``mpc_solve_stats`` (JSON of :class:`MpcSolveStats`).
     """
-    from schemes.evaluation import finish_scheme, inner_pressures
-
-    mpc: MpcConfig = config.model_mpc
-    filters: FilterParameters = config.filters
-    bladder: BladderParameters = config.bladder
+    models = inputs.models
     t = models.column("t").to_numpy()
     names = set(models.column_names)
     reference = None
@@ -858,22 +850,33 @@ def model_mpc(session: Session | Any, models: pa.Table, config: RunConfig | Any)
         t,
         models.column("chassis_p_lat").to_numpy(),
         models.column("cueing_p_lat").to_numpy(),
-        mpc,
-        filters,
-        bladder,
+        params,
+        inputs.filters,
+        inputs.bladder,
         reference=reference,
     )
-    p0_bl = res.p0_lagged if mpc.bladder_input == "lagged" else res.p0
-    pc_l, pc_r, valid = inner_pressures(p0_bl, models.column("cueing_d").to_numpy(), bladder)
-    table = finish_scheme(
-        models,
-        config,
+    p0_bl = res.p0_lagged if params.bladder_input == "lagged" else res.p0
+    pc_l, pc_r, valid = inner_pressures(p0_bl, models.column("cueing_d").to_numpy(), inputs.bladder)
+    return SchemeOutput(
         pc_left=pc_l,
         pc_right=pc_r,
         p0=res.p0,
         bladder_valid=valid,
         extra={"solve_time_s": _solve_time_column(t, res), "p0_bladder": p0_bl},
+        metadata={SOLVE_STATS_KEY: res.stats.to_json().encode()},
     )
-    meta = dict(table.schema.metadata or {})
-    meta[SOLVE_STATS_KEY] = res.stats.to_json().encode()
-    return table.replace_schema_metadata(meta)
+
+
+def _solve_budget_s(params: MpcConfig) -> float:
+    """A live seat has one control period per QP: the deadline of one solve [s]."""
+    return float(params.sample_time_s)
+
+
+MODEL_MPC = SchemeSpec(
+    id="model_mpc",
+    params=MpcConfig,
+    run=run_model_mpc,
+    doc="model-based MPC (3.3, 3.21)",
+    solve_budget_s=_solve_budget_s,
+)
+"""Declaration of the scheme ``model_mpc`` (it measures its solve times: it runs alone)."""

@@ -1,4 +1,4 @@
-"""The control schemes by id, and running them over a session.
+"""The control schemes by id: one declaration (:class:`schemes.spec.SchemeSpec`) per line.
 
 Scheme ids, used everywhere (files, Rerun paths, reports, configuration tables):
 
@@ -6,110 +6,126 @@ Scheme ids, used everywhere (files, Rerun paths, reports, configuration tables):
 ``model_feedforward_straight``, ``model_feedforward_consistency``, ``model_mpc``,
 ``haptic_feedforward``.
 
-A scheme is a pure function ``(session, models, config) -> pa.Table`` returning the scheme
-table of docs/ARCHITECTURE.md; every scheme builds it with
-:func:`schemes.evaluation.finish_scheme`, so the common-ground evaluation is the same for all.
+A new scheme is one module defining its :class:`~schemes.spec.SchemeSpec` and one line in
+:data:`REGISTRY`; the run configuration gets its table, the pipeline runs it, the reports and
+the Rerun recording show it. The order of :data:`REGISTRY` is the order schemes run and are
+reported.
 """
 
 from __future__ import annotations
 
 import difflib
-import importlib
-from collections.abc import Callable, Iterable
-from typing import Any
+from collections.abc import Iterable, Mapping
 
-import pyarrow as pa
-
-from importers.schema import Session
 from replay.errors import ConfigError
-from schemes.evaluation import SCHEME_COLUMNS
+from schemes.actual import ACTUAL
+from schemes.actual_enhanced import ACTUAL_ENHANCED
+from schemes.haptic_feedforward import HAPTIC_FEEDFORWARD
+from schemes.model_feedforward import (
+    MODEL_FEEDFORWARD,
+    MODEL_FEEDFORWARD_CONSISTENCY,
+    MODEL_FEEDFORWARD_STRAIGHT,
+)
+from schemes.model_mpc import MODEL_MPC
+from schemes.spec import SchemeSpec, SharedStage
 
-__all__ = ["SCHEMES", "SCHEME_IDS", "SchemeFn", "get_scheme", "resolve_scheme_ids", "run_scheme"]
+__all__ = [
+    "REGISTRY",
+    "SCHEMES",
+    "SCHEME_IDS",
+    "get_scheme",
+    "resolve_scheme_ids",
+    "shared_stages",
+]
 
-SchemeFn = Callable[[Session, pa.Table, Any], pa.Table]
+REGISTRY: tuple[SchemeSpec, ...] = (
+    ACTUAL,
+    ACTUAL_ENHANCED,
+    MODEL_FEEDFORWARD,
+    MODEL_FEEDFORWARD_STRAIGHT,
+    MODEL_FEEDFORWARD_CONSISTENCY,
+    MODEL_MPC,
+    HAPTIC_FEEDFORWARD,
+)
+"""Every scheme's declaration, in run order."""
 
-_LOCATIONS: dict[str, tuple[str, str]] = {
-    "actual": ("schemes.actual", "actual"),
-    "actual_enhanced": ("schemes.actual_enhanced", "actual_enhanced"),
-    "model_feedforward": ("schemes.model_feedforward", "model_feedforward"),
-    "model_feedforward_straight": ("schemes.model_feedforward", "model_feedforward_straight"),
-    "model_feedforward_consistency": (
-        "schemes.model_feedforward",
-        "model_feedforward_consistency",
-    ),
-    "model_mpc": ("schemes.model_mpc", "model_mpc"),
-    "haptic_feedforward": ("schemes.haptic_feedforward", "haptic_feedforward"),
-}
+SCHEMES: dict[str, SchemeSpec] = {spec.id: spec for spec in REGISTRY}
+"""Scheme id -> declaration, in run order."""
 
-SCHEME_IDS: tuple[str, ...] = tuple(_LOCATIONS)
+SCHEME_IDS: tuple[str, ...] = tuple(SCHEMES)
 """Every scheme id, in the order they run and are reported."""
 
 
-def get_scheme(scheme_id: str) -> SchemeFn:
-    """The scheme function of an id (imported on first use)."""
-    try:
-        module, name = _LOCATIONS[scheme_id]
-    except KeyError:
-        raise ConfigError(_unknown(scheme_id)) from None
-    fn: SchemeFn = getattr(importlib.import_module(module), name)
-    return fn
-
-
-def _lazy(scheme_id: str) -> SchemeFn:
-    """A scheme function that imports its module on first call (the MPC pulls in solvers)."""
-
-    def scheme(session: Session, models: pa.Table, config: Any) -> pa.Table:
-        return get_scheme(scheme_id)(session, models, config)
-
-    scheme.__name__ = scheme.__qualname__ = scheme_id
-    scheme.__doc__ = f"Scheme {scheme_id!r} (imported from {_LOCATIONS[scheme_id][0]} when called)."
-    return scheme
-
-
-SCHEMES: dict[str, SchemeFn] = {scheme_id: _lazy(scheme_id) for scheme_id in SCHEME_IDS}
-"""Scheme id -> :data:`SchemeFn`, in run order."""
-
-
-def _unknown(scheme_id: str) -> str:
-    near = difflib.get_close_matches(scheme_id, SCHEME_IDS, n=1)
+def _unknown(scheme_id: str, known: Mapping[str, SchemeSpec] | None = None) -> str:
+    ids = list(SCHEMES if known is None else known)
+    near = difflib.get_close_matches(scheme_id, ids, n=1)
     hint = f"; did you mean {near[0]!r}?" if near else ""
-    return f"unknown scheme {scheme_id!r}{hint} (known: {', '.join(SCHEME_IDS)})"
+    return f"unknown scheme {scheme_id!r}{hint} (known: {', '.join(ids)})"
 
 
-def resolve_scheme_ids(ids: Iterable[str] | None) -> list[str]:
-    """Validate scheme ids (None or empty: all), deduplicated, in :data:`SCHEME_IDS` order.
+def get_scheme(scheme_id: str) -> SchemeSpec:
+    """The declaration of a scheme id.
 
     Raises
     ------
     ConfigError
         For an unknown id, with a close match suggested.
     """
-    if ids is None:
-        return list(SCHEME_IDS)
-    wanted = [i.strip() for i in ids if i.strip()]
-    if not wanted:
-        return list(SCHEME_IDS)
-    for i in wanted:
-        if i not in _LOCATIONS:
-            raise ConfigError(_unknown(i))
-    return [i for i in SCHEME_IDS if i in wanted]
+    try:
+        return SCHEMES[scheme_id]
+    except KeyError:
+        raise ConfigError(_unknown(scheme_id)) from None
 
 
-def run_scheme(scheme_id: str, session: Session, models: pa.Table, config: Any) -> pa.Table:
-    """Run one scheme and check its table against the contract.
+def resolve_scheme_ids(
+    ids: Iterable[str] | None, known: Mapping[str, SchemeSpec] | None = None
+) -> list[str]:
+    """Validate scheme ids (None or empty: all), deduplicated, in registry order.
+
+    Parameters
+    ----------
+    ids : iterable of str or None
+        Scheme ids as given (surrounding blanks ignored).
+    known : mapping, optional
+        The schemes to choose from, id -> declaration (default: :data:`SCHEMES`; a
+        configuration's ``SCHEME_SPECS`` when it was built with more).
+
+    Returns
+    -------
+    list of str
+        The ids in the order of ``known``.
 
     Raises
     ------
     ConfigError
-        Unknown scheme id.
-    RuntimeError
-        The scheme returned a table that breaks the contract (a bug, not a user error).
+        For an unknown id, with a close match suggested.
     """
-    table = SCHEMES[scheme_id](session, models, config)
-    names = table.column_names
-    if tuple(names[: len(SCHEME_COLUMNS)]) != SCHEME_COLUMNS or table.num_rows != models.num_rows:
-        raise RuntimeError(
-            f"scheme {scheme_id!r} returned columns {names} ({table.num_rows} rows); the contract "
-            f"is {list(SCHEME_COLUMNS)} first, {models.num_rows} rows"
-        )
-    return table
+    known = SCHEMES if known is None else known
+    if ids is None:
+        return list(known)
+    wanted = [i.strip() for i in ids if i.strip()]
+    if not wanted:
+        return list(known)
+    for i in wanted:
+        if i not in known:
+            raise ConfigError(_unknown(i, known))
+    return [i for i in known if i in wanted]
+
+
+def shared_stages(ids: Iterable[str]) -> list[SharedStage]:
+    """The shared stages the schemes ``ids`` need, each once, in first-use order.
+
+    Parameters
+    ----------
+    ids : iterable of str
+        Registered scheme ids.
+
+    Returns
+    -------
+    list of SharedStage
+    """
+    stages: dict[str, SharedStage] = {}
+    for scheme_id in ids:
+        for stage in get_scheme(scheme_id).stages:
+            stages.setdefault(stage.name, stage)
+    return list(stages.values())

@@ -39,7 +39,7 @@ import numpy as np
 from numba import njit
 from scipy.signal import bilinear, lfilter
 
-from replay.errors import ModelInputError
+from replay.errors import ConfigError, ModelInputError
 from replay.params import Validated, param
 
 G = 9.80665
@@ -81,8 +81,6 @@ class WashoutParameters(Validated):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.brake_accel > self.a_max:
-            from replay.errors import ConfigError
-
             raise ConfigError(
                 f"brake_accel = {self.brake_accel} must not exceed a_max = {self.a_max} [m/s^2]"
             )

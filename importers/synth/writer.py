@@ -28,8 +28,8 @@ from mcap.writer import CompressionType, Writer
 from importers.synth._mcapbulk import BulkWriter
 from importers.synth.seat import BAR
 from importers.synth.session import SynthSession, synthesize
+from replay.atomic import atomic_file
 from replay.errors import OutputError
-from replay.results import atomic_file
 
 EPOCH_SEC = 1_717_250_400  # 2024-06-01T14:00:00Z: the session's fixed start (no wall clock)
 LATENCY_NS = 2_000_000  # log_time - header.stamp [ns]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from importers import load_session
-from importers.base import open_reader
+from importers.readers import open_reader
 from replay.errors import SessionError
 from tests.importers import writers as W
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,6 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-import schemes.registry as registry
 from importers.schema import make_session
 from replay import pipeline
 from replay.config import RunConfig, config_hash, config_to_dict
@@ -165,10 +165,11 @@ def test_two_runs_give_identical_parquet(tmp_path, session_file):
 
 
 def test_failing_scheme_leaves_no_partial_folder(tmp_path, session_file, monkeypatch):
-    def broken(session, models, config):
+    def broken(inputs, params):
         raise RuntimeError("scheme exploded")
 
-    monkeypatch.setitem(registry.SCHEMES, "actual_enhanced", broken)
+    specs = RunConfig.SCHEME_SPECS
+    monkeypatch.setitem(specs, "actual_enhanced", replace(specs["actual_enhanced"], run=broken))
     out = tmp_path / "run"
     with pytest.raises(RuntimeError, match="exploded"):
         pipeline.run_session(session_file, out)
@@ -177,7 +178,7 @@ def test_failing_scheme_leaves_no_partial_folder(tmp_path, session_file, monkeyp
     monkeypatch.undo()
     pipeline.run_session(session_file, out, schemes=["actual"])
     before = (out / "run.json").read_bytes()
-    monkeypatch.setitem(registry.SCHEMES, "actual", broken)
+    monkeypatch.setitem(specs, "actual", replace(specs["actual"], run=broken))
     with pytest.raises(RuntimeError):
         pipeline.run_session(session_file, out, schemes=["actual"])
     assert (out / "run.json").read_bytes() == before

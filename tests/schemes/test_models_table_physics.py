@@ -23,9 +23,10 @@ import scipy.signal
 
 from importers.schema import make_session
 from replay.config import RunConfig
+from replay.pipeline import run_scheme
 from schemes.actual import ActualConfig, vi_baseline
 from schemes.models.trunk import simulate_trunk
-from schemes.registry import SCHEME_IDS, run_scheme
+from schemes.registry import SCHEME_IDS
 from schemes.world_models import compute_models
 
 G = 9.81

@@ -17,24 +17,26 @@ import scipy.signal
 from replay.errors import ConfigError, ModelInputError
 from replay.params import from_mapping
 from schemes.model_mpc import (
+    MODEL_MPC,
     SOLVE_STATS_KEY,
     MpcConfig,
     MpcSolveStats,
     bladder_p0_limit,
-    model_mpc,
     mpc_bounds,
     solve_mpc,
 )
 from schemes.models.parameters import BladderParameters, FilterParameters
+from schemes.spec import SchemeInputs, run_spec
 
 
-class Cfg:
-    """The parts of RunConfig a scheme reads (the registry test uses the real one)."""
-
-    def __init__(self, mpc: MpcConfig, bladder: BladderParameters | None = None) -> None:
-        self.model_mpc = mpc
-        self.filters = FilterParameters()
-        self.bladder = bladder or BladderParameters()
+def model_mpc(
+    models: pa.Table, mpc: MpcConfig, bladder: BladderParameters | None = None
+) -> pa.Table:
+    """The ``model_mpc`` scheme table of a models table (the MPC reads nothing else)."""
+    inputs = SchemeInputs(
+        models=models, bladder=bladder or BladderParameters(), filters=FilterParameters()
+    )
+    return run_spec(MODEL_MPC, inputs, mpc)
 
 
 def models_table(seconds: float = 4.0, amp: float = 3.0e4) -> pa.Table:
@@ -73,7 +75,7 @@ def test_bladder_bound_is_what_the_bladder_delivers_at_its_ceiling():
 def test_scheme_table_pc_and_solve_times():
     models = models_table()
     b = BladderParameters()
-    table = model_mpc(None, models, Cfg(MpcConfig(), b))
+    table = model_mpc(models, MpcConfig(), b)
     names = table.column_names
     assert names[:9] == [
         "t",
@@ -120,7 +122,7 @@ def test_scheme_table_pc_and_solve_times():
 def test_pc_clipped_when_the_mpc_asks_for_more_than_the_ceiling():
     b = BladderParameters()
     models = models_table(amp=3e5)  # beyond the 70-110 kPa a bladder delivers (eps 0-2 cm)
-    table = model_mpc(None, models, Cfg(MpcConfig(), b))
+    table = model_mpc(models, MpcConfig(), b)
     p0_bl = table["p0_bladder"].to_numpy()
     d = models["cueing_d"].to_numpy()
     clipped = table["pc_clipped"].to_numpy()
@@ -140,7 +142,7 @@ def test_bladder_bound_keeps_pc_under_the_ceiling_with_eps_zero():
     b = BladderParameters()
     models = models_table(amp=1.4e5)
     models = models.set_column(3, "cueing_d", pa.array(np.zeros(models.num_rows)))
-    table = model_mpc(None, models, Cfg(MpcConfig(p0_bounds="bladder"), b))
+    table = model_mpc(models, MpcConfig(p0_bounds="bladder"), b)
     assert np.abs(table["p0"].to_numpy()).max() <= bladder_p0_limit(b) + 1e-6
     # with eps = 0 the bound is exactly the ceiling: nothing asked above it (round-off only)
     assert table["pc_trunk_left"].to_numpy().max() <= b.ceiling_pa * (1 + 1e-9)
@@ -151,8 +153,8 @@ def test_bladder_bound_keeps_pc_under_the_ceiling_with_eps_zero():
 
 def test_command_mode_feeds_p0_itself():
     models = models_table(2.0)
-    lagged = model_mpc(None, models, Cfg(MpcConfig()))
-    command = model_mpc(None, models, Cfg(MpcConfig(bladder_input="command")))
+    lagged = model_mpc(models, MpcConfig())
+    command = model_mpc(models, MpcConfig(bladder_input="command"))
     np.testing.assert_array_equal(command["p0_bladder"].to_numpy(), command["p0"].to_numpy())
     np.testing.assert_array_equal(lagged["p0"].to_numpy(), command["p0"].to_numpy())
     assert not np.allclose(lagged["p0_bladder"].to_numpy(), command["p0_bladder"].to_numpy())
@@ -160,8 +162,8 @@ def test_command_mode_feeds_p0_itself():
 
 def test_deterministic_commands():
     models = models_table(2.0)
-    a = model_mpc(None, models, Cfg(MpcConfig(preview="log")))
-    b = model_mpc(None, models, Cfg(MpcConfig(preview="log")))
+    a = model_mpc(models, MpcConfig(preview="log"))
+    b = model_mpc(models, MpcConfig(preview="log"))
     # everything but the measured solve times is bit-identical run to run
     for name in a.column_names:
         if name != "solve_time_s":
@@ -170,7 +172,7 @@ def test_deterministic_commands():
 
 def test_registry_runs_model_mpc_with_the_real_config():
     from replay.config import RunConfig
-    from schemes.registry import run_scheme
+    from replay.pipeline import run_scheme
 
     cfg = RunConfig()
     cfg = dataclasses.replace(cfg, model_mpc=MpcConfig(preview="log"))
@@ -227,11 +229,11 @@ def test_models_perceived_columns_give_the_same_reference():
 
     models = models_table(2.0)
     t = models["t"].to_numpy()
-    plain = model_mpc(None, models, Cfg(MpcConfig()))
+    plain = model_mpc(models, MpcConfig())
     for w in ("chassis", "cueing"):
         p = models[f"{w}_p_lat"].to_numpy()
         models = models.append_column(f"{w}_p_lat_perceived", pa.array(tactile_highpass(t, p)))
-    fast = model_mpc(None, models, Cfg(MpcConfig()))
+    fast = model_mpc(models, MpcConfig())
     # W_hp is linear: W_hp p_ch - W_hp p_cu = W_hp (p_ch - p_cu) up to round-off
     p0 = plain["p0"].to_numpy()
     np.testing.assert_allclose(fast["p0"].to_numpy(), p0, rtol=0, atol=1e-9 * np.abs(p0).max())
@@ -249,7 +251,7 @@ def test_other_log_rates(rate_hz):
     models = pa.table(
         {"t": t, "chassis_p_lat": p_ch, "cueing_p_lat": 0.3 * p_ch, "cueing_d": 0.0 * t}
     )
-    st = model_mpc(None, models, Cfg(MpcConfig()))["solve_time_s"].to_numpy()
+    st = model_mpc(models, MpcConfig())["solve_time_s"].to_numpy()
     # the samples nearest the control instants t0 + 5 ms k, k < steps
     near = np.unique(np.clip(np.rint(np.arange(steps) * 0.005 * rate_hz), 0, t.size - 1))
     assert np.flatnonzero(np.isfinite(st)).tolist() == near.astype(int).tolist()

@@ -14,8 +14,9 @@ from scheme_sessions import G, step_session, turns_session
 
 from replay.config import RunConfig
 from replay.errors import ConfigError
+from replay.pipeline import run_scheme
 from schemes.actual import ActualConfig, actual_preset
-from schemes.registry import SCHEME_IDS, SCHEMES, resolve_scheme_ids, run_scheme
+from schemes.registry import SCHEME_IDS, SCHEMES, resolve_scheme_ids
 from schemes.world_models import MODEL_COLUMNS, compute_models
 
 NON_MPC = [s for s in SCHEME_IDS if s != "model_mpc"]

@@ -1,0 +1,50 @@
+"""Choosing the reader of a session file: every format's :class:`importers.base.Reader`.
+
+:data:`READERS` lists the reader classes in the order they are tried; :func:`open_reader`
+picks one by content (magic bytes) first, then by suffix. Kept apart from ``importers.base``
+so that the readers import the interface and this module imports the readers (one way).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from importers.base import Reader
+from importers.csv_file import CsvReader
+from importers.mat_file import MatReader
+from importers.mcap_file import McapReader
+from importers.mdf_file import MdfReader
+from importers.parquet_file import ParquetReader
+from replay.errors import SessionError
+
+__all__ = ["READERS", "open_reader"]
+
+READERS: tuple[type[Reader], ...] = (McapReader, ParquetReader, MdfReader, MatReader, CsvReader)
+"""Every reader class, in the order their signatures (then suffixes) are tried."""
+
+
+def open_reader(
+    path: Path | str, *, time_source: str = "log_time", recover: bool = False
+) -> Reader:
+    """The reader for ``path``, chosen by content (magic bytes) first, then by suffix."""
+    path = Path(path)
+    if time_source not in ("log_time", "header"):
+        raise SessionError(f"time_source must be 'log_time' or 'header', not {time_source!r}")
+    if not path.exists():
+        raise SessionError(f"{path}: no such file")
+    if path.is_dir():
+        raise SessionError(f"{path}: is a folder, not a session file")
+    size = path.stat().st_size
+    if size == 0:
+        raise SessionError(f"{path}: the file is empty (0 bytes)")
+    with open(path, "rb") as fh:
+        head = fh.read(1024)
+    classes = READERS
+    for cls in classes:
+        if cls.sniff(path, head):
+            return cls(path, time_source=time_source, recover=recover)
+    for cls in classes:  # no signature (text, or damaged): trust the suffix
+        if path.suffix.lower() in cls.suffixes:
+            return cls(path, time_source=time_source, recover=recover)
+    formats = ", ".join(f"{c.format} ({' '.join(c.suffixes)})" for c in classes)
+    raise SessionError(f"{path}: unrecognised file format; supported: {formats}")
