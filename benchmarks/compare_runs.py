@@ -11,8 +11,8 @@ demo run and a one-hour session, say) made before and after a change::
 Every ``*.parquet`` of the first folder must exist in the second. Files whose bytes are equal
 pass at once; otherwise (the MPC's measured solve times differ run to run, and they sit in
 the Parquet statistics and the ``mpc_solve_stats`` schema metadata) both tables are read and
-compared column by column, bit for bit (NaN payloads included), with the ``solve_time_s``
-column and the ``mpc_solve_stats`` metadata left out; the schemas (names, types, other
+compared column by column, bit for bit (NaN payloads included), with the columns of
+:data:`TIMED_COLUMNS` and the ``mpc_solve_stats`` metadata left out; the schemas (names, types, other
 metadata) must match too. Exit status 0: identical; 1: a difference (each one printed).
 """
 
@@ -26,8 +26,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-TIMED_COLUMNS = frozenset({"solve_time_s"})
-"""Columns holding wall-clock measurements, different on every run."""
+TIMED_COLUMNS = frozenset({"solve_time_s", "solve_p99_s", "missed_deadlines"})
+"""Columns holding wall-clock measurements, different on every run: the MPC's per-step solve
+times (``schemes/model_mpc.parquet``) and their per-turn p99 and missed 5 ms deadlines
+(``turns.parquet``)."""
 
 TIMED_METADATA = frozenset({b"mpc_solve_stats"})
 """Schema metadata keys holding wall-clock measurements."""

@@ -117,7 +117,7 @@ def with_scheme_tables(specs: Iterable[SchemeSpec]) -> typing.Callable[[type[T]]
     -------
     callable
         The decorator; the class it returns keeps the decorated class's name and methods and
-        knows its schemes (``SCHEME_SPECS``).
+        knows its schemes (``SCHEME_SPECS``: the decorated class's, then ``specs``).
     """
     specs = tuple(specs)
 
@@ -133,7 +133,8 @@ def with_scheme_tables(specs: Iterable[SchemeSpec]) -> typing.Callable[[type[T]]
             namespace={"__doc__": base.__doc__, "__module__": base.__module__},
         )
         cls.__qualname__ = base.__qualname__
-        cls.SCHEME_SPECS = {spec.id: spec for spec in specs}  # type: ignore[attr-defined]
+        known = {**getattr(base, "SCHEME_SPECS", {}), **{spec.id: spec for spec in specs}}
+        cls.SCHEME_SPECS = known  # type: ignore[attr-defined]
         return cls
 
     return decorate
