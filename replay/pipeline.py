@@ -34,6 +34,7 @@ from replay.config import RunConfig, config_hash, config_to_dict
 from replay.errors import InputError, OutputError
 from replay.progress import Progress, ensure
 from replay.results import RUN_JSON, RunResults, is_run_dir, load_run, write_run
+from reports.analysis import baseline_rms, scheme_summary, summary_rows
 from reports.metrics import turn_metrics
 from reports.turns import session_turns
 from schemes.registry import resolve_scheme_ids
@@ -107,61 +108,6 @@ class _Timer:
         self.timings[key] = round(time.perf_counter() - t0, 6)
         _release_memory()
         self.peak_rss_mb[key] = round(_peak_rss_mb(), 1)
-
-
-def _finite_stats(x: np.ndarray) -> dict[str, float]:
-    x = x[np.isfinite(x)]
-    if x.size == 0:
-        return {"count": 0, "median_s": math.nan, "p99_s": math.nan, "max_s": math.nan}
-    return {
-        "count": int(x.size),
-        "median_s": float(np.median(x)),
-        "p99_s": float(np.percentile(x, 99)),
-        "max_s": float(np.max(x)),
-    }
-
-
-def scheme_summary(models: pa.Table, table: pa.Table) -> dict[str, Any]:
-    """Summary figures of one scheme table against the chassis reference.
-
-    Returns
-    -------
-    dict
-        ``rms_error_pa``: RMS of ``y_perceived - chassis_p_lat_perceived`` [Pa];
-        ``peak_pc_pa``: highest trunk inner pressure [Pa]; ``time_saturated_s``: time the scheme
-        asked for more than the ceiling [s]; ``bladder_invalid_s``: time with dR beyond the
-        model's validity [s]; ``solve_time``: median/p99/max of the MPC's per-step solve times
-        [s] (count 0 for other schemes).
-    """
-    t = models.column("t").to_numpy()
-    dt = float((t[-1] - t[0]) / (len(t) - 1)) if len(t) > 1 else 0.0
-    ref = models.column("chassis_p_lat_perceived").to_numpy()
-    err = table.column("y_perceived").to_numpy() - ref
-    pc = np.maximum(
-        table.column("pc_trunk_left").to_numpy(), table.column("pc_trunk_right").to_numpy()
-    )
-    solve = (
-        table.column("solve_time_s").to_numpy()
-        if "solve_time_s" in table.column_names
-        else np.empty(0)
-    )
-    return {
-        "rms_error_pa": float(np.sqrt(np.mean(err**2))),
-        "peak_pc_pa": float(np.max(pc)),
-        "time_saturated_s": float(np.count_nonzero(table.column("pc_clipped").to_numpy()) * dt),
-        "bladder_invalid_s": float(
-            np.count_nonzero(~table.column("bladder_valid").to_numpy(zero_copy_only=False)) * dt
-        ),
-        "solve_time": _finite_stats(np.asarray(solve, dtype=np.float64)),
-    }
-
-
-def _baseline_rms(models: pa.Table) -> float:
-    err = (
-        models.column("cueing_p_lat_perceived").to_numpy()
-        - models.column("chassis_p_lat_perceived").to_numpy()
-    )
-    return float(np.sqrt(np.mean(err**2)))
 
 
 def _turns_and_metrics(results: RunResults, config: RunConfig, timer: _Timer) -> pa.Table:
@@ -390,7 +336,7 @@ def run_results(
     notes.extend(stage_notes)
     results.turns = _turns_and_metrics(results, config, timer)
     results.run_info["summary"] = {
-        "platform_only": {"rms_error_pa": _baseline_rms(models)},
+        "platform_only": {"rms_error_pa": baseline_rms(models)},
         **{sid: scheme_summary(models, tab) for sid, tab in tables.items()},
     }
     for sid, table in tables.items():
@@ -587,32 +533,3 @@ def run_demo(
             write_demo_session(path, track=track, seed=seed)
             bar.advance(1)
     return ensure_results(path, out_dir / "results", config, None, None, progress)
-
-
-def summary_rows(results: RunResults) -> list[dict[str, Any]]:
-    """One row per scheme (the passive seat first) for the CLI's summary table.
-
-    Keys: ``scheme``, ``RMS perceived error [kPa]`` (vs the chassis reference W_hp p'_ch),
-    ``peak pc [bar]``, ``time saturated [s]``, ``MPC solve p99 [µs]`` (NaN when not an MPC).
-    """
-    rows = [
-        {
-            "scheme": "platform_only (no seat)",
-            "RMS perceived error [kPa]": _baseline_rms(results.models) / 1e3,
-            "peak pc [bar]": math.nan,
-            "time saturated [s]": math.nan,
-            "MPC solve p99 [µs]": math.nan,
-        }
-    ]
-    for sid, table in results.schemes.items():
-        s = scheme_summary(results.models, table)
-        rows.append(
-            {
-                "scheme": sid,
-                "RMS perceived error [kPa]": s["rms_error_pa"] / 1e3,
-                "peak pc [bar]": s["peak_pc_pa"] / 1e5,
-                "time saturated [s]": s["time_saturated_s"],
-                "MPC solve p99 [µs]": s["solve_time"]["p99_s"] * 1e6,
-            }
-        )
-    return rows

@@ -71,6 +71,7 @@ import rerun.blueprint as rrb
 
 from importers.schema import WORLDS
 from replay.atomic import atomic_file
+from replay.decimate import bucket_extremes
 from replay.errors import ConfigError, InputError, OutputError
 from replay.palette import (
     FALLBACK_COLOR,
@@ -239,31 +240,10 @@ def minmax_indices(values: np.ndarray, bucket: int) -> np.ndarray:
         Sorted, unique sample indices (at most 2 per stretch).
     """
     v = np.asarray(values, dtype=np.float64)
-    n = v.size
     if bucket <= 1:
         return np.flatnonzero(np.isfinite(v)).astype(np.int64)
-    all_finite = bool(np.isfinite(v).all())
-    m = n // bucket
-    parts = [_block_extremes(v[: m * bucket].reshape(m, bucket), 0, bucket, all_finite)]
-    if m * bucket < n:  # the last, shorter stretch
-        parts.append(_block_extremes(v[m * bucket :].reshape(1, -1), m * bucket, bucket, False))
-    return np.concatenate(parts)
-
-
-def _block_extremes(blocks: np.ndarray, offset: int, bucket: int, all_finite: bool) -> np.ndarray:
-    """Sorted unique indices of each row's first minimum and first maximum (NaN ignored)."""
-    if blocks.size == 0:
-        return np.empty(0, dtype=np.int64)
-    if all_finite:  # the common case: no masked copies of a long series
-        lo, hi = blocks.argmin(axis=1), blocks.argmax(axis=1)
-        any_ok = np.ones(blocks.shape[0], dtype=bool)
-    else:
-        ok = np.isfinite(blocks)
-        any_ok = ok.any(axis=1)
-        lo = np.where(ok, blocks, np.inf).argmin(axis=1)
-        hi = np.where(ok, blocks, -np.inf).argmax(axis=1)
-    base = offset + np.arange(blocks.shape[0], dtype=np.int64) * bucket
-    both = np.stack([base + np.minimum(lo, hi), base + np.maximum(lo, hi)], axis=1)[any_ok]
+    first, second, finite = bucket_extremes(v, bucket)
+    both = np.stack([first, second], axis=1)[finite]
     keep = np.ones(both.shape, dtype=bool)
     keep[:, 1] = both[:, 1] != both[:, 0]  # a flat stretch gives one sample, not a duplicate
     return both[keep].astype(np.int64)

@@ -24,8 +24,8 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from replay.pipeline import summary_rows
 from replay.progress import StageHandle
+from reports.analysis import summary_rows
 
 
 class _Bar:
@@ -77,7 +77,7 @@ class TerminalUI:
             self.out.print(escape(message))
 
     def summary(self, results: Any, out_dir: Path | None = None) -> None:
-        """The per-scheme summary table (from ``replay.pipeline.summary_rows``)."""
+        """The per-scheme summary table (from ``reports.analysis.summary_rows``)."""
         if self.quiet:
             return
         rows = summary_rows(results)

@@ -20,13 +20,21 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 
 from replay.atomic import write_text
 from replay.config import config_from_mapping
+from replay.decimate import bucket_extremes
 from replay.errors import InputError
 from replay.params import non_defaults
 from replay.results import RunResults
+from reports.analysis import (
+    best_per_turn,
+    rank_schemes,
+    session_errors,
+)
+from reports.analysis import nanmean as _nanmean
+from reports.analysis import turn_list as _turn_list
+from reports.analysis import value_map as _value_map
 from reports.metrics import BASELINE, COLUMNS, MetricsConfig, turn_metrics
 from reports.turns import TURN_COLUMNS, TurnConfig, session_turns
 
@@ -105,26 +113,12 @@ def minmax_downsample(
         # the padded last bucket ends at the true last sample
         t_out[-1] = t[-1]
     out = []
-    rows = np.arange(buckets)
     for y in ys:
-        yb = padded(y)
-        nan = np.isnan(yb)
-        if nan.any():
-            all_nan = nan.all(axis=1)
-            i_min = np.argmin(np.where(nan, np.inf, yb), axis=1)
-            i_max = np.argmax(np.where(nan, -np.inf, yb), axis=1)
-        else:  # the common case: no copies
-            all_nan = None
-            i_min, i_max = np.argmin(yb, axis=1), np.argmax(yb, axis=1)
-        v_min, v_max = yb[rows, i_min], yb[rows, i_max]
-        first = np.where(i_min <= i_max, v_min, v_max)
-        second = np.where(i_min <= i_max, v_max, v_min)
-        if all_nan is not None:
-            first[all_nan] = np.nan
-            second[all_nan] = np.nan
+        y = np.asarray(y, dtype=np.float64)
+        first, second, finite = bucket_extremes(y, size)
         y_out = np.empty(2 * buckets)
-        y_out[0::2] = first
-        y_out[1::2] = second
+        y_out[0::2] = np.where(finite, y[first], np.nan)
+        y_out[1::2] = np.where(finite, y[second], np.nan)
         out.append(y_out)
     return t_out, out
 
@@ -167,192 +161,6 @@ def run_metrics(run: RunResults) -> tuple[pa.Table, MetricsConfig]:
     if run.turns is not None and "scheme" in run.turns.column_names:
         return run.turns, metrics_cfg
     return turn_metrics(run, session_turns(run.session, turn_cfg), metrics_cfg), metrics_cfg
-
-
-def _turn_list(metrics: pa.Table) -> list[dict[str, Any]]:
-    """One dict per turn occurrence (the metric table has one row per turn and scheme)."""
-    seen: dict[int, dict[str, Any]] = {}
-    for row in metrics.select(
-        ["occurrence", "turn_id", "lap", "direction", "t_entry", "t_apex", "t_exit", "s_apex"]
-    ).to_pylist():
-        seen.setdefault(row["occurrence"], row)
-    return [seen[k] for k in sorted(seen)]
-
-
-def _schemes_in(metrics: pa.Table) -> list[str]:
-    out: list[str] = []
-    for s in metrics.column("scheme").to_pylist():
-        if s not in out:
-            out.append(s)
-    return out
-
-
-def _value_map(metrics: pa.Table, metric: str) -> dict[tuple[int, str], float]:
-    occ = metrics.column("occurrence").to_pylist()
-    sch = metrics.column("scheme").to_pylist()
-    val = metrics.column(metric).to_pylist()
-    return {
-        (o, s): (math.nan if v is None else float(v)) for o, s, v in zip(occ, sch, val, strict=True)
-    }
-
-
-def _nanmean(values: Sequence[float]) -> float:
-    arr = np.asarray([v for v in values if v is not None], dtype=np.float64)
-    arr = arr[np.isfinite(arr)]
-    return float(arr.mean()) if arr.size else math.nan
-
-
-def best_per_turn(metrics: pa.Table, metric: str) -> dict[int, str]:
-    """Occurrence -> the scheme (the passive seat excluded) with the lowest ``metric``."""
-    values = _value_map(metrics, metric)
-    best: dict[int, tuple[float, str]] = {}
-    for (occ, scheme), v in values.items():
-        if scheme == BASELINE or not math.isfinite(v):
-            continue
-        if occ not in best or v < best[occ][0]:
-            best[occ] = (v, scheme)
-    return {occ: s for occ, (_, s) in best.items()}
-
-
-def session_errors(run: RunResults) -> dict[str, float]:
-    """Whole-session RMS perceived error [Pa] per scheme (and the passive seat), full rate."""
-    ref = run.models.column("chassis_p_lat_perceived").to_numpy()
-    out = {
-        BASELINE: float(
-            np.sqrt(np.mean((run.models.column("cueing_p_lat_perceived").to_numpy() - ref) ** 2))
-        )
-    }
-    for sid, table in run.schemes.items():
-        y = table.column("y_perceived").to_numpy()
-        if y.size != ref.size:
-            y = np.interp(run.models.column("t").to_numpy(), table.column("t").to_numpy(), y)
-        out[sid] = float(np.sqrt(np.mean((y - ref) ** 2)))
-    return out
-
-
-def rank_schemes(run: RunResults, metrics: pa.Table, config: MetricsConfig) -> list[dict[str, Any]]:
-    """Schemes ranked for the session, best first, each with the figures and the reasons.
-
-    Order: mean over the turns of ``config.rank_metric`` (lower is better); without turns, the
-    whole-session RMS perceived error. The passive seat is listed (as the baseline to beat)
-    but not ranked.
-    """
-    metric = config.rank_metric
-    schemes = _schemes_in(metrics) if metrics.num_rows else [BASELINE, *run.schemes]
-    turns = _turn_list(metrics) if metrics.num_rows else []
-    best = best_per_turn(metrics, metric) if metrics.num_rows else {}
-    whole = session_errors(run)
-    rows: list[dict[str, Any]] = []
-    for sid in schemes:
-        sub = metrics.filter(pc.equal(metrics.column("scheme"), sid)) if metrics.num_rows else None
-
-        def mean(col: str, sub: pa.Table | None = sub) -> float:
-            return (
-                _nanmean(sub.column(col).to_pylist())
-                if sub is not None and sub.num_rows
-                else math.nan
-            )
-
-        def total(col: str, sub: pa.Table | None = sub) -> float:
-            if sub is None or not sub.num_rows:
-                return math.nan
-            vals = [v for v in sub.column(col).to_pylist() if v is not None]
-            return float(np.nansum(vals)) if vals else math.nan
-
-        def peak(col: str, sub: pa.Table | None = sub) -> float:
-            if sub is None or not sub.num_rows:
-                return math.nan
-            arr = np.asarray([v for v in sub.column(col).to_pylist() if v is not None], dtype=float)
-            arr = arr[np.isfinite(arr)]
-            return float(arr.max()) if arr.size else math.nan
-
-        rows.append(
-            {
-                "scheme": sid,
-                "score": mean(metric) if turns else whole.get(sid, math.nan),
-                "wins": sum(1 for s in best.values() if s == sid),
-                "turns": len(turns),
-                "session_rms_perceived": whole.get(sid, math.nan),
-                "rms_err_perceived": mean("rms_err_perceived"),
-                "rms_err_total": mean("rms_err_total"),
-                "corr_total": mean("corr_total"),
-                "lag_s": mean("lag_s"),
-                "onset_delay_s": mean("onset_delay_s"),
-                "false_cue_s": total("false_cue_s"),
-                "missing_cue_s": total("missing_cue_s"),
-                "ceiling_s": total("ceiling_s"),
-                "pc_peak_pa": peak("pc_peak_pa"),
-                "solve_p99_s": mean("solve_p99_s"),
-                "missed_deadlines": total("missed_deadlines"),
-            }
-        )
-    base = next((r for r in rows if r["scheme"] == BASELINE), None)
-    ranked = sorted(
-        (r for r in rows if r["scheme"] != BASELINE),
-        key=lambda r: (not math.isfinite(r["score"]), r["score"]),
-    )
-    for i, r in enumerate(ranked):
-        r["rank"] = i + 1
-        r["reasons"] = _reasons(r, ranked, base, metric)
-    if base is not None:
-        base["rank"] = None
-        base["reasons"] = "passive seat: the platform alone, the baseline every scheme must beat"
-        ranked.append(base)
-    return ranked
-
-
-def _kpa(v: float) -> str:
-    return "–" if not math.isfinite(v) else f"{v / 1e3:.2f} kPa"
-
-
-def _duration(seconds: float) -> str:
-    """3 significant digits in ns, µs or ms: a closed-form MPC step takes tens of ns."""
-    for scale, unit in ((1e-6, "ns"), (1e-3, "µs")):
-        if abs(seconds) < scale:
-            return f"{seconds / scale * 1e3:.3g} {unit}"
-    return f"{seconds * 1e3:.3g} ms"
-
-
-def _reasons(
-    r: dict[str, Any], ranked: list[dict[str, Any]], base: dict[str, Any] | None, metric: str
-) -> str:
-    label = metric.replace("_", " ")
-    parts = []
-    if r["turns"]:
-        parts.append(f"best on {r['wins']} of {r['turns']} turns")
-        parts.append(f"mean {label} {_kpa(r['score'])}")
-    else:
-        parts.append(f"session RMS perceived error {_kpa(r['score'])} (no turns detected)")
-    if (
-        base is not None
-        and math.isfinite(base["score"])
-        and base["score"] > 0
-        and math.isfinite(r["score"])
-    ):
-        gain = 100 * (1 - r["score"] / base["score"])
-        parts.append(
-            f"{gain:.0f} % less error than the passive seat"
-            if gain >= 0
-            else f"{-gain:.0f} % more error than the passive seat"
-        )
-    i = ranked.index(r)
-    if i == 0 and len(ranked) > 1 and math.isfinite(ranked[1]["score"]):
-        parts.append(f"{_kpa(ranked[1]['score'] - r['score'])} better than {ranked[1]['scheme']}")
-    elif i > 0 and math.isfinite(ranked[0]["score"]) and math.isfinite(r["score"]):
-        parts.append(f"{_kpa(r['score'] - ranked[0]['score'])} behind {ranked[0]['scheme']}")
-    if math.isfinite(r["false_cue_s"]) and r["false_cue_s"] > 0:
-        parts.append(f"false cues {r['false_cue_s']:.2f} s")
-    if math.isfinite(r["missing_cue_s"]) and r["missing_cue_s"] > 0:
-        parts.append(f"missing cues {r['missing_cue_s']:.2f} s")
-    if math.isfinite(r["ceiling_s"]) and r["ceiling_s"] > 0:
-        parts.append(f"{r['ceiling_s']:.2f} s at the pressure ceiling")
-    if math.isfinite(r["onset_delay_s"]):
-        parts.append(f"onset {1e3 * r['onset_delay_s']:.0f} ms after entry")
-    if math.isfinite(r["solve_p99_s"]):
-        parts.append(
-            f"solve p99 {_duration(r['solve_p99_s'])}, {int(r['missed_deadlines'])} missed deadlines"
-        )
-    return "; ".join(parts)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -147,6 +147,28 @@ _NOT_METRICS = ("scheme", "n_samples")
 _TURN_KEYS = tuple(TURN_COLUMNS)  # turns.parquet carries every column of detect_turns
 
 
+def rms(x: np.ndarray) -> float:
+    """Root mean square of ``x``, in its unit: the one RMS of every error figure.
+
+    Parameters
+    ----------
+    x : array
+        An error signal, e.g. ``y_perceived - chassis_p_lat_perceived`` [Pa].
+
+    Returns
+    -------
+    float
+        ``sqrt(mean(x**2))``; NaN for an empty array.
+
+    Examples
+    --------
+    >>> rms(np.array([3.0, -3.0, 3.0, -3.0]))
+    3.0
+    """
+    x = np.asarray(x, dtype=np.float64)
+    return float(np.sqrt(np.mean(x**2))) if x.size else math.nan
+
+
 def _interp_onto(t_ref: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
     if t.shape == t_ref.shape and np.array_equal(t, t_ref):
         return values
@@ -241,9 +263,9 @@ def _window_metrics(
     ch, yt = chassis[sl], y_total[sl]
     out: dict[str, Any] = {
         "n_samples": n,
-        "rms_err_perceived": float(np.sqrt(np.mean(e_p * e_p))),
+        "rms_err_perceived": rms(e_p),
         "peak_err_perceived": float(np.max(np.abs(e_p))),
-        "rms_err_total": float(np.sqrt(np.mean(e_t * e_t))),
+        "rms_err_total": rms(e_t),
         "peak_err_total": float(np.max(np.abs(e_t))),
     }
     if n >= 2 and np.std(ch) > 0 and np.std(yt) > 0:

@@ -50,7 +50,8 @@ from replay.pipeline import run_results
 from replay.progress import Progress, ensure
 from replay.results import write_run
 from reports import html as H
-from reports.html import rank_schemes, run_metrics, write_session_report
+from reports.analysis import rank_schemes
+from reports.html import run_metrics, write_session_report
 from reports.metrics import COLUMNS, MetricsConfig, metrics_schema
 from reports.turns import match_corners
 

@@ -55,6 +55,7 @@ LAYERS: tuple[tuple[str, str], ...] = (
     ("replay.atomic", "foundation"),
     ("replay.progress", "foundation"),
     ("replay.palette", "foundation"),
+    ("replay.decimate", "foundation"),
     ("importers.units", "foundation"),
     ("reports", "foundation"),  # the package itself (an empty __init__)
     ("importers.schema", "session"),
@@ -64,6 +65,7 @@ LAYERS: tuple[tuple[str, str], ...] = (
     ("importers", "importers"),
     ("reports.turns", "analysis"),
     ("reports.metrics", "analysis"),
+    ("reports.analysis", "analysis"),
     ("replay.config", "config"),
     ("reports.html", "presentation"),
     ("replay.cli", "application"),
