@@ -26,7 +26,28 @@ READERS: tuple[type[Reader], ...] = (McapReader, ParquetReader, MdfReader, MatRe
 def open_reader(
     path: Path | str, *, time_source: str = "log_time", recover: bool = False
 ) -> Reader:
-    """The reader for ``path``, chosen by content (magic bytes) first, then by suffix."""
+    """The reader for ``path``, chosen by content (magic bytes) first, then by suffix.
+
+    Parameters
+    ----------
+    path : Path or str
+        The session file.
+    time_source : str
+        MCAP timestamps to use: ``log_time`` or ``header`` (``header.stamp``).
+    recover : bool
+        Read what is readable of a damaged file.
+
+    Returns
+    -------
+    Reader
+        An instance of the first class of :data:`READERS` that recognises the file.
+
+    Raises
+    ------
+    SessionError
+        No such file, a folder, an empty file or an unrecognised format (the supported ones
+        listed).
+    """
     path = Path(path)
     if time_source not in ("log_time", "header"):
         raise SessionError(f"time_source must be 'log_time' or 'header', not {time_source!r}")

@@ -35,7 +35,15 @@ def _publish_mode(path: Path, directory: bool) -> None:
 
 
 def write_table(table: pa.Table, path: Path) -> None:
-    """Parquet with settings fixed for byte-identical output run to run."""
+    """Parquet with settings fixed for byte-identical output run to run.
+
+    Parameters
+    ----------
+    table : pa.Table
+        The table, its schema metadata included.
+    path : Path
+        The file to write (not atomic by itself: write into :func:`atomic_file`'s path).
+    """
     pq.write_table(
         table,
         path,
@@ -48,7 +56,20 @@ def write_table(table: pa.Table, path: Path) -> None:
 
 @contextlib.contextmanager
 def atomic_dir(target: Path, overwrite: bool = True) -> Iterator[Path]:
-    """Yield a temporary folder beside ``target``; on success it replaces ``target``."""
+    """Yield a temporary folder beside ``target``; on success it replaces ``target``.
+
+    Parameters
+    ----------
+    target : Path
+        The folder to create or replace.
+    overwrite : bool
+        Replace an existing ``target`` (else an :class:`OutputError` at the end).
+
+    Raises
+    ------
+    OutputError
+        The parent folder cannot be written, or ``target`` exists and ``overwrite`` is false.
+    """
     target = Path(target)
     parent = target.parent if str(target.parent) else Path(".")
     try:
@@ -77,7 +98,18 @@ def atomic_dir(target: Path, overwrite: bool = True) -> Iterator[Path]:
 
 @contextlib.contextmanager
 def atomic_file(target: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``target``; on success it is renamed onto ``target``."""
+    """Yield a temporary path beside ``target``; on success it is renamed onto ``target``.
+
+    Parameters
+    ----------
+    target : Path
+        The file to create or replace.
+
+    Raises
+    ------
+    OutputError
+        The folder cannot be created or written.
+    """
     target = Path(target)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -97,6 +129,18 @@ def atomic_file(target: Path) -> Iterator[Path]:
 
 def write_text(path: str | Path, text: str) -> Path:
     """Write a UTF-8 text file (a report, a summary) atomically, readable by everyone.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    text : str
+        Its content.
+
+    Returns
+    -------
+    Path
+        ``path``.
 
     Raises
     ------

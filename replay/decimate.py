@@ -23,7 +23,7 @@ def bucket_extremes(values: np.ndarray, bucket: int) -> tuple[np.ndarray, np.nda
     Parameters
     ----------
     values : ndarray
-        One series (converted to float64).
+        One series, in any unit [any] (converted to float64).
     bucket : int
         Samples per stretch, at least 1.
 
@@ -40,7 +40,7 @@ def bucket_extremes(values: np.ndarray, bucket: int) -> tuple[np.ndarray, np.nda
     --------
     >>> first, second, finite = bucket_extremes(np.array([0.0, 5.0, -1.0, 2.0, 2.0]), 2)
     >>> first.tolist(), second.tolist(), finite.tolist()
-    ([0, 2], [1, 3], [True, True])
+    ([0, 2, 4], [1, 3, 4], [True, True, True])
     """
     v = np.asarray(values, dtype=np.float64)
     n = v.size

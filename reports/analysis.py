@@ -61,7 +61,13 @@ def rms_error(y: np.ndarray, reference: np.ndarray) -> float:
 
 
 def turn_list(metrics: pa.Table) -> list[dict[str, Any]]:
-    """One dict per turn occurrence (the metric table has one row per turn and scheme)."""
+    """One dict per turn occurrence (the metric table has one row per turn and scheme).
+
+    Parameters
+    ----------
+    metrics : pa.Table
+        The per-turn metrics (``turns.parquet``: one row per turn and scheme).
+    """
     seen: dict[int, dict[str, Any]] = {}
     for row in metrics.select(
         ["occurrence", "turn_id", "lap", "direction", "t_entry", "t_apex", "t_exit", "s_apex"]
@@ -71,6 +77,13 @@ def turn_list(metrics: pa.Table) -> list[dict[str, Any]]:
 
 
 def schemes_in(metrics: pa.Table) -> list[str]:
+    """The schemes of a metrics table, in their first-row order.
+
+    Parameters
+    ----------
+    metrics : pa.Table
+        The per-turn metrics (``turns.parquet``: one row per turn and scheme).
+    """
     out: list[str] = []
     for s in metrics.column("scheme").to_pylist():
         if s not in out:
@@ -79,6 +92,15 @@ def schemes_in(metrics: pa.Table) -> list[str]:
 
 
 def value_map(metrics: pa.Table, metric: str) -> dict[tuple[int, str], float]:
+    """``(occurrence, scheme) -> value`` of one metric (NaN where missing).
+
+    Parameters
+    ----------
+    metrics : pa.Table
+        The per-turn metrics (``turns.parquet``: one row per turn and scheme).
+    metric : str
+        A column of ``metrics`` (``reports.metrics.COLUMNS``).
+    """
     occ = metrics.column("occurrence").to_pylist()
     sch = metrics.column("scheme").to_pylist()
     val = metrics.column(metric).to_pylist()
@@ -88,13 +110,28 @@ def value_map(metrics: pa.Table, metric: str) -> dict[tuple[int, str], float]:
 
 
 def nanmean(values: Sequence[float]) -> float:
+    """Mean of the finite values (None, NaN and inf skipped); NaN when none is.
+
+    Parameters
+    ----------
+    values : sequence of float
+        Values in any one unit [any].
+    """
     arr = np.asarray([v for v in values if v is not None], dtype=np.float64)
     arr = arr[np.isfinite(arr)]
     return float(arr.mean()) if arr.size else math.nan
 
 
 def best_per_turn(metrics: pa.Table, metric: str) -> dict[int, str]:
-    """Occurrence -> the scheme (the passive seat excluded) with the lowest ``metric``."""
+    """Occurrence -> the scheme (the passive seat excluded) with the lowest ``metric``.
+
+    Parameters
+    ----------
+    metrics : pa.Table
+        The per-turn metrics (``turns.parquet``: one row per turn and scheme).
+    metric : str
+        The metric to minimise (lower is better).
+    """
     values = value_map(metrics, metric)
     best: dict[int, tuple[float, str]] = {}
     for (occ, scheme), v in values.items():
@@ -106,7 +143,13 @@ def best_per_turn(metrics: pa.Table, metric: str) -> dict[int, str]:
 
 
 def session_errors(run: RunResults) -> dict[str, float]:
-    """Whole-session RMS perceived error [Pa] per scheme (and the passive seat), full rate."""
+    """Whole-session RMS perceived error [Pa] per scheme (and the passive seat), full rate.
+
+    Parameters
+    ----------
+    run : RunResults
+        The run (its models and scheme tables).
+    """
     ref = run.models.column("chassis_p_lat_perceived").to_numpy()
     out = {BASELINE: rms_error(run.models.column("cueing_p_lat_perceived").to_numpy(), ref)}
     for sid, table in run.schemes.items():
@@ -123,6 +166,21 @@ def rank_schemes(run: RunResults, metrics: pa.Table, config: MetricsConfig) -> l
     Order: mean over the turns of ``config.rank_metric`` (lower is better); without turns, the
     whole-session RMS perceived error. The passive seat is listed (as the baseline to beat)
     but not ranked.
+
+    Parameters
+    ----------
+    run : RunResults
+        The run.
+    metrics : pa.Table
+        Its per-turn metrics (may be empty: no turns).
+    config : MetricsConfig
+        ``rank_metric`` picks the order.
+
+    Returns
+    -------
+    list of dict
+        One row per scheme, the passive seat last: ``scheme, score, wins, turns, rank,
+        reasons`` and the figures behind them (Pa, s).
     """
     metric = config.rank_metric
     schemes = schemes_in(metrics) if metrics.num_rows else [BASELINE, *run.schemes]
@@ -189,11 +247,24 @@ def rank_schemes(run: RunResults, metrics: pa.Table, config: MetricsConfig) -> l
 
 
 def format_kpa(v: float) -> str:
+    """A pressure as ``"1.23 kPa"`` (a dash when not finite).
+
+    Parameters
+    ----------
+    v : float
+        Pressure [Pa].
+    """
     return "–" if not math.isfinite(v) else f"{v / 1e3:.2f} kPa"
 
 
 def format_duration(seconds: float) -> str:
-    """3 significant digits in ns, µs or ms: a closed-form MPC step takes tens of ns."""
+    """3 significant digits in ns, µs or ms: a closed-form MPC step takes tens of ns.
+
+    Parameters
+    ----------
+    seconds : float
+        Duration [s].
+    """
     for scale, unit in ((1e-6, "ns"), (1e-3, "µs")):
         if abs(seconds) < scale:
             return f"{seconds / scale * 1e3:.3g} {unit}"
@@ -259,6 +330,13 @@ def _finite_stats(x: np.ndarray) -> dict[str, float]:
 def scheme_summary(models: pa.Table, table: pa.Table) -> dict[str, Any]:
     """Summary figures of one scheme table against the chassis reference.
 
+    Parameters
+    ----------
+    models : pa.Table
+        The world models (``t``, ``chassis_p_lat_perceived``).
+    table : pa.Table
+        The scheme table.
+
     Returns
     -------
     dict
@@ -309,6 +387,11 @@ def summary_rows(results: RunResults) -> list[dict[str, Any]]:
 
     Keys: ``scheme``, ``RMS perceived error [kPa]`` (vs the chassis reference W_hp p'_ch),
     ``peak pc [bar]``, ``time saturated [s]``, ``MPC solve p99 [µs]`` (NaN when not an MPC).
+
+    Parameters
+    ----------
+    results : RunResults
+        The run.
     """
     rows = [
         {

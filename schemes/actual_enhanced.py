@@ -29,7 +29,7 @@ __all__ = ["ACTUAL_ENHANCED", "ActualEnhancedConfig", "enhance", "run_actual_enh
 class ActualEnhancedConfig(Validated):
     """Parameters of the enhanced actual control (4.6); the VI part is ``[actual]``'s."""
 
-    V: float = param(10.0, "", "contact-to-inner pressure conversion gain (4.6)", ge=0)
+    V: float = param(10.0, "1", "contact-to-inner pressure conversion gain (4.6)", ge=0)
     pressure_model: str = param(
         "filtered",
         "",

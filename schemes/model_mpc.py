@@ -89,9 +89,9 @@ class MpcConfig(Validated):
     sample_time_s: float = param(0.005, "s", "control sample time T", gt=0, le=1.0)
     horizon: int = param(60, "steps", "prediction horizon N (60 x 5 ms = 0.3 s)", ge=1, le=2000)
     weight_error: float = param(
-        100.0, "", "weight on the perceived error squared (cost in Pa^2)", gt=0
+        100.0, "1", "weight on the perceived error squared (cost in Pa^2)", gt=0
     )
-    weight_p0: float = param(0.1, "", "weight on the contact pressure p0 squared", ge=0)
+    weight_p0: float = param(0.1, "1", "weight on the contact pressure p0 squared", ge=0)
     weight_rate: float = param(
         0.0, "s^2", "weight on (dp0/dt)^2; 0 is well-posed (see schemes.qp)", ge=0
     )

@@ -66,6 +66,15 @@ def _unknown(scheme_id: str, known: Mapping[str, SchemeSpec] | None = None) -> s
 def get_scheme(scheme_id: str) -> SchemeSpec:
     """The declaration of a scheme id.
 
+    Parameters
+    ----------
+    scheme_id : str
+        A registered scheme id.
+
+    Returns
+    -------
+    SchemeSpec
+
     Raises
     ------
     ConfigError

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import pyarrow as pa
@@ -28,7 +28,7 @@ from schemes.models.haptic import haptic_pressure, haptic_pressure_filtered
 from schemes.models.parameters import FilterParameters, HapticParameters, TrunkParameters
 from schemes.models.trunk import simulate_trunk
 
-__all__ = ["MODEL_COLUMNS", "compute_models", "world_models"]
+__all__ = ["MODEL_COLUMNS", "WorldModelParameters", "compute_models", "world_models"]
 
 MODEL_COLUMNS = (
     "t",
@@ -97,15 +97,33 @@ def world_models(
     }
 
 
-def compute_models(session: Session, config: Any, threads: int | None = None) -> pa.Table:
+class WorldModelParameters(Protocol):
+    """The parameter sets the world models read (``replay.config.RunConfig`` has them)."""
+
+    @property
+    def trunk(self) -> TrunkParameters:
+        """The trunk model (2.16, 3.10)."""
+
+    @property
+    def haptic(self) -> HapticParameters:
+        """The haptic pressure low-pass (4.5)."""
+
+    @property
+    def filters(self) -> FilterParameters:
+        """The perception filters (3.13, 3.17)."""
+
+
+def compute_models(
+    session: Session, config: WorldModelParameters, threads: int | None = None
+) -> pa.Table:
     """The models table of a session (both worlds), see the module docstring.
 
     Parameters
     ----------
     session : Session
         Canonical session (``t``, ``<world>_ay``, ``<world>_ax``, ``<world>_roll`` are used).
-    config : RunConfig-like
-        ``.trunk``, ``.haptic``, ``.filters`` parameter sets.
+    config : WorldModelParameters
+        Its ``trunk``, ``haptic`` and ``filters`` parameter sets (a ``RunConfig``).
     threads : int, optional
         Threads for the four trunk simulations (2 worlds x 2 variants; the integrator releases
         the GIL). Default: the machine's cores, at most 4. Results do not depend on it.
@@ -116,9 +134,7 @@ def compute_models(session: Session, config: Any, threads: int | None = None) ->
         Columns :data:`MODEL_COLUMNS`, float64.
     """
     t = session.t
-    trunk = getattr(config, "trunk", TrunkParameters())
-    haptic = getattr(config, "haptic", HapticParameters())
-    filters = getattr(config, "filters", FilterParameters())
+    trunk, haptic, filters = config.trunk, config.haptic, config.filters
     inputs = {
         w: (session.column(f"{w}_ay"), session.column(f"{w}_ax"), session.column(f"{w}_roll"))
         for w in WORLDS

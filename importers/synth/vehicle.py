@@ -44,7 +44,7 @@ class VehicleParameters(Validated):
     drag_per_mass: float = param(3.5e-4, "1/m", "aerodynamic drag rho*Cd*A/(2m)", ge=0)
     ellipse_floor: float = param(
         0.1,
-        "",
+        "1",
         "share of the longitudinal limit left at the grip limit (keeps exits moving)",
         ge=0,
         le=1,
@@ -53,10 +53,10 @@ class VehicleParameters(Validated):
     roll_gradient_deg_per_g: float = param(1.2, "deg/g", "body roll per lateral g", ge=0)
     pitch_gradient_deg_per_g: float = param(0.8, "deg/g", "body pitch per longitudinal g", ge=0)
     suspension_hz: float = param(1.8, "Hz", "body roll/pitch natural frequency", gt=0)
-    suspension_damping: float = param(0.6, "", "body roll/pitch damping ratio", gt=0)
+    suspension_damping: float = param(0.6, "1", "body roll/pitch damping ratio", gt=0)
     road_rms: float = param(0.35, "m/s^2", "vertical road vibration RMS at 40 m/s", ge=0)
     road_lateral_share: float = param(
-        0.3, "", "lateral and longitudinal road vibration / vertical", ge=0
+        0.3, "1", "lateral and longitudinal road vibration / vertical", ge=0
     )
     road_band_hz: tuple[float, float] = param((1.0, 30.0), "Hz", "road vibration band")
     engine_amplitude: float = param(0.05, "m/s^2", "engine vibration amplitude", ge=0)

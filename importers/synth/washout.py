@@ -50,22 +50,24 @@ CUEING_KEYS = ("cueing_ax", "cueing_ay", "cueing_az", "cueing_roll", "cueing_pit
 class WashoutParameters(Validated):
     """Classical washout gains, filters and the platform's workspace."""
 
-    scale_x: float = param(0.15, "", "translation scale, longitudinal", ge=0, le=2)
-    scale_y: float = param(0.15, "", "translation scale, lateral", ge=0, le=2)
-    scale_z: float = param(0.3, "", "translation scale, vertical", ge=0, le=2)
+    scale_x: float = param(0.15, "1", "translation scale, longitudinal", ge=0, le=2)
+    scale_y: float = param(0.15, "1", "translation scale, lateral", ge=0, le=2)
+    scale_z: float = param(0.3, "1", "translation scale, vertical", ge=0, le=2)
     hp_omega: float = param(2.5, "rad/s", "translation washout natural frequency", gt=0)
-    hp_damping: float = param(1.0, "", "translation washout damping ratio", gt=0)
+    hp_damping: float = param(1.0, "1", "translation washout damping ratio", gt=0)
     hp_omega_b: float = param(0.3, "rad/s", "third-order (position) washout break frequency", gt=0)
     tilt_scale: float = param(
-        0.016, "", "tilt-coordination scale of the specific force", ge=0, le=2
+        0.016, "1", "tilt-coordination scale of the specific force", ge=0, le=2
     )
     tilt_omega: float = param(5.0, "rad/s", "tilt-coordination low-pass natural frequency", gt=0)
-    tilt_damping: float = param(1.0, "", "tilt-coordination low-pass damping ratio", gt=0)
+    tilt_damping: float = param(1.0, "1", "tilt-coordination low-pass damping ratio", gt=0)
     tilt_rate_limit: float = param(
         math.radians(3.0), "rad/s", "tilt rate limit (below the canals' threshold)", gt=0
     )
     tilt_max: float = param(0.02, "rad", "largest tilt-coordination angle", gt=0, le=0.5)
-    rot_scale: float = param(0.15, "", "rotation scale of the vehicle's roll and pitch", ge=0, le=2)
+    rot_scale: float = param(
+        0.15, "1", "rotation scale of the vehicle's roll and pitch", ge=0, le=2
+    )
     rot_omega: float = param(1.0, "rad/s", "rotation washout break frequency", gt=0)
     x_max: float = param(0.25, "m", "longitudinal excursion limit", gt=0)
     y_max: float = param(0.25, "m", "lateral excursion limit", gt=0)

@@ -43,8 +43,8 @@ class TrunkParameters(Validated):
     v_s: float = param(0.005, "m/s", "Stribeck velocity", gt=0)
     F_s: float = param(45.0, "N", "static (stiction) friction force before scaling (2.11)", ge=0)
     F_d: float = param(30.0, "N", "dynamic (Coulomb) friction force before scaling (2.12)", gt=0)
-    K_grav: float = param(0.03, "", "gain of the gravity tilt angle beta (3.6)", ge=0, le=1)
-    K_fric: float = param(0.1, "", "gain of the friction forces (2.11-2.12)", ge=0)
+    K_grav: float = param(0.03, "1", "gain of the gravity tilt angle beta (3.6)", ge=0, le=1)
+    K_fric: float = param(0.1, "1", "gain of the friction forces (2.11-2.12)", ge=0)
     k2: float = param(3.0e6, "N/m^3", "cubic stiffness coefficient, K = k2 d^2 + k0 (2.4)", ge=0)
     k0: float = param(100.0, "N/m", "linear stiffness, K = k2 d^2 + k0 (2.4)", ge=0)
     c2: float = param(
@@ -98,4 +98,4 @@ class HapticParameters(Validated):
         "cut-off of the Butterworth low-pass on a_y,drv (62.8 rad/s in the thesis)",
         gt=0,
     )
-    order: int = param(2, "", "order of the Butterworth low-pass", ge=1, le=8)
+    order: int = param(2, "1", "order of the Butterworth low-pass", ge=1, le=8)
