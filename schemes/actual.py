@@ -1,7 +1,7 @@
 """The VI-grade baseline haptic control of the Active Seat ("actual control", thesis 2.2).
 
 The thesis gives only its shape (chassis accelerations -> low-pass -> saturation -> gain map ->
-inner pressure per bladder; the platform is ignored). MODEL.md fixes the rest from a public
+inner pressure per bladder; the platform is ignored). docs/MODEL.md fixes the rest from a public
 offline model of the same seat (VI-grade, 2018):
 
 - inputs are the driver's accelerations in g, ``a_drv = -a/g`` per axis of the chassis world;
@@ -59,7 +59,7 @@ BAR = 1.0e5  # Pa per bar
 
 @dataclass(frozen=True)
 class ActualConfig(Validated):
-    """Parameters of the VI baseline (MODEL.md "The five control outputs", 1)."""
+    """Parameters of the VI baseline (docs/MODEL.md "The five control outputs", 1)."""
 
     preset: str = param(
         "default",
@@ -211,7 +211,7 @@ def vi_baseline(
 
     References
     ----------
-    Thesis 2.2 (shape); MODEL.md "The five control outputs", 1 (the VI-grade 2018 offline model).
+    Thesis 2.2 (shape); docs/MODEL.md "The five control outputs", 1 (the VI-grade 2018 offline model).
     """
     t = np.asarray(t, dtype=np.float64)
     rate = (len(t) - 1) / (t[-1] - t[0])

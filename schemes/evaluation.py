@@ -1,7 +1,7 @@
 """Common-ground evaluation of a scheme's bladder commands, and the scheme table every scheme returns.
 
 Every scheme ends with inner pressures for bladders 2 (left) and 5 (right). To compare schemes,
-each command goes through the same chain (MODEL.md, "Comparing schemes on common ground"):
+each command goes through the same chain (docs/MODEL.md, "Comparing schemes on common ground"):
 
 1. the valve delivers the commanded inner pressure with the lag W_lp(s) = 1/(1 + tau_lp s) (3.19);
 2. the bladder forward model (2.32) turns the delivered inner pressure into a contact pressure,
@@ -153,7 +153,7 @@ def evaluate(
 
     References
     ----------
-    MODEL.md "Comparing schemes on common ground"; thesis (2.32), (3.17), (3.19).
+    docs/MODEL.md "Comparing schemes on common ground"; thesis (2.32), (3.17), (3.19).
     """
     bladder = bladder if bladder is not None else BladderParameters()
     filters = filters if filters is not None else FilterParameters()

@@ -2,7 +2,7 @@
 
 The MPC chooses the contact pressure ``p0(t)`` so that the perceived total pressure on the
 platform, ``W_hp (p'_cu + W_lp p0)``, tracks the perceived chassis pressure ``W_hp p'_ch``
-(MODEL.md, "Model-based MPC (3.3, 3.21)"). ``p'_ch``, ``p'_cu`` are the extended trunk model's
+(docs/MODEL.md, "Model-based MPC (3.3, 3.21)"). ``p'_ch``, ``p'_cu`` are the extended trunk model's
 pressures (3.9, 3.10) of each world, computed once (the trunk states do not depend on the
 bladders in 3.21), so what is left is a linear-quadratic problem over the actuator and filter
 states, solved as one QP per control step over a receding horizon. The prediction model, its
@@ -120,7 +120,7 @@ class MpcConfig(Validated):
     bladder_input: str = param(
         "lagged",
         "",
-        "contact pressure given to the bladder inverse: lagged (W_lp p0, MODEL.md) or "
+        "contact pressure given to the bladder inverse: lagged (W_lp p0, docs/MODEL.md) or "
         "command (p0 itself, leaving the valve lag to the hardware)",
         choices=("lagged", "command"),
     )

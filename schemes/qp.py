@@ -4,11 +4,11 @@ Prediction model
 ----------------
 The trunk states of 3.21 do not depend on the bladders, so the trunk model runs once per world
 (``schemes.world_models``) and only the actuator and tactile-filter states are left in the MPC
-(MODEL.md, "Model-based MPC"). With ``u = dp0/dt`` the decision variable and
+(docs/MODEL.md, "Model-based MPC"). With ``u = dp0/dt`` the decision variable and
 
 * ``p0``: the contact pressure the MPC commands (a state, as in the MATMPC set-up),
 * ``p0_hat = W_lp p0``: the lagged contact pressure on the trunk, ``W_lp = 1/(1 + tau_lp s)``
-  (3.19; the p0_hat line of 3.21 written as ``p0_hat' = (p0 - p0_hat)/tau_lp``, MODEL.md),
+  (3.19; the p0_hat line of 3.21 written as ``p0_hat' = (p0 - p0_hat)/tau_lp``, docs/MODEL.md),
 * ``s``: the low-pass part of the tactile high-pass applied to ``p0_hat``,
   ``W_hp = tau_hp s/(1 + tau_hp s) = 1 - 1/(1 + tau_hp s)`` (3.17), so that the perceived seat
   contribution is ``W_hp p0_hat = p0_hat - s``,

@@ -179,3 +179,16 @@ def test_public_functions_document_every_argument_with_its_unit(name: str) -> No
             elif _needs_unit(str(arg.annotation), documented[arg.name]):
                 problems.append(f"{fname}({arg.name}): a number or array without a [unit]")
     assert not problems, f"{name}:\n" + "\n".join(problems)
+
+
+def test_docstrings_cite_nothing_outside_the_repository() -> None:
+    root = Path(__file__).resolve().parents[1]
+    outside = re.compile(r"\.\./shared|(?<![/\w])MODEL\.md")
+    bad = [
+        f"{m.__name__}: {line.strip()}"
+        for m in MODULES
+        for line in Path(str(m.__file__)).read_text(encoding="utf-8").splitlines()
+        if outside.search(line)
+    ]
+    assert not bad, "\n".join(bad)
+    assert (root / "docs" / "MODEL.md").is_file()

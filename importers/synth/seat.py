@@ -1,6 +1,6 @@
 """The recorded seat commands of the demo session: the VI baseline, locally.
 
-A small private copy of the VI baseline of MODEL.md ("The five control outputs", 1; thesis 2.2)
+A small private copy of the VI baseline of docs/MODEL.md ("The five control outputs", 1; thesis 2.2)
 with that section's default numbers, so the synthesizer does not depend on the schemes package
 (``schemes.actual`` holds the configurable implementation; the tests check the two agree).
 """
@@ -15,7 +15,7 @@ from scipy.signal import lfilter
 G = 9.81  # the g the VI model expresses accelerations in (not standard gravity)
 BAR = 1e5
 # per axis (longitudinal, lateral, vertical): first-order Butterworth cut-offs [Hz] as the
-# 2018 model's 5 ms coefficients act when run every 1 ms (MODEL.md)
+# 2018 model's 5 ms coefficients act when run every 1 ms (docs/MODEL.md)
 _CUTOFFS_HZ = (20.0, 3.5, 25.0)
 _LIMIT_G = 5.0
 _GLOBAL = 1.4

@@ -14,7 +14,7 @@ The inverse (2.34) is the unique positive root of
 
 References
 ----------
-Thesis section 2.3 (2.18-2.35); MODEL.md "Inflatable bladder model" (G_bl = 1.7e7 Pa/m).
+Thesis section 2.3 (2.18-2.35); docs/MODEL.md "Inflatable bladder model" (G_bl = 1.7e7 Pa/m).
 """
 
 from __future__ import annotations

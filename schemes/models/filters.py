@@ -12,7 +12,7 @@ samples — the same interpolation as :func:`scipy.signal.lsim` — ``"zoh"`` fo
 
 References
 ----------
-Thesis sections 3.2.2 (3.13), 3.3 (3.17, 3.19); MODEL.md "Perception filters".
+Thesis sections 3.2.2 (3.13), 3.3 (3.17, 3.19); docs/MODEL.md "Perception filters".
 """
 
 from __future__ import annotations

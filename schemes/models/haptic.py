@@ -11,7 +11,7 @@ tilt term ``m g phi`` is the thesis's.
 
 References
 ----------
-Thesis section 4.1 (4.4, 4.5); MODEL.md "Haptic ... models".
+Thesis section 4.1 (4.4, 4.5); docs/MODEL.md "Haptic ... models".
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Parameter sets of the physical models (thesis Appendix A, as corrected by MODEL.md).
+"""Parameter sets of the physical models (thesis Appendix A, as corrected by docs/MODEL.md).
 
 Every field is SI (angles in radians) and carries its unit, a one-line doc and its physical
 range; an out-of-range value raises :class:`replay.errors.ConfigError` naming the key.
@@ -6,7 +6,7 @@ range; an out-of-range value raises :class:`replay.errors.ConfigError` naming th
 References
 ----------
 Thesis "Feedforward control of an active seat for dynamic driving simulators", Appendix A;
-``MODEL.md`` ("Parameters (Appendix A)").
+``docs/MODEL.md`` ("Parameters (Appendix A)").
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class TrunkParameters(Validated):
 
 @dataclass(frozen=True)
 class BladderParameters(Validated):
-    """Inflatable side bladder (2.18-2.35), with G_bl read as 1.7e7 Pa/m (MODEL.md)."""
+    """Inflatable side bladder (2.18-2.35), with G_bl read as 1.7e7 Pa/m (docs/MODEL.md)."""
 
     r0: float = param(0.04, "m", "rest radius of the bladder (2.32)", gt=0)
     K_bl: float = param(1.0e7, "Pa/m", "inner pressure per unit radial growth (2.35)", gt=0)

@@ -8,7 +8,7 @@ left side).
 References
 ----------
 Thesis sections 3.2.1-3.2.3, equations 3.12 (Straight), 3.14 (Consistency conditions) and 3.15
-(Split&Splice); MODEL.md "Compensation policies".
+(Split&Splice); docs/MODEL.md "Compensation policies".
 """
 
 from __future__ import annotations

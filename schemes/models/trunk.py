@@ -36,7 +36,7 @@ References
 ----------
 Thesis sections 2.1 (2.1-2.17) and 3.1 (3.3-3.10); C. Canudas de Wit, H. Olsson, K. J. Astrom,
 P. Lischinsky, "A new model for control of systems with friction", IEEE TAC 40(3), 1995;
-MODEL.md "Lateral trunk model".
+docs/MODEL.md "Lateral trunk model".
 """
 
 from __future__ import annotations
