@@ -30,7 +30,7 @@ import tomli_w
 
 from replay.errors import ConfigError
 from replay.params import Validated, from_mapping, param
-from reports.metrics import MetricsConfig
+from reports.metrics_config import MetricsConfig
 from reports.turns import TurnConfig
 from schemes.models.parameters import (
     BladderParameters,

@@ -320,7 +320,7 @@ def run_results(
     done = _run_schemes(ids, session, models, config, timer, n_threads, shared)
     del shared
     tables = {sid: done[sid] for sid in ids}  # the run order, whatever the finishing order
-    results = RunResults(session=session, models=models, schemes=tables, turns=None)
+    results = RunResults(session=session, models=models, schemes=tables, turns=None, config=config)
     results.run_info = {
         "versions": versions(),
         "config": config_to_dict(config),

@@ -27,7 +27,8 @@ import pyarrow.parquet as pq
 
 from importers.schema import Session
 from replay.atomic import atomic_dir, atomic_file, write_table
-from replay.errors import InputError, OutputError
+from replay.config import RunConfig, config_from_mapping
+from replay.errors import ConfigError, InputError, OutputError
 
 __all__ = [
     "RUN_JSON",
@@ -45,13 +46,34 @@ RUN_JSON = "run.json"
 
 @dataclass
 class RunResults:
-    """Everything a run produced, in memory."""
+    """Everything a run produced, in memory.
+
+    Attributes
+    ----------
+    session : Session
+        The canonical session.
+    models : pa.Table
+        The world models.
+    schemes : dict
+        Scheme id -> scheme table, in run order.
+    turns : pa.Table or None
+        The per-turn metrics (``turns.parquet``).
+    run_info : dict
+        run.json: versions, provenance (input, session), timings, summary, notes.
+    config : RunConfig
+        The configuration the run used, typed (``load_run`` parses run.json's once).
+    config_note : str or None
+        Set when run.json's configuration was missing or unreadable (an older or foreign
+        folder): ``config`` is then the defaults, and the reports say so.
+    """
 
     session: Session
     models: pa.Table
     schemes: dict[str, pa.Table]
     turns: pa.Table | None = None
     run_info: dict[str, Any] = field(default_factory=dict)
+    config: RunConfig = field(default_factory=RunConfig)
+    config_note: str | None = None
 
 
 def _strict_json(obj: Any) -> Any:
@@ -112,4 +134,24 @@ def load_run(run_dir: Path) -> RunResults:
     turns_path = run_dir / "turns.parquet"
     turns = pq.read_table(turns_path) if turns_path.exists() else None
     info = json.loads((run_dir / RUN_JSON).read_text())
-    return RunResults(session=session, models=models, schemes=schemes, turns=turns, run_info=info)
+    config, note = _read_config(info)
+    return RunResults(
+        session=session,
+        models=models,
+        schemes=schemes,
+        turns=turns,
+        run_info=info,
+        config=config,
+        config_note=note,
+    )
+
+
+def _read_config(info: Any) -> tuple[RunConfig, str | None]:
+    """run.json's configuration, typed; the defaults and a note when it cannot be read."""
+    data = info.get("config") if isinstance(info, dict) else None
+    if not isinstance(data, dict):
+        return RunConfig(), "run.json holds no configuration; defaults shown"
+    try:
+        return config_from_mapping(data, "run.json"), None
+    except ConfigError as exc:  # an older or foreign run.json: show it raw, keep going
+        return RunConfig(), f"configuration of run.json not readable ({exc})"

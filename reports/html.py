@@ -22,7 +22,6 @@ import numpy as np
 import pyarrow as pa
 
 from replay.atomic import write_text
-from replay.config import config_from_mapping
 from replay.decimate import bucket_extremes
 from replay.errors import InputError
 from replay.params import non_defaults
@@ -134,25 +133,13 @@ def _js_list(a: np.ndarray, digits: int) -> list[float | None]:
 
 
 def _configs(run: RunResults) -> tuple[Any, TurnConfig, MetricsConfig, str | None]:
-    """(RunConfig or None, TurnConfig, MetricsConfig, a note when the config could not be read)."""
-    cfg_dict = run.run_info.get("config")
-    if not isinstance(cfg_dict, dict):
-        return (
-            None,
-            TurnConfig(),
-            MetricsConfig(),
-            "run.json holds no configuration; defaults shown",
-        )
-    try:
-        cfg = config_from_mapping(cfg_dict, "run.json")
-        return cfg, cfg.turns, cfg.metrics, None
-    except Exception as exc:  # an older or foreign run.json: show it raw, keep going
-        return (
-            None,
-            TurnConfig(),
-            MetricsConfig(),
-            f"configuration of run.json not readable ({exc})",
-        )
+    """(RunConfig or None, TurnConfig, MetricsConfig, a note when the config could not be read).
+
+    ``load_run`` parsed run.json's configuration once (``run.config``); None here means it was
+    missing or unreadable and the defaults are shown.
+    """
+    cfg = run.config
+    return (None if run.config_note else cfg), cfg.turns, cfg.metrics, run.config_note
 
 
 def run_metrics(run: RunResults) -> tuple[pa.Table, MetricsConfig]:
