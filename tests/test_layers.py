@@ -78,6 +78,8 @@ LAYERS: tuple[tuple[str, str], ...] = (
     ("replay.pipeline", "application"),
     ("replay.ui", "application"),
     ("replay.rerun_log", "application"),
+    ("replay.rerun_plan", "application"),
+    ("replay.rerun_viewer", "application"),
     ("reports.nightly", "application"),
 )
 
@@ -283,3 +285,18 @@ def test_function_level_imports_say_why(package: str) -> None:
         if i.in_function and not i.commented and i.module.split(".")[0] == package
     ]
     assert not silent, "\n".join(silent)
+
+
+def _third_party_imports(path: Path) -> set[str]:
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def test_only_the_emitter_imports_the_rerun_sdk() -> None:
+    users = sorted(m for m, path in MODULES.items() if "rerun" in _third_party_imports(path))
+    assert users == ["replay.rerun_log"], users

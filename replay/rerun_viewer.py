@@ -1,0 +1,196 @@
+"""The Rerun viewer processes: finding the executable, starting it, watching it, stopping it.
+
+``replay.rerun_log.spawn_viewer`` and ``serve_web`` start a viewer with :func:`_start` and
+stream a recording to it; this module knows processes, ports and environments, not Rerun's
+SDK. Viewer children get ``CI=1`` (Rerun's analytics off) and no ``FORCE_RERUN_ANALYTICS``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+from replay.errors import OutputError
+from replay.rerun_plan import RecordingInfo
+
+_SAVE_HINT = (
+    "Write the recording instead with `--save-rrd FILE.rrd` and open it where there is a screen "
+    "(`rerun FILE.rrd`), or use `--serve` for the web viewer."
+)
+
+
+@dataclass
+class WebViewer:
+    """A web viewer served on localhost by a ``rerun --serve-web`` process this module started."""
+
+    url: str
+    grpc_url: str
+    process: subprocess.Popen[bytes]
+    info: RecordingInfo
+
+    def wait(self) -> int:
+        """Block until the server exits or Ctrl-C; stop it on Ctrl-C. Returns its exit code."""
+        try:
+            return self.process.wait()
+        except KeyboardInterrupt:
+            self.stop()
+            return 130
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Terminate the server process (this one only, by its pid)."""
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(timeout_s)
+
+
+# --------------------------------------------------------------------------------------------
+# viewers
+
+
+def _rerun_executable() -> str:
+    """The viewer binary shipped in the rerun-sdk wheel (``rerun_cli``), else ``rerun`` on PATH."""
+    candidates: list[Path] = []
+    try:
+        import rerun_cli
+
+        base = Path(rerun_cli.__file__).parent
+        candidates += [
+            base / "Rerun.app" / "Contents" / "MacOS" / "Rerun",
+            base / "rerun",
+            base / "rerun.exe",
+        ]
+    except ImportError:  # pragma: no cover - the wheel always ships it
+        pass
+    for c in candidates:
+        if c.is_file() and os.access(c, os.X_OK):
+            return str(c)
+    found = shutil.which("rerun")
+    if found:
+        return found
+    raise OutputError(
+        "the Rerun viewer executable was not found (rerun-sdk installs it as `rerun`); "
+        "write the recording with --save-rrd FILE.rrd instead"
+    )
+
+
+def _child_env(extra: Mapping[str, str] | None) -> dict[str, str]:
+    env = dict(os.environ)
+    env["CI"] = "1"  # Rerun 0.46 turns its viewer analytics off when CI is set
+    env.pop("FORCE_RERUN_ANALYTICS", None)
+    if extra:
+        env.update(extra)
+    return env
+
+
+def check_viewer_can_open(env: Mapping[str, str] | None = None) -> None:
+    """Raise the :func:`spawn_viewer` error now, before a long run, when no window can open."""
+    if not _has_display(env):
+        raise OutputError(
+            "cannot open the Rerun viewer: there is no display (neither DISPLAY nor "
+            f"WAYLAND_DISPLAY is set). {_SAVE_HINT}"
+        )
+
+
+def _has_display(env: Mapping[str, str] | None = None) -> bool:
+    """Whether a window can open (Linux: DISPLAY or WAYLAND_DISPLAY; other systems: yes)."""
+    if not sys.platform.startswith("linux"):
+        return True
+    merged = {**os.environ, **(env or {})}
+    return bool(merged.get("DISPLAY") or merged.get("WAYLAND_DISPLAY"))
+
+
+def _free_port(preferred: int = 0) -> int:
+    """``preferred`` if it is free on 127.0.0.1, else a free port (0: any free port)."""
+    for candidate in (preferred, 0) if preferred else (0,):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", candidate))
+            except OSError:
+                continue
+            return int(s.getsockname()[1])
+    raise OutputError("no free TCP port on 127.0.0.1 for the Rerun viewer")  # pragma: no cover
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def _tail(log: IO[bytes], limit: int = 1500) -> str:
+    """The viewer's own words on why it stopped: its error lines, else its last lines."""
+    try:
+        log.flush()
+        log.seek(0)
+        text = _ANSI.sub("", log.read().decode("utf-8", "replace"))
+    except (OSError, ValueError):
+        return ""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if "error" in ln.lower()]
+    return "\n".join(errors or lines[-5:])[-limit:]
+
+
+#: Viewer processes this program started, with their log files (kept open for them).
+_CHILDREN: list[tuple[subprocess.Popen[bytes], IO[bytes]]] = []
+
+
+def _start(
+    args: list[str],
+    ports: Sequence[int],
+    what: str,
+    env: Mapping[str, str] | None,
+    timeout_s: float,
+    hint: str,
+) -> tuple[subprocess.Popen[bytes], IO[bytes]]:
+    log = tempfile.TemporaryFile(prefix="asreplay-rerun-")  # noqa: SIM115 - lives with the child
+    try:
+        proc = subprocess.Popen(
+            args,
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=log,
+            env=_child_env(env),
+            start_new_session=True,  # Ctrl-C in the terminal does not take the viewer down
+        )
+    except OSError as exc:
+        log.close()
+        raise OutputError(f"cannot start {what} ({args[0]}): {exc}; {hint}") from exc
+    deadline = time.monotonic() + timeout_s
+    pending = list(ports)
+    while pending:
+        code = proc.poll()
+        if code is not None:
+            detail = _tail(log)
+            log.close()
+            raise OutputError(
+                f"{what} exited at start (code {code}){': ' + detail if detail else ''}\n{hint}"
+            )
+        try:
+            with socket.create_connection(("127.0.0.1", pending[0]), timeout=0.2):
+                pending.pop(0)
+                continue
+        except OSError:
+            pass
+        if time.monotonic() > deadline:
+            proc.kill()
+            proc.wait(5)
+            detail = _tail(log)
+            log.close()
+            raise OutputError(
+                f"{what} did not listen on 127.0.0.1:{pending[0]} within {timeout_s:.0f} s"
+                f"{': ' + detail if detail else ''}\n{hint}"
+            )
+        time.sleep(0.1)
+    _CHILDREN.append((proc, log))  # referenced for the program's life: no "still running" warning
+    return proc, log
