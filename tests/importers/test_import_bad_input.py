@@ -270,7 +270,7 @@ def test_errors_are_input_errors_with_exit_code(tmp_path: Path) -> None:
 
 def test_nothing_half_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """write_session_parquet is atomic: a failing write leaves neither target nor temp file."""
-    import replay.results as results
+    import importers.load as load_module
 
     s = load_session(W.write_parquet(tmp_path / "s.parquet", W.canonical_columns()))
     out = tmp_path / "out" / "session.parquet"
@@ -279,7 +279,7 @@ def test_nothing_half_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -
         Path(path).write_bytes(b"PAR1 partial")
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(results, "write_table", boom)
+    monkeypatch.setattr(load_module, "write_table", boom)
     with pytest.raises(OSError):
         write_session_parquet(s, out)
     assert not out.exists()
