@@ -14,8 +14,11 @@ reported.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
+import typing
 from collections.abc import Iterable, Mapping
+from typing import Any
 
 from replay.errors import ConfigError
 from schemes.actual import ACTUAL
@@ -33,7 +36,9 @@ __all__ = [
     "REGISTRY",
     "SCHEMES",
     "SCHEME_IDS",
+    "ParameterInfo",
     "get_scheme",
+    "parameters",
     "resolve_scheme_ids",
     "shared_stages",
 ]
@@ -138,3 +143,90 @@ def shared_stages(ids: Iterable[str]) -> list[SharedStage]:
         for stage in get_scheme(scheme_id).stages:
             stages.setdefault(stage.name, stage)
     return list(stages.values())
+
+
+@dataclasses.dataclass(frozen=True)
+class ParameterInfo:
+    """One parameter of a scheme's table, as its declaration gives it (for sweeps and tuning).
+
+    Attributes
+    ----------
+    scheme : str
+        The scheme id.
+    table : str
+        The configuration table (``[table].name`` in TOML).
+    name : str
+        The key in the table.
+    type : object
+        The annotated type (``float``, ``int``, ``str``, ...).
+    default : object
+        The default value.
+    unit : str
+        The unit (``"1"`` when dimensionless, empty for text and flags).
+    doc : str
+        One line saying what it does.
+    bounds : dict
+        The declared range and choices: any of ``gt``, ``ge``, ``lt``, ``le``, ``choices``.
+    """
+
+    scheme: str
+    table: str
+    name: str
+    type: Any
+    default: Any
+    unit: str
+    doc: str
+    bounds: dict[str, Any]
+
+
+def parameters(ids: Iterable[str] | None = None) -> list[ParameterInfo]:
+    """Every parameter of the schemes ``ids`` (default: all), from their declarations.
+
+    Parameters
+    ----------
+    ids : iterable of str, optional
+        Scheme ids (validated as :func:`resolve_scheme_ids` does).
+
+    Returns
+    -------
+    list of ParameterInfo
+        Per scheme in run order, its own table's fields, then those of its shared stages'
+        tables (``actual_enhanced`` lists ``[actual_enhanced]`` then the ``[actual]`` of the VI
+        baseline it reads).
+
+    Examples
+    --------
+    >>> [p.name for p in parameters(["model_feedforward_straight"])]
+    ['pressure_model', 'compenetration']
+    """
+    out: list[ParameterInfo] = []
+    for scheme_id in resolve_scheme_ids(ids):
+        spec = SCHEMES[scheme_id]
+        tables = [(spec.table, spec.params)] + [(st.table, st.params) for st in spec.stages]
+        seen: set[str] = set()
+        for table, cls in tables:
+            if table in seen:
+                continue
+            seen.add(table)
+            hints = typing.get_type_hints(cls)
+            defaults = cls()
+            for f in dataclasses.fields(cls):
+                meta = f.metadata
+                bounds = {
+                    k: meta[k]
+                    for k in ("gt", "ge", "lt", "le", "choices")
+                    if meta.get(k) is not None
+                }
+                out.append(
+                    ParameterInfo(
+                        scheme=scheme_id,
+                        table=table,
+                        name=f.name,
+                        type=hints[f.name],
+                        default=getattr(defaults, f.name),
+                        unit=meta.get("unit", ""),
+                        doc=meta.get("doc", ""),
+                        bounds=bounds,
+                    )
+                )
+    return out

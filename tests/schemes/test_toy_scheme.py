@@ -64,3 +64,24 @@ def test_the_toy_runs_in_the_pipeline_beside_the_registered_schemes(tmp_path):
     assert "toy_half" in set(res.turns.column("scheme").to_pylist())
     out = write_run(res, tmp_path / "run")
     assert pq.read_table(out / "schemes" / "toy_half.parquet").equals(toy)
+
+
+def test_every_scheme_parameter_is_enumerable_from_the_declarations():
+    from schemes.registry import SCHEME_IDS, parameters
+
+    params = parameters()
+    assert {p.scheme for p in params} == set(SCHEME_IDS)
+    by_key = {(p.scheme, p.table, p.name): p for p in params}
+    v = by_key[("actual_enhanced", "actual_enhanced", "V")]
+    assert (v.default, v.unit, v.bounds) == (10.0, "1", {"ge": 0})
+    # a shared stage's table is listed under every scheme that reads it
+    assert ("actual_enhanced", "actual", "cutoff_lat_hz") in by_key
+    assert ("actual", "actual", "cutoff_lat_hz") in by_key
+    horizon = by_key[("model_mpc", "model_mpc", "horizon")]
+    assert horizon.type is int and horizon.bounds == {"ge": 1, "le": 2000}
+    # the defaults are those of the configuration
+    from replay.config import RunConfig
+
+    cfg = RunConfig()
+    for p in params:
+        assert getattr(getattr(cfg, p.table), p.name) == p.default
