@@ -210,7 +210,7 @@ def parameters(ids: Iterable[str] | None = None) -> list[ParameterInfo]:
             seen.add(table)
             hints = typing.get_type_hints(cls)
             defaults = cls()
-            for f in dataclasses.fields(cls):
+            for f in dataclasses.fields(defaults):  # type: ignore[arg-type]
                 meta = f.metadata
                 bounds = {
                     k: meta[k]
