@@ -255,6 +255,11 @@ def config_from_mapping(
 def load_config(path: str | Path) -> RunConfig:
     """Read a TOML configuration file over the defaults.
 
+    Parameters
+    ----------
+    path : str or Path
+        The TOML file.
+
     Raises
     ------
     ConfigError
@@ -289,7 +294,13 @@ def _plain(obj: Any) -> dict[str, Any]:
 
 
 def config_to_dict(cfg: RunConfig | None = None) -> dict[str, Any]:
-    """Every parameter of ``cfg``, defaults included, as JSON-ready data (unset values: None)."""
+    """Every parameter of ``cfg``, defaults included, as JSON-ready data (unset values: None).
+
+    Parameters
+    ----------
+    cfg : RunConfig, optional
+        The configuration (default: the defaults).
+    """
     plain = _plain(cfg if cfg is not None else RunConfig())
     # the order of the TOML file: model tables, scheme tables, report tables
     return {
@@ -299,7 +310,13 @@ def config_to_dict(cfg: RunConfig | None = None) -> dict[str, Any]:
 
 
 def config_hash(cfg: RunConfig | None = None) -> str:
-    """SHA-256 (hex) of the canonical JSON of :func:`config_to_dict`: equal configs, equal hash."""
+    """SHA-256 (hex) of the canonical JSON of :func:`config_to_dict`: equal configs, equal hash.
+
+    Parameters
+    ----------
+    cfg : RunConfig, optional
+        The configuration (default: the defaults).
+    """
     blob = json.dumps(config_to_dict(cfg), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()
 
@@ -341,6 +358,11 @@ def default_config_toml(cfg: RunConfig | None = None) -> str:
     """The whole configuration (default: the defaults) as TOML, units and docs as comments.
 
     The text is itself a configuration file: ``load_config`` of it gives ``cfg`` back.
+
+    Parameters
+    ----------
+    cfg : RunConfig, optional
+        The configuration (default: the defaults).
     """
     cfg = cfg if cfg is not None else RunConfig()
     lines = [

@@ -137,7 +137,7 @@ def minmax_indices(values: np.ndarray, bucket: int) -> np.ndarray:
     Parameters
     ----------
     values : ndarray
-        One series, float.
+        One series, float, in its own unit [any].
     bucket : int
         Samples per stretch (≥ 1).
 

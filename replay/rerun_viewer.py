@@ -97,7 +97,19 @@ def _child_env(extra: Mapping[str, str] | None) -> dict[str, str]:
 
 
 def check_viewer_can_open(env: Mapping[str, str] | None = None) -> None:
-    """Raise the :func:`spawn_viewer` error now, before a long run, when no window can open."""
+    """Raise the ``spawn_viewer`` error now, before a long run, when no window can open.
+
+    Parameters
+    ----------
+    env : mapping, optional
+        The environment to look for ``DISPLAY`` / ``WAYLAND_DISPLAY`` in (default: this
+        process's).
+
+    Raises
+    ------
+    OutputError
+        There is no display; the message suggests ``--save-rrd`` or ``--serve``.
+    """
     if not _has_display(env):
         raise OutputError(
             "cannot open the Rerun viewer: there is no display (neither DISPLAY nor "

@@ -89,7 +89,20 @@ def _strict_json(obj: Any) -> Any:
 
 
 def write_run(results: RunResults, out_dir: Path) -> Path:
-    """Write ``results`` as a run folder at ``out_dir``, atomically."""
+    """Write ``results`` as a run folder at ``out_dir``, atomically.
+
+    Parameters
+    ----------
+    results : RunResults
+        The run (``run_info`` becomes run.json, strict JSON).
+    out_dir : Path
+        The run folder; an existing one is replaced only when the write succeeds.
+
+    Raises
+    ------
+    OutputError
+        The folder cannot be written.
+    """
     try:
         with atomic_dir(Path(out_dir)) as tmp:
             write_table(results.session.table, tmp / "session.parquet")
@@ -117,12 +130,30 @@ def write_run(results: RunResults, out_dir: Path) -> Path:
 
 
 def is_run_dir(path: Path) -> bool:
+    """Whether ``path`` is a run folder (it has run.json and models.parquet).
+
+    Parameters
+    ----------
+    path : Path
+        Any path.
+    """
     path = Path(path)
     return path.is_dir() and (path / RUN_JSON).is_file() and (path / "models.parquet").is_file()
 
 
 def load_run(run_dir: Path) -> RunResults:
-    """Read a run folder back."""
+    """Read a run folder back, its configuration typed (:attr:`RunResults.config`).
+
+    Parameters
+    ----------
+    run_dir : Path
+        A folder :func:`write_run` wrote (older run folders included).
+
+    Raises
+    ------
+    InputError
+        ``run_dir`` is not a run folder.
+    """
     run_dir = Path(run_dir)
     if not is_run_dir(run_dir):
         raise InputError(

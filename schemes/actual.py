@@ -124,7 +124,18 @@ PRESETS: dict[str, ActualConfig] = {
 
 
 def actual_preset(name: str) -> ActualConfig:
-    """The :class:`ActualConfig` of a named preset (``default`` or ``vi-offline-2018``)."""
+    """The :class:`ActualConfig` of a named preset (``default`` or ``vi-offline-2018``).
+
+    Parameters
+    ----------
+    name : str
+        The preset's name.
+
+    Raises
+    ------
+    ConfigError
+        For another name (the presets listed).
+    """
     try:
         return PRESETS[name]
     except KeyError:

@@ -54,7 +54,7 @@ def enhance(
     p_star_cu : array
         Haptic lateral pressure of the cueing world [Pa], positive on the left side.
     V : float
-        Contact-to-inner conversion gain.
+        Contact-to-inner conversion gain [1].
     offset_pa : float
         Lower saturation (the VI offset of the trunk pair) [Pa].
 

@@ -72,6 +72,13 @@ def compenetration(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def saturate(pc: np.ndarray, ceiling_pa: float) -> tuple[np.ndarray, np.ndarray]:
     """Saturate an inner-pressure command to ``[0, ceiling_pa]`` [Pa].
 
+    Parameters
+    ----------
+    pc : array
+        Commanded inner pressure [Pa].
+    ceiling_pa : float
+        The bladders' ceiling [Pa].
+
     Returns
     -------
     pc : array

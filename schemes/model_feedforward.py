@@ -79,7 +79,17 @@ class ModelFeedforwardConfig(Validated):
 
 
 def feedforward_p0(models: pa.Table, policy: str, pressure_model: str = "extended") -> np.ndarray:
-    """Signed contact pressure p0 [Pa] of a policy on the models' chassis and cueing pressures."""
+    """Signed contact pressure p0 [Pa] of a policy on the models' chassis and cueing pressures.
+
+    Parameters
+    ----------
+    models : pa.Table
+        The world models (``<world>_p_lat`` or ``<world>_p_lat_original``, ``chassis_f_vest``).
+    policy : str
+        A key of :data:`schemes.models.policies.POLICIES` (3.12, 3.14, 3.15).
+    pressure_model : str
+        ``extended`` (3.10, 3.9) or ``original`` (2.16, 2.17) trunk model pressures.
+    """
     suffix = "p_lat" if pressure_model == "extended" else "p_lat_original"
     p_ch = models.column(f"chassis_{suffix}").to_numpy()
     p_cu = models.column(f"cueing_{suffix}").to_numpy()

@@ -539,6 +539,11 @@ def bladder_p0_limit(bladder: BladderParameters | None = None) -> float:
 
     ``dR = (ceiling - offset)/K_bl`` (2.35) into the forward model (2.32) with eps = 0; with the
     defaults (1.5 bar ceiling, 0.2 bar offset) this is ~69.7 kPa.
+
+    Parameters
+    ----------
+    bladder : BladderParameters, optional
+        The bladders (default: the defaults).
     """
     b = bladder or BladderParameters()
     dr = (b.ceiling_pa - b.offset_pa) / b.K_bl
@@ -546,7 +551,15 @@ def bladder_p0_limit(bladder: BladderParameters | None = None) -> float:
 
 
 def mpc_bounds(mpc: MpcConfig, bladder: BladderParameters | None = None) -> QpBounds:
-    """The QP bounds of a configuration: p0 [Pa] and the increment per step [Pa]."""
+    """The QP bounds of a configuration: p0 [Pa] and the increment per step [Pa].
+
+    Parameters
+    ----------
+    mpc : MpcConfig
+        ``p0_bounds``, ``rate_max`` and ``sample_time_s`` are used.
+    bladder : BladderParameters, optional
+        For ``p0_bounds = "bladder"`` (:func:`bladder_p0_limit`).
+    """
     if mpc.p0_bounds == "none":
         lo, hi = -math.inf, math.inf
     elif mpc.p0_bounds == "bladder":

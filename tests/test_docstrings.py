@@ -31,10 +31,22 @@ PACKAGES = ("replay", "schemes", "importers", "reports")
 STRICT = (
     "importers.readers",
     "replay.atomic",
+    "replay.config",
     "replay.decimate",
+    "replay.rerun_plan",
+    "replay.rerun_viewer",
+    "replay.results",
     "reports.analysis",
+    "reports.metrics_config",
+    "schemes.actual",
+    "schemes.actual_enhanced",
+    "schemes.evaluation",
+    "schemes.haptic_feedforward",
+    "schemes.model_feedforward",
+    "schemes.model_mpc",
     "schemes.registry",
     "schemes.spec",
+    "schemes.world_models",
 )
 
 
@@ -149,7 +161,10 @@ def test_the_parser_reads_a_numpydoc_section() -> None:
 
 
 def _needs_unit(annotation: str, described: str) -> bool:
-    numeric = re.search(r"\b(float|ndarray|array)\b", annotation + " " + described.split(" ")[0])
+    kind = described.split(".")[0]  # the documented type and the first sentence
+    if re.search(r"\b(bool|mapping|dict|str)\b", kind):
+        return False  # flags, tables of columns and text carry no unit
+    numeric = re.search(r"\b(float|ndarray|array)\b", f"{annotation} {kind}")
     return bool(numeric) and "[" not in described
 
 
@@ -192,3 +207,11 @@ def test_docstrings_cite_nothing_outside_the_repository() -> None:
     ]
     assert not bad, "\n".join(bad)
     assert (root / "docs" / "MODEL.md").is_file()
+
+
+def test_the_unit_rule_flags_a_number_without_a_unit() -> None:
+    assert _needs_unit("float", "float Time constant of the valve.")
+    assert _needs_unit("np.ndarray", "array Commanded inner pressure.")
+    assert not _needs_unit("float", "float Time constant of the valve [s].")
+    assert not _needs_unit("np.ndarray | None", "bool array, optional Clipping flags.")
+    assert not _needs_unit("str", "str The preset's name.")
