@@ -70,12 +70,11 @@ from replay.palette import (
     WORLD_COLORS,
 )
 from replay.rerun_plan import (
-    _ERROR_SCALE,
-    _VIRIDIS,
     APP_ID,
     BLADDERS,
     CHUNK_ROWS,
     DISTANCE,
+    ERROR_SCALE,
     MAX_FULL_RATE_S,
     PA_PER_KPA,
     PC_COLOR_MAX_PA,
@@ -84,26 +83,27 @@ from replay.rerun_plan import (
     TRACK_MAX_POINTS,
     TRUNK_CENTER,
     TRUNK_HALF_SIZES,
+    VIRIDIS,
+    Clock,
     Notice,
+    Plan,
     RecordingInfo,
-    _about,
-    _Clock,
-    _col,
-    _Plan,
-    _plan,
-    _Series,
-    _turn_events,
+    Series,
+    about_text,
+    make_plan,
     minmax_indices,
+    table_column,
+    turn_events,
 )
 from replay.rerun_viewer import (
-    _SAVE_HINT,
+    SAVE_HINT,
     WebViewer,
-    _free_port,
-    _has_display,
-    _rerun_executable,
-    _start,
-    _tail,
     check_viewer_can_open,
+    free_port,
+    has_display,
+    log_tail,
+    rerun_executable,
+    start_viewer,
 )
 from replay.results import RunResults
 
@@ -156,13 +156,13 @@ def _colormap(x: np.ndarray, stops: Sequence[RGB], alpha: int = 255) -> np.ndarr
 
 
 class _Emitter:
-    def __init__(self, rec: rr.RecordingStream, plan: _Plan) -> None:
+    def __init__(self, rec: rr.RecordingStream, plan: Plan) -> None:
         self.rec = rec
         self.plan = plan
         self.rows = 0
         self.entities: set[str] = set()
 
-    def indexes(self, clock: _Clock, idx: np.ndarray | None) -> list[rr.TimeColumn]:
+    def indexes(self, clock: Clock, idx: np.ndarray | None) -> list[rr.TimeColumn]:
         t = clock.t_ns if idx is None else clock.t_ns[idx]
         cols = [rr.TimeColumn(TIME, duration=t.astype("timedelta64[ns]"))]
         if clock.distance_mm is not None:
@@ -180,7 +180,7 @@ class _Emitter:
         self.entities.add(path)
 
     # -- series
-    def series(self, s: _Series) -> bool:
+    def series(self, s: Series) -> bool:
         values = s.values()
         clock = self.plan.clocks[s.table]
         if values.shape != clock.t_ns.shape:
@@ -232,8 +232,8 @@ class _Emitter:
                         fill_mode=rr.components.FillMode.Solid,
                     ),
                 )
-                pc = _col(tbl, col)[idx]
-                colors = _colormap(pc / PC_COLOR_MAX_PA, _VIRIDIS)
+                pc = table_column(tbl, col)[idx]
+                colors = _colormap(pc / PC_COLOR_MAX_PA, VIRIDIS)
                 self.send(
                     path, self.indexes(clock, idx), rr.Boxes3D.columns(colors=colors), idx.size
                 )
@@ -268,7 +268,7 @@ class _Emitter:
                     fill_mode=fill,
                 ),
             )
-            d = _col(models, col)[midx]
+            d = table_column(models, col)[midx]
             translation = np.zeros((midx.size, 3))
             translation[:, 1] = np.where(np.isfinite(d), d, 0.0)  # d > 0: trunk moves left
             self.send(
@@ -297,11 +297,11 @@ class _Emitter:
         radius = max(extent / 600.0, 0.3)
         errors: dict[str, np.ndarray] = {}
         if plan.has_reference:
-            ref = _col(plan.results.models, "chassis_p_lat_perceived")
+            ref = table_column(plan.results.models, "chassis_p_lat_perceived")
             for sid, tbl in plan.results.schemes.items():
                 if "y_perceived" not in tbl.column_names or tbl.num_rows != n:
                     continue
-                err = np.abs(_col(tbl, "y_perceived") - ref) / PA_PER_KPA
+                err = np.abs(table_column(tbl, "y_perceived") - ref) / PA_PER_KPA
                 pad = np.full(starts.size * stride, np.nan)
                 pad[:n] = err
                 blocks = pad.reshape(starts.size, stride)
@@ -323,7 +323,7 @@ class _Emitter:
                     rr.Points2D(
                         positions=pos[starts],
                         radii=radius,
-                        colors=_colormap(worst / top, _ERROR_SCALE),
+                        colors=_colormap(worst / top, ERROR_SCALE),
                     ),
                 )
         else:
@@ -348,7 +348,7 @@ class _Emitter:
 
     # -- turns
     def turns(self) -> int:
-        events = _turn_events(self.plan.results.turns)
+        events = turn_events(self.plan.results.turns)
         if not events:
             return 0
         clock = self.plan.clocks["session"]
@@ -412,8 +412,8 @@ def build_blueprint(plan_or_results: Any, seat_scheme: str | None = None) -> rrb
     """
     plan = (
         plan_or_results
-        if isinstance(plan_or_results, _Plan)
-        else _plan(plan_or_results, seat_scheme, MAX_FULL_RATE_S)
+        if isinstance(plan_or_results, Plan)
+        else make_plan(plan_or_results, seat_scheme, MAX_FULL_RATE_S)
     )
     have = {s.path for s in plan.series}
 
@@ -516,7 +516,7 @@ def build_blueprint(plan_or_results: Any, seat_scheme: str | None = None) -> rrb
 # sending
 
 
-def _emit(rec: rr.RecordingStream, plan: _Plan) -> tuple[int, int]:
+def _emit(rec: rr.RecordingStream, plan: Plan) -> tuple[int, int]:
     em = _Emitter(rec, plan)
     for s in plan.series:
         if not em.series(s):
@@ -526,13 +526,13 @@ def _emit(rec: rr.RecordingStream, plan: _Plan) -> tuple[int, int]:
     n_turns = em.turns()
     em.static(
         "/about",
-        rr.TextDocument(_about(plan, track_top, n_turns), media_type=rr.MediaType.MARKDOWN),
+        rr.TextDocument(about_text(plan, track_top, n_turns), media_type=rr.MediaType.MARKDOWN),
     )
     rec.send_blueprint(build_blueprint(plan), make_active=True, make_default=True)
     return len(em.entities), em.rows
 
 
-def _new_stream(plan: _Plan) -> rr.RecordingStream:
+def _new_stream(plan: Plan) -> rr.RecordingStream:
     rec = rr.RecordingStream(APP_ID, recording_id=uuid.uuid4(), send_properties=True)
     meta = plan.results.session.metadata or {}
     name = meta.get("source") or meta.get("source_file")
@@ -581,7 +581,7 @@ def write_recording(
         The file cannot be written.
     """
     target = Path(path)
-    plan = _plan(results, seat_scheme, max_full_rate_s)
+    plan = make_plan(results, seat_scheme, max_full_rate_s)
     for note in plan.notices:
         if on_notice is not None:
             on_notice(note)
@@ -619,7 +619,7 @@ def write_recording(
     )
 
 
-def _stream(plan: _Plan, grpc_port: int) -> tuple[int, int]:
+def _stream(plan: Plan, grpc_port: int) -> tuple[int, int]:
     rec = _new_stream(plan)
     try:
         rec.connect_grpc(f"rerun+http://127.0.0.1:{grpc_port}/proxy")
@@ -666,15 +666,15 @@ def spawn_viewer(
         Run the viewer without a window (``rerun --headless``: needs a GPU or a software
         Vulkan driver, no display); for automated checks and screenshots.
     """
-    plan = _plan(results, seat_scheme, max_full_rate_s)
+    plan = make_plan(results, seat_scheme, max_full_rate_s)
     if not headless:
         check_viewer_can_open(env)
     for note in plan.notices:
         if on_notice is not None:
             on_notice(note)
-    grpc_port = port or _free_port()
+    grpc_port = port or free_port()
     args = [
-        _rerun_executable(),
+        rerun_executable(),
         "--bind",
         "127.0.0.1",
         "--port",
@@ -685,20 +685,22 @@ def spawn_viewer(
         "--expect-data-soon",
         *(["--headless"] if headless else []),
     ]
-    proc, log = _start(args, [grpc_port], "the Rerun viewer", env, startup_timeout_s, _SAVE_HINT)
+    proc, log = start_viewer(
+        args, [grpc_port], "the Rerun viewer", env, startup_timeout_s, SAVE_HINT
+    )
     try:
         entities, rows = _stream(plan, grpc_port)
     except OutputError as exc:
         try:  # the viewer may have died while we streamed (no X server, no GPU)
             died = proc.wait(2.0)
         except subprocess.TimeoutExpired:
-            raise OutputError(f"{exc}\n{_SAVE_HINT}") from exc
+            raise OutputError(f"{exc}\n{SAVE_HINT}") from exc
         raise OutputError(
-            f"the Rerun viewer exited (code {died}): {_tail(log)}\n{_SAVE_HINT}"
+            f"the Rerun viewer exited (code {died}): {log_tail(log)}\n{SAVE_HINT}"
         ) from exc
     status = proc.poll()
     if status is not None and status != 0:
-        raise OutputError(f"the Rerun viewer exited (code {status}): {_tail(log)}\n{_SAVE_HINT}")
+        raise OutputError(f"the Rerun viewer exited (code {status}): {log_tail(log)}\n{SAVE_HINT}")
     return RecordingInfo(
         path=None,
         entities=entities,
@@ -738,15 +740,15 @@ def serve_web(
     WebViewer
         ``url`` to open; ``stop()`` ends the server.
     """
-    plan = _plan(results, seat_scheme, max_full_rate_s)
+    plan = make_plan(results, seat_scheme, max_full_rate_s)
     for note in plan.notices:
         if on_notice is not None:
             on_notice(note)
-    port = _free_port(9090) if port is None else (port or _free_port())
-    grpc_port = _free_port(9876) if grpc_port is None else (grpc_port or _free_port())
+    port = free_port(9090) if port is None else (port or free_port())
+    grpc_port = free_port(9876) if grpc_port is None else (grpc_port or free_port())
     hint = "Write the recording with `--save-rrd FILE.rrd` instead, or pick other ports."
     args = [
-        _rerun_executable(),
+        rerun_executable(),
         "--serve-web",
         "--bind",
         "127.0.0.1",
@@ -757,7 +759,7 @@ def serve_web(
         "--server-memory-limit",
         server_memory_limit,
     ]
-    proc, _log = _start(
+    proc, _log = start_viewer(
         args, [grpc_port, port], "the Rerun web server", env, startup_timeout_s, hint
     )
     try:
@@ -781,7 +783,7 @@ def serve_web(
     viewer = WebViewer(url=url, grpc_url=grpc_url, process=proc, info=info)
     if on_notice is not None:
         on_notice(f"Rerun web viewer: {url}" + (" (Ctrl-C to stop)" if block else ""))
-    if open_browser and _has_display(env):  # else webbrowser may start lynx in the terminal
+    if open_browser and has_display(env):  # else webbrowser may start lynx in the terminal
         webbrowser.open(url)
     if block:
         viewer.wait()

@@ -1,6 +1,6 @@
 """What a Rerun recording of a run holds, without Rerun: entity paths, units, clocks, buckets.
 
-:func:`_plan` turns a :class:`replay.results.RunResults` into a :class:`_Plan`: every scalar
+:func:`make_plan` turns a :class:`replay.results.RunResults` into a :class:`Plan`: every scalar
 series with its entity path, display unit and scale, the clocks (session time, lap distance in
 mm), the min/max decimation bucket of a long session, and the ``/about`` text. The emitter in
 :mod:`replay.rerun_log` sends a plan to Rerun; nothing here imports ``rerun``, so the plan is
@@ -74,8 +74,8 @@ TRUNK_CENTER = (0.04, 0.0, 0.33)  # sits on the seat pan, widest at the trunk bl
 TRUNK_HALF_SIZES = (0.10, 0.17, 0.25)
 
 # Colour scales: viridis for inner pressure, green-yellow-red for perceived-pressure error.
-_VIRIDIS = ((68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37))
-_ERROR_SCALE = ((26, 150, 65), (166, 217, 106), (255, 255, 191), (253, 174, 97), (215, 25, 28))
+VIRIDIS = ((68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37))
+ERROR_SCALE = ((26, 150, 65), (166, 217, 106), (255, 255, 191), (253, 174, 97), (215, 25, 28))
 
 Notice = Callable[[str], None]
 
@@ -173,7 +173,7 @@ def _bucket_for(
 
 
 @dataclass
-class _Series:
+class Series:
     path: str
     name: str
     color: RGB
@@ -183,20 +183,20 @@ class _Series:
 
 
 @dataclass
-class _Clock:
+class Clock:
     t_ns: np.ndarray
     distance_mm: np.ndarray | None
 
 
 @dataclass
-class _Plan:
+class Plan:
     results: RunResults
     seat_scheme: str
     bucket: int
     duration_s: float
     rate_hz: float
-    clocks: dict[str, _Clock]
-    series: list[_Series]
+    clocks: dict[str, Clock]
+    series: list[Series]
     has_track: bool
     has_reference: bool
     max_full_rate_s: float = MAX_FULL_RATE_S
@@ -204,11 +204,20 @@ class _Plan:
     remarks: list[str] = field(default_factory=list)  # for /about only
 
 
-def _col(table: pa.Table, name: str) -> np.ndarray:
+def table_column(table: pa.Table, name: str) -> np.ndarray:
+    """A column as float64 (booleans as 0/1, nulls as NaN), in the table's unit.
+
+    Parameters
+    ----------
+    table : pa.Table
+        A models or scheme table.
+    name : str
+        The column.
+    """
     return np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=np.float64)
 
 
-def _make_clock(t: np.ndarray, t_session: np.ndarray, distance: np.ndarray | None) -> _Clock:
+def _make_clock(t: np.ndarray, t_session: np.ndarray, distance: np.ndarray | None) -> Clock:
     t_ns = np.round(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64)
     dist = None
     if distance is not None:
@@ -218,7 +227,7 @@ def _make_clock(t: np.ndarray, t_session: np.ndarray, distance: np.ndarray | Non
             i = np.clip(np.searchsorted(t_session, t), 0, t_session.size - 1)
             d = distance[i]
         dist = np.round(d * 1e3).astype(np.int64)
-    return _Clock(t_ns=t_ns, distance_mm=dist)
+    return Clock(t_ns=t_ns, distance_mm=dist)
 
 
 def _check_table(name: str, table: pa.Table) -> None:
@@ -226,14 +235,33 @@ def _check_table(name: str, table: pa.Table) -> None:
         raise InputError(f"{name} has no time column 't'; columns: {', '.join(table.column_names)}")
     if table.num_rows < 2:
         raise InputError(f"{name} has {table.num_rows} row(s); at least 2 are needed to replay")
-    t = _col(table, "t")
+    t = table_column(table, "t")
     bad = np.flatnonzero(~np.isfinite(t) | np.r_[False, ~(np.diff(t) > 0)])
     if bad.size:
         i = int(bad[0])
         raise InputError(f"{name}: time 't' is not finite and increasing at row {i} (t = {t[i]!r})")
 
 
-def _plan(results: RunResults, seat_scheme: str | None, max_full_rate_s: float) -> _Plan:
+def make_plan(results: RunResults, seat_scheme: str | None, max_full_rate_s: float) -> Plan:
+    """What the recording of ``results`` holds: its series, clocks and decimation bucket.
+
+    Parameters
+    ----------
+    results : RunResults
+        The run.
+    seat_scheme : str or None
+        The scheme the 3D seat shows (None: ``actual`` when the run has it, else the first
+        scheme).
+    max_full_rate_s : float
+        Sessions up to this long are logged at full rate [s]; longer ones are decimated.
+
+    Raises
+    ------
+    InputError
+        ``results`` is not a run, has no scheme, or a table breaks the results contract.
+    ConfigError
+        ``max_full_rate_s`` is not positive, or ``seat_scheme`` is not in the run.
+    """
     if not isinstance(results, RunResults):
         raise InputError(f"write_recording needs a RunResults, got {type(results).__name__}")
     if not (max_full_rate_s > 0):
@@ -266,9 +294,9 @@ def _plan(results: RunResults, seat_scheme: str | None, max_full_rate_s: float) 
             )
             distance = None
     clocks = {"session": _make_clock(t_s, t_s, distance)}
-    clocks["models"] = _make_clock(_col(results.models, "t"), t_s, distance)
+    clocks["models"] = _make_clock(table_column(results.models, "t"), t_s, distance)
     for sid, tbl in results.schemes.items():
-        clocks[f"scheme:{sid}"] = _make_clock(_col(tbl, "t"), t_s, distance)
+        clocks[f"scheme:{sid}"] = _make_clock(table_column(tbl, "t"), t_s, distance)
 
     series = _world_series(results) + _scheme_series(results)
     has_reference = "chassis_p_lat_perceived" in results.models.column_names
@@ -289,7 +317,7 @@ def _plan(results: RunResults, seat_scheme: str | None, max_full_rate_s: float) 
             f"recording under about {SIZE_BUDGET_BYTES / 1e9:.0f} GB; the Parquet results keep "
             "every sample"
         )
-    return _Plan(
+    return Plan(
         results=results,
         seat_scheme=seat_scheme,
         bucket=bucket,
@@ -317,7 +345,7 @@ def _getter(
     table: pa.Table, name: str, scale: float = 1.0, op: str = "div"
 ) -> Callable[[], np.ndarray]:
     def get() -> np.ndarray:
-        x = _col(table, name)
+        x = table_column(table, name)
         if op == "div":
             return x / scale if scale != 1.0 else x
         if op == "mul":
@@ -327,28 +355,28 @@ def _getter(
     return get
 
 
-def _world_series(results: RunResults) -> list[_Series]:
+def _world_series(results: RunResults) -> list[Series]:
     session_tbl = results.session.table
     models = results.models
-    out: list[_Series] = []
+    out: list[Series] = []
     for w in WORLDS:
         color = WORLD_COLORS[w]
         out += [
-            _Series(
+            Series(
                 f"/world/{w}/accel/x",
                 f"{w} a_x [m/s²]",
                 color,
                 "session",
                 _getter(session_tbl, f"{w}_ax"),
             ),
-            _Series(
+            Series(
                 f"/world/{w}/accel/y",
                 f"{w} a_y [m/s²]",
                 color,
                 "session",
                 _getter(session_tbl, f"{w}_ay"),
             ),
-            _Series(
+            Series(
                 f"/world/{w}/roll",
                 f"{w} roll [deg]",
                 color,
@@ -375,7 +403,7 @@ def _world_series(results: RunResults) -> list[_Series]:
             column = f"{w}_{suffix}"
             if column in models.column_names:
                 out.append(
-                    _Series(
+                    Series(
                         f"/world/{w}/{suffix}",
                         name,
                         col,
@@ -387,8 +415,8 @@ def _world_series(results: RunResults) -> list[_Series]:
     return out
 
 
-def _scheme_series(results: RunResults) -> list[_Series]:
-    out: list[_Series] = []
+def _scheme_series(results: RunResults) -> list[Series]:
+    out: list[Series] = []
     for sid, tbl in results.schemes.items():
         color = scheme_color(sid)
         key = f"scheme:{sid}"
@@ -401,7 +429,7 @@ def _scheme_series(results: RunResults) -> list[_Series]:
         ):
             if col in names:
                 out.append(
-                    _Series(
+                    Series(
                         f"/schemes/{sid}/{col}",
                         f"{sid} {label} [kPa]",
                         shade(color, factor),
@@ -414,7 +442,7 @@ def _scheme_series(results: RunResults) -> list[_Series]:
             if col in names:
                 left = n in (1, 2, 3, 7)
                 out.append(
-                    _Series(
+                    Series(
                         f"/schemes/{sid}/pc/{n}",
                         f"{sid} pc {label} [bar]",
                         shade(color, 1.3 if left else 0.7),
@@ -424,7 +452,7 @@ def _scheme_series(results: RunResults) -> list[_Series]:
                 )
         if "solve_time_s" in names:
             out.append(
-                _Series(
+                Series(
                     f"/schemes/{sid}/solve_time",
                     f"{sid} QP solve time [ms]",
                     color,
@@ -450,10 +478,15 @@ def _direction_sign(value: Any) -> float:
     return float(np.sign(f)) if math.isfinite(f) else 0.0
 
 
-def _turn_events(turns: pa.Table | None) -> list[tuple[float, str, float, str]]:
+def turn_events(turns: pa.Table | None) -> list[tuple[float, str, float, str]]:
     """(time [s], text, direction marker, kind) of each turn's entry, apex and exit, in order.
 
     ``turns.parquet`` has one row per turn and scheme (reports.metrics): a turn appears once.
+
+    Parameters
+    ----------
+    turns : pa.Table or None
+        The run's turns table (None: no events).
     """
     need = ("turn_id", "direction", "t_entry", "t_apex", "t_exit")
     if turns is None or turns.num_rows == 0 or any(c not in turns.column_names for c in need):
@@ -485,7 +518,18 @@ def _turn_events(turns: pa.Table | None) -> list[tuple[float, str, float, str]]:
 # the about document
 
 
-def _about(plan: _Plan, track_top: float | None, n_turns: int) -> str:
+def about_text(plan: Plan, track_top: float | None, n_turns: int) -> str:
+    """The ``/about`` document: units, scales, decimation, the session and its notes (Markdown).
+
+    Parameters
+    ----------
+    plan : Plan
+        The recording's plan.
+    track_top : float or None
+        Top of the track map's error colour scale [Pa] (None: no track map).
+    n_turns : int
+        Turns logged to ``/turns/log``.
+    """
     res = plan.results
     meta = res.session.metadata or {}
     source = meta.get("source") or meta.get("source_file") or res.run_info.get("input") or "?"

@@ -1,6 +1,6 @@
 """The Rerun viewer processes: finding the executable, starting it, watching it, stopping it.
 
-``replay.rerun_log.spawn_viewer`` and ``serve_web`` start a viewer with :func:`_start` and
+``replay.rerun_log.spawn_viewer`` and ``serve_web`` start a viewer with :func:`start_viewer` and
 stream a recording to it; this module knows processes, ports and environments, not Rerun's
 SDK. Viewer children get ``CI=1`` (Rerun's analytics off) and no ``FORCE_RERUN_ANALYTICS``.
 """
@@ -23,7 +23,7 @@ from typing import IO
 from replay.errors import OutputError
 from replay.rerun_plan import RecordingInfo
 
-_SAVE_HINT = (
+SAVE_HINT = (
     "Write the recording instead with `--save-rrd FILE.rrd` and open it where there is a screen "
     "(`rerun FILE.rrd`), or use `--serve` for the web viewer."
 )
@@ -61,7 +61,7 @@ class WebViewer:
 # viewers
 
 
-def _rerun_executable() -> str:
+def rerun_executable() -> str:
     """The viewer binary shipped in the rerun-sdk wheel (``rerun_cli``), else ``rerun`` on PATH."""
     candidates: list[Path] = []
     try:
@@ -87,7 +87,14 @@ def _rerun_executable() -> str:
     )
 
 
-def _child_env(extra: Mapping[str, str] | None) -> dict[str, str]:
+def child_env(extra: Mapping[str, str] | None) -> dict[str, str]:
+    """The environment of a viewer child: this process's, analytics off, plus ``extra``.
+
+    Parameters
+    ----------
+    extra : mapping or None
+        Variables to add or override.
+    """
     env = dict(os.environ)
     env["CI"] = "1"  # Rerun 0.46 turns its viewer analytics off when CI is set
     env.pop("FORCE_RERUN_ANALYTICS", None)
@@ -110,23 +117,35 @@ def check_viewer_can_open(env: Mapping[str, str] | None = None) -> None:
     OutputError
         There is no display; the message suggests ``--save-rrd`` or ``--serve``.
     """
-    if not _has_display(env):
+    if not has_display(env):
         raise OutputError(
             "cannot open the Rerun viewer: there is no display (neither DISPLAY nor "
-            f"WAYLAND_DISPLAY is set). {_SAVE_HINT}"
+            f"WAYLAND_DISPLAY is set). {SAVE_HINT}"
         )
 
 
-def _has_display(env: Mapping[str, str] | None = None) -> bool:
-    """Whether a window can open (Linux: DISPLAY or WAYLAND_DISPLAY; other systems: yes)."""
+def has_display(env: Mapping[str, str] | None = None) -> bool:
+    """Whether a window can open (Linux: DISPLAY or WAYLAND_DISPLAY; other systems: yes).
+
+    Parameters
+    ----------
+    env : mapping, optional
+        Variables over this process's environment.
+    """
     if not sys.platform.startswith("linux"):
         return True
     merged = {**os.environ, **(env or {})}
     return bool(merged.get("DISPLAY") or merged.get("WAYLAND_DISPLAY"))
 
 
-def _free_port(preferred: int = 0) -> int:
-    """``preferred`` if it is free on 127.0.0.1, else a free port (0: any free port)."""
+def free_port(preferred: int = 0) -> int:
+    """``preferred`` if it is free on 127.0.0.1, else a free port (0: any free port).
+
+    Parameters
+    ----------
+    preferred : int
+        The port to try first (0: none).
+    """
     for candidate in (preferred, 0) if preferred else (0,):
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
             try:
@@ -140,8 +159,16 @@ def _free_port(preferred: int = 0) -> int:
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
 
-def _tail(log: IO[bytes], limit: int = 1500) -> str:
-    """The viewer's own words on why it stopped: its error lines, else its last lines."""
+def log_tail(log: IO[bytes], limit: int = 1500) -> str:
+    """The viewer's own words on why it stopped: its error lines, else its last lines.
+
+    Parameters
+    ----------
+    log : binary file
+        The child's captured output.
+    limit : int
+        Most characters returned (the end is kept).
+    """
     try:
         log.flush()
         log.seek(0)
@@ -154,10 +181,10 @@ def _tail(log: IO[bytes], limit: int = 1500) -> str:
 
 
 #: Viewer processes this program started, with their log files (kept open for them).
-_CHILDREN: list[tuple[subprocess.Popen[bytes], IO[bytes]]] = []
+CHILDREN: list[tuple[subprocess.Popen[bytes], IO[bytes]]] = []
 
 
-def _start(
+def start_viewer(
     args: list[str],
     ports: Sequence[int],
     what: str,
@@ -165,6 +192,33 @@ def _start(
     timeout_s: float,
     hint: str,
 ) -> tuple[subprocess.Popen[bytes], IO[bytes]]:
+    """Start a viewer process and wait until it listens on every port of ``ports``.
+
+    Parameters
+    ----------
+    args : list of str
+        The command line (the Rerun executable first).
+    ports : sequence of int
+        TCP ports on 127.0.0.1 the child must open.
+    what : str
+        What it is, for the messages ("the Rerun viewer").
+    env : mapping or None
+        Variables over this process's environment (:func:`child_env`).
+    timeout_s : float
+        How long to wait for the ports [s].
+    hint : str
+        What to suggest when it fails.
+
+    Returns
+    -------
+    (Popen, file)
+        The child and its captured output (kept referenced in :data:`CHILDREN`).
+
+    Raises
+    ------
+    OutputError
+        It cannot start, exits, or does not listen in time (with its own last words).
+    """
     log = tempfile.TemporaryFile(prefix="asreplay-rerun-")  # noqa: SIM115 - lives with the child
     try:
         proc = subprocess.Popen(
@@ -172,7 +226,7 @@ def _start(
             stdin=subprocess.DEVNULL,
             stdout=log,
             stderr=log,
-            env=_child_env(env),
+            env=child_env(env),
             start_new_session=True,  # Ctrl-C in the terminal does not take the viewer down
         )
     except OSError as exc:
@@ -183,7 +237,7 @@ def _start(
     while pending:
         code = proc.poll()
         if code is not None:
-            detail = _tail(log)
+            detail = log_tail(log)
             log.close()
             raise OutputError(
                 f"{what} exited at start (code {code}){': ' + detail if detail else ''}\n{hint}"
@@ -197,12 +251,12 @@ def _start(
         if time.monotonic() > deadline:
             proc.kill()
             proc.wait(5)
-            detail = _tail(log)
+            detail = log_tail(log)
             log.close()
             raise OutputError(
                 f"{what} did not listen on 127.0.0.1:{pending[0]} within {timeout_s:.0f} s"
                 f"{': ' + detail if detail else ''}\n{hint}"
             )
         time.sleep(0.1)
-    _CHILDREN.append((proc, log))  # referenced for the program's life: no "still running" warning
+    CHILDREN.append((proc, log))  # referenced for the program's life: no "still running" warning
     return proc, log
