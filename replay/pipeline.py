@@ -31,9 +31,16 @@ import pyarrow as pa
 from importers import file_sha256
 from importers.schema import Session
 from replay.config import RunConfig, config_hash, config_to_dict
-from replay.errors import InputError, OutputError
+from replay.errors import InputError
 from replay.progress import Progress, ensure
-from replay.results import RUN_JSON, RunResults, is_run_dir, load_run, write_run
+from replay.results import (
+    RUN_JSON,
+    RunResults,
+    check_replaceable,
+    is_run_dir,
+    load_run,
+    write_run,
+)
 from schemes.registry import resolve_scheme_ids, run_scheme
 from schemes.world_models import compute_models
 
@@ -353,19 +360,6 @@ def _import(session_path: Path, config: RunConfig, mapping: str | None) -> Sessi
     )
 
 
-def _check_replaceable(out_dir: Path) -> None:
-    """Refuse to replace anything but an earlier run folder (or an empty folder)."""
-    if not out_dir.exists():
-        return
-    if not out_dir.is_dir():
-        raise OutputError(f"--out {out_dir} exists and is not a folder")
-    if not is_run_dir(out_dir) and any(out_dir.iterdir()):
-        raise OutputError(
-            f"--out {out_dir} exists and is not an asreplay run folder (no {RUN_JSON}); "
-            "refusing to replace it: choose a new or empty folder"
-        )
-
-
 def run_session(
     session_path: str | Path,
     out_dir: str | Path,
@@ -381,8 +375,10 @@ def run_session(
     session_path : path
         A session log in any format an importer reads.
     out_dir : path
-        Run folder to write, atomically: an earlier run folder or an empty folder is replaced,
-        anything else is refused (OutputError); nothing is left behind on failure.
+        Run folder to write, atomically: an empty folder, or an earlier run folder holding only
+        the files a run wrote, is replaced; a folder holding anything else (a user's notes, a
+        recording) or holding ``session_path`` itself is refused (OutputError, naming the
+        files); nothing is left behind on failure.
     config : RunConfig, optional
         Defaults when None.
     schemes : iterable of str, optional
@@ -406,7 +402,8 @@ def run_session(
     ids = resolve_scheme_ids(list(schemes) if schemes is not None else None)
     if not session_path.is_file():
         raise InputError(f"{session_path}: no such session file")
-    _check_replaceable(Path(out_dir))
+    # before a run that may take minutes (and again at the swap)
+    check_replaceable(Path(out_dir), [session_path])
     prog = ensure(progress)
     t0 = time.perf_counter()
     with prog.stage("import", total=1) as bar:
@@ -434,7 +431,7 @@ def run_session(
     t0 = time.perf_counter()
     with prog.stage("write", total=1) as bar:
         # run.json is written in this stage, so its own write time is only in memory
-        write_run(results, Path(out_dir))
+        write_run(results, Path(out_dir), inputs=[session_path])
         bar.advance(1)
     results.run_info["timings_s"]["write"] = round(time.perf_counter() - t0, 6)
     return results

@@ -11,18 +11,23 @@ A run folder holds::
     run.json                 versions, full configuration, input hash, timings per stage
 
 :func:`write_run` writes everything into a hidden sibling folder and renames it into place, so a
-failed run never leaves a partial folder; :func:`load_run` reads one back.
+failed run never leaves a partial folder; :func:`load_run` reads one back. The folder's marker
+(``.asreplay-run.json``) lists the files the run wrote: a later run replaces such a folder only
+when it holds nothing else and not its own input (:func:`check_replaceable`), and temporaries
+of killed runs are swept (:func:`sweep_stale_partials`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import fnmatch
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,7 +36,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from importers.schema import Session
-from replay.errors import InputError, OutputError
+from replay.errors import AsreplayError, InputError, OutputError
 
 RUN_JSON = "run.json"
 
@@ -70,14 +75,156 @@ def write_table(table: pa.Table, path: Path) -> None:
     )
 
 
+# a run folder is marked as asreplay's own: this file lists every file the run wrote, so that a
+# later run replaces only those (a user's notes or a recording saved inside are never deleted)
+MARKER = ".asreplay-run.json"
+# files a run folder written before the marker existed may hold (relative paths, glob patterns)
+_LEGACY_OWNED = (
+    "session.parquet",
+    "models.parquet",
+    "turns.parquet",
+    RUN_JSON,
+    "schemes/*.parquet",
+)
+_PARTIAL = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[^.]+\.(?:partial|old)$")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists but belongs to someone else
+        return True
+    return pid != 0
+
+
+def sweep_stale_partials(target: Path) -> list[Path]:
+    """Remove the temporary siblings of ``target`` left by killed runs (SIGKILL, power loss).
+
+    A temporary name carries its writer's process id (``.<name>.<pid>.<random>.partial``);
+    only those whose process is gone are removed, so a concurrent run is never disturbed.
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+    """
+    target = Path(target)
+    parent = target.parent if str(target.parent) else Path(".")
+    removed: list[Path] = []
+    try:
+        entries = list(parent.iterdir())
+    except OSError:
+        return removed
+    for p in entries:
+        m = _PARTIAL.match(p.name)
+        if not m or m.group("name") != target.name or _pid_alive(int(m.group("pid"))):
+            continue
+        try:
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+        except OSError:
+            continue  # not ours to fight over; the next run tries again
+        removed.append(p)
+    return removed
+
+
+def _relative_files(folder: Path) -> list[str]:
+    return sorted(
+        p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() or p.is_symlink()
+    )
+
+
+def _owned_files(folder: Path) -> set[str] | None:
+    """The files asreplay wrote into ``folder`` (its marker), or None when it has none."""
+    try:
+        listed = json.loads((folder / MARKER).read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not isinstance(listed, list):
+        return None
+    return {str(f) for f in listed} | {MARKER}
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    try:
+        return Path(path).resolve().is_relative_to(Path(folder).resolve())
+    except OSError:
+        return False
+
+
+def check_replaceable(target: Path, inputs: Sequence[Path | str] = (), what: str = "--out") -> None:
+    """Refuse to write a run folder where it would destroy what asreplay did not write.
+
+    ``target`` may be absent, an empty folder, or a run folder holding only files a run wrote
+    (its marker lists them; a run folder from before the marker may hold only the files a run
+    writes). A folder holding anything else, or holding one of ``inputs``, is refused.
+
+    Raises
+    ------
+    OutputError
+        Naming the files that would be lost.
+    """
+    target = Path(target)
+    for inp in inputs:
+        if inp is not None and _inside(Path(inp), target):
+            raise OutputError(
+                f"{what} {target} holds the input {inp}: writing the run folder there would "
+                "replace its own input; choose another folder"
+            )
+    if not target.exists() and not target.is_symlink():
+        return
+    if not target.is_dir() or target.is_symlink():
+        raise OutputError(f"{what} {target} exists and is not a folder")
+    try:
+        files = _relative_files(target)
+    except OSError as exc:
+        raise OutputError(f"cannot read {what} {target}: {exc.strerror or exc}") from exc
+    if not files:
+        return
+    owned = _owned_files(target)
+    if owned is None and is_run_dir(target):
+        owned = {f for f in files if any(fnmatch.fnmatchcase(f, g) for g in _LEGACY_OWNED)}
+    if owned is None:
+        shown = ", ".join(files[:5]) + (f" and {len(files) - 5} more" if len(files) > 5 else "")
+        raise OutputError(
+            f"{what} {target} exists and is not an asreplay run folder (no {MARKER}; it holds "
+            f"{shown}); refusing to replace it: choose a new or empty folder"
+        )
+    foreign = [f for f in files if f not in owned]
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (
+            f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
+        )
+        raise OutputError(
+            f"{what} {target} is a run folder but also holds files asreplay did not write "
+            f"({shown}); refusing to replace it (they would be deleted): move them out or "
+            "choose another folder"
+        )
+
+
+def _tmp_prefix(target: Path) -> str:
+    return f".{target.name}.{os.getpid()}."
+
+
 @contextlib.contextmanager
-def atomic_dir(target: Path, overwrite: bool = True) -> Iterator[Path]:
-    """Yield a temporary folder beside ``target``; on success it replaces ``target``."""
+def atomic_dir(
+    target: Path, overwrite: bool = True, inputs: Sequence[Path | str] = ()
+) -> Iterator[Path]:
+    """Yield a temporary folder beside ``target``; on success it replaces ``target``.
+
+    The folder replaced must pass :func:`check_replaceable` (checked again at the swap);
+    temporaries of killed earlier runs are swept first.
+    """
     target = Path(target)
     parent = target.parent if str(target.parent) else Path(".")
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=parent))
+        sweep_stale_partials(target)
+        tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(target), suffix=".partial", dir=parent))
     except OSError as exc:
         raise OutputError(f"cannot write to {parent}: {exc.strerror or exc}") from exc
     try:
@@ -86,9 +233,9 @@ def atomic_dir(target: Path, overwrite: bool = True) -> Iterator[Path]:
         if target.exists():
             if not overwrite:
                 raise OutputError(f"{target} exists (use --overwrite)")
-            old = target.with_name(f".{target.name}.old")
-            if old.exists():
-                shutil.rmtree(old)
+            check_replaceable(target, inputs)
+            old = Path(tempfile.mkdtemp(prefix=_tmp_prefix(target), suffix=".old", dir=parent))
+            old.rmdir()
             target.rename(old)
             tmp.rename(target)
             shutil.rmtree(old, ignore_errors=True)
@@ -105,7 +252,10 @@ def atomic_file(target: Path) -> Iterator[Path]:
     target = Path(target)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
+        sweep_stale_partials(target)
+        fd, name = tempfile.mkstemp(
+            prefix=_tmp_prefix(target), suffix=".partial", dir=target.parent
+        )
         os.close(fd)
     except OSError as exc:
         raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from exc
@@ -114,6 +264,11 @@ def atomic_file(target: Path) -> Iterator[Path]:
         yield tmp
         _publish_mode(tmp, directory=False)
         os.replace(tmp, target)
+    except OSError as exc:  # a full disk, a quota, a vanished folder: exit 4, not a traceback
+        tmp.unlink(missing_ok=True)
+        if isinstance(exc, AsreplayError):
+            raise
+        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -131,10 +286,15 @@ def _strict_json(obj: Any) -> Any:
     return obj
 
 
-def write_run(results: RunResults, out_dir: Path) -> Path:
-    """Write ``results`` as a run folder at ``out_dir``, atomically."""
+def write_run(results: RunResults, out_dir: Path, inputs: Sequence[Path | str] = ()) -> Path:
+    """Write ``results`` as a run folder at ``out_dir``, atomically.
+
+    An existing ``out_dir`` is replaced only when :func:`check_replaceable` allows it (it holds
+    only files a run wrote, and none of ``inputs``); the new folder's marker lists its files.
+    """
+    check_replaceable(Path(out_dir), inputs)
     try:
-        with atomic_dir(Path(out_dir)) as tmp:
+        with atomic_dir(Path(out_dir), inputs=inputs) as tmp:
             write_table(results.session.table, tmp / "session.parquet")
             write_table(results.models, tmp / "models.parquet")
             (tmp / "schemes").mkdir()
@@ -151,6 +311,9 @@ def write_run(results: RunResults, out_dir: Path) -> Path:
                     allow_nan=False,
                 )
                 + "\n"
+            )
+            (tmp / MARKER).write_text(
+                json.dumps({"asreplay_run": 1, "files": _relative_files(tmp)}, indent=1) + "\n"
             )
     except OSError as exc:
         if isinstance(exc, OutputError):
@@ -171,10 +334,33 @@ def load_run(run_dir: Path) -> RunResults:
         raise InputError(
             f"{run_dir} is not an asreplay run folder (no {RUN_JSON} / models.parquet)"
         )
-    session = Session.from_table(pq.read_table(run_dir / "session.parquet"), str(run_dir))
-    models = pq.read_table(run_dir / "models.parquet")
-    schemes = {p.stem: pq.read_table(p) for p in sorted((run_dir / "schemes").glob("*.parquet"))}
+    session = Session.from_table(_read_part(run_dir / "session.parquet"), str(run_dir))
+    models = _read_part(run_dir / "models.parquet")
+    schemes = {p.stem: _read_part(p) for p in sorted((run_dir / "schemes").glob("*.parquet"))}
     turns_path = run_dir / "turns.parquet"
-    turns = pq.read_table(turns_path) if turns_path.exists() else None
-    info = json.loads((run_dir / RUN_JSON).read_text())
+    turns = _read_part(turns_path) if turns_path.exists() else None
+    info = read_run_json(run_dir)
     return RunResults(session=session, models=models, schemes=schemes, turns=turns, run_info=info)
+
+
+def _read_part(path: Path) -> pa.Table:
+    try:
+        return pq.read_table(path)
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise InputError(
+            f"{path}: damaged run folder file ({exc}); run the session again into a new folder"
+        ) from None
+
+
+def read_run_json(run_dir: Path) -> dict[str, Any]:
+    """``run.json`` of a run folder as a dict; an unreadable or damaged one is an InputError."""
+    path = Path(run_dir) / RUN_JSON
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(
+            f"{path}: not readable as JSON ({exc}); the run folder is damaged"
+        ) from None
+    if not isinstance(info, dict):
+        raise InputError(f"{path}: not a JSON object; the run folder is damaged")
+    return info
