@@ -413,12 +413,10 @@ def _parse_json(
             i += 1
         elif c == 116 or c == 102 or c == 110:  # true false null
             k = _lookup(wanted, s, nw, hv, bloom)
-            if c == 116:
-                val, step = 1.0, 4
-            elif c == 102:
-                val, step = 0.0, 5
-            else:
-                val, step = np.nan, 4
+            # true/false are not measurements: NaN, so that a boolean where a number belongs
+            # is refused by the resampler (naming the sample) instead of read as 1.0 or 0.0
+            val = np.nan
+            step = 5 if c == 102 else 4
             if i + step > end:
                 return -1
             if k >= 0:
@@ -517,8 +515,7 @@ def _match_template(
             for j in range(z - a):
                 if buf[p + j] != tmpl[s, a + j]:
                     return False
-            c = tmpl[s, a]
-            values[-k - 2, m] = 1.0 if c == 116 else (0.0 if c == 102 else np.nan)
+            values[-k - 2, m] = np.nan  # true/false/null: no number (see _parse_json)
             p += z - a
             pos_t = z
             continue

@@ -34,7 +34,9 @@ from replay.errors import SessionError
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
-OP_DATA_END, OP_STATISTICS = 0x0F, 0x0B
+OP_DATA_END, OP_STATISTICS, OP_CHUNK_INDEX = 0x0F, 0x0B, 0x08
+_RECORD_NAMES = {OP_SCHEMA: "Schema", OP_CHANNEL: "Channel", OP_STATISTICS: "Statistics"}
+_RECORD_NAMES |= {OP_CHUNK_INDEX: "Chunk Index", OP_CHUNK: "Chunk", OP_MESSAGE: "Message"}
 HEADER_STAMPS = (
     ("header.stamp.sec", "header.stamp.nanosec"),
     ("header.stamp.secs", "header.stamp.nsecs"),
@@ -108,7 +110,9 @@ def get_path(obj: Any, toks: Sequence[str | int]) -> Any:
 def flatten(obj: Any, prefix: str = "", out: dict[str, Any] | None = None) -> dict[str, Any]:
     """Numeric leaves of a decoded message (dict, ROS 2 object, protobuf, lists) by path."""
     out = {} if out is None else out
-    if isinstance(obj, bool | int | float | np.integer | np.floating):
+    if isinstance(obj, bool | np.bool_):
+        pass  # a flag, not a measurement (read as NaN if a mapping names it)
+    elif isinstance(obj, int | float | np.integer | np.floating):
         out[prefix] = obj
     elif obj is None:
         out[prefix] = None
@@ -149,6 +153,13 @@ class McapReader(Reader):
         self._all_topics = False
         self._topic_slot: dict[str, int] = {}
         self.damage: list[str] = []
+        # what the summary section declares (None: the file has no summary to check against)
+        self._stats_total: int | None = None
+        self._stats_span: tuple[int, int] | None = None
+        self._chunk_index: list[tuple[int, int, int]] = []  # (chunk offset, start, end log time)
+        # where a Schema/Channel record came from: data-section records win over the summary's
+        self._from_summary: set[tuple[int, int]] = set()
+        self._reset_tally()
 
     @classmethod
     def sniff(cls, path: Path, head: bytes) -> bool:
@@ -188,6 +199,15 @@ class McapReader(Reader):
                     f"{self._size - pos - 9} remain: the file is truncated or corrupt"
                 )
                 return
+            if op == OP_FOOTER and pos + 9 + length + len(MAGIC) != self._size:
+                # a flipped opcode (a Chunk's 0x06 read as 0x02) would end the file here
+                self._damaged(
+                    f"the record at byte {pos} has the Footer opcode but is not at the end of "
+                    f"the file ({self._size - pos - 9 - length} bytes follow it)"
+                )
+                fh.seek(length, 1)  # recovering: skip it and read on
+                pos += 9 + length
+                continue
             if op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_FOOTER):
                 body = fh.read(length)
             else:  # attachments, indexes, metadata...: skipped without reading them
@@ -198,13 +218,46 @@ class McapReader(Reader):
             if op == OP_FOOTER:
                 return
 
-    def _note_record(self, op: int, body: bytes) -> None:
-        if op == OP_SCHEMA:
-            s = _parse_schema(body)
-            self._schemas.setdefault(s.id, s)
-        elif op == OP_CHANNEL:
-            c = _parse_channel(body)
-            self._channels.setdefault(c.id, c)
+    def _note_record(self, op: int, body: bytes, pos: int, *, in_summary: bool = False) -> None:
+        """Note a Schema or Channel record; a data-section record wins over the summary's copy.
+
+        ``pos`` is the record's byte offset in the file (or, negative, ``-(chunk offset)`` for a
+        record inside the chunk at that offset), for the error message.
+        """
+        where = f"at byte {pos}" if pos >= 0 else f"in the chunk at byte {-pos}"
+        try:
+            rec: _Schema | _Channel = (
+                _parse_schema(body) if op == OP_SCHEMA else _parse_channel(body)
+            )
+        except (struct.error, ValueError) as exc:
+            self._damaged(f"the {_RECORD_NAMES[op]} record {where} is malformed ({exc})")
+            return
+        table: dict[int, Any] = self._schemas if op == OP_SCHEMA else self._channels
+        key = (op, rec.id)
+        known = table.get(rec.id)
+        if known is None:
+            table[rec.id] = rec
+            if in_summary:
+                self._from_summary.add(key)
+            return
+        if known == rec or in_summary:
+            return
+        if key in self._from_summary:
+            # the summary is a copy of what the data section holds: the original decides
+            self._from_summary.discard(key)
+            table[rec.id] = rec
+            self._listing = None
+            self.warnings.append(
+                f"the summary's {_RECORD_NAMES[op]} record {rec.id} ({self._describe(known)}) "
+                f"disagrees with the data section's {where} ({self._describe(rec)}): the data "
+                "section's is used"
+            )
+
+    @staticmethod
+    def _describe(rec: _Schema | _Channel) -> str:
+        if isinstance(rec, _Channel):
+            return f"topic {rec.topic!r}, schema {rec.schema_id}, {rec.message_encoding!r}"
+        return f"schema {rec.name!r}, {rec.encoding!r}"
 
     def _chunk_data(self, body: bytes, pos: int) -> np.ndarray | None:
         """Decompressed records of a chunk (None if it is damaged and we are recovering)."""
@@ -215,6 +268,7 @@ class McapReader(Reader):
             data = memoryview(body)[p + 8 : p + 8 + n]
             if len(data) != n:
                 raise ValueError(f"records length {n} exceeds the chunk")
+            self._check_chunk_size(comp, data, usize)
             if comp == "":
                 raw = bytes(data)
             elif comp == "zstd":
@@ -236,6 +290,31 @@ class McapReader(Reader):
             return None
         return np.frombuffer(raw, dtype=np.uint8)
 
+    @staticmethod
+    def _check_chunk_size(comp: str, data: memoryview, usize: int) -> None:
+        """Believe a chunk's declared decompressed size only within bounds, before allocating."""
+        from importers.limits import chunk_budget_bytes, gib
+
+        budget = chunk_budget_bytes()
+        if usize > budget:
+            raise ValueError(
+                f"it declares {gib(usize)} of records, more than the {gib(budget)} a chunk may hold"
+            )
+        if comp == "" and usize != len(data):
+            raise ValueError(f"uncompressed, it holds {len(data)} bytes but declares {usize}")
+        if comp == "zstd":
+            import zstandard
+
+            framed = zstandard.frame_content_size(bytes(data[:18]))
+            if framed >= 0 and framed != usize:
+                raise ValueError(f"its zstd frame holds {framed} bytes but it declares {usize}")
+        elif comp == "lz4":
+            import lz4.frame
+
+            framed = int(lz4.frame.get_frame_info(bytes(data[:32])).get("content_size") or 0)
+            if framed and framed != usize:
+                raise ValueError(f"its lz4 frame holds {framed} bytes but it declares {usize}")
+
     # -- iteration over message batches ---------------------------------------------------
     def _stage1(self, op: int, body: bytes, pos: int) -> tuple[np.ndarray, Any] | None:
         """Decompress a chunk and find its records (runs in a worker thread)."""
@@ -256,12 +335,13 @@ class McapReader(Reader):
             raw = buf.tobytes()
             for off, opc in zip(offs.tolist(), ops.tolist(), strict=True):
                 (length,) = struct.unpack_from("<Q", raw, off + 1)
-                self._note_record(opc, raw[off + 9 : off + 9 + length])
+                self._note_record(opc, raw[off + 9 : off + 9 + length], -pos)
             self._refresh(slots)
         if status != js.OK:
             # the messages before the bad record are intact
             self._damaged(f"chunk at byte {pos} has corrupt record framing")
         offsets = js.message_offsets(buf, count)
+        self._tally_chunk(buf, offsets, pos)
         arr = self._arrays
         json_slots = arr[1] if want_json else np.zeros_like(arr[1])
         return offsets, (buf, offsets, arr[0], json_slots, arr[2], arr[3])
@@ -298,6 +378,7 @@ class McapReader(Reader):
         raw_q: deque[Any] = deque()
         dec_q: deque[Any] = deque()
         with ThreadPoolExecutor(max_workers=2) as pool, open(self.path, "rb") as fh:
+            self._reset_tally()
 
             def advance() -> None:
                 fut, pos = raw_q.popleft()
@@ -316,9 +397,11 @@ class McapReader(Reader):
             try:
                 for op, body, pos in self._records(fh):
                     if op in (OP_SCHEMA, OP_CHANNEL):
-                        self._note_record(op, body)
+                        self._note_record(op, body, pos)
                         self._refresh(slots)
                     elif op in (OP_CHUNK, OP_MESSAGE):
+                        if op == OP_CHUNK:
+                            self._chunks_read.add(pos)
                         raw_q.append((pool.submit(self._stage1, op, body, pos), pos))
                     else:
                         continue  # indexes, statistics, attachments, metadata, the summary
@@ -339,6 +422,111 @@ class McapReader(Reader):
             finally:
                 for fut, *_ in (*raw_q, *dec_q):
                     fut.cancel()
+
+    # -- what was read, against what the summary declares ---------------------------------
+    def _reset_tally(self) -> None:
+        self._read_counts: dict[int, int] = {}
+        self._read_span: list[int] = []  # [min, max] log time of every message read
+        self._chunks_read: set[int] = set()
+        self._undefined: dict[int, int] = {}  # channel id without a Channel record -> chunk
+
+    def _tally_chunk(self, buf: np.ndarray, offsets: np.ndarray, pos: int) -> None:
+        """Count the messages of a chunk per channel id and their log-time span."""
+        if not offsets.size:
+            return
+        cid = buf[offsets + 9].astype(np.int64) | (buf[offsets + 10].astype(np.int64) << 8)
+        ids, counts = np.unique(cid, return_counts=True)
+        for c, k in zip(ids.tolist(), counts.tolist(), strict=True):
+            self._read_counts[c] = self._read_counts.get(c, 0) + k
+        lt_bytes = buf[(offsets + 15)[:, None] + np.arange(8)]
+        lt = np.ascontiguousarray(lt_bytes).view("<u8").ravel()
+        lo, hi = int(lt.min()), int(lt.max())
+        span = self._read_span
+        self._read_span = [min(span[0], lo), max(span[1], hi)] if span else [lo, hi]
+        for c in ids.tolist():
+            if c not in self._channels:
+                self._undefined.setdefault(c, pos)
+
+    def _check_read(self) -> None:
+        """After a full pass: every message has a channel, and the summary agrees.
+
+        A disagreement is damage (an error, or with ``recover`` a warning that says how much
+        was kept), so that no session comes out silently short.
+        """
+        for cid, pos in sorted(self._undefined.items()):
+            if cid in self._channels:
+                continue  # defined later in the file (allowed before its first use only, but harmless)
+            self._damaged(
+                f"{self._read_counts.get(cid, 0)} message(s) on channel id {cid}, which no Channel "
+                f"record defines (first in the chunk at byte {pos}): they cannot be read"
+            )
+        problems: list[str] = []
+        if self._stats_total is not None:
+            read_total = sum(self._read_counts.values())
+            if read_total != self._stats_total:
+                problems.append(
+                    f"its Statistics record counts {self._stats_total} messages, "
+                    f"{read_total} were read"
+                )
+            for cid, expected in sorted(self._counts.items()):
+                got = self._read_counts.get(cid, 0)
+                if got != expected:
+                    ch = self._channels.get(cid)
+                    topic = ch.topic if ch else f"channel id {cid}"
+                    problems.append(f"{topic}: {got} of {expected} messages")
+        missing = [off for off, _s, _e in self._chunk_index if off not in self._chunks_read]
+        if missing:
+            shown = ", ".join(str(m) for m in missing[:5]) + (" ..." if len(missing) > 5 else "")
+            problems.append(
+                f"{len(missing)} of the {len(self._chunk_index)} chunks of its chunk index were "
+                f"not read (at byte {shown})"
+            )
+        if self._stats_span is not None and self._stats_total:
+            s0, s1 = self._stats_span
+            r = self._read_span
+            if not r or r[0] != s0 or r[1] != s1:
+                got_span = (
+                    f"{(r[0] - s0) * 1e-9:.3f} .. {(r[1] - s0) * 1e-9:.3f} s" if r else "none"
+                )
+                problems.append(
+                    f"it spans {(s1 - s0) * 1e-9:.3f} s of log time, the messages read {got_span}"
+                )
+        if problems:
+            kept = self._kept_text()
+            self._damaged(
+                "the summary section disagrees with what was read: "
+                + "; ".join(problems)
+                + (f" ({kept})" if kept else "")
+            )
+
+    def _kept_text(self) -> str:
+        """``"kept N of M messages, X of Y s"`` (empty when the summary declares nothing)."""
+        if self._stats_total is None:
+            return ""
+        read_total = sum(self._read_counts.values())
+        text = f"kept {read_total} of {self._stats_total} messages"
+        if self._stats_span is not None and self._read_span:
+            s0, s1 = self._stats_span
+            r0, r1 = self._read_span
+            # time covered: the span read, less the log time of chunks the index lists but
+            # that were not read (their intervals merged)
+            lost = sorted(
+                (max(a, r0), min(b, r1))
+                for off, a, b in self._chunk_index
+                if off not in self._chunks_read and min(b, r1) > max(a, r0)
+            )
+            lost_ns, end = 0, r0
+            for a, b in lost:
+                a = max(a, end)
+                if b > a:
+                    lost_ns, end = lost_ns + (b - a), b
+            text += f", {(r1 - r0 - lost_ns) * 1e-9:.3f} of {(s1 - s0) * 1e-9:.3f} s"
+            if lost:
+                gaps = ", ".join(
+                    f"{(a - s0) * 1e-9:.3f}..{(b - s0) * 1e-9:.3f} s" for a, b in lost[:3]
+                )
+                text += f" (missing {gaps}{' ...' if len(lost) > 3 else ''})"
+        return text
 
     def _refresh(self, slots: dict[int, int]) -> None:
         """Rebuild the kernel's lookup arrays after channels appeared."""
@@ -367,7 +555,16 @@ class McapReader(Reader):
 
     # -- summary --------------------------------------------------------------------------
     def _read_summary(self) -> bool:
-        """Schemas, channels and message counts from the summary section, if there is one."""
+        """Schemas, channels, message counts and the chunk index from the summary section."""
+        try:
+            return self._read_summary_records()
+        except (struct.error, ValueError) as exc:
+            self._damaged(f"the summary section is malformed ({exc})")
+            self._counts, self._span, self._chunk_index = {}, {}, []
+            self._stats_total = self._stats_span = None
+            return False
+
+    def _read_summary_records(self) -> bool:
         if self._size < 8 + 9 + 20 + 8:
             return False
         with open(self.path, "rb") as fh:
@@ -376,32 +573,59 @@ class McapReader(Reader):
             if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
                 return False
             summary_start, _, _ = struct.unpack_from("<QQI", tail, 9)
-            if not summary_start or summary_start >= self._size:
+            if not summary_start:
                 return False
-            fh.seek(summary_start)
             end = self._size - 8 - 29
+            if summary_start > end:
+                raise ValueError(f"the Footer puts it at byte {summary_start}, past the footer")
+            fh.seek(summary_start)
             pos = summary_start
             while pos < end:
                 hdr = fh.read(9)
                 if len(hdr) < 9:
-                    return False
+                    raise ValueError(f"incomplete record header at byte {pos}")
                 op, length = struct.unpack("<BQ", hdr)
-                if length > end - pos:
-                    return False
+                if length > end - pos - 9:
+                    raise ValueError(
+                        f"the record at byte {pos} (opcode 0x{op:02x}) claims {length} bytes, "
+                        f"{end - pos - 9} remain before the footer"
+                    )
                 body = fh.read(length)
-                pos += 9 + length
                 if op in (OP_SCHEMA, OP_CHANNEL):
-                    self._note_record(op, body)
+                    self._note_record(op, body, pos, in_summary=True)
                 elif op == OP_STATISTICS:
-                    # message_count u64, schema u16, channel/attachment/metadata/chunk u32 counts,
-                    # start u64, end u64, then the channel -> count map
-                    start, stop = struct.unpack_from("<QQ", body, 26)
-                    (n_map,) = struct.unpack_from("<I", body, 42)
-                    for k in range(n_map // 10):
-                        cid, cnt = struct.unpack_from("<HQ", body, 46 + 10 * k)
-                        self._counts[cid] = cnt
-                        self._span[cid] = [start, stop]
+                    self._note_statistics(body, pos)
+                elif op == OP_CHUNK_INDEX:
+                    # message start/end time u64, chunk start offset u64, chunk length u64, ...
+                    t0, t1, offset = struct.unpack_from("<QQQ", body, 0)
+                    self._chunk_index.append((offset, t0, t1))
+                pos += 9 + length
         return bool(self._channels)
+
+    def _note_statistics(self, body: bytes, pos: int) -> None:
+        # message_count u64, schema u16, channel/attachment/metadata/chunk u32 counts,
+        # start u64, end u64, then the channel -> count map
+        (total,) = struct.unpack_from("<Q", body, 0)
+        start, stop = struct.unpack_from("<QQ", body, 26)
+        (n_map,) = struct.unpack_from("<I", body, 42)
+        if n_map % 10 or 46 + n_map > len(body):
+            raise ValueError(
+                f"the Statistics record at byte {pos} has a channel count map of {n_map} bytes"
+            )
+        counts = {}
+        for k in range(n_map // 10):
+            cid, cnt = struct.unpack_from("<HQ", body, 46 + 10 * k)
+            counts[cid] = cnt
+        if sum(counts.values()) != total:
+            raise ValueError(
+                f"the Statistics record at byte {pos} counts {total} messages but its channels "
+                f"{sum(counts.values())}"
+            )
+        self._stats_total = total
+        self._stats_span = (start, stop) if total else None
+        for cid, cnt in counts.items():
+            self._counts[cid] = cnt
+            self._span[cid] = [start, stop]
 
     def _probe(self) -> None:
         """Find every channel, its message count and a first message to learn its fields."""
@@ -577,7 +801,8 @@ class McapReader(Reader):
         self._refresh(slots)
         n_bad_before = len(self.damage)
         msgs = 0
-        for buf, sl, lt, vals, doff, dlen in self._batches(slots, want_json=True):
+        batches = self._batches(slots, want_json=True)
+        for buf, sl, lt, vals, doff, dlen in batches:
             msgs += sl.size
             # rows come grouped by slot: each topic is one contiguous block; copied out so
             # the chunk's matrix (sized for the widest topic) is freed now, not at the end
@@ -591,6 +816,7 @@ class McapReader(Reader):
                     tp.values.append(vals[: len(tp.paths), lo:hi].copy())
                 else:
                     self._decode_python(tp, buf, np.arange(lo, hi), lt, doff, dlen)
+        self._check_read()
         out: dict[str, RawChannel] = {}
         t_ref: int | None = None
         for tp in topics:
@@ -612,6 +838,14 @@ class McapReader(Reader):
                         f"{self.path}: topic {tp.name}: message {int(bad[0])} has no header stamp"
                     )
                 t_ns = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
+            elif t_ns.size > 1 and bool(np.any(np.diff(t_ns) < 0)):
+                # the MCAP specification does not require log-time order within a file
+                order = np.argsort(t_ns, kind="stable")
+                t_ns, vals = t_ns[order], vals[:, order]
+                self.warnings.append(
+                    f"topic {tp.name}: messages are not in log-time order in the file; "
+                    "sorted by log time"
+                )
             if t_ref is None and t_ns.size:
                 t_ref = int(t_ns[0])
             t = (t_ns - (t_ref or 0)).astype(np.float64) * 1e-9
@@ -631,6 +865,8 @@ class McapReader(Reader):
                 "problems": self.damage,
                 "bytes_total": self._size,
                 "messages_recovered": msgs,
+                "messages_in_summary": self._stats_total,
+                "kept": self._kept_text() or None,
                 "new_problems": len(self.damage) - n_bad_before,
             }
         return out
@@ -662,7 +898,7 @@ class McapReader(Reader):
             for tk in toks:
                 try:
                     v = get_path(msg, tk)
-                    row.append(np.nan if v is None else float(v))
+                    row.append(np.nan if v is None or isinstance(v, bool) else float(v))
                 except (AttributeError, KeyError, IndexError, TypeError, ValueError):
                     row.append(np.nan)
             tp.rows.append(row)

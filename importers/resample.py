@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from replay.errors import SessionError
+from replay.errors import ConfigError, SessionError
 
 ANTI_ALIAS_ORDER = 4
 ANTI_ALIAS_FRACTION = 0.4  # of the target rate: below the new Nyquist (0.5) with margin
@@ -116,6 +116,21 @@ def find_gaps(track: Track, max_gap_s: float) -> list[dict[str, Any]]:
     ]
 
 
+def _check_memory(n: float, n_tracks: int, rate_hz: float, span_s: float, where: str) -> None:
+    """Refuse a clock whose columns cannot fit in memory before numpy is asked for them."""
+    from importers.limits import gib, memory_budget_bytes
+
+    # the grid, its offsets and one column per channel, float64
+    need = float(n) * 8.0 * (n_tracks + 2)
+    budget = memory_budget_bytes()
+    if need > budget:
+        raise ConfigError(
+            f"{where}: rate_hz = {rate_hz:g} Hz over the session's {span_s:.6g} s is {n:.3g} "
+            f"samples per channel, {gib(need)} for {n_tracks} channel(s): more than the memory "
+            f"budget of {gib(budget)}; lower --rate / [session] rate_hz"
+        )
+
+
 def resample(
     tracks: list[Track],
     rate_hz: float,
@@ -156,7 +171,9 @@ def resample(
     if stop <= start:
         spans = "; ".join(f"{tr.name}: {tr.t[0]:.3f}..{tr.t[-1]:.3f} s" for tr in tracks)
         raise SessionError(f"{where}: the channels share no common time span ({spans})")
-    n = int(np.floor((stop - start) * rate_hz * (1 + 1e-12))) + 1
+    n_float = np.floor((stop - start) * rate_hz * (1 + 1e-12)) + 1
+    _check_memory(n_float, len(tracks), rate_hz, stop - start, where)
+    n = int(n_float)
     rel = np.arange(n, dtype=np.float64) / rate_hz
     grid = start + rel
     columns: dict[str, np.ndarray] = {}

@@ -206,25 +206,45 @@ def test_time_going_backwards(tmp_path: Path) -> None:
         load_session(path)
 
 
-def test_time_going_backwards_in_mcap(tmp_path: Path) -> None:
+def test_mcap_out_of_log_time_order_is_sorted_but_header_time_going_backwards_is_not(
+    tmp_path: Path,
+) -> None:
+    """The MCAP specification allows messages out of log-time order (issue #15: they were
+    refused as "time goes backwards"); a message's own header clock going backwards still is."""
     from mcap.writer import Writer
+
+    from importers.mcap_file import McapReader
 
     path = tmp_path / "back.mcap"
     t = np.arange(200) / 100.0
     v = W.chassis(t)
+    log_times = 10**18 + np.arange(t.size) * 10_000_000
+    log_times[150] -= 25_000_000  # between messages 147 and 148
     with open(path, "wb") as fh:
         w = Writer(fh)
         w.start()
         sid = w.register_schema("asreplay.VehicleState", "jsonschema", b"{}")
         cid = w.register_channel("/vehicle/state", "json", sid)
         for i in range(t.size):
-            lt = 10**18 + i * 10_000_000 - (25_000_000 if i == 150 else 0)
+            lt = int(log_times[i])
             w.add_message(cid, lt, json.dumps(W.vehicle_msg(v, i, lt)).encode(), lt)
         w.finish()
+    reader = McapReader(path)
+    rc = reader.read(["/vehicle/state.linear_acceleration.y"])[
+        "/vehicle/state.linear_acceleration.y"
+    ]
+    order = np.argsort(log_times, kind="stable")
+    # the JSON kernel's number parser is within 1 ulp of float()
+    np.testing.assert_allclose(rc.values, v["chassis_ay"][order], rtol=1e-15, atol=0)
+    np.testing.assert_array_equal(rc.t, (log_times[order] - log_times[order][0]) * 1e-9)
+    assert any("not in log-time order" in text for text in reader.warnings)
+    with pytest.warns(UserWarning, match="sorted by log time"):
+        session = load_session(path)
+    assert session.duration_s == pytest.approx(1.99, abs=1e-9)
     with pytest.raises(
         SessionError, match=r"back\.mcap: channel chassis_ax .*time goes backwards at sample 150"
     ):
-        load_session(path)
+        load_session(path, time_source="header")
 
 
 def test_duplicate_timestamps(tmp_path: Path) -> None:
