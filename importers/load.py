@@ -170,11 +170,63 @@ def load_session(
     """
     path = Path(path)
     reader = open_reader(path, time_source=time_source, recover=recover)
+    if reader.native_code and not _in_isolated_child():
+        return _load_isolated(
+            path, mapping, rate_hz, time_source, recover, allow_gaps, max_gap_s, reader.format
+        )
     sha = _BackgroundHash(path)
     try:
         return _load(path, reader, sha, mapping, rate_hz, time_source, allow_gaps, max_gap_s)
     finally:
         sha.cancel()  # a no-op once the hash is done; stops the thread on an error
+
+
+def _in_isolated_child() -> bool:
+    from replay.isolation import in_child
+
+    return in_child()
+
+
+def _load_capturing(*args: Any) -> tuple[Session, list[tuple[str, type[Warning]]]]:
+    """:func:`load_session` in a child process; its warnings go back with the session."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        session = load_session(
+            *args[:3], time_source=args[3], recover=args[4], allow_gaps=args[5], max_gap_s=args[6]
+        )
+    return session, [(str(w.message), w.category) for w in caught]
+
+
+def _load_isolated(
+    path: Path,
+    mapping: M.Mapping | str | Path | None,
+    rate_hz: float,
+    time_source: str,
+    recover: bool,
+    allow_gaps: bool,
+    max_gap_s: float,
+    fmt: str,
+) -> Session:
+    """Import in a child process: a reader whose native code crashes on a damaged file (a
+    signal, not an exception) becomes a :class:`SessionError` naming the file."""
+    from replay.isolation import call_isolated
+
+    out = call_isolated(
+        _load_capturing, path, mapping, rate_hz, time_source, recover, allow_gaps, max_gap_s
+    )
+    if out.ok:
+        session, caught = out.value
+        for text, category in caught:
+            warnings.warn(text, category, stacklevel=3)
+        return session
+    if out.exception is not None:
+        raise out.exception
+    if out.signal_name is not None or out.exit_code is not None:
+        raise SessionError(
+            f"{path}: the {fmt} reader crashed reading this file ({out.error}): the file is "
+            "most likely damaged; nothing was written"
+        )
+    raise SessionError(f"{path}: import failed: {out.error}")
 
 
 def _file_time_unit(reader: Reader, column: str | None) -> str | None:

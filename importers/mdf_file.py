@@ -24,6 +24,7 @@ class MdfReader(Reader):
 
     format = "mdf"
     suffixes = (".mf4", ".mdf", ".mf3")
+    native_code = True  # asammdf's C extension segfaults on some damaged blocks
 
     def __init__(self, path: Path, *, time_source: str = "log_time", recover: bool = False):
         super().__init__(path, time_source=time_source, recover=recover)

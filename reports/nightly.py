@@ -25,11 +25,9 @@ is not run again once the history holds it for the same configuration hash.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import datetime as _dt
 import json
 import math
-import multiprocessing as mp
 import os
 import traceback
 import warnings
@@ -43,6 +41,7 @@ import numpy as np
 import pyarrow as pa
 
 from replay.errors import AsreplayError, InputError, OutputError
+from replay.isolation import TaskOutcome, run_isolated
 from replay.progress import Progress, ensure
 from reports.metrics import COLUMNS, MetricsConfig, metrics_schema
 from reports.turns import match_corners
@@ -151,7 +150,27 @@ def open_history(path: Path) -> duckdb.DuckDBPyConnection:
         path.parent.mkdir(parents=True, exist_ok=True)
         con = duckdb.connect(str(path))
     except (OSError, duckdb.Error) as exc:
-        raise OutputError(f"cannot open the nightly history {path}: {exc}") from exc
+        raise OutputError(
+            f"cannot open the nightly history {path}: {_first_line(exc)} (a damaged or "
+            "truncated history: move it aside and the next night starts a new one)"
+        ) from None
+    try:
+        _create_tables(con)
+    except duckdb.Error as exc:
+        con.close()
+        raise OutputError(
+            f"the nightly history {path} is damaged: {_first_line(exc)} (move it aside and the "
+            "next night starts a new one)"
+        ) from None
+    return con
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def _create_tables(con: duckdb.DuckDBPyConnection) -> None:
     schema = metrics_schema()
     metric_cols = ", ".join(
         f'"{f.name}" {_sql_type(f.type)}'
@@ -180,7 +199,6 @@ def open_history(path: Path) -> duckdb.DuckDBPyConnection:
         "config_hash VARCHAR, name VARCHAR, path VARCHAR, error VARCHAR, "
         "PRIMARY KEY (night, session_sha, config_hash))"
     )
-    return con
 
 
 def _known(con: duckdb.DuckDBPyConnection, config_hash: str) -> set[str]:
@@ -306,7 +324,7 @@ def _run_one(
         results.run_info["input"] = {"path": str(p), "sha256": sha, "mapping": s.mapping or None}
         results.run_info["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         runs = Path(out_dir) / "runs"
-        write_run(results, runs / name)
+        write_run(results, runs / name, inputs=[p])
         report = write_session_report(results, Path(out_dir) / "sessions" / f"{name}.html")
         metrics, mcfg = run_metrics(results)
         ranking = rank_schemes(results, metrics, mcfg)
@@ -326,6 +344,23 @@ def _run_one(
     except Exception as exc:  # an unexpected bug must not stop the other sessions either
         tb = traceback.format_exception_only(type(exc), exc)
         return {"ok": False, "error": "unexpected " + "".join(tb).strip()}
+
+
+def session_result(task: TaskOutcome) -> dict[str, Any]:
+    """The result of :func:`_run_one` as its isolated process ended.
+
+    A process killed by a signal (a native library crashing on a damaged log) is a failed
+    session whose error names the signal; the other sessions are not affected.
+    """
+    if task.ok:
+        return dict(task.value)
+    if task.signal_name is not None or task.exit_code is not None:
+        return {
+            "ok": False,
+            "error": f"crashed: {task.error} while importing or running it (a native library "
+            "crashed, most likely on a damaged file; the other sessions went on)",
+        }
+    return {"ok": False, "error": f"worker failed: {task.error}"}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -614,7 +649,9 @@ def run_nightly(
     night = night or _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d")
     history_path = Path(history) if history is not None else out_dir / "history.duckdb"
     prog = ensure(progress)
-    files = find_sessions(sessions_dir, exclude=[out_dir])
+    # only what the nightly itself writes is excluded: with -o the sessions folder (or its
+    # parent) every session would otherwise be "inside the output folder"
+    files = find_sessions(sessions_dir, exclude=[out_dir / "runs"])
 
     from importers import file_sha256
 
@@ -666,31 +703,26 @@ def run_nightly(
 
         workers = jobs if jobs is not None else (os.cpu_count() or 1)
         with prog.stage(f"nightly {night}: {len(todo)} new session(s)", total=len(todo)) as bar:
-            if workers <= 1 or len(todo) <= 1:
-                for s in todo:
-                    finish(s, _run_one(str(s.path), s.sha256, str(out_dir), config, corners))
-                    bar.advance(1)
-            else:
-                ctx = mp.get_context("spawn")  # no fork of a process holding a DuckDB handle
-                with cf.ProcessPoolExecutor(
-                    max_workers=min(workers, len(todo)), mp_context=ctx
-                ) as pool:
-                    futures = {
-                        pool.submit(
-                            _run_one, str(s.path), s.sha256, str(out_dir), config, corners
-                        ): s
-                        for s in todo
-                    }
-                    for fut in cf.as_completed(futures):
-                        s = futures[fut]
-                        try:
-                            result = fut.result()
-                        except Exception as exc:  # a worker died (killed, out of memory)
-                            result = {"ok": False, "error": f"worker failed: {exc}"}
-                        finish(s, result)
-                        bar.advance(1)
+
+            def done(i: int, task: TaskOutcome) -> None:
+                finish(todo[i], session_result(task))
+                bar.advance(1)
+
+            # each session in its own process: a reader crashing on a damaged log (a signal,
+            # not an exception) fails that session only
+            run_isolated(
+                _run_one,
+                [(str(s.path), s.sha256, str(out_dir), config, corners) for s in todo],
+                workers=min(max(1, workers), max(1, len(todo))),
+                on_done=done,
+            )
         outcome.regressions = find_regressions(con, night, config.metrics)
         text = _index_html(con, outcome, config.metrics)
+    except duckdb.Error as exc:  # a truncated or damaged history shows only once it is read
+        raise OutputError(
+            f"the nightly history {history_path} is damaged: {_first_line(exc)} (move it aside "
+            "and the next night starts a new one)"
+        ) from None
     finally:
         con.close()
     from reports.html import _write

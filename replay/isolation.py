@@ -1,0 +1,184 @@
+"""Run work where a crash of a native library kills only that piece of work.
+
+A damaged file can crash a reader's C code (asammdf, HDF5) with a signal: no Python exception,
+the whole process dies. :func:`run_isolated` runs each task in its own child process, at most
+``workers`` at a time; a child that dies is reported as a failed task with the signal named,
+and the other tasks go on in their own processes. :func:`call_isolated` is the one-task form
+(``run`` imports a log through it when the format's reader uses native code).
+
+Children are forked from a ``forkserver`` started once and preloaded with the packages a task
+imports, so a child starts in milliseconds, with none of the parent's threads or open handles
+(DuckDB, Rerun) and a fresh memory image each time.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import signal
+import sys
+import traceback
+import types
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+#: modules the fork server imports once, so that each child starts warm
+PRELOAD = ("numpy", "pyarrow", "importers.load", "replay.pipeline", "replay.results")
+
+
+@dataclass
+class TaskOutcome:
+    """What became of one task.
+
+    ``ok``: it returned ``value``. Otherwise ``error`` says why: the exception it raised (the
+    exception object is in ``exception`` when it could be sent back), or how its process died
+    (``signal_name`` such as ``"SIGSEGV"``, or ``exit_code``).
+    """
+
+    ok: bool
+    value: Any = None
+    error: str = ""
+    exception: BaseException | None = None
+    signal_name: str | None = None
+    exit_code: int | None = None
+
+
+def describe_exit(exit_code: int | None) -> tuple[str, str | None]:
+    """A child's exit as words, and the signal's name when a signal ended it."""
+    if exit_code is not None and exit_code < 0:
+        try:
+            name = signal.Signals(-exit_code).name
+        except ValueError:
+            name = f"signal {-exit_code}"
+        return f"its process was killed by {name}", name
+    return f"its process exited with code {exit_code} without a result", None
+
+
+_IN_CHILD = False
+
+
+def in_child() -> bool:
+    """Whether this process is a child of :func:`run_isolated` (no nested isolation needed)."""
+    return _IN_CHILD
+
+
+def _child(conn: Connection, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+    global _IN_CHILD
+    _IN_CHILD = True
+    try:
+        value = fn(*args)
+        message: tuple[str, Any, str] = ("ok", value, "")
+    except BaseException as exc:  # sent back whole: the parent decides what it means
+        text = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+        message = ("error", exc, text)
+    try:
+        conn.send(message)
+    except Exception as exc:  # the result or the exception does not pickle
+        conn.send(("error", None, f"cannot send the result back: {exc!r}; {message[2]}"))
+    finally:
+        conn.close()
+
+
+def _start_without_main(proc: Any) -> None:
+    """Start ``proc`` without the child re-running the caller's ``__main__`` script.
+
+    multiprocessing imports the parent's main module in a spawned child; a script without an
+    ``if __name__ == "__main__"`` guard (a user's few lines calling ``load_session``) would
+    then start its work again inside the child. The tasks run here are functions of importable
+    modules, so the child needs no main module: it is hidden while the child is launched.
+    """
+    main = sys.modules.get("__main__")
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        proc.start()
+    finally:
+        if main is not None:
+            sys.modules["__main__"] = main
+
+
+_CONTEXT: Any = None
+
+
+def _context() -> Any:
+    global _CONTEXT
+    if _CONTEXT is None:
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(list(PRELOAD))
+        _CONTEXT = ctx
+    return _CONTEXT
+
+
+def run_isolated(
+    fn: Callable[..., Any],
+    tasks: Sequence[tuple[Any, ...]],
+    *,
+    workers: int = 1,
+    on_done: Callable[[int, TaskOutcome], None] | None = None,
+) -> list[TaskOutcome]:
+    """Run ``fn(*args)`` for every ``args`` in ``tasks``, each in its own child process.
+
+    Parameters
+    ----------
+    fn
+        A module-level function (it is pickled by reference).
+    tasks
+        The argument tuples, one per task.
+    workers
+        Child processes running at once (at least 1).
+    on_done
+        Called in this process as each task finishes, with its index and outcome.
+
+    Returns
+    -------
+    list of TaskOutcome
+        In the order of ``tasks``. A crash (a signal, ``os._exit``) fails only its own task.
+    """
+    ctx = _context()
+    outcomes: list[TaskOutcome | None] = [None] * len(tasks)
+    pending = list(range(len(tasks)))[::-1]
+    running: dict[int, tuple[Any, Connection]] = {}
+    try:
+        while pending or running:
+            while pending and len(running) < max(1, workers):
+                i = pending.pop()
+                recv, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_child, args=(send, fn, tasks[i]), daemon=True)
+                _start_without_main(proc)
+                send.close()
+                running[i] = (proc, recv)
+            ready = wait([c for _, c in running.values()])
+            for i, (proc, conn) in list(running.items()):
+                if conn not in ready:
+                    continue
+                try:
+                    kind, value, text = conn.recv()
+                except (EOFError, OSError):  # died before sending anything
+                    kind, value, text = "crash", None, ""
+                conn.close()
+                proc.join()
+                if kind == "ok":
+                    out = TaskOutcome(ok=True, value=value)
+                elif kind == "error":
+                    exc = value if isinstance(value, BaseException) else None
+                    out = TaskOutcome(ok=False, error=text, exception=exc)
+                else:
+                    words, name = describe_exit(proc.exitcode)
+                    out = TaskOutcome(
+                        ok=False, error=words, signal_name=name, exit_code=proc.exitcode
+                    )
+                del running[i]
+                outcomes[i] = out
+                if on_done is not None:
+                    on_done(i, out)
+    finally:
+        for proc, conn in running.values():  # interrupted: no orphan keeps working
+            proc.terminate()
+            proc.join(5)
+            conn.close()
+    return [o for o in outcomes if o is not None]
+
+
+def call_isolated(fn: Callable[..., Any], *args: Any) -> TaskOutcome:
+    """``fn(*args)`` in a child process (see :func:`run_isolated`)."""
+    return run_isolated(fn, [args], workers=1)[0]
