@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 OUT ?= demo-output
 
-.PHONY: demo test lint bench browser lock clean
+.PHONY: demo test lint bench browser lock clean fuzz
 
 $(STAMP): pyproject.toml requirements.lock
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -25,6 +25,11 @@ browser:
 
 test: $(STAMP) browser
 	$(BIN)/python -m pytest -n 2 -q
+
+# The fuzz suite for longer than `make test` gives it (tests/fuzz; FUZZ_EXAMPLES per property).
+FUZZ_EXAMPLES ?= 3000
+fuzz: $(STAMP)
+	ASREPLAY_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest -n 2 -q tests/fuzz
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -80,6 +80,9 @@ class Reader(ABC):
     suffixes: ClassVar[tuple[str, ...]] = ()
     #: tabular formats share one time column; set by :meth:`set_time`
     tabular: ClassVar[bool] = False
+    #: the reader runs a native library that may crash on a damaged file (a signal, not an
+    #: exception): :func:`importers.load.load_session` then imports in a child process
+    native_code: ClassVar[bool] = False
 
     def __init__(self, path: Path, *, time_source: str = "log_time", recover: bool = False):
         self.path = Path(path)
@@ -185,7 +188,7 @@ def tabular_read(reader: Reader, cols: _Columns, names: Sequence[str]) -> dict[s
     if reader.time_column is None:
         reader.set_time(None)
     assert reader.time_column is not None
-    t = np.asarray(cols.arrays[reader.time_column], dtype=np.float64)
+    t = _numeric_time(reader, cols.arrays[reader.time_column])
     out = {}
     for name in names:
         if name not in cols.arrays:
@@ -197,6 +200,18 @@ def tabular_read(reader: Reader, cols: _Columns, names: Sequence[str]) -> dict[s
             )
         out[name] = RawChannel(t=t, values=values.astype(np.float64), unit=cols.units.get(name))
     return out
+
+
+def _numeric_time(reader: Reader, t: np.ndarray) -> np.ndarray:
+    """The time column as float64, or an error naming it and its first value that is no number."""
+    if np.issubdtype(t.dtype, np.number) or t.dtype == np.bool_:
+        return np.asarray(t, dtype=np.float64)
+    first = next((v for v in t.tolist() if not isinstance(v, int | float)), None)
+    raise SessionError(
+        f"{reader.path}: time column {reader.time_column!r} is not numeric (dtype {t.dtype}, "
+        f"e.g. {first!r}): give the time as a number (seconds, or a unit in the mapping's "
+        "[time] table); clock times such as '00:00:00.000' are not read"
+    )
 
 
 def tabular_channels(cols: _Columns) -> list[ChannelInfo]:

@@ -58,7 +58,10 @@ class CsvReader(Reader):
             raise SessionError(f"{self.path}: no data rows under the header (is the file empty?)")
         best = None
         for delim in (";", "\t", ",", "|"):
-            rows = list(csv.reader(io.StringIO("\n".join(body[:8])), delimiter=delim))
+            try:
+                rows = list(csv.reader(io.StringIO("\n".join(body[:8])), delimiter=delim))
+            except csv.Error:
+                continue
             widths = {len(r) for r in rows if r}
             if len(widths) == 1 and widths.pop() > 1:
                 best = delim
@@ -68,7 +71,10 @@ class CsvReader(Reader):
                 f"{self.path}: cannot tell the delimiter (tried ; tab , |): rows have different "
                 "numbers of fields"
             )
-        rows = list(csv.reader(io.StringIO("\n".join(body[:8])), delimiter=best))
+        try:
+            rows = list(csv.reader(io.StringIO("\n".join(body[:8])), delimiter=best))
+        except csv.Error as exc:  # a field over the csv module's limit, a NUL byte...
+            raise SessionError(f"{self.path}: cannot read the header rows: {exc}") from None
         header = [h.strip() for h in rows[0]]
         units = None
         data_start = 1
@@ -115,10 +121,10 @@ class CsvReader(Reader):
                 engine="c",
                 skip_blank_lines=True,
             )
-        except (ValueError, pd.errors.ParserError) as exc:
+        except (ValueError, pd.errors.ParserError, UnicodeDecodeError, MemoryError) as exc:
             raise SessionError(
                 f"{self.path}: cannot parse as {delim!r}-delimited text: {exc}"
-            ) from exc
+            ) from None
         cols = _Columns()
         for i, name in enumerate(names):
             col = df[name]

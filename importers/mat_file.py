@@ -96,15 +96,19 @@ class MatReader(Reader):
             try:
                 with h5py.File(self.path, "r") as fh:
                     _walk_h5(cols, "", fh)
-            except OSError as exc:
-                raise SessionError(f"{self.path}: unreadable MAT v7.3 (HDF5) file: {exc}") from exc
+            except Exception as exc:  # h5py raises OSError, KeyError, RuntimeError... on damage
+                raise SessionError(
+                    f"{self.path}: unreadable MAT v7.3 (HDF5) file: {type(exc).__name__}: {exc}"
+                ) from None
         else:
             from scipy.io import loadmat
 
             try:
                 data = loadmat(self.path, squeeze_me=True, struct_as_record=False)
-            except (ValueError, TypeError, OSError, NotImplementedError) as exc:
-                raise SessionError(f"{self.path}: unreadable MAT file: {exc}") from exc
+            except Exception as exc:  # a damaged file: zlib.error, struct errors, ValueError...
+                raise SessionError(
+                    f"{self.path}: unreadable MAT file: {type(exc).__name__}: {exc}"
+                ) from None
             self.info["version"] = "5"
             for key, val in data.items():
                 if not key.startswith("__"):

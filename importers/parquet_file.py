@@ -44,9 +44,12 @@ class ParquetReader(Reader):
 
                 self.info["container"] = "arrow-ipc"
                 return feather.read_table(self.path)
-            return pq.read_table(self.path)
-        except (pa.ArrowInvalid, OSError) as exc:
-            raise SessionError(f"{self.path}: not a readable Parquet/Arrow file: {exc}") from exc
+            # ParquetFile, not read_table: the dataset layer refuses two columns of one name,
+            # which _add keeps as name and name#2
+            with pq.ParquetFile(self.path) as pf:
+                return pf.read()
+        except (pa.ArrowException, OSError, ValueError) as exc:  # truncated, damaged, foreign
+            raise SessionError(f"{self.path}: not a readable Parquet/Arrow file: {exc}") from None
 
     def _columns(self) -> _Columns:
         if self._cols is not None:
@@ -56,7 +59,10 @@ class ParquetReader(Reader):
         if prev:  # a session written by asreplay: keep where it came from
             import json
 
-            self.info["previous_import"] = json.loads(prev)
+            try:
+                self.info["previous_import"] = json.loads(prev)
+            except ValueError:
+                self.warnings.append("its asreplay metadata is not JSON; ignored")
         cols = _Columns()
         seen: dict[str, int] = {}
         for fld, col in zip(table.schema, table.columns, strict=True):

@@ -69,7 +69,12 @@ class Session:
     @classmethod
     def from_table(cls, table: pa.Table, source: str = "<table>") -> Session:
         raw = (table.schema.metadata or {}).get(METADATA_KEY)
-        meta = json.loads(raw) if raw else {}
+        try:
+            meta = json.loads(raw) if raw else {}
+        except ValueError as exc:
+            raise SessionError(
+                f"{source}: its {METADATA_KEY!r} metadata is not JSON ({exc})"
+            ) from None
         session = cls(table=table, metadata=meta)
         validate(session, source)
         return session

@@ -50,6 +50,9 @@ def _version(value: bool) -> None:
     raise typer.Exit(0)
 
 
+_DEBUG = {"on": bool(os.environ.get("ASREPLAY_DEBUG"))}
+
+
 @app.callback()
 def _main(
     version: Annotated[
@@ -58,8 +61,18 @@ def _main(
             "--version", help="Print the versions and exit.", is_eager=True, callback=_version
         ),
     ] = False,
+    debug: Annotated[
+        bool,
+        typer.Option(
+            "--debug",
+            help="Show the Python traceback of an unexpected error (a bug).",
+            is_eager=True,
+        ),
+    ] = False,
 ) -> None:
     """Replay Active Seat control schemes offline over driving-simulator sessions."""
+    if debug:
+        _DEBUG["on"] = True
 
 
 ConfigOpt = Annotated[
@@ -133,16 +146,36 @@ def handle_errors(fn: F) -> F:
         except KeyboardInterrupt:
             _err("interrupted; no partial output was left behind")
             raise typer.Exit(130) from None
+        except (typer.Exit, typer.Abort, SystemExit):
+            raise
+        except Exception as exc:
+            if _DEBUG["on"]:
+                raise
+            # not an error asreplay raises on purpose: a bug, or a library failing in a way
+            # not yet mapped. One line for the user; the traceback with --debug
+            first = (str(exc).strip().splitlines() or [""])[0]
+            _err(
+                f"unexpected {type(exc).__name__}: {first} (a bug in asreplay; run again with "
+                "--debug for the traceback and report it)"
+            )
+            raise typer.Exit(1) from None
 
     return wrapper  # type: ignore[return-value]
 
 
 def _schemes(value: str | None) -> list[str] | None:
-    if not value:
+    if value is None:
         return None
-    from schemes.registry import resolve_scheme_ids
+    from schemes.registry import SCHEME_IDS, resolve_scheme_ids
 
-    return resolve_scheme_ids([s.strip() for s in value.split(",") if s.strip()])
+    ids = [s.strip() for s in value.split(",") if s.strip()]
+    if not ids:
+        # "--schemes ,," (an empty shell variable) must not quietly mean "all seven"
+        raise ConfigError(
+            f"--schemes {value!r} names no scheme; give ids separated by commas "
+            f"({', '.join(SCHEME_IDS)}) or leave --schemes out for all"
+        )
+    return resolve_scheme_ids(ids)
 
 
 def _config(path: Path | None, *, recover: bool = False, allow_gaps: bool = False) -> Any:
@@ -519,9 +552,13 @@ _COMMANDS = {
 
 
 def _route(argv: list[str]) -> list[str]:
-    """``asreplay SESSION ...`` is ``asreplay replay SESSION ...``."""
-    if argv and argv[0] not in _COMMANDS and not argv[0].startswith("-"):
-        return ["replay", *argv]
+    """``asreplay SESSION ...`` is ``asreplay replay SESSION ...`` (after ``--debug``)."""
+    lead = 0
+    while lead < len(argv) and argv[lead] == "--debug":
+        lead += 1
+    rest = argv[lead:]
+    if rest and rest[0] not in _COMMANDS and not rest[0].startswith("-"):
+        return [*argv[:lead], "replay", *rest]
     return argv
 
 

@@ -73,12 +73,21 @@ class BladderParameters(Validated):
             )
 
 
+MIN_TIME_CONSTANT_S = 1e-6
+
+
 @dataclass(frozen=True)
 class FilterParameters(Validated):
     """Perception and actuator filters (3.13, 3.17, 3.19)."""
 
-    tau_hp: float = param(20.99, "s", "tactile adaptation high-pass time constant (3.17)", gt=0)
-    tau_lp: float = param(0.1, "s", "valve / actuator lag time constant (3.19)", gt=0)
+    # at least 1 µs: a shorter time constant overflows the exact discretization (a NaN in
+    # every pressure) and is physically a pass-through at any session rate anyway
+    tau_hp: float = param(
+        20.99, "s", "tactile adaptation high-pass time constant (3.17)", ge=MIN_TIME_CONSTANT_S
+    )
+    tau_lp: float = param(
+        0.1, "s", "valve / actuator lag time constant (3.19)", ge=MIN_TIME_CONSTANT_S
+    )
     discretization: str = param(
         "foh",
         "",
