@@ -8,6 +8,8 @@ for every group but the first.
 from __future__ import annotations
 
 import gc
+import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,6 +19,18 @@ import numpy as np
 
 from importers.base import ChannelInfo, RawChannel, Reader
 from replay.errors import SessionError
+
+
+def _test_crash_hook(path: Path) -> None:
+    """TEST ONLY: die by SIGSEGV on the file named by ``ASREPLAY_TEST_NATIVE_CRASH``.
+
+    A one-byte-flipped MDF4 segfaulted inside asammdf (issue #15); no such file reproduces
+    reliably with the pinned version, so the isolation tests make the reader die the way
+    asammdf did. Unset (always, outside the tests) it does nothing.
+    """
+    name = os.environ.get("ASREPLAY_TEST_NATIVE_CRASH")
+    if name and Path(path).name == name:
+        os.kill(os.getpid(), signal.SIGSEGV)
 
 
 class MdfReader(Reader):
@@ -38,6 +52,7 @@ class MdfReader(Reader):
 
     def _open(self) -> Any:
         if self._mdf is None:
+            _test_crash_hook(self.path)
             from asammdf import MDF
 
             try:

@@ -14,6 +14,7 @@ imports, so a child starts in milliseconds, with none of the parent's threads or
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import signal
 import sys
 import traceback
@@ -24,7 +25,20 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 #: modules the fork server imports once, so that each child starts warm
-PRELOAD = ("numpy", "pyarrow", "importers.load", "replay.pipeline", "replay.results")
+PRELOAD = (
+    "numpy",
+    "pyarrow",
+    "pandas",
+    "asammdf",
+    "importers.load",
+    "importers.csv_file",
+    "importers.mat_file",
+    "importers.mcap_file",
+    "importers.mdf_file",
+    "importers.parquet_file",
+    "replay.pipeline",
+    "replay.results",
+)
 
 
 @dataclass
@@ -63,9 +77,14 @@ def in_child() -> bool:
     return _IN_CHILD
 
 
-def _child(conn: Connection, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+def _child(
+    conn: Connection, fn: Callable[..., Any], args: tuple[Any, ...], env: dict[str, str]
+) -> None:
     global _IN_CHILD
     _IN_CHILD = True
+    # the fork server's environment is the one of its start; the task sees the caller's now
+    os.environ.clear()
+    os.environ.update(env)
     try:
         value = fn(*args)
         message: tuple[str, Any, str] = ("ok", value, "")
@@ -143,7 +162,9 @@ def run_isolated(
             while pending and len(running) < max(1, workers):
                 i = pending.pop()
                 recv, send = ctx.Pipe(duplex=False)
-                proc = ctx.Process(target=_child, args=(send, fn, tasks[i]), daemon=True)
+                proc = ctx.Process(
+                    target=_child, args=(send, fn, tasks[i], dict(os.environ)), daemon=True
+                )
                 _start_without_main(proc)
                 send.close()
                 running[i] = (proc, recv)

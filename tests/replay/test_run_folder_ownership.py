@@ -140,3 +140,24 @@ def test_a_killed_runs_partial_folder_is_swept_by_the_next_run(tmp_path, session
     assert alive.is_dir()
     assert sweep_stale_partials(out) == []
     assert sorted(p.name for p in tmp_path.iterdir()) == [alive.name, "res"]
+
+
+def test_a_reader_crashing_natively_is_exit_3_naming_the_file_and_leaves_nothing(
+    tmp_path, monkeypatch
+):
+    """`run` on an MDF4 that segfaulted asammdf exited 139 with no message and left a
+    temporary file. The crash is made by the reader's test hook (see importers.mdf_file)."""
+    from tests.importers import writers as W
+
+    src = W.write_mdf(tmp_path / "crash.mf4", W.canonical_columns(2.0))
+    before = src.read_bytes()
+    monkeypatch.setenv("ASREPLAY_TEST_NATIVE_CRASH", "crash.mf4")
+    out = tmp_path / "res"
+    res = CliRunner().invoke(app, ["run", str(src), "--out", str(out), "-q"])
+    assert res.exit_code == 3, res.output
+    assert "crash.mf4" in res.output and "SIGSEGV" in res.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["crash.mf4"]
+    assert src.read_bytes() == before
+    monkeypatch.delenv("ASREPLAY_TEST_NATIVE_CRASH")
+    pipeline.run_session(src, out, schemes=["actual"])  # the same file without the crash
+    assert (out / "run.json").is_file()
