@@ -197,6 +197,10 @@ def _load_capturing(*args: Any) -> tuple[Session, list[tuple[str, type[Warning]]
     return session, [(str(w.message), w.category) for w in caught]
 
 
+# an isolated import's wall-time limit: generous (a loaded machine), but finite
+IMPORT_BASE_S, IMPORT_PER_MB_S = 120.0, 10.0
+
+
 def _load_isolated(
     path: Path,
     mapping: M.Mapping | str | Path | None,
@@ -209,10 +213,18 @@ def _load_isolated(
 ) -> Session:
     """Import in a child process: a reader whose native code crashes on a damaged file (a
     signal, not an exception) becomes a :class:`SessionError` naming the file."""
-    from replay.isolation import call_isolated
+    from replay.isolation import call_isolated, time_limit_s
 
     out = call_isolated(
-        _load_capturing, path, mapping, rate_hz, time_source, recover, allow_gaps, max_gap_s
+        _load_capturing,
+        path,
+        mapping,
+        rate_hz,
+        time_source,
+        recover,
+        allow_gaps,
+        max_gap_s,
+        timeout_s=time_limit_s(path.stat().st_size, IMPORT_BASE_S, IMPORT_PER_MB_S),
     )
     if out.ok:
         session, caught = out.value
@@ -221,6 +233,11 @@ def _load_isolated(
         return session
     if out.exception is not None:
         raise out.exception
+    if out.timed_out:
+        raise SessionError(
+            f"{path}: the {fmt} reader {out.error}: the file is most likely damaged (a reader "
+            "going round in circles); nothing was written"
+        )
     if out.signal_name is not None or out.exit_code is not None:
         raise SessionError(
             f"{path}: the {fmt} reader crashed reading this file ({out.error}): the file is "

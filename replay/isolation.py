@@ -13,10 +13,12 @@ imports, so a child starts in milliseconds, with none of the parent's threads or
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import signal
 import sys
+import time
 import traceback
 import types
 from collections.abc import Callable, Sequence
@@ -56,6 +58,7 @@ class TaskOutcome:
     exception: BaseException | None = None
     signal_name: str | None = None
     exit_code: int | None = None
+    timed_out: bool = False
 
 
 def describe_exit(exit_code: int | None) -> tuple[str, str | None]:
@@ -134,6 +137,7 @@ def run_isolated(
     *,
     workers: int = 1,
     on_done: Callable[[int, TaskOutcome], None] | None = None,
+    timeouts: Sequence[float | None] | None = None,
 ) -> list[TaskOutcome]:
     """Run ``fn(*args)`` for every ``args`` in ``tasks``, each in its own child process.
 
@@ -147,6 +151,9 @@ def run_isolated(
         Child processes running at once (at least 1).
     on_done
         Called in this process as each task finishes, with its index and outcome.
+    timeouts
+        Per task, the wall time [s] after which its process is killed (None: no limit); a
+        damaged file can make a reader loop forever (a cyclic block list).
 
     Returns
     -------
@@ -157,6 +164,7 @@ def run_isolated(
     outcomes: list[TaskOutcome | None] = [None] * len(tasks)
     pending = list(range(len(tasks)))[::-1]
     running: dict[int, tuple[Any, Connection]] = {}
+    deadline: dict[int, float] = {}
     try:
         while pending or running:
             while pending and len(running) < max(1, workers):
@@ -168,9 +176,29 @@ def run_isolated(
                 _start_without_main(proc)
                 send.close()
                 running[i] = (proc, recv)
-            ready = wait([c for _, c in running.values()])
+                limit = timeouts[i] if timeouts is not None else None
+                if limit is not None:
+                    deadline[i] = time.monotonic() + limit
+            soonest = min((deadline[i] for i in running if i in deadline), default=None)
+            wait_s = None if soonest is None else max(0.0, soonest - time.monotonic())
+            ready = wait([c for _, c in running.values()], timeout=wait_s)
             for i, (proc, conn) in list(running.items()):
                 if conn not in ready:
+                    if i in deadline and time.monotonic() >= deadline[i]:
+                        proc.kill()
+                        proc.join()
+                        conn.close()
+                        del running[i]
+                        limit = timeouts[i] if timeouts is not None else None
+                        out = TaskOutcome(
+                            ok=False,
+                            error=f"it did not finish within {limit:g} s and was stopped",
+                            exit_code=proc.exitcode,
+                            timed_out=True,
+                        )
+                        outcomes[i] = out
+                        if on_done is not None:
+                            on_done(i, out)
                     continue
                 try:
                     kind, value, text = conn.recv()
@@ -200,6 +228,20 @@ def run_isolated(
     return [o for o in outcomes if o is not None]
 
 
-def call_isolated(fn: Callable[..., Any], *args: Any) -> TaskOutcome:
+def call_isolated(
+    fn: Callable[..., Any], *args: Any, timeout_s: float | None = None
+) -> TaskOutcome:
     """``fn(*args)`` in a child process (see :func:`run_isolated`)."""
-    return run_isolated(fn, [args], workers=1)[0]
+    return run_isolated(fn, [args], workers=1, timeouts=[timeout_s])[0]
+
+
+def time_limit_s(size_bytes: int, base_s: float, per_mb_s: float) -> float:
+    """A task's wall-time limit for an input of ``size_bytes``: ``base_s + per_mb_s`` per MB.
+
+    ``ASREPLAY_TIME_LIMIT_BASE_S`` overrides ``base_s`` (a slow machine; the fuzz tests).
+    """
+    env = os.environ.get("ASREPLAY_TIME_LIMIT_BASE_S")
+    if env:
+        with contextlib.suppress(ValueError):
+            base_s = float(env)
+    return base_s + per_mb_s * size_bytes / 1e6

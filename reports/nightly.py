@@ -346,6 +346,18 @@ def _run_one(
         return {"ok": False, "error": "unexpected " + "".join(tb).strip()}
 
 
+def _session_time_limit(path: Path) -> float:
+    """Wall time a session may take [s]: 30 min plus 10 s per MB (an hour at 1 kHz takes a
+    minute); a damaged log that makes a reader loop is stopped, not waited for all night."""
+    from replay.isolation import time_limit_s
+
+    try:
+        size = path.stat().st_size
+    except OSError:
+        size = 0
+    return time_limit_s(size, 1800.0, 10.0)
+
+
 def session_result(task: TaskOutcome) -> dict[str, Any]:
     """The result of :func:`_run_one` as its isolated process ended.
 
@@ -354,6 +366,11 @@ def session_result(task: TaskOutcome) -> dict[str, Any]:
     """
     if task.ok:
         return dict(task.value)
+    if task.timed_out:
+        return {
+            "ok": False,
+            "error": f"stopped: {task.error} (a damaged log can make a reader loop)",
+        }
     if task.signal_name is not None or task.exit_code is not None:
         return {
             "ok": False,
@@ -715,6 +732,7 @@ def run_nightly(
                 [(str(s.path), s.sha256, str(out_dir), config, corners) for s in todo],
                 workers=min(max(1, workers), max(1, len(todo))),
                 on_done=done,
+                timeouts=[_session_time_limit(s.path) for s in todo],
             )
         outcome.regressions = find_regressions(con, night, config.metrics)
         text = _index_html(con, outcome, config.metrics)

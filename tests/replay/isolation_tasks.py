@@ -18,3 +18,11 @@ def square_or_crash(x: int) -> int:
     if x == 5:
         os._exit(7)
     return x * x
+
+
+def sleep_for(seconds: float) -> float:
+    """Stand-in for a reader looping on a damaged file."""
+    import time
+
+    time.sleep(seconds)
+    return seconds

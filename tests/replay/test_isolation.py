@@ -36,3 +36,11 @@ def test_call_isolated_returns_the_value_or_the_crash() -> None:
     assert call_isolated(square_or_crash, 9).value == 81
     crashed = call_isolated(square_or_crash, 3)
     assert not crashed.ok and crashed.signal_name == "SIGSEGV"
+
+
+def test_a_task_over_its_time_limit_is_stopped_and_the_others_finish() -> None:
+    from isolation_tasks import sleep_for
+
+    out = run_isolated(sleep_for, [(60.0,), (0.0,)], workers=2, timeouts=[3.0, 30.0])
+    assert out[0].timed_out and not out[0].ok and "within 3 s" in out[0].error
+    assert out[1].ok and out[1].value == 0.0
