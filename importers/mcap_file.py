@@ -43,6 +43,7 @@ HEADER_STAMPS = (
     ("timestamp.seconds", "timestamp.nanos"),
     ("timestamp.sec", "timestamp.nsec"),
 )
+_SPARE = 8  # first messages kept per channel while probing
 _TOKEN = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
 
 
@@ -145,6 +146,8 @@ class McapReader(Reader):
         self._schemas: dict[int, _Schema] = {}
         self._channels: dict[int, _Channel] = {}
         self._first: dict[int, bytes] = {}
+        # a few more first messages per channel: one damaged message must not hide a topic
+        self._spare: dict[int, list[bytes]] = {}
         self._counts: dict[int, int] = {}
         self._span: dict[int, list[int]] = {}
         self._listing: list[ChannelInfo] | None = None
@@ -653,6 +656,9 @@ class McapReader(Reader):
                 if cid not in self._first:
                     i = int(sel[0])
                     self._first[cid] = buf[doff[i] : doff[i] + dlen[i]].tobytes()
+                    self._spare[cid] = [
+                        buf[doff[j] : doff[j] + dlen[j]].tobytes() for j in sel[1:_SPARE].tolist()
+                    ]
                 if not have_summary:
                     counts[cid] = counts.get(cid, 0) + sel.size
                     t = lt[sel]
@@ -744,10 +750,8 @@ class McapReader(Reader):
                 )
                 out.append(ChannelInfo(name=topic, source=topic, count=count, numeric=False))
                 continue
-            try:
-                leaves = flatten(dec(first))
-            except Exception as exc:
-                self._damaged(f"topic {topic}: the first message cannot be decoded ({exc})")
+            leaves = self._first_leaves(topic, dec, first, ids)
+            if leaves is None:
                 continue
             for p in leaves:
                 out.append(
@@ -768,6 +772,29 @@ class McapReader(Reader):
             }
         )
         return out
+
+    def _first_leaves(
+        self, topic: str, dec: Any, first: bytes, ids: list[int]
+    ) -> dict[str, Any] | None:
+        """The fields of a topic's first decodable message (None: none of the first few is).
+
+        A damaged first message is damage (an error; with ``recover`` a warning) but does not
+        drop the topic when one of the next messages decodes."""
+        spare = [m for i in ids for m in self._spare.get(i, [])]
+        for k, msg in enumerate([first, *spare]):
+            try:
+                leaves = flatten(dec(msg))
+            except Exception as exc:
+                if k == 0:
+                    self._damaged(f"topic {topic}: its first message cannot be decoded ({exc})")
+                continue
+            if k == 0 or leaves:
+                return leaves
+        self._damaged(
+            f"topic {topic}: none of its first {1 + len(spare)} messages can be decoded; "
+            "the topic is left out"
+        )
+        return None
 
     def _stamp_paths(self, topic: str) -> tuple[str, str]:
         have = {c.field for c in self.channels() if c.source == topic}
@@ -883,6 +910,7 @@ class McapReader(Reader):
         toks = [tokens(p) for p in tp.paths]
         ch_cache: dict[int, Any] = {}
         raw = buf.tobytes()
+        bad, first_error = 0, ""
         for i in sel.tolist():
             o, n = int(doff[i]), int(dlen[i])
             cid = raw[o - 22] | (raw[o - 21] << 8)
@@ -892,7 +920,8 @@ class McapReader(Reader):
             try:
                 msg = dec(raw[o : o + n])
             except Exception as exc:
-                self._damaged(f"topic {tp.name}: a message cannot be decoded ({exc})")
+                bad += 1
+                first_error = first_error or f"{type(exc).__name__}: {exc}"
                 continue
             row = []
             for tk in toks:
@@ -903,3 +932,9 @@ class McapReader(Reader):
                     row.append(np.nan)
             tp.rows.append(row)
             tp.row_times.append(int(lt[i]))
+        if bad:
+            # one note per topic and chunk, with the count: kept and dropped are both said
+            self._damaged(
+                f"topic {tp.name}: {bad} of {len(sel)} message(s) in a chunk cannot be decoded "
+                f"and are left out (first: {first_error})"
+            )

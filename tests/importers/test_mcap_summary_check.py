@@ -201,3 +201,19 @@ def test_a_truncated_record_names_its_offset_and_recover(demo, tmp_path) -> None
         SessionError, match=rf"record at byte {pos} \(opcode 0x06\) claims .*--recover"
     ):
         load_session(bad)
+
+
+def test_recover_keeps_a_topic_whose_first_message_is_damaged(tmp_path) -> None:
+    """--recover dropped the whole topic for its one bad first message."""
+
+    def damage_first(topic, i, msg):
+        return b'{"header": {"stamp": ' if topic == "/seat/command" and i == 0 else msg
+
+    path = W.write_demo_mcap(tmp_path / "first.mcap", duration_s=1.0, mutate=damage_first)
+    with pytest.raises(SessionError, match=r"/seat/command: its first message cannot be decoded"):
+        load_session(path)
+    with pytest.warns(UserWarning, match="first message cannot be decoded"):
+        session = load_session(path, recover=True)
+    assert all(session.has(f"recorded_pc_{k}") for k in range(1, 9))
+    problems = session.metadata["recovered"]["problems"]
+    assert any("not valid JSON" in p and "/seat/command" in p for p in problems)
