@@ -13,13 +13,25 @@ class AsreplayError(Exception):
     exit_code = 1
 
 
-class ConfigError(AsreplayError, ValueError):
+def one_line(text: str) -> str:
+    """``text`` on one line: the lines of a library's message embedded in ours joined by "; "."""
+    return "; ".join(part.strip() for part in str(text).splitlines() if part.strip())
+
+
+class _OneLine:
+    """An error a user reads on one line, whatever a library put into its message."""
+
+    def __str__(self) -> str:
+        return one_line(super().__str__())
+
+
+class ConfigError(_OneLine, AsreplayError, ValueError):
     """A configuration key is unknown, mistyped or out of its physical range."""
 
     exit_code = 2
 
 
-class InputError(AsreplayError, ValueError):
+class InputError(_OneLine, AsreplayError, ValueError):
     """Input data is unusable: names the file, channel and first bad sample where known."""
 
     exit_code = 3
@@ -37,7 +49,7 @@ class MissingChannelError(SessionError, KeyError):
     """A required canonical channel is absent; the message lists what the file has."""
 
     def __str__(self) -> str:  # KeyError would quote the message
-        return str(self.args[0]) if self.args else ""
+        return one_line(str(self.args[0])) if self.args else ""
 
 
 class OutputError(AsreplayError, OSError):
