@@ -649,7 +649,9 @@ def run_nightly(
     history : the DuckDB history file (default ``out_dir/history.duckdb``)
     config : a ``replay.config.RunConfig`` (default: the defaults); its ``metrics`` table holds
         the regression thresholds
-    jobs : worker processes (default: the number of cores; 1 runs in this process)
+    jobs : sessions run at once (default: the number of cores); each session runs in its own
+        child process (:func:`replay.isolation.run_isolated`), so that a reader crashing on a
+        damaged log (a signal) or looping past its time limit fails that session only
     progress : receives one stage advanced per session, and a notice per failure
     night : the night's label (default: today's UTC date, ``YYYY-MM-DD``); nights sort as text
 
