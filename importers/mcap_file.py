@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+from numba import njit
 
 from importers import _jsonscan as js
 from importers.base import ChannelInfo, RawChannel, Reader
@@ -135,6 +136,32 @@ def flatten(obj: Any, prefix: str = "", out: dict[str, Any] | None = None) -> di
     return out
 
 
+@njit(cache=True, nogil=True)
+def _tally(
+    buf: np.ndarray, offsets: np.ndarray, counts: np.ndarray, known: np.ndarray
+) -> tuple[Any, Any, Any]:
+    """Count the Message records at ``offsets`` per channel id into ``counts``.
+
+    Returns the lowest and highest log time and the first channel id that ``known`` does not
+    hold (-1: none). Record layout: opcode u8, length u64, channel u16, sequence u32, log time u64.
+    """
+    lo = np.uint64(0xFFFFFFFFFFFFFFFF)
+    hi = np.uint64(0)
+    unknown = np.int64(-1)
+    for m in range(offsets.size):
+        o = offsets[m]
+        cid = np.int64(buf[o + 9]) | (np.int64(buf[o + 10]) << 8)
+        counts[cid] += 1
+        if unknown < 0 and not known[cid]:
+            unknown = cid
+        t = np.uint64(0)
+        for b in range(8):
+            t |= np.uint64(buf[o + 15 + b]) << np.uint64(8 * b)
+        lo = min(lo, t)
+        hi = max(hi, t)
+    return lo, hi, unknown
+
+
 class McapReader(Reader):
     """Reader for ``.mcap`` files (any profile; JSON, protobuf and ROS 2 messages)."""
 
@@ -162,6 +189,7 @@ class McapReader(Reader):
         self._chunk_index: list[tuple[int, int, int]] = []  # (chunk offset, start, end log time)
         # where a Schema/Channel record came from: data-section records win over the summary's
         self._from_summary: set[tuple[int, int]] = set()
+        self._known_ids = np.zeros(65536, dtype=np.bool_)  # channel ids with a Channel record
         self._reset_tally()
 
     @classmethod
@@ -428,7 +456,8 @@ class McapReader(Reader):
 
     # -- what was read, against what the summary declares ---------------------------------
     def _reset_tally(self) -> None:
-        self._read_counts: dict[int, int] = {}
+        self._count_by_id = np.zeros(65536, dtype=np.int64)  # messages read per channel id
+        self._read_counts: dict[int, int] = {}  # the same, as a dict, after a full pass
         self._read_span: list[int] = []  # [min, max] log time of every message read
         self._chunks_read: set[int] = set()
         self._undefined: dict[int, int] = {}  # channel id without a Channel record -> chunk
@@ -437,18 +466,12 @@ class McapReader(Reader):
         """Count the messages of a chunk per channel id and their log-time span."""
         if not offsets.size:
             return
-        cid = buf[offsets + 9].astype(np.int64) | (buf[offsets + 10].astype(np.int64) << 8)
-        ids, counts = np.unique(cid, return_counts=True)
-        for c, k in zip(ids.tolist(), counts.tolist(), strict=True):
-            self._read_counts[c] = self._read_counts.get(c, 0) + k
-        lt_bytes = buf[(offsets + 15)[:, None] + np.arange(8)]
-        lt = np.ascontiguousarray(lt_bytes).view("<u8").ravel()
-        lo, hi = int(lt.min()), int(lt.max())
+        lo_u, hi_u, unknown = _tally(buf, offsets, self._count_by_id, self._known_ids)
+        lo, hi = int(lo_u), int(hi_u)
         span = self._read_span
         self._read_span = [min(span[0], lo), max(span[1], hi)] if span else [lo, hi]
-        for c in ids.tolist():
-            if c not in self._channels:
-                self._undefined.setdefault(c, pos)
+        if unknown >= 0:
+            self._undefined.setdefault(int(unknown), pos)
 
     def _check_read(self) -> None:
         """After a full pass: every message has a channel, and the summary agrees.
@@ -456,12 +479,16 @@ class McapReader(Reader):
         A disagreement is damage (an error, or with ``recover`` a warning that says how much
         was kept), so that no session comes out silently short.
         """
-        for cid, pos in sorted(self._undefined.items()):
+        ids = np.flatnonzero(self._count_by_id)
+        self._read_counts = dict(zip(ids.tolist(), self._count_by_id[ids].tolist(), strict=True))
+        for cid in ids.tolist():
             if cid in self._channels:
-                continue  # defined later in the file (allowed before its first use only, but harmless)
+                continue
+            pos = self._undefined.get(cid)
+            where = f" (first in the chunk at byte {pos})" if pos is not None else ""
             self._damaged(
-                f"{self._read_counts.get(cid, 0)} message(s) on channel id {cid}, which no Channel "
-                f"record defines (first in the chunk at byte {pos}): they cannot be read"
+                f"{self._read_counts[cid]} message(s) on channel id {cid}, which no Channel "
+                f"record defines{where}: they cannot be read"
             )
         problems: list[str] = []
         if self._stats_total is not None:
@@ -541,6 +568,8 @@ class McapReader(Reader):
                 chan_slot[cid] = self._topic_slot[ch.topic]
         slots.clear()
         slots.update({cid: int(chan_slot[cid]) for cid in self._channels})
+        self._known_ids = np.zeros(65536, dtype=np.bool_)
+        self._known_ids[list(self._channels)] = True
         self._arrays = (chan_slot, *self._slot_arrays)
 
     def _setup(self, topics: list[_Topic]) -> None:
