@@ -1,15 +1,18 @@
 """Atomic file and folder output, and deterministic Parquet: the foundation of every writer.
 
-Nothing here knows what it writes. :func:`atomic_file` and :func:`atomic_dir` yield a hidden
-temporary sibling that is renamed onto the target only when the ``with`` block succeeds, so a
-failed or interrupted write never leaves a partial output; :func:`write_table` writes Parquet
-with settings fixed so that equal tables give equal bytes.
+Nothing here knows what it writes. :func:`atomic_file` yields a hidden temporary sibling
+(named with the writer's process id) that is renamed onto the target only when the ``with``
+block succeeds, so a failed or interrupted write never leaves a partial output, and
+:func:`sweep_stale_partials` removes those of killed writers; :func:`write_table` writes
+Parquet with settings fixed so that equal tables give equal bytes. The run folder's own atomic
+swap, which knows which files a run owns, is ``replay.results.atomic_dir``.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -18,9 +21,16 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from replay.errors import OutputError
+from replay.errors import AsreplayError, OutputError
 
-__all__ = ["atomic_dir", "atomic_file", "write_table", "write_text"]
+__all__ = [
+    "atomic_file",
+    "publish_mode",
+    "sweep_stale_partials",
+    "tmp_prefix",
+    "write_table",
+    "write_text",
+]
 
 
 def _umask() -> int:
@@ -29,8 +39,16 @@ def _umask() -> int:
     return mask
 
 
-def _publish_mode(path: Path, directory: bool) -> None:
-    """mkstemp/mkdtemp create private (0600/0700) files; give the result the usual mode."""
+def publish_mode(path: Path, directory: bool) -> None:
+    """mkstemp/mkdtemp create private (0600/0700) files; give the result the usual mode.
+
+    Parameters
+    ----------
+    path : Path
+        The file or folder.
+    directory : bool
+        Whether it is a folder (0777 before the umask, else 0666).
+    """
     os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
 
 
@@ -54,51 +72,73 @@ def write_table(table: pa.Table, path: Path) -> None:
     )
 
 
-@contextlib.contextmanager
-def atomic_dir(target: Path, overwrite: bool = True) -> Iterator[Path]:
-    """Yield a temporary folder beside ``target``; on success it replaces ``target``.
+_PARTIAL = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[^.]+\.(?:partial|old)$")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists but belongs to someone else
+        return True
+    return pid != 0
+
+
+def sweep_stale_partials(target: Path) -> list[Path]:
+    """Remove the temporary siblings of ``target`` left by killed runs (SIGKILL, power loss).
+
+    A temporary name carries its writer's process id (``.<name>.<pid>.<random>.partial``);
+    only those whose process is gone are removed, so a concurrent run is never disturbed.
 
     Parameters
     ----------
     target : Path
-        The folder to create or replace.
-    overwrite : bool
-        Replace an existing ``target`` (else an :class:`OutputError` at the end).
+        The file or folder whose temporaries are swept.
 
-    Raises
-    ------
-    OutputError
-        The parent folder cannot be written, or ``target`` exists and ``overwrite`` is false.
+    Returns
+    -------
+    list of Path
+        What was removed.
     """
     target = Path(target)
     parent = target.parent if str(target.parent) else Path(".")
+    removed: list[Path] = []
     try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=parent))
-    except OSError as exc:
-        raise OutputError(f"cannot write to {parent}: {exc.strerror or exc}") from exc
-    try:
-        yield tmp
-        _publish_mode(tmp, directory=True)
-        if target.exists():
-            if not overwrite:
-                raise OutputError(f"{target} exists (use --overwrite)")
-            old = target.with_name(f".{target.name}.old")
-            if old.exists():
-                shutil.rmtree(old)
-            target.rename(old)
-            tmp.rename(target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        entries = list(parent.iterdir())
+    except OSError:
+        return removed
+    for p in entries:
+        m = _PARTIAL.match(p.name)
+        if not m or m.group("name") != target.name or _pid_alive(int(m.group("pid"))):
+            continue
+        try:
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+        except OSError:
+            continue  # not ours to fight over; the next run tries again
+        removed.append(p)
+    return removed
+
+
+def tmp_prefix(target: Path) -> str:
+    """Prefix of ``target``'s temporaries: hidden, with this process's id (for sweeping).
+
+    Parameters
+    ----------
+    target : Path
+        The file or folder being written.
+    """
+    return f".{target.name}.{os.getpid()}."
 
 
 @contextlib.contextmanager
 def atomic_file(target: Path) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success it is renamed onto ``target``.
+
+    Temporaries of killed earlier writers are swept first (:func:`sweep_stale_partials`).
 
     Parameters
     ----------
@@ -108,20 +148,26 @@ def atomic_file(target: Path) -> Iterator[Path]:
     Raises
     ------
     OutputError
-        The folder cannot be created or written.
+        The folder cannot be created or written, or the disk fills up.
     """
     target = Path(target)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
+        sweep_stale_partials(target)
+        fd, name = tempfile.mkstemp(prefix=tmp_prefix(target), suffix=".partial", dir=target.parent)
         os.close(fd)
     except OSError as exc:
         raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from exc
     tmp = Path(name)
     try:
         yield tmp
-        _publish_mode(tmp, directory=False)
+        publish_mode(tmp, directory=False)
         os.replace(tmp, target)
+    except OSError as exc:  # a full disk, a quota, a vanished folder: exit 4, not a traceback
+        tmp.unlink(missing_ok=True)
+        if isinstance(exc, AsreplayError):
+            raise
+        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -11,13 +11,21 @@ A run folder holds::
     run.json                 versions, full configuration, input hash, timings per stage
 
 :func:`write_run` writes everything into a hidden sibling folder and renames it into place, so a
-failed run never leaves a partial folder; :func:`load_run` reads one back.
+failed run never leaves a partial folder; :func:`load_run` reads one back. The folder's marker
+(``.asreplay-run.json``) lists the files the run wrote: a later run replaces such a folder only
+when it holds nothing else and not its own input (:func:`check_replaceable`), and temporaries
+of killed runs are swept (:func:`sweep_stale_partials`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import fnmatch
 import json
 import math
+import shutil
+import tempfile
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,17 +34,27 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from importers.schema import Session
-from replay.atomic import atomic_dir, atomic_file, write_table
+from replay.atomic import (
+    atomic_file,
+    publish_mode,
+    sweep_stale_partials,
+    tmp_prefix,
+    write_table,
+)
 from replay.config import RunConfig, config_from_mapping
 from replay.errors import ConfigError, InputError, OutputError
 
 __all__ = [
+    "MARKER",
     "RUN_JSON",
     "RunResults",
     "atomic_dir",
     "atomic_file",
+    "check_replaceable",
     "is_run_dir",
     "load_run",
+    "read_run_json",
+    "sweep_stale_partials",
     "write_run",
     "write_table",
 ]
@@ -76,6 +94,147 @@ class RunResults:
     config_note: str | None = None
 
 
+# a run folder is marked as asreplay's own: this file lists every file the run wrote, so that a
+# later run replaces only those (a user's notes or a recording saved inside are never deleted)
+MARKER = ".asreplay-run.json"
+# files a run folder written before the marker existed may hold (relative paths, glob patterns)
+_LEGACY_OWNED = (
+    "session.parquet",
+    "models.parquet",
+    "turns.parquet",
+    RUN_JSON,
+    "schemes/*.parquet",
+)
+
+
+def _relative_files(folder: Path) -> list[str]:
+    return sorted(
+        p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() or p.is_symlink()
+    )
+
+
+def _owned_files(folder: Path) -> set[str] | None:
+    """The files asreplay wrote into ``folder`` (its marker), or None when it has none."""
+    try:
+        listed = json.loads((folder / MARKER).read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not isinstance(listed, list):
+        return None
+    return {str(f) for f in listed} | {MARKER}
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    try:
+        return Path(path).resolve().is_relative_to(Path(folder).resolve())
+    except OSError:
+        return False
+
+
+def check_replaceable(target: Path, inputs: Sequence[Path | str] = (), what: str = "--out") -> None:
+    """Refuse to write a run folder where it would destroy what asreplay did not write.
+
+    ``target`` may be absent, an empty folder, or a run folder holding only files a run wrote
+    (its marker lists them; a run folder from before the marker may hold only the files a run
+    writes). A folder holding anything else, or holding one of ``inputs``, is refused.
+
+    Parameters
+    ----------
+    target : Path
+        The run folder to be written.
+    inputs : sequence of paths
+        The run's inputs, which must not lie inside ``target``.
+    what : str
+        The option naming ``target`` in the messages.
+
+    Raises
+    ------
+    OutputError
+        Naming the files that would be lost.
+    """
+    target = Path(target)
+    for inp in inputs:
+        if inp is not None and _inside(Path(inp), target):
+            raise OutputError(
+                f"{what} {target} holds the input {inp}: writing the run folder there would "
+                "replace its own input; choose another folder"
+            )
+    if not target.exists() and not target.is_symlink():
+        return
+    if not target.is_dir() or target.is_symlink():
+        raise OutputError(f"{what} {target} exists and is not a folder")
+    try:
+        files = _relative_files(target)
+    except OSError as exc:
+        raise OutputError(f"cannot read {what} {target}: {exc.strerror or exc}") from exc
+    if not files:
+        return
+    owned = _owned_files(target)
+    if owned is None and is_run_dir(target):
+        owned = {f for f in files if any(fnmatch.fnmatchcase(f, g) for g in _LEGACY_OWNED)}
+    if owned is None:
+        shown = ", ".join(files[:5]) + (f" and {len(files) - 5} more" if len(files) > 5 else "")
+        raise OutputError(
+            f"{what} {target} exists and is not an asreplay run folder (no {MARKER}; it holds "
+            f"{shown}); refusing to replace it: choose a new or empty folder"
+        )
+    foreign = [f for f in files if f not in owned]
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (
+            f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
+        )
+        raise OutputError(
+            f"{what} {target} is a run folder but also holds files asreplay did not write "
+            f"({shown}); refusing to replace it (they would be deleted): move them out or "
+            "choose another folder"
+        )
+
+
+@contextlib.contextmanager
+def atomic_dir(
+    target: Path, overwrite: bool = True, inputs: Sequence[Path | str] = ()
+) -> Iterator[Path]:
+    """Yield a temporary folder beside ``target``; on success it replaces ``target``.
+
+    The folder replaced must pass :func:`check_replaceable` (checked again at the swap);
+    temporaries of killed earlier runs are swept first.
+
+    Parameters
+    ----------
+    target : Path
+        The run folder to create or replace.
+    overwrite : bool
+        Replace an existing ``target`` (else an :class:`OutputError` at the end).
+    inputs : sequence of paths
+        The run's inputs (see :func:`check_replaceable`).
+    """
+    target = Path(target)
+    parent = target.parent if str(target.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        sweep_stale_partials(target)
+        tmp = Path(tempfile.mkdtemp(prefix=tmp_prefix(target), suffix=".partial", dir=parent))
+    except OSError as exc:
+        raise OutputError(f"cannot write to {parent}: {exc.strerror or exc}") from exc
+    try:
+        yield tmp
+        publish_mode(tmp, directory=True)
+        if target.exists():
+            if not overwrite:
+                raise OutputError(f"{target} exists (use --overwrite)")
+            check_replaceable(target, inputs)
+            old = Path(tempfile.mkdtemp(prefix=tmp_prefix(target), suffix=".old", dir=parent))
+            old.rmdir()
+            target.rename(old)
+            tmp.rename(target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
 def _strict_json(obj: Any) -> Any:
     """``obj`` with every non-finite float (NaN: "not applicable") as None, so run.json is
     JSON every parser reads (``NaN`` is Python's extension, refused by JSON.parse)."""
@@ -88,23 +247,29 @@ def _strict_json(obj: Any) -> Any:
     return obj
 
 
-def write_run(results: RunResults, out_dir: Path) -> Path:
+def write_run(results: RunResults, out_dir: Path, inputs: Sequence[Path | str] = ()) -> Path:
     """Write ``results`` as a run folder at ``out_dir``, atomically.
+
+    An existing ``out_dir`` is replaced only when :func:`check_replaceable` allows it (it holds
+    only files a run wrote, and none of ``inputs``); the new folder's marker lists its files.
 
     Parameters
     ----------
     results : RunResults
         The run (``run_info`` becomes run.json, strict JSON).
     out_dir : Path
-        The run folder; an existing one is replaced only when the write succeeds.
+        The run folder.
+    inputs : sequence of paths
+        The run's input files, which the folder must not hold.
 
     Raises
     ------
     OutputError
-        The folder cannot be written.
+        The folder cannot be written, or replacing it would lose files asreplay did not write.
     """
+    check_replaceable(Path(out_dir), inputs)
     try:
-        with atomic_dir(Path(out_dir)) as tmp:
+        with atomic_dir(Path(out_dir), inputs=inputs) as tmp:
             write_table(results.session.table, tmp / "session.parquet")
             write_table(results.models, tmp / "models.parquet")
             (tmp / "schemes").mkdir()
@@ -121,6 +286,9 @@ def write_run(results: RunResults, out_dir: Path) -> Path:
                     allow_nan=False,
                 )
                 + "\n"
+            )
+            (tmp / MARKER).write_text(
+                json.dumps({"asreplay_run": 1, "files": _relative_files(tmp)}, indent=1) + "\n"
             )
     except OSError as exc:
         if isinstance(exc, OutputError):
@@ -152,19 +320,19 @@ def load_run(run_dir: Path) -> RunResults:
     Raises
     ------
     InputError
-        ``run_dir`` is not a run folder.
+        ``run_dir`` is not a run folder, or one of its files is damaged.
     """
     run_dir = Path(run_dir)
     if not is_run_dir(run_dir):
         raise InputError(
             f"{run_dir} is not an asreplay run folder (no {RUN_JSON} / models.parquet)"
         )
-    session = Session.from_table(pq.read_table(run_dir / "session.parquet"), str(run_dir))
-    models = pq.read_table(run_dir / "models.parquet")
-    schemes = {p.stem: pq.read_table(p) for p in sorted((run_dir / "schemes").glob("*.parquet"))}
+    session = Session.from_table(_read_part(run_dir / "session.parquet"), str(run_dir))
+    models = _read_part(run_dir / "models.parquet")
+    schemes = {p.stem: _read_part(p) for p in sorted((run_dir / "schemes").glob("*.parquet"))}
     turns_path = run_dir / "turns.parquet"
-    turns = pq.read_table(turns_path) if turns_path.exists() else None
-    info = json.loads((run_dir / RUN_JSON).read_text())
+    turns = _read_part(turns_path) if turns_path.exists() else None
+    info = read_run_json(run_dir)
     config, note = _read_config(info)
     return RunResults(
         session=session,
@@ -186,3 +354,32 @@ def _read_config(info: Any) -> tuple[RunConfig, str | None]:
         return config_from_mapping(data, "run.json"), None
     except ConfigError as exc:  # an older or foreign run.json: show it raw, keep going
         return RunConfig(), f"configuration of run.json not readable ({exc})"
+
+
+def _read_part(path: Path) -> pa.Table:
+    try:
+        return pq.read_table(path)
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise InputError(
+            f"{path}: damaged run folder file ({exc}); run the session again into a new folder"
+        ) from None
+
+
+def read_run_json(run_dir: Path) -> dict[str, Any]:
+    """``run.json`` of a run folder as a dict; an unreadable or damaged one is an InputError.
+
+    Parameters
+    ----------
+    run_dir : Path
+        The run folder.
+    """
+    path = Path(run_dir) / RUN_JSON
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(
+            f"{path}: not readable as JSON ({exc}); the run folder is damaged"
+        ) from None
+    if not isinstance(info, dict):
+        raise InputError(f"{path}: not a JSON object; the run folder is damaged")
+    return info

@@ -60,6 +60,7 @@ LAYERS: tuple[tuple[str, str], ...] = (
     ("replay.progress", "foundation"),
     ("replay.palette", "foundation"),
     ("replay.decimate", "foundation"),
+    ("replay.isolation", "foundation"),
     ("importers.units", "foundation"),
     ("reports", "foundation"),  # the package itself (an empty __init__)
     ("importers.schema", "session"),
