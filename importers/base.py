@@ -105,6 +105,10 @@ class Reader(ABC):
     def read(self, names: Sequence[str]) -> dict[str, RawChannel]:
         """Read the named raw channels; unknown names raise :class:`SessionError`."""
 
+    def declared_rates(self) -> dict[str, float]:
+        """Sample rates [Hz] the file itself declares, by raw channel name (none by default)."""
+        return {}
+
     # -- tabular formats --------------------------------------------------------------------
     def set_time(self, column: str | None, unit: str | None = None) -> None:
         """Choose the time column of a tabular file (``None``: detect one by name)."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import threading
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -143,6 +144,7 @@ def load_session(
     recover: bool = False,
     allow_gaps: bool = False,
     max_gap_s: float = 0.05,
+    accept: Sequence[str] = (),
 ) -> Session:
     """Import a session log (MCAP, Parquet/Arrow, CSV, MAT, MDF4) as a canonical session.
 
@@ -162,19 +164,51 @@ def load_session(
     allow_gaps
         Bridge gaps longer than ``max_gap_s`` [s] by interpolation instead of refusing them
         (they are listed in the metadata either way).
+    accept
+        Plausibility checks relaxed by name (:data:`importers.plausibility.CHECKS`), besides
+        those the mapping relaxes; a relaxed failure is a warning in the metadata.
 
     Raises
     ------
     SessionError, MissingChannelError
         Naming the file, the channel and the first bad sample.
+    ImplausibleSessionError
+        The session fails a plausibility check (:func:`importers.plausibility.check_session`).
     """
     path = Path(path)
     reader = open_reader(path, time_source=time_source, recover=recover)
     sha = _BackgroundHash(path)
     try:
-        return _load(path, reader, sha, mapping, rate_hz, time_source, allow_gaps, max_gap_s)
+        from importers.plausibility import validate_names
+
+        accepted = validate_names(accept)
+        session = _load(path, reader, sha, mapping, rate_hz, time_source, allow_gaps, max_gap_s)
+        return _gate(session, accepted, str(path))
     finally:
         sha.cancel()  # a no-op once the hash is done; stops the thread on an error
+
+
+def _gate(session: Session, accept: Sequence[str], where: str) -> Session:
+    """The plausibility gate on a freshly imported session (the mapping's relaxations too)."""
+    from importers.plausibility import check_session, plausibility_warnings
+
+    mapped = tuple((session.metadata.get("mapping") or {}).get("accept") or ())
+    checked = check_session(session, (*accept, *mapped), where)
+    for text in plausibility_warnings(checked.metadata):
+        warnings.warn(f"{where}: {text}", UserWarning, stacklevel=3)
+    return checked
+
+
+def _raw_facts(rc: Any, declared: float | None) -> dict[str, Any]:
+    """Sample count and rates of one raw channel, for the plausibility gate."""
+    out: dict[str, Any] = {"samples": int(rc.t.size)}
+    if rc.t.size > 1:
+        step = float(np.median(np.diff(rc.t[:100_001])))
+        if step > 0:
+            out["measured_rate_hz"] = round(1.0 / step, 6)
+    if declared:
+        out["declared_rate_hz"] = float(declared)
+    return out
 
 
 def _file_time_unit(reader: Reader, column: str | None) -> str | None:
@@ -257,11 +291,23 @@ def _load(
     tracks: list[Track] = []
     channel_info: dict[str, Any] = {}
     prefer_file = m.path.startswith("preset:")
+    declared = reader.declared_rates()
+    raw_facts: dict[str, Any] = {}
     for name, spec in m.channels.items():
         if name not in res.found:
             continue
         names = res.found[name]
         t, values, info = M.apply(spec, raw, names, where, prefer_file_unit=prefer_file)
+        facts = _raw_facts(raw[names[0]], declared.get(names[0]))
+        for key in (
+            "file_unit",
+            "quaternion",
+            "quaternion_norm_range",
+            "quaternion_norm_deviation",
+        ):
+            if key in info:
+                facts[key] = info.pop(key)
+        raw_facts[name] = facts
         integer = name == "lap"
         tracks.append(
             Track(name=name, t=t, values=values, origin=str(info["from"]), integer=integer)
@@ -311,6 +357,8 @@ def _load(
         "time_source": time_source,
         "time_unit": tunit,
         "channels": channel_info,
+        # per channel, what the file holds (samples, rates, stored unit, quaternion norms)
+        "raw": raw_facts,
         "units_found": {c: i.get("unit") for c, i in channel_info.items() if "unit" in i},
         "resampling": out.info,
         "gaps": out.gaps,

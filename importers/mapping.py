@@ -65,7 +65,7 @@ _CHANNEL_KEYS = {
     "remove_gravity",
     "doc",
 }
-_TOP_KEYS = {"name", "description", "formats", "time", "channels"}
+_TOP_KEYS = {"name", "description", "formats", "time", "channels", "accept"}
 
 
 @dataclass(frozen=True)
@@ -112,9 +112,14 @@ class Mapping:
     time_sources: tuple[str, ...] = ()
     time_unit: str | None = None
     path: str = ""
+    #: plausibility checks this mapping relaxes (importers.plausibility.CHECKS)
+    accept: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "path": self.path}
+        out: dict[str, Any] = {"name": self.name, "path": self.path}
+        if self.accept:
+            out["accept"] = list(self.accept)
+        return out
 
 
 @dataclass
@@ -210,7 +215,13 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
     if tunit is not None:
         _mapping_unit(tunit, "time", f"{where}: [time]: ")
     formats = doc.get("formats", [])
+    accept = doc.get("accept", [])
+    if not isinstance(accept, list) or not all(isinstance(a, str) for a in accept):
+        raise ConfigError(f"{where}: accept must be a list of plausibility check names")
+    from importers.plausibility import validate_names
+
     return Mapping(
+        accept=validate_names(accept, f"{where}: accept"),
         name=str(doc.get("name", Path(where).stem)),
         description=str(doc.get("description", "")),
         formats=tuple(formats),
@@ -332,6 +343,18 @@ def gravity_in_body(
     return U.G0 * r
 
 
+def _quaternion_norms(
+    info: dict[str, Any], x: np.ndarray, y: np.ndarray, z: np.ndarray, w: np.ndarray, what: str
+) -> None:
+    """Record the norm range of a quaternion field (the plausibility gate judges it)."""
+    if x.size == 0:
+        return
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    info["quaternion"] = what
+    info["quaternion_norm_range"] = [float(np.min(norm)), float(np.max(norm))]
+    info["quaternion_norm_deviation"] = float(np.max(np.abs(norm - 1.0)))
+
+
 def apply(
     spec: ChannelSpec,
     raw: dict[str, RawChannel],
@@ -353,8 +376,11 @@ def apply(
                 f"sample counts ({first.t.size} and {raw[n].t.size})"
             )
     info: dict[str, Any] = {"from": names if len(names) > 1 else names[0]}
+    if first.unit:
+        info["file_unit"] = first.unit
     if spec.derive:
         x, y, z, w = (raw[n].values for n in names[:4])
+        _quaternion_norms(info, x, y, z, w, names[0].rsplit(".", 1)[0])
         roll, pitch = quaternion_roll_pitch(x, y, z, w)
         values = roll if spec.derive == "quaternion_roll" else pitch
         info.update(unit="rad", derive=spec.derive)
@@ -375,6 +401,7 @@ def apply(
         if spec.remove_gravity:
             axis = spec.field.rsplit(".", 1)[-1]
             q = [raw[n].values for n in names[1:5]]
+            _quaternion_norms(info, *q, names[1].rsplit(".", 1)[0])
             values = values - gravity_in_body(q[0], q[1], q[2], q[3], axis)
             info["remove_gravity"] = spec.remove_gravity
     if spec.scale != 1.0:

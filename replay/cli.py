@@ -100,6 +100,18 @@ AllowGapsOpt = Annotated[
     ),
 ]
 
+AcceptOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--accept",
+        help=(
+            "Relax a plausibility check by name (repeat; its failure becomes a warning): "
+            "gravity, acceleration_range, angle_range, angular_rate_range, unit_mismatch, "
+            "quaternion_norm, too_short, declared_rate (\\[session] accept = [...])."
+        ),
+    ),
+]
+
 
 def _err(message: str) -> None:
     typer.echo(f"asreplay: error: {message}", err=True)
@@ -145,21 +157,29 @@ def _schemes(value: str | None) -> list[str] | None:
     return resolve_scheme_ids([s.strip() for s in value.split(",") if s.strip()])
 
 
-def _config(path: Path | None, *, recover: bool = False, allow_gaps: bool = False) -> Any:
-    """The configuration of ``--config`` (None: defaults), with ``--recover``/``--allow-gaps``
-    set in its ``[session]`` table (so they count in the configuration hash and run.json)."""
+def _config(
+    path: Path | None,
+    *,
+    recover: bool = False,
+    allow_gaps: bool = False,
+    accept: list[str] | None = None,
+) -> Any:
+    """The configuration of ``--config`` (None: defaults), with ``--recover``/``--allow-gaps``/
+    ``--accept`` set in its ``[session]`` table (so they count in the configuration hash and
+    run.json)."""
     import dataclasses
 
     from replay.config import RunConfig, load_config
 
     cfg = load_config(path) if path else None
-    if not (recover or allow_gaps):
+    if not (recover or allow_gaps or accept):
         return cfg
     base = cfg if cfg is not None else RunConfig()
     session = dataclasses.replace(
         base.session,
         recover=base.session.recover or recover,
         allow_gaps=base.session.allow_gaps or allow_gaps,
+        accept=tuple(dict.fromkeys([*base.session.accept, *(accept or [])])),
     )
     return dataclasses.replace(base, session=session)
 
@@ -206,6 +226,7 @@ def replay_cmd(
     mapping: MappingOpt = None,
     recover: RecoverOpt = False,
     allow_gaps: AllowGapsOpt = False,
+    accept: AcceptOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Run every scheme on SESSION and show it in Rerun (the default command).
@@ -234,7 +255,7 @@ def replay_cmd(
     replay_session(
         session,
         out_dir=out,
-        config=_config(config, recover=recover, allow_gaps=allow_gaps),
+        config=_config(config, recover=recover, allow_gaps=allow_gaps, accept=accept),
         schemes=ids,
         mapping=mapping,
         open_rerun=open_rerun,
@@ -279,6 +300,7 @@ def run_cmd(
     mapping: MappingOpt = None,
     recover: RecoverOpt = False,
     allow_gaps: AllowGapsOpt = False,
+    accept: AcceptOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Run the models and every control scheme over SESSION; write Parquet results to OUT.
@@ -293,7 +315,7 @@ def run_cmd(
     results = run_session(
         session,
         out,
-        config=_config(config, recover=recover, allow_gaps=allow_gaps),
+        config=_config(config, recover=recover, allow_gaps=allow_gaps, accept=accept),
         schemes=_schemes(schemes),
         mapping=mapping,
         progress=ui,
@@ -341,6 +363,7 @@ def import_cmd(
     allow_gaps: Annotated[
         bool, typer.Option(help="Bridge gaps by interpolation (they are recorded in the metadata).")
     ] = False,
+    accept: AcceptOpt = None,
 ) -> None:
     """Import a log into the canonical session table (Parquet, SI units, one clock).
 
@@ -362,6 +385,7 @@ def import_cmd(
         time_source=time_source,
         recover=recover,
         allow_gaps=allow_gaps,
+        accept=accept or (),
     )
     typer.echo(f"wrote {path}")
 
@@ -452,6 +476,7 @@ def compare_cmd(
             help="Configuration per source (repeat), e.g. one session under two configurations.",
         ),
     ] = None,
+    accept: AcceptOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Compare sessions (or one session under several configurations) turn by turn.
@@ -464,7 +489,7 @@ def compare_cmd(
     """
     from replay.commands import compare_report
 
-    path = compare_report(sources, output, configs=config or [], ui=_ui(quiet))
+    path = compare_report(sources, output, configs=config or [], accept=accept or (), ui=_ui(quiet))
     typer.echo(f"wrote {path}")
 
 
@@ -485,6 +510,7 @@ def nightly_cmd(
     jobs: Annotated[
         int | None, typer.Option("--jobs", "-j", help="Parallel sessions (default: cores).")
     ] = None,
+    accept: AcceptOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Process every new session of a folder; flag regressions against past nights.
@@ -498,7 +524,12 @@ def nightly_cmd(
     from reports.nightly import run_nightly
 
     outcome = run_nightly(
-        sessions_dir, out, history=history, config=_config(config), jobs=jobs, progress=_ui(quiet)
+        sessions_dir,
+        out,
+        history=history,
+        config=_config(config, accept=accept),
+        jobs=jobs,
+        progress=_ui(quiet),
     )
     typer.echo(outcome.render())
     raise typer.Exit(outcome.exit_code)

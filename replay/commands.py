@@ -201,12 +201,18 @@ def session_report(
 
 
 def compare_report(
-    sources: Sequence[Path], output: Path, *, configs: Sequence[Path] = (), ui: Any = None
+    sources: Sequence[Path],
+    output: Path,
+    *,
+    configs: Sequence[Path] = (),
+    accept: Sequence[str] = (),
+    ui: Any = None,
 ) -> Path:
     """``asreplay compare``: two or more runs side by side, turn by turn.
 
     ``configs`` is empty (every source as it is), one file (applied to every session log), or
-    one per source (e.g. the same session under two configurations).
+    one per source (e.g. the same session under two configurations). ``accept`` relaxes
+    plausibility checks on the session logs imported (run folders were checked when run).
     """
     from reports.html import write_compare_report
 
@@ -226,6 +232,8 @@ def compare_report(
     runs, labels = [], []
     for source, cfg_path in zip(sources, paths, strict=True):
         cfg = load_config(cfg_path) if cfg_path is not None else None
+        if accept and not is_run_dir(Path(source)):
+            cfg = with_accept(cfg, accept)
         runs.append(results_for(Path(source), config=cfg, ui=ui))
         name = Path(source).name.removesuffix(".asreplay")
         labels.append(f"{name} [{cfg_path.name}]" if cfg_path is not None else name)
@@ -248,8 +256,10 @@ def import_to_parquet(
     time_source: str = "log_time",
     recover: bool = False,
     allow_gaps: bool = False,
+    accept: Sequence[str] = (),
 ) -> Path:
-    """``asreplay import``: a log to the canonical Parquet table (atomic)."""
+    """``asreplay import``: a log to the canonical Parquet table (atomic), after the
+    plausibility gate (a refused session writes nothing)."""
     from importers import load_session, write_session_parquet
 
     refuse_overwriting_inputs(out, [session], "--out")
@@ -260,9 +270,19 @@ def import_to_parquet(
         time_source=time_source,
         recover=recover,
         allow_gaps=allow_gaps,
+        accept=accept,
     )
     write_session_parquet(loaded, out)
     return Path(out)
+
+
+def with_accept(config: RunConfig | None, accept: Sequence[str]) -> RunConfig:
+    """``config`` (None: defaults) with plausibility checks ``accept`` relaxed in ``[session]``."""
+    import dataclasses
+
+    base = config if config is not None else RunConfig()
+    names = tuple(dict.fromkeys([*base.session.accept, *accept]))
+    return dataclasses.replace(base, session=dataclasses.replace(base.session, accept=names))
 
 
 def _info(ui: Any, message: str) -> None:

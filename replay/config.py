@@ -79,6 +79,19 @@ class SessionConfig(Validated):
     allow_gaps: bool = param(False, "", "bridge gaps by interpolation (recorded in the metadata)")
     max_gap_s: float = param(0.05, "s", "longest gap accepted without allow_gaps", gt=0)
     recover: bool = param(False, "", "recover what is readable from a damaged file")
+    accept: tuple[str, ...] = param(
+        (),
+        "",
+        "plausibility checks relaxed by name (a failure becomes a warning): gravity, "
+        "acceleration_range, angle_range, angular_rate_range, unit_mismatch, quaternion_norm, "
+        "too_short, declared_rate; none by default",
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        from importers.plausibility import validate_names
+
+        validate_names(self.accept, "[session].accept")
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,11 @@ class MissingChannelError(SessionError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
+class ImplausibleSessionError(SessionError):
+    """A session imported cleanly but fails a physical plausibility check
+    (:mod:`importers.plausibility`): gravity left in, impossible magnitudes, contradicting units."""
+
+
 class OutputError(AsreplayError, OSError):
     """An output cannot be written (permissions, disk full, existing file)."""
 

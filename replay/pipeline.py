@@ -350,6 +350,7 @@ def _import(session_path: Path, config: RunConfig, mapping: str | None) -> Sessi
         recover=s.recover,
         allow_gaps=s.allow_gaps,
         max_gap_s=s.max_gap_s,
+        accept=s.accept,
     )
 
 

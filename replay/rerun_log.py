@@ -989,6 +989,18 @@ def build_blueprint(plan_or_results: Any, seat_scheme: str | None = None) -> rrb
 # the about document
 
 
+def _plausibility_lines(meta: dict[str, Any]) -> list[str]:
+    """The plausibility gate's warnings (relaxed or borderline checks) for the About page."""
+    from importers.plausibility import plausibility_warnings
+
+    texts = plausibility_warnings(meta)
+    if not texts:
+        return []
+    return ["- **Plausibility warnings** (the numbers may not be physical):"] + [
+        f"    - {t}" for t in texts
+    ]
+
+
 def _about(plan: _Plan, track_top: float | None, n_turns: int) -> str:
     res = plan.results
     meta = res.session.metadata or {}
@@ -1005,6 +1017,7 @@ def _about(plan: _Plan, track_top: float | None, n_turns: int) -> str:
             "(platform motion, cueing trunk, platform-only baseline) is asreplay's built-in "
             "classical washout, not what the simulator did."
         )
+    lines += _plausibility_lines(meta)
     if plan.bucket > 1:
         lines.append(
             f"- **Decimated**: longer than {_minutes(plan.max_full_rate_s)}, so every series keeps "

@@ -95,6 +95,19 @@ class TerminalUI:
         for row in rows:
             table.add_row(*(escape(_fmt(v)) for v in row.values()))
         self.out.print(table)
+        self.plausibility(results)
+
+    def plausibility(self, results: Any) -> None:
+        """The plausibility gate's warnings under the summary: the numbers above rest on them."""
+        from importers.plausibility import plausibility_warnings
+
+        texts = plausibility_warnings(results.session.metadata or {})
+        if texts:
+            self.out.print(
+                "[bold yellow]plausibility warnings[/bold yellow] (relaxed or borderline):"
+            )
+            for text in texts:
+                self.out.print(f"  - {escape(text)}")
 
 
 def _fmt(value: Any) -> str:

@@ -295,6 +295,7 @@ def _run_one(
                 recover=s.recover,
                 allow_gaps=s.allow_gaps,
                 max_gap_s=s.max_gap_s,
+                accept=s.accept,
             )
         results = run_results(session, config)
         track = track_key(session)
