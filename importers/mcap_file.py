@@ -17,6 +17,7 @@ for foxglove schemas).
 from __future__ import annotations
 
 import json
+import math
 import re
 import struct
 import warnings
@@ -58,6 +59,7 @@ class _Channel:
     schema_id: int
     topic: str
     message_encoding: str
+    metadata: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -91,7 +93,24 @@ def _parse_channel(body: bytes) -> _Channel:
     cid, sid = struct.unpack_from("<HH", body, 0)
     topic, pos = _string(body, 4)
     enc, pos = _string(body, pos)
-    return _Channel(cid, sid, topic, enc)
+    return _Channel(cid, sid, topic, enc, _channel_metadata(body, pos))
+
+
+def _channel_metadata(body: bytes, pos: int) -> dict[str, str]:
+    """The channel record's metadata map (``rate_hz`` and the like); empty when absent or
+    malformed (it is informative only)."""
+    out: dict[str, str] = {}
+    try:
+        (n,) = struct.unpack_from("<I", body, pos)
+        pos += 4
+        end = min(pos + n, len(body))
+        while pos < end:
+            key, pos = _string(body, pos)
+            value, pos = _string(body, pos)
+            out[key] = value
+    except struct.error:
+        pass
+    return out
 
 
 def tokens(path: str) -> list[str | int]:
@@ -490,6 +509,21 @@ class McapReader(Reader):
                     break
         self._decoders[ch.id] = dec
         return dec
+
+    def declared_rates(self) -> dict[str, float]:
+        """Rates recorders declare in the channel metadata (``rate_hz``, ``frequency``) [Hz],
+        for every raw channel of the topic."""
+        by_topic: dict[str, float] = {}
+        for ch in self._channels.values():
+            for key in ("rate_hz", "frequency", "rate"):
+                try:
+                    rate = float(ch.metadata.get(key, ""))
+                except ValueError:
+                    continue
+                if rate > 0 and math.isfinite(rate):
+                    by_topic.setdefault(ch.topic, rate)
+                    break
+        return {c.name: by_topic[c.source] for c in self.channels() if c.source in by_topic}
 
     def channels(self) -> list[ChannelInfo]:
         if self._listing is not None:

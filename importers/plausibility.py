@@ -33,11 +33,12 @@ G0 = U.G0
 SUSTAINED_S = 0.2
 
 # -- limits (refuse, warn) ------------------------------------------------------------------
-#: ||mean acceleration|| of a world over the session [m/s^2]: a vehicle stays on the road and
-#: a platform in its workspace, so the mean vertical acceleration is ~0 and the mean
-#: horizontal one is the speed change over the duration (a hard launch to 100 km/h in 10 s is
-#: 0.28 g); one g there is gravity left in the "gravity excluded" acceleration
-GRAVITY_LIMIT = (0.5 * G0, 0.3 * G0)
+#: |session-mean acceleration| [m/s^2] over the axes where a mean of one g is impossible: a
+#: vehicle stays on the road, so its mean vertical acceleration is ~0 (the longitudinal and
+#: lateral means are left out: hard braking for a short session and sustained cornering are
+#: real); a platform stays in its workspace, so all three of its means are ~0 (the norm of
+#: the three is judged). One g there is gravity left in the "gravity excluded" acceleration.
+GRAVITY_LIMIT = (0.5 * G0, 0.2 * G0)
 #: sustained |a| per axis [m/s^2]: racing cars brake and corner at up to ~6 g (F1), road cars
 #: at ~1.5 g; motion platforms for driving simulators reach 1-2 g
 ACCEL_LIMIT = {"chassis": (6.0 * G0, 4.0 * G0), "cueing": (3.0 * G0, 2.0 * G0)}
@@ -78,11 +79,11 @@ CHECKS: dict[str, Check] = {
     for c in (
         Check(
             "gravity",
-            "norm of the session-mean acceleration of each world (and mean az)",
+            "|mean chassis_az|; norm of the mean (cueing_ax, cueing_ay, cueing_az)",
             f"refused above {GRAVITY_LIMIT[0] / G0:g} g, warned above {GRAVITY_LIMIT[1] / G0:g} g",
-            "a car stays on the road and a platform in its workspace: their mean acceleration "
-            "is the speed change over the duration, never one g. One g there is gravity left "
-            "in an acceleration the schema says excludes it (an accelerometer's specific force)",
+            "a car stays on the road (mean vertical acceleration ~0) and a platform in its "
+            "workspace (every mean ~0); one g there is gravity left in an acceleration the "
+            "schema says excludes it (an accelerometer's specific force)",
             'looks like gravity is included: add remove_gravity = "orientation" (quaternion '
             "field) to the mapping's acceleration channels, or offset = -9.80665 on the axis "
             "that holds it",
@@ -224,7 +225,7 @@ def _level(value: float, limits: tuple[float, float]) -> Literal["refuse", "warn
 
 def _gravity(session: Session, out: list[Finding]) -> None:
     for w in WORLDS:
-        names = [f"{w}_a{c}" for c in "xyz"]
+        names = [f"{w}_a{c}" for c in ("z" if w == "chassis" else "xyz")]
         if not all(session.has(n) for n in names):
             continue
         means = [float(np.mean(session.column(n))) for n in names]
@@ -236,7 +237,7 @@ def _gravity(session: Session, out: list[Finding]) -> None:
                 Finding(
                     "gravity",
                     ", ".join(names),
-                    "norm of the mean acceleration",
+                    "|mean|" if len(names) == 1 else "norm of the mean acceleration",
                     norm,
                     GRAVITY_LIMIT[0 if lvl == "refuse" else 1],
                     "m/s^2",

@@ -61,6 +61,9 @@ UNITS: dict[str, tuple[str, float]] = {
     "µs": ("time", 1e-6),
     "ns": ("time", 1e-9),
     "min": ("time", 60.0),
+    "h": ("time", 3600.0),
+    "hour": ("time", 3600.0),
+    "hours": ("time", 3600.0),
     # dimensionless (lap counters, flags)
     "1": ("dimensionless", 1.0),
     "-": ("dimensionless", 1.0),

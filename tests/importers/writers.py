@@ -97,11 +97,13 @@ def write_demo_mcap(
     chunk_size: int = 256 * 1024,
     mutate=None,
     chunked: bool = True,
+    channel_metadata: dict[str, dict[str, str]] | None = None,
 ) -> Path:
     """An MCAP in the demo layout of docs/ARCHITECTURE.md written with the ``mcap`` Writer.
 
     ``header_offset_ns`` shifts header stamps against log_time (to tell the two apart);
-    ``mutate(topic, i, msg) -> msg | None`` edits or drops messages (bad-input tests).
+    ``mutate(topic, i, msg) -> msg | None`` edits or drops messages (bad-input tests);
+    ``channel_metadata`` gives a topic's channel record its metadata map (``rate_hz``).
     """
     from mcap.writer import CompressionType, Writer
 
@@ -118,7 +120,12 @@ def write_demo_mcap(
             if topic == "/platform/state" and not platform:
                 continue
             sid = w.register_schema(name=name, encoding="jsonschema", data=b'{"type":"object"}')
-            ids[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+            ids[topic] = w.register_channel(
+                topic=topic,
+                message_encoding="json",
+                schema_id=sid,
+                metadata=(channel_metadata or {}).get(topic, {}),
+            )
         events = []
         for topic, rate in (
             ("/vehicle/state", VEHICLE_HZ),
