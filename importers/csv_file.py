@@ -4,8 +4,12 @@
   data rows into the same number of fields);
 * decimal commas are recognised when the delimiter is not a comma and numbers look like
   ``1,25``;
-* ``#`` comment lines before the header are skipped; a units row under the header
-  (``[s]; [g]; deg``) is read as the channel units;
+* ``#`` comment lines before the header are skipped, except a last one that is the header
+  itself (EuRoC/TUM-VI ``#timestamp [ns],...``); a units row under the header
+  (``[s]; [g]; deg``) is read as the channel units, and so are units in brackets in the
+  header (``a_RS_S_x [m s^-2]``);
+* integer epoch stamps are read exactly (relative to the first), and integers of 1e17 and
+  more without a unit are nanoseconds;
 * duplicated column names are kept, the second as ``name#2`` (with a warning).
 """
 
@@ -28,6 +32,42 @@ _NUM = re.compile(r"^\s*[-+]?(\d+([.,]\d*)?|[.,]\d+)([eE][-+]?\d+)?\s*$")
 
 def _is_number(text: str) -> bool:
     return bool(_NUM.match(text)) or text.strip().lower() in ("nan", "inf", "-inf")
+
+
+_BRACKET = re.compile(r"^(?P<name>.*?)\s*\[(?P<unit>[^\[\]]*)\]\s*$")
+
+
+def _split_fields(line: str) -> list[str]:
+    for delim in (",", ";", "\t", "|"):
+        if delim in line:
+            return line.split(delim)
+    return [line]
+
+
+def _commented_header(comments: list[str], body: list[str]) -> str | None:
+    """The header of a file whose header line is a ``#`` comment (EuRoC, TUM-VI): the last
+    comment line before the data when the data starts with numbers and has as many fields."""
+    if not comments or not body:
+        return None
+    last = comments[-1].lstrip()
+    if not last.startswith("#"):
+        return None
+    first = _split_fields(body[0])
+    if not all(_is_number(x) for x in first):
+        return None
+    text = last[1:].strip()
+    return text if len(_split_fields(text)) == len(first) else None
+
+
+def _bracketed_units(header: list[str]) -> tuple[list[str], list[str] | None]:
+    """``a_RS_S_x [m s^-2]`` -> name ``a_RS_S_x``, unit ``m s^-2`` (EuRoC/TUM-VI/Kalibr);
+    a header without brackets is returned as is (no units)."""
+    hits = [_BRACKET.match(h) for h in header]
+    if not any(hits):
+        return header, None
+    names = [m.group("name").strip() if m else h for h, m in zip(header, hits, strict=True)]
+    units = [m.group("unit").strip() if m else "" for m in hits]
+    return names, units
 
 
 class CsvReader(Reader):
@@ -54,6 +94,10 @@ class CsvReader(Reader):
         ):
             skip += 1
         body = lines[skip:]
+        header_line = _commented_header(lines[:skip], body)
+        if header_line is not None:  # EuRoC / TUM-VI: "#timestamp [ns],w_RS_S_x [rad s^-1],..."
+            body = [header_line, *body]
+            skip -= 1
         if len(body) < 2:
             raise SessionError(f"{self.path}: no data rows under the header (is the file empty?)")
         best = None
@@ -72,6 +116,7 @@ class CsvReader(Reader):
         header = [h.strip() for h in rows[0]]
         units = None
         data_start = 1
+        header, units = _bracketed_units(header)
         if (
             len(rows) > 2
             and not all(_is_number(x) for x in rows[1])
@@ -79,6 +124,7 @@ class CsvReader(Reader):
         ):
             units = [u.strip().strip("[]()").strip() for u in rows[1]]
             data_start = 2
+            header = [h.strip() for h in rows[0]]  # a units row wins over bracketed names
         sample = [x for r in rows[data_start:] for x in r]
         decimal = "."
         if best != "," and any(re.match(r"^\s*[-+]?\d*,\d+", x) for x in sample):
@@ -134,14 +180,32 @@ class CsvReader(Reader):
                 if not bad.size:
                     col = conv
             arr = col.to_numpy()
+            cols.units[name] = (units[i] or None) if units and i < len(units) else None
             if arr.dtype == object:
                 cols.arrays[name] = arr
+            elif np.issubdtype(arr.dtype, np.integer):
+                cols.arrays[name] = self._integer_column(name, arr, cols)
             else:
                 cols.arrays[name] = np.asarray(arr, dtype=np.float64)
-            cols.units[name] = (units[i] or None) if units and i < len(units) else None
         self.info.update(delimiter=delim, decimal=decimal, units_row=units is not None)
         self._cols = cols
         return cols
+
+    def _integer_column(self, name: str, arr: np.ndarray, cols: _Columns) -> np.ndarray:
+        """An integer column as float64, exactly: epoch stamps (beyond 2^53) are taken relative
+        to their first value, and integers of 1e17 and more with no unit are nanoseconds since
+        the epoch (EuRoC, TUM-VI, Kalibr, ROS exports), said in a warning."""
+        if arr.size == 0 or int(np.max(np.abs(arr))) < 2**53:
+            return np.asarray(arr, dtype=np.float64)
+        first = int(arr[0])
+        self.info.setdefault("integer_offsets", {})[name] = first
+        if cols.units.get(name) is None and abs(first) >= 10**17:
+            cols.units[name] = "ns"
+            self.warnings.append(
+                f"column {name!r}: integers of {first:.3e} read as nanoseconds since the epoch "
+                "(say unit = ... in the mapping's [time] table otherwise)"
+            )
+        return np.asarray(arr - first, dtype=np.float64)
 
     def channels(self) -> list[ChannelInfo]:
         return tabular_channels(self._columns())

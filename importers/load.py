@@ -211,6 +211,36 @@ def _raw_facts(rc: Any, declared: float | None) -> dict[str, Any]:
     return out
 
 
+def _constant(spec: M.ChannelSpec, where: str) -> tuple[float, dict[str, Any]]:
+    """A stated constant in SI, and its channel metadata."""
+    assert spec.constant is not None
+    unit = spec.unit or M.CANONICAL_UNITS.get(spec.name, "1")
+    value = spec.constant * U.factor(unit, spec.dimension or None, where=f"{where}: {spec.name}: ")
+    value = value * spec.scale * spec.sign + spec.offset
+    return value, {"from": "constant", "constant": value, "unit": unit, "measured": False}
+
+
+def _not_measured(m: M.Mapping, channel_info: dict[str, Any]) -> dict[str, str]:
+    """Channels the mapping fills in without measuring them, each with a sentence saying so."""
+    out = {}
+    for name, spec in m.channels.items():
+        if name not in channel_info or spec.measured:
+            continue
+        info = channel_info[name]
+        info["measured"] = False
+        if spec.constant is not None:
+            out[name] = (
+                f"{name} is not measured: the mapping states a constant "
+                f"{info['constant']:g} {M.CANONICAL_UNITS.get(name, '')}"
+            )
+        else:
+            out[name] = (
+                f"{name} is not measured: integrated from its rate {info['from']} "
+                "(starts at the mapping's offset; gyro bias makes it drift)"
+            )
+    return out
+
+
 def _file_time_unit(reader: Reader, column: str | None) -> str | None:
     """The unit the file stores for its time column, when it is a known time unit."""
     if not reader.tabular or column is None:
@@ -293,8 +323,12 @@ def _load(
     prefer_file = m.path.startswith("preset:")
     declared = reader.declared_rates()
     raw_facts: dict[str, Any] = {}
+    constants: dict[str, float] = {}
     for name, spec in m.channels.items():
         if name not in res.found:
+            continue
+        if spec.constant is not None:
+            constants[name], channel_info[name] = _constant(spec, where)
             continue
         names = res.found[name]
         t, values, info = M.apply(spec, raw, names, where, prefer_file_unit=prefer_file)
@@ -317,6 +351,13 @@ def _load(
     out = resample(tracks, rate_hz, max_gap_s=max_gap_s, allow_gaps=allow_gaps, where=where)
     del tracks
     cols = out.columns
+    for name, value in constants.items():
+        cols[name] = np.full(out.t.size, value)
+    not_measured = _not_measured(m, channel_info)
+    for text in not_measured.values():
+        note = f"{path}: {text}"
+        warnings.warn(note, UserWarning, stacklevel=2)
+        reader.warnings.append(note)
     if simulate:
         from importers.synth.washout import simulate_platform
 
@@ -363,6 +404,7 @@ def _load(
         "resampling": out.info,
         "gaps": out.gaps,
         "platform_simulated": simulate,
+        "not_measured": sorted(not_measured),
         "reader": reader.info,
         "warnings": warn_texts,
     }
@@ -440,6 +482,42 @@ class Inspection:
         return "\n".join(lines)
 
 
+def _tabular_timing(reader: Reader, res: M.Resolved | None) -> tuple[float, float | None]:
+    """Duration [s] and rate [Hz] of a tabular file's time column: the mapping's column and
+    unit when it names them, else the detected column in the unit the file stores (else s).
+    A backward step is reported (in :attr:`Reader.warnings`), not shown as a negative span."""
+    column = res.time_column if res is not None else None
+    reader.set_time(column)
+    assert reader.time_column is not None
+    t = reader.read([reader.time_column])[reader.time_column].t
+    # the import's rule: a unit stored in the file wins over a preset's default
+    unit = res.mapping.time_unit if res is not None else None
+    file_unit = _file_time_unit(reader, reader.time_column)
+    if file_unit and (unit is None or res is None or res.mapping.path.startswith("preset:")):
+        unit = file_unit
+    t = t * U.factor(unit or "s", "time", where=f"{reader.path}: time column: ")
+    if t.size < 2:
+        return 0.0, None
+    dt = np.diff(t)
+    back = np.flatnonzero(dt < 0)
+    dup = np.flatnonzero(dt == 0)
+    if back.size:
+        i = int(back[0]) + 1
+        reader.warnings.append(
+            f"time column {reader.time_column!r} steps backward {back.size} time(s), first at "
+            f"row {i} ({t[i - 1]:.6f} -> {t[i]:.6f} s, {dt[i - 1]:.6f} s); the import refuses "
+            "it unless the mapping's [time] table says how to resolve it"
+        )
+    if dup.size:
+        reader.warnings.append(
+            f"time column {reader.time_column!r} repeats a stamp {dup.size} time(s), first at "
+            f"row {int(dup[0]) + 1}"
+        )
+    duration = float(np.max(t) - np.min(t))
+    rate = 1.0 / float(np.median(dt[dt > 0])) if np.any(dt > 0) else None
+    return duration, rate
+
+
 def inspect_session(path: Path | str, mapping: M.Mapping | str | Path | None = None) -> Inspection:
     """List a log's channels and how a mapping (given or auto-detected) would use them."""
     path = Path(path)
@@ -448,13 +526,15 @@ def inspect_session(path: Path | str, mapping: M.Mapping | str | Path | None = N
         reader = open_reader(path, recover=True)
         listing = reader.channels()
         duration: float | None = None
+        try:
+            res: M.Resolved | None
+            res, _ = choose_mapping(reader, mapping)
+        except MissingChannelError as exc:
+            res = None
+            reader.warnings.append(str(exc))
         if reader.tabular:
             try:
-                reader.set_time(None)
-                assert reader.time_column is not None
-                t = reader.read([reader.time_column])[reader.time_column].t
-                duration = float(t[-1] - t[0]) if t.size else 0.0
-                rate = (t.size - 1) / duration if duration else None
+                duration, rate = _tabular_timing(reader, res)
                 listing = [ChannelInfo(**{**c.__dict__, "rate_hz": rate}) for c in listing]
             except SessionError as exc:
                 reader.warnings.append(str(exc))
@@ -463,12 +543,6 @@ def inspect_session(path: Path | str, mapping: M.Mapping | str | Path | None = N
             duration = (
                 max(s[1] for s in spans.values()) - min(s[0] for s in spans.values())
             ) * 1e-9
-        try:
-            res: M.Resolved | None
-            res, _ = choose_mapping(reader, mapping)
-        except MissingChannelError as exc:
-            res = None
-            reader.warnings.append(str(exc))
     assert res is None or isinstance(res, M.Resolved)
     notes = list(dict.fromkeys([*reader.warnings, *(str(w.message) for w in caught)]))
     return Inspection(

@@ -52,7 +52,7 @@ from importers.schema import UNITS as CANONICAL_UNITS
 from replay.errors import ConfigError, SessionError
 
 PRESET_DIR = Path(__file__).parent / "presets"
-DERIVATIONS = ("quaternion_roll", "quaternion_pitch")
+DERIVATIONS = ("quaternion_roll", "quaternion_pitch", "integrate")
 _CHANNEL_KEYS = {
     "source",
     "field",
@@ -63,8 +63,10 @@ _CHANNEL_KEYS = {
     "optional",
     "derive",
     "remove_gravity",
+    "constant",
     "doc",
 }
+_INTEGRABLE = ("chassis_roll", "chassis_pitch", "cueing_roll", "cueing_pitch")
 _TOP_KEYS = {"name", "description", "formats", "time", "channels", "accept"}
 
 
@@ -82,6 +84,13 @@ class ChannelSpec:
     optional: bool = False
     derive: str | None = None
     remove_gravity: str | None = None
+    #: a stated value [the mapping's unit, else SI] for a channel the log does not measure
+    constant: float | None = None
+
+    @property
+    def measured(self) -> bool:
+        """False for fallbacks: a stated constant, or an angle integrated from its rate."""
+        return self.constant is None and self.derive != "integrate"
 
     @property
     def dimension(self) -> str:
@@ -93,7 +102,8 @@ class ChannelSpec:
         out = []
         for src in self.sources:
             base = f"{src}.{self.field}" if self.field else src
-            names = [f"{base}.{c}" for c in "xyzw"] if self.derive else [base]
+            quaternion = self.derive in ("quaternion_roll", "quaternion_pitch")
+            names = [f"{base}.{c}" for c in "xyzw"] if quaternion else [base]
             if self.remove_gravity:
                 q = f"{src}.{self.remove_gravity}"
                 names += [f"{q}.{c}" for c in "xyzw"]
@@ -172,8 +182,12 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
             if key not in _CHANNEL_KEYS:
                 raise ConfigError(f"{w}: unknown key {key!r}{_suggest(key, sorted(_CHANNEL_KEYS))}")
         src = table.get("source")
-        if isinstance(src, str):
-            sources: tuple[str, ...] = (src,)
+        if src is None and "constant" in table:
+            src = []
+        if isinstance(src, list) and not src and "constant" in table:
+            sources: tuple[str, ...] = ()
+        elif isinstance(src, str):
+            sources = (src,)
         elif isinstance(src, list) and src and all(isinstance(s, str) for s in src):
             sources = tuple(src)
         else:
@@ -185,6 +199,13 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
         if sign not in (1, -1):
             raise ConfigError(f"{w}: sign must be 1 or -1, not {sign!r}")
         unit = table.get("unit")
+        constant = table.get("constant")
+        if constant is not None and (
+            isinstance(constant, bool)
+            or not isinstance(constant, int | float)
+            or not math.isfinite(constant)
+        ):
+            raise ConfigError(f"{w}: constant must be a finite number, not {constant!r}")
         spec = ChannelSpec(
             name=name,
             sources=sources,
@@ -196,14 +217,22 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
             optional=bool(table.get("optional", False)),
             derive=derive,
             remove_gravity=table.get("remove_gravity"),
+            constant=None if constant is None else float(constant),
         )
         if not math.isfinite(spec.scale) or spec.scale == 0:
             raise ConfigError(f"{w}: scale must be finite and non-zero, not {spec.scale!r}")
-        if spec.derive and spec.unit is not None:
+        if spec.derive and spec.derive != "integrate" and spec.unit is not None:
             raise ConfigError(f"{w}: a derived angle has no unit (it is computed in rad)")
+        if spec.derive == "integrate" and name not in _INTEGRABLE:
+            raise ConfigError(
+                f"{w}: derive = 'integrate' makes an angle from its rate; only "
+                f"for {', '.join(_INTEGRABLE)}"
+            )
         if spec.remove_gravity and spec.field.rsplit(".", 1)[-1] not in ("x", "y", "z"):
             raise ConfigError(f"{w}: remove_gravity needs a field ending in .x, .y or .z")
-        if spec.unit is not None:
+        if spec.unit is not None and spec.derive == "integrate":
+            _mapping_unit(spec.unit, "angular_velocity", f"{w}: ")
+        elif spec.unit is not None:
             # refuse unknown units and wrong dimensions when the mapping is read: a mistake
             # in the mapping file is a configuration error (exit 2), not a bad log (exit 3)
             _mapping_unit(spec.unit, spec.dimension or None, f"{w}: ")
@@ -290,6 +319,9 @@ def resolve(mapping: Mapping, channels: Sequence[ChannelInfo], tabular: bool) ->
         lenient.setdefault(normalize_name(c.name), []).append(c.name)
     res = Resolved(mapping=mapping)
     for name, spec in mapping.channels.items():
+        if spec.constant is not None:
+            res.found[name] = []
+            continue
         options = spec.candidates()
         for wanted in options:
             got = [_lookup(w, exact, lenient) for w in wanted]
@@ -343,6 +375,21 @@ def gravity_in_body(
     return U.G0 * r
 
 
+def _integrate(
+    spec: ChannelSpec, rate: RawChannel, name: str, where: str, info: dict[str, Any]
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """An angle [rad] from its rate channel: the cumulative trapezoid from 0 at the first
+    sample (``offset`` adds the initial angle). A fallback: gyro bias makes it drift."""
+    unit = spec.unit or rate.unit or "rad/s"
+    origin = "mapping" if spec.unit else ("file" if rate.unit else "assumed SI")
+    f = U.factor(unit, "angular_velocity", where=f"{where}: channel {spec.name} ({name}): ")
+    w = rate.values * f
+    t = rate.t
+    values = np.concatenate(([0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(t))))
+    info.update(unit="rad", derive="integrate", rate_unit=unit, unit_from=origin)
+    return values, info
+
+
 def _quaternion_norms(
     info: dict[str, Any], x: np.ndarray, y: np.ndarray, z: np.ndarray, w: np.ndarray, what: str
 ) -> None:
@@ -378,7 +425,9 @@ def apply(
     info: dict[str, Any] = {"from": names if len(names) > 1 else names[0]}
     if first.unit:
         info["file_unit"] = first.unit
-    if spec.derive:
+    if spec.derive == "integrate":
+        values, info = _integrate(spec, first, names[0], where, info)
+    elif spec.derive:
         x, y, z, w = (raw[n].values for n in names[:4])
         _quaternion_norms(info, x, y, z, w, names[0].rsplit(".", 1)[0])
         roll, pitch = quaternion_roll_pitch(x, y, z, w)

@@ -332,7 +332,7 @@ _NO_UNIT = {"", "-", "1", "none", "n/a", "na", "[]", "()", "unitless"}
 def _units(channels: dict[str, Any], out: list[Finding]) -> None:
     for name, info in channels.items():
         file_unit = info.get("file_unit")
-        used = info.get("unit")
+        used = info.get("rate_unit") or info.get("unit")  # an integrated angle: its rate's
         if not file_unit or not used or info.get("unit_from") == "file":
             continue
         if str(file_unit).strip().lower() in _NO_UNIT:

@@ -21,6 +21,7 @@ UNITS: dict[str, tuple[str, float]] = {
     "m/s**2": ("acceleration", 1.0),
     "m s^-2": ("acceleration", 1.0),
     "m/s²": ("acceleration", 1.0),
+    "m.s^-2": ("acceleration", 1.0),
     "mm/s^2": ("acceleration", 1e-3),
     "g": ("acceleration", G0),
     "g0": ("acceleration", G0),
@@ -34,9 +35,12 @@ UNITS: dict[str, tuple[str, float]] = {
     # angular velocity
     "rad/s": ("angular_velocity", 1.0),
     "deg/s": ("angular_velocity", math.pi / 180.0),
+    "rad s^-1": ("angular_velocity", 1.0),
+    "rad.s^-1": ("angular_velocity", 1.0),
     "°/s": ("angular_velocity", math.pi / 180.0),
     # speed
     "m/s": ("speed", 1.0),
+    "m s^-1": ("speed", 1.0),
     "km/h": ("speed", 1.0 / 3.6),
     "kph": ("speed", 1.0 / 3.6),
     "kmh": ("speed", 1.0 / 3.6),

@@ -1,0 +1,143 @@
+"""Logs of the robotics ecosystem read without hand work: EuRoC / TUM-VI / Kalibr CSV (``#``
+header, units in brackets, nanosecond integer stamps), mapping fallbacks for channels a log
+does not measure (an angle integrated from its rate, a stated constant).
+
+The EuRoC-format file is written here with the header of the EuRoC MAV dataset verbatim
+(``imu0/data.csv``) from analytic car-like signals; the expected values are computed from
+those signals independently (scipy's cumulative trapezoid for the integrated roll).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import cumulative_trapezoid
+
+from importers import inspect_session, load_session
+from importers.plausibility import G0
+from replay.errors import ImplausibleSessionError
+
+EUROC_HEADER = (
+    "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+    "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"
+)
+T0_NS = 1_403_636_579_758_555_392  # the first stamp of EuRoC MH_01_easy imu0
+RATE_HZ = 200.0
+
+
+def _signals(duration_s: float = 8.0) -> dict[str, np.ndarray]:
+    n = int(duration_s * RATE_HZ) + 1
+    t_ns = T0_NS + np.arange(n, dtype=np.int64) * 5_000_000
+    t = (t_ns - T0_NS) * 1e-9
+    return {
+        "t_ns": t_ns,
+        "t": t,
+        "wx": 0.05 * np.cos(2 * np.pi * 0.4 * t),  # roll rate [rad/s]
+        "wy": -0.02 * np.sin(2 * np.pi * 0.3 * t),
+        "wz": 0.3 * np.sin(2 * np.pi * 0.1 * t),
+        "ax": 1.5 * np.sin(2 * np.pi * 0.2 * t),
+        "ay": 5.0 * np.sin(2 * np.pi * 0.4 * t),
+        # a car IMU, z up: the specific force holds +g
+        "az": G0 + 0.3 * np.sin(2 * np.pi * 1.1 * t),
+    }
+
+
+def write_euroc(path: Path, sig: dict[str, np.ndarray]) -> Path:
+    with open(path, "w") as fh:
+        fh.write(EUROC_HEADER + "\n")
+        for i in range(sig["t_ns"].size):
+            vals = ",".join(repr(float(sig[k][i])) for k in ("wx", "wy", "wz", "ax", "ay", "az"))
+            fh.write(f"{int(sig['t_ns'][i])},{vals}\n")
+    return path
+
+
+def _mapping(tmp_path: Path, gravity_offset: bool = True) -> Path:
+    offset = ", offset = -9.80665" if gravity_offset else ""
+    text = f"""name = "euroc-car"
+[time]
+source = "timestamp"
+[channels]
+chassis_ax = {{ source = "a_RS_S_x" }}
+chassis_ay = {{ source = "a_RS_S_y" }}
+chassis_az = {{ source = "a_RS_S_z"{offset} }}
+chassis_roll = {{ source = "w_RS_S_x", derive = "integrate" }}
+chassis_pitch = {{ constant = 0.0 }}
+chassis_yaw_rate = {{ source = "w_RS_S_z" }}
+"""
+    path = tmp_path / "euroc.toml"
+    path.write_text(text)
+    return path
+
+
+def test_euroc_header_units_and_nanoseconds_are_read(tmp_path: Path) -> None:
+    sig = _signals()
+    path = write_euroc(tmp_path / "data.csv", sig)
+    ins = inspect_session(path)
+    names = {c.name: c for c in ins.channels}
+    assert set(names) == {
+        "timestamp",
+        "w_RS_S_x",
+        "w_RS_S_y",
+        "w_RS_S_z",
+        "a_RS_S_x",
+        "a_RS_S_y",
+        "a_RS_S_z",
+    }
+    assert names["a_RS_S_x"].unit == "m s^-2" and names["w_RS_S_z"].unit == "rad s^-1"
+    assert names["timestamp"].unit == "ns"
+    # 8 s of nanosecond stamps: exact, not 1e18 read as seconds
+    assert ins.duration_s == pytest.approx(8.0, abs=1e-9)
+    assert names["a_RS_S_x"].rate_hz == pytest.approx(RATE_HZ, rel=1e-9)
+
+
+def test_euroc_imports_runs_and_says_what_is_not_measured(tmp_path: Path) -> None:
+    sig = _signals()
+    path = write_euroc(tmp_path / "data.csv", sig)
+    s = load_session(path, mapping=_mapping(tmp_path), rate_hz=RATE_HZ)
+    t = s.t
+    assert s.duration_s == pytest.approx(8.0, abs=1e-9)
+    np.testing.assert_allclose(s.column("chassis_ay"), 5.0 * np.sin(2 * np.pi * 0.4 * t), atol=1e-9)
+    np.testing.assert_allclose(s.column("chassis_az"), 0.3 * np.sin(2 * np.pi * 1.1 * t), atol=1e-9)
+    roll = cumulative_trapezoid(sig["wx"], sig["t"], initial=0.0)
+    np.testing.assert_allclose(s.column("chassis_roll"), roll, atol=1e-12)
+    # the exact integral: 0.05 / (2 pi 0.4) sin(2 pi 0.4 t); trapezoid error at 200 Hz ~1e-7
+    np.testing.assert_allclose(
+        s.column("chassis_roll"), 0.05 / (2 * np.pi * 0.4) * np.sin(2 * np.pi * 0.4 * t), atol=1e-6
+    )
+    assert np.all(s.column("chassis_pitch") == 0.0)
+    assert s.metadata["not_measured"] == ["chassis_pitch", "chassis_roll"]
+    assert s.metadata["channels"]["chassis_pitch"]["measured"] is False
+    assert any("chassis_roll is not measured" in w for w in s.metadata["warnings"])
+    assert s.metadata["units_found"]["chassis_ax"] == "m s^-2"
+
+    from replay.config import RunConfig, SessionConfig
+    from replay.pipeline import run_session
+
+    cfg = RunConfig(session=SessionConfig(rate_hz=RATE_HZ))
+    res = run_session(path, tmp_path / "run", cfg, ["actual"], str(_mapping(tmp_path)))
+    assert res.run_info["session"]["metadata"]["not_measured"] == ["chassis_pitch", "chassis_roll"]
+    assert math.isfinite(res.run_info["summary"]["actual"]["rms_error_pa"])
+
+
+def test_euroc_with_gravity_left_in_is_refused(tmp_path: Path) -> None:
+    path = write_euroc(tmp_path / "data.csv", _signals())
+    with pytest.raises(ImplausibleSessionError, match="gravity.*chassis_az") as err:
+        load_session(path, mapping=_mapping(tmp_path, gravity_offset=False))
+    assert "offset = -9.80665" in str(err.value)
+
+
+def test_kalibr_style_header_without_hash_still_reads(tmp_path: Path) -> None:
+    # Kalibr's imu.csv: "timestamp,omega_x,...": a plain header, ns integers
+    sig = _signals(6.0)
+    path = tmp_path / "imu.csv"
+    with open(path, "w") as fh:
+        fh.write("timestamp,omega_x,omega_y,omega_z,alpha_x,alpha_y,alpha_z\n")
+        for i in range(sig["t_ns"].size):
+            vals = ",".join(repr(float(sig[k][i])) for k in ("wx", "wy", "wz", "ax", "ay", "az"))
+            fh.write(f"{int(sig['t_ns'][i])},{vals}\n")
+    ins = inspect_session(path)
+    assert ins.duration_s == pytest.approx(6.0, abs=1e-9)
+    assert any("nanoseconds" in n for n in ins.notes)
