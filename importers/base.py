@@ -145,8 +145,9 @@ def _registry() -> list[type[Reader]]:
     from importers.mcap_file import McapReader
     from importers.mdf_file import MdfReader
     from importers.parquet_file import ParquetReader
+    from importers.ros import RosbagReader
 
-    return [McapReader, ParquetReader, MdfReader, MatReader, CsvReader]
+    return [McapReader, ParquetReader, MdfReader, MatReader, RosbagReader, CsvReader]
 
 
 def open_reader(
@@ -158,8 +159,15 @@ def open_reader(
         raise SessionError(f"time_source must be 'log_time' or 'header', not {time_source!r}")
     if not path.exists():
         raise SessionError(f"{path}: no such file")
+    if path.is_dir() or path.suffix == ".db3":
+        from importers.ros import RosbagReader, bag_path
+
+        if bag_path(path) is not None:  # a ROS 2 bag folder (or its .db3)
+            return RosbagReader(path, time_source=time_source, recover=recover)
     if path.is_dir():
-        raise SessionError(f"{path}: is a folder, not a session file")
+        raise SessionError(
+            f"{path}: is a folder, not a session file (nor a ROS 2 bag: no metadata.yaml)"
+        )
     size = path.stat().st_size
     if size == 0:
         raise SessionError(f"{path}: the file is empty (0 bytes)")

@@ -35,15 +35,34 @@ def file_sha256(path: Path | str, block: int = 1 << 20, stop: threading.Event | 
     ``stop`` (set by another thread) abandons the work early; the result is then meaningless.
     """
     h = hashlib.sha256()
+    path = Path(path)
+    # a ROS 2 bag is a folder: its files' names and contents, in name order
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
     try:
-        with open(path, "rb") as fh:
-            while chunk := fh.read(block):
-                h.update(chunk)
-                if stop is not None and stop.is_set():
-                    break
+        for f in files:
+            if path.is_dir():
+                h.update(str(f.relative_to(path)).encode() + b"\0")
+            with open(f, "rb") as fh:
+                while chunk := fh.read(block):
+                    h.update(chunk)
+                    if stop is not None and stop.is_set():
+                        break
     except OSError as exc:
         raise SessionError(f"cannot read {path}: {exc.strerror or exc}") from None
     return h.hexdigest()
+
+
+def _size(path: Path) -> int:
+    """Bytes of a file, or of every file in a folder (a ROS 2 bag)."""
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+    return path.stat().st_size
+
+
+def is_session_source(path: Path | str) -> bool:
+    """A session log: a file, or a ROS 2 bag folder (``metadata.yaml`` inside)."""
+    path = Path(path)
+    return path.is_file() or (path.is_dir() and (path / "metadata.yaml").is_file())
 
 
 class _BackgroundHash:
@@ -99,6 +118,9 @@ def choose_mapping(
     usable = [r for r in tried if all(c in r.found for c in CHASSIS)]
     if usable:
         return max(usable, key=lambda r: r.score()), tried
+    by_type = _imu_by_type(reader)
+    if by_type is not None:
+        return by_type, [*tried, by_type]
     best = max(tried, key=lambda r: r.score()) if tried else None
     if best is None:
         raise SessionError(f"{reader.path}: no mapping preset applies to {reader.format} files")
@@ -109,6 +131,19 @@ def choose_mapping(
         f"The file has: {_names(listing)}. Write a mapping TOML and give it with "
         "--mapping FILE.toml (README, 'Importers and mappings')."
     )
+
+
+def _imu_by_type(reader: Reader) -> M.Resolved | None:
+    """A mapping for ``sensor_msgs/Imu`` topics found by message type (MCAP, ROS bags)."""
+    if reader.tabular:
+        return None
+    from importers.ros import imu_mapping_doc
+
+    doc = imu_mapping_doc(reader)
+    if doc is None:
+        return None
+    m = M.parse_mapping(doc, "detected:sensor_msgs/Imu")
+    return M.resolve(m, reader.channels(), reader.tabular)
 
 
 def _check_complete(reader: Reader, res: M.Resolved) -> bool:
@@ -209,6 +244,21 @@ def _raw_facts(rc: Any, declared: float | None) -> dict[str, Any]:
     if declared:
         out["declared_rate_hz"] = float(declared)
     return out
+
+
+def _refuse_zero_quaternion(name: str, facts: dict[str, Any], where: str) -> None:
+    """A quaternion of norm 0 carries no attitude at all (nothing to normalise): refuse it here,
+    naming it, before its NaN angles reach the resampler."""
+    lo = (facts.get("quaternion_norm_range") or [1.0])[0]
+    if lo == 0.0:
+        raise SessionError(
+            f"{where}: {name}: the quaternion {facts.get('quaternion')} has norm 0 (norms from "
+            f"{lo:g} to {facts['quaternion_norm_range'][1]:g}): the sensor sends no orientation "
+            "(sensor_msgs/Imu says so with orientation_covariance[0] = -1), so roll, pitch and "
+            "gravity cannot come from it. Map them from another source: an angle channel, "
+            'derive = "integrate" from a rate, or constant = 0.0 with offset = -9.80665 on '
+            "the vertical acceleration of a level sensor"
+        )
 
 
 def _constant(spec: M.ChannelSpec, where: str) -> tuple[float, dict[str, Any]]:
@@ -341,6 +391,7 @@ def _load(
         ):
             if key in info:
                 facts[key] = info.pop(key)
+        _refuse_zero_quaternion(name, facts, where)
         raw_facts[name] = facts
         integer = name == "lap"
         tracks.append(
@@ -392,7 +443,7 @@ def _load(
         "source": str(path.resolve()),
         "source_name": path.name,
         "sha256": sha.result(),
-        "size_bytes": path.stat().st_size,
+        "size_bytes": _size(path),
         "format": reader.format,
         "mapping": m.to_dict(),
         "time_source": time_source,
@@ -548,7 +599,7 @@ def inspect_session(path: Path | str, mapping: M.Mapping | str | Path | None = N
     return Inspection(
         path=str(path),
         format=reader.format,
-        size_bytes=path.stat().st_size,
+        size_bytes=_size(path),
         channels=listing,
         duration_s=duration,
         mapping=None if res is None else res.mapping.name,

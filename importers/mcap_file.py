@@ -149,6 +149,18 @@ def flatten(obj: Any, prefix: str = "", out: dict[str, Any] | None = None) -> di
     return out
 
 
+def _ros1_decoder(path: Path, topic: str, schema: _Schema) -> Any:
+    """ROS 1 messages in MCAP (``ros1`` encoding), decoded by ``rosbags`` from the schema."""
+    from importers.ros import ros1_decoder
+
+    try:
+        return ros1_decoder(schema.name, schema.data)
+    except Exception as exc:
+        raise SessionError(
+            f"{path}: topic {topic}: cannot read the ros1msg schema {schema.name!r}: {exc}"
+        ) from exc
+
+
 class McapReader(Reader):
     """Reader for ``.mcap`` files (any profile; JSON, protobuf and ROS 2 messages)."""
 
@@ -476,6 +488,8 @@ class McapReader(Reader):
         dec: Any = None
         if enc == "json":
             dec = json.loads
+        elif enc == "ros1" and schema is not None and schema.encoding == "ros1msg":
+            dec = _ros1_decoder(self.path, ch.topic, schema)
         else:
             from mcap.records import Schema
 

@@ -94,8 +94,13 @@ def results_for(
         return load_run(source)
     if not source.exists():
         raise InputError(f"{source}: no such file or run folder")
-    if source.is_dir():
-        raise InputError(f"{source} is a folder but not an asreplay run folder (no run.json)")
+    from importers.load import is_session_source
+
+    if source.is_dir() and not is_session_source(source):
+        raise InputError(
+            f"{source} is a folder but not an asreplay run folder (no run.json) "
+            "nor a ROS 2 bag (no metadata.yaml)"
+        )
     target = out_dir if out_dir is not None else default_run_dir(source, config)
     return ensure_results(source, target, config, schemes, mapping, ui)
 

@@ -29,6 +29,7 @@ import numpy as np
 import pyarrow as pa
 
 from importers import file_sha256
+from importers.load import is_session_source
 from importers.schema import Session
 from replay.config import RunConfig, config_hash, config_to_dict
 from replay.errors import InputError, OutputError
@@ -405,8 +406,8 @@ def run_session(
     config = config if config is not None else RunConfig()
     session_path = Path(session_path)
     ids = resolve_scheme_ids(list(schemes) if schemes is not None else None)
-    if not session_path.is_file():
-        raise InputError(f"{session_path}: no such session file")
+    if not is_session_source(session_path):
+        raise InputError(f"{session_path}: no such session file (or ROS 2 bag folder)")
     _check_replaceable(Path(out_dir))
     prog = ensure(progress)
     t0 = time.perf_counter()
@@ -421,7 +422,7 @@ def run_session(
     results = run_results(session, config, ids, progress)
     results.run_info["input"] = {
         "path": str(session_path),
-        "size_bytes": session_path.stat().st_size,
+        "size_bytes": session.metadata.get("size_bytes"),
         "sha256": sha,
         "mapping": mapping or config.session.mapping or None,
     }
@@ -469,7 +470,7 @@ def ensure_results(
     config = config if config is not None else RunConfig()
     out_dir = Path(out_dir)
     ids = resolve_scheme_ids(list(schemes) if schemes is not None else None)
-    if is_run_dir(out_dir) and Path(session_path).is_file():
+    if is_run_dir(out_dir) and is_session_source(session_path):
         mapping_used = mapping or config.session.mapping or None
         sha = file_sha256(session_path)
         if _matches(out_dir, sha, config_hash(config), ids):
