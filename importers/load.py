@@ -246,6 +246,47 @@ def _raw_facts(rc: Any, declared: float | None) -> dict[str, Any]:
     return out
 
 
+#: a clock is bursty when this share of its steps are shorter than a fifth of its mean step
+BURST_SHARE = 0.3
+
+
+def _bursty(t: np.ndarray) -> bool:
+    """Whether time stamps come in bursts (a recorder that batches writes) [s]."""
+    if t.size < 10:
+        return False
+    mean = (t[-1] - t[0]) / (t.size - 1)
+    return bool(mean > 0 and np.mean(np.diff(t) < 0.2 * mean) > BURST_SHARE)
+
+
+def _unburst(
+    path: Path, raw: dict[str, Any], needed: list[str], reader: Reader
+) -> tuple[dict[str, Any], str]:
+    """MCAP log times in bursts while the header stamps are regular: use the stamps (and say
+    so); refuse, naming ``--time-source header``, when the stamps do not help."""
+    bursty = sorted(n for n, rc in raw.items() if _bursty(rc.t))
+    if not bursty:
+        return raw, "log_time"
+    topics = sorted({n.split(".", 1)[0] for n in bursty})
+    hint = (
+        f"{path}: the log times of {', '.join(topics)} come in bursts (a recorder that "
+        "batches writes): over 30 % of the steps are under a fifth of the mean step"
+    )
+    try:
+        header = open_reader(path, time_source="header", recover=reader.recover)
+        again = header.read(needed)
+    except SessionError as exc:
+        raise SessionError(
+            f"{hint}, and the header stamps cannot replace them ({exc}); "
+            "the recorder's timing is unusable as it is"
+        ) from None
+    if any(_bursty(rc.t) for rc in again.values()):
+        raise SessionError(f"{hint}, and so do the header stamps: the timing is unusable")
+    note = f"{hint}; the messages' header stamps are regular and are used instead (time_source = header)"
+    warnings.warn(note, UserWarning, stacklevel=3)  # recorded by _load's catch_warnings
+    reader.info["time_source_auto"] = "header"
+    return again, "header"
+
+
 def _refuse_zero_quaternion(name: str, facts: dict[str, Any], where: str) -> None:
     """A quaternion of norm 0 carries no attitude at all (nothing to normalise): refuse it here,
     naming it, before its NaN angles reach the resampler."""
@@ -351,6 +392,8 @@ def _load(
             reader.set_time(res.time_column, m.time_unit)
         needed = sorted({n for names in res.found.values() for n in names})
         raw = reader.read(needed)
+        if reader.format == "mcap" and time_source == "log_time":
+            raw, time_source = _unburst(path, raw, needed, reader)
     for w in caught:
         warnings.warn(str(w.message), w.category, stacklevel=2)
     for text in reader.warnings:

@@ -112,6 +112,17 @@ AcceptOpt = Annotated[
     ),
 ]
 
+TimeSourceOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--time-source",
+        help=(
+            "MCAP/ROS time stamps: log_time (record time) or header (header.stamp) "
+            "(\\[session] time_source; bursty log times fall back to header by themselves)."
+        ),
+    ),
+]
+
 
 def _err(message: str) -> None:
     typer.echo(f"asreplay: error: {message}", err=True)
@@ -163,6 +174,7 @@ def _config(
     recover: bool = False,
     allow_gaps: bool = False,
     accept: list[str] | None = None,
+    time_source: str | None = None,
 ) -> Any:
     """The configuration of ``--config`` (None: defaults), with ``--recover``/``--allow-gaps``/
     ``--accept`` set in its ``[session]`` table (so they count in the configuration hash and
@@ -172,11 +184,12 @@ def _config(
     from replay.config import RunConfig, load_config
 
     cfg = load_config(path) if path else None
-    if not (recover or allow_gaps or accept):
+    if not (recover or allow_gaps or accept or time_source):
         return cfg
     base = cfg if cfg is not None else RunConfig()
     session = dataclasses.replace(
         base.session,
+        time_source=time_source or base.session.time_source,
         recover=base.session.recover or recover,
         allow_gaps=base.session.allow_gaps or allow_gaps,
         accept=tuple(dict.fromkeys([*base.session.accept, *(accept or [])])),
@@ -227,6 +240,7 @@ def replay_cmd(
     recover: RecoverOpt = False,
     allow_gaps: AllowGapsOpt = False,
     accept: AcceptOpt = None,
+    time_source: TimeSourceOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Run every scheme on SESSION and show it in Rerun (the default command).
@@ -255,7 +269,13 @@ def replay_cmd(
     replay_session(
         session,
         out_dir=out,
-        config=_config(config, recover=recover, allow_gaps=allow_gaps, accept=accept),
+        config=_config(
+            config,
+            recover=recover,
+            allow_gaps=allow_gaps,
+            accept=accept,
+            time_source=time_source,
+        ),
         schemes=ids,
         mapping=mapping,
         open_rerun=open_rerun,
@@ -301,6 +321,7 @@ def run_cmd(
     recover: RecoverOpt = False,
     allow_gaps: AllowGapsOpt = False,
     accept: AcceptOpt = None,
+    time_source: TimeSourceOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Run the models and every control scheme over SESSION; write Parquet results to OUT.
@@ -315,7 +336,13 @@ def run_cmd(
     results = run_session(
         session,
         out,
-        config=_config(config, recover=recover, allow_gaps=allow_gaps, accept=accept),
+        config=_config(
+            config,
+            recover=recover,
+            allow_gaps=allow_gaps,
+            accept=accept,
+            time_source=time_source,
+        ),
         schemes=_schemes(schemes),
         mapping=mapping,
         progress=ui,
@@ -477,6 +504,7 @@ def compare_cmd(
         ),
     ] = None,
     accept: AcceptOpt = None,
+    time_source: TimeSourceOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Compare sessions (or one session under several configurations) turn by turn.
@@ -511,6 +539,7 @@ def nightly_cmd(
         int | None, typer.Option("--jobs", "-j", help="Parallel sessions (default: cores).")
     ] = None,
     accept: AcceptOpt = None,
+    time_source: TimeSourceOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Process every new session of a folder; flag regressions against past nights.
@@ -527,7 +556,7 @@ def nightly_cmd(
         sessions_dir,
         out,
         history=history,
-        config=_config(config, accept=accept),
+        config=_config(config, accept=accept, time_source=time_source),
         jobs=jobs,
         progress=_ui(quiet),
     )

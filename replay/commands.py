@@ -211,13 +211,15 @@ def compare_report(
     *,
     configs: Sequence[Path] = (),
     accept: Sequence[str] = (),
+    time_source: str | None = None,
     ui: Any = None,
 ) -> Path:
     """``asreplay compare``: two or more runs side by side, turn by turn.
 
     ``configs`` is empty (every source as it is), one file (applied to every session log), or
     one per source (e.g. the same session under two configurations). ``accept`` relaxes
-    plausibility checks on the session logs imported (run folders were checked when run).
+    plausibility checks on the session logs imported (run folders were checked when run);
+    ``time_source`` sets their ``[session] time_source``.
     """
     from reports.html import write_compare_report
 
@@ -237,8 +239,8 @@ def compare_report(
     runs, labels = [], []
     for source, cfg_path in zip(sources, paths, strict=True):
         cfg = load_config(cfg_path) if cfg_path is not None else None
-        if accept and not is_run_dir(Path(source)):
-            cfg = with_accept(cfg, accept)
+        if (accept or time_source) and not is_run_dir(Path(source)):
+            cfg = with_accept(cfg, accept, time_source)
         runs.append(results_for(Path(source), config=cfg, ui=ui))
         name = Path(source).name.removesuffix(".asreplay")
         labels.append(f"{name} [{cfg_path.name}]" if cfg_path is not None else name)
@@ -281,13 +283,19 @@ def import_to_parquet(
     return Path(out)
 
 
-def with_accept(config: RunConfig | None, accept: Sequence[str]) -> RunConfig:
-    """``config`` (None: defaults) with plausibility checks ``accept`` relaxed in ``[session]``."""
+def with_accept(
+    config: RunConfig | None, accept: Sequence[str], time_source: str | None = None
+) -> RunConfig:
+    """``config`` (None: defaults) with plausibility checks ``accept`` relaxed in ``[session]``
+    (and its ``time_source`` set when given)."""
     import dataclasses
 
     base = config if config is not None else RunConfig()
     names = tuple(dict.fromkeys([*base.session.accept, *accept]))
-    return dataclasses.replace(base, session=dataclasses.replace(base.session, accept=names))
+    session = dataclasses.replace(
+        base.session, accept=names, time_source=time_source or base.session.time_source
+    )
+    return dataclasses.replace(base, session=session)
 
 
 def _info(ui: Any, message: str) -> None:

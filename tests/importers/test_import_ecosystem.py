@@ -141,3 +141,31 @@ def test_kalibr_style_header_without_hash_still_reads(tmp_path: Path) -> None:
     ins = inspect_session(path)
     assert ins.duration_s == pytest.approx(6.0, abs=1e-9)
     assert any("nanoseconds" in n for n in ins.notes)
+
+
+def test_bursty_mcap_log_times_fall_back_to_regular_header_stamps(tmp_path: Path) -> None:
+    from tests.importers import writers as W
+
+    # every message of a 50 ms window logged at the window's end; header stamps regular
+    path = W.write_demo_mcap(tmp_path / "b.mcap", duration_s=6.0, burst_ns=50_000_000)
+    with pytest.warns(UserWarning, match="come in bursts"):
+        s = load_session(path)
+    assert s.metadata["time_source"] == "header"
+    ref = load_session(W.write_demo_mcap(tmp_path / "r.mcap", duration_s=6.0))
+    np.testing.assert_array_equal(s.column("chassis_ay"), ref.column("chassis_ay"))
+
+
+def test_bursty_log_times_without_header_stamps_are_refused(tmp_path: Path) -> None:
+    from tests.importers import writers as W
+
+    def no_header(topic: str, i: int, msg: dict) -> dict:
+        msg.pop("header", None)
+        return msg
+
+    path = W.write_demo_mcap(
+        tmp_path / "b.mcap", duration_s=6.0, burst_ns=50_000_000, mutate=no_header
+    )
+    from replay.errors import SessionError
+
+    with pytest.raises(SessionError, match="come in bursts.*header stamps cannot replace"):
+        load_session(path)

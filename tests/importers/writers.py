@@ -98,12 +98,15 @@ def write_demo_mcap(
     mutate=None,
     chunked: bool = True,
     channel_metadata: dict[str, dict[str, str]] | None = None,
+    burst_ns: int = 0,
 ) -> Path:
     """An MCAP in the demo layout of docs/ARCHITECTURE.md written with the ``mcap`` Writer.
 
     ``header_offset_ns`` shifts header stamps against log_time (to tell the two apart);
     ``mutate(topic, i, msg) -> msg | None`` edits or drops messages (bad-input tests);
-    ``channel_metadata`` gives a topic's channel record its metadata map (``rate_hz``).
+    ``channel_metadata`` gives a topic's channel record its metadata map (``rate_hz``);
+    ``burst_ns`` > 0 gives every message of a ``burst_ns`` window the log time of the window's
+    end (a recorder that batches), header stamps staying regular.
     """
     from mcap.writer import CompressionType, Writer
 
@@ -156,6 +159,8 @@ def write_demo_mcap(
                 if msg is None:
                     continue
             data = msg if isinstance(msg, bytes) else json.dumps(msg).encode()
+            if burst_ns:
+                tns = t0_ns + (rel // burst_ns + 1) * burst_ns
             w.add_message(ids[topic], log_time=tns, data=data, publish_time=tns, sequence=i)
         w.finish()
     return path
