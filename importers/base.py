@@ -91,6 +91,8 @@ class Reader(ABC):
         self.warnings: list[str] = []
         self.time_column: str | None = None
         self.time_unit: str | None = None
+        #: tabular files without a time vector: samples at this fixed rate [Hz]
+        self.fixed_rate_hz: float | None = None
 
     @classmethod
     def sniff(cls, path: Path, head: bytes) -> bool:
@@ -194,10 +196,14 @@ class _Columns:
 
 def tabular_read(reader: Reader, cols: _Columns, names: Sequence[str]) -> dict[str, RawChannel]:
     """:meth:`Reader.read` for tabular readers: every channel on the time column."""
-    if reader.time_column is None:
-        reader.set_time(None)
-    assert reader.time_column is not None
-    t = np.asarray(cols.arrays[reader.time_column], dtype=np.float64)
+    if reader.fixed_rate_hz:
+        n = max((len(a) for a in cols.arrays.values()), default=0)
+        t = np.arange(n, dtype=np.float64) / reader.fixed_rate_hz
+    else:
+        if reader.time_column is None:
+            reader.set_time(None)
+        assert reader.time_column is not None
+        t = np.asarray(cols.arrays[reader.time_column], dtype=np.float64)
     out = {}
     for name in names:
         if name not in cols.arrays:
@@ -206,6 +212,11 @@ def tabular_read(reader: Reader, cols: _Columns, names: Sequence[str]) -> dict[s
         if not np.issubdtype(values.dtype, np.number) and values.dtype != np.bool_:
             raise SessionError(
                 f"{reader.path}: channel {name!r} is not numeric (dtype {values.dtype})"
+            )
+        if values.size != t.size:
+            raise SessionError(
+                f"{reader.path}: channel {name!r} has {values.size} samples, the time "
+                f"{t.size}: with [time] rate_hz every channel needs the same length"
             )
         out[name] = RawChannel(t=t, values=values.astype(np.float64), unit=cols.units.get(name))
     return out

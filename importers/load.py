@@ -287,6 +287,36 @@ def _unburst(
     return again, "header"
 
 
+def _drop_bad_stamps(raw: dict[str, Any], where: str, reader: Reader) -> dict[str, Any]:
+    """``[time] repair = "drop"``: keep only samples stamped later than every one before them
+    (a repeated stamp keeps its first sample; after a backward step, samples are dropped until
+    time passes the last good stamp). Counted in a warning and the reader's info."""
+    kept: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # one clock per source, shared
+    dropped: dict[str, int] = {}
+    for name, rc in raw.items():
+        key = id(rc.t)
+        if key not in kept:
+            prev_max = np.maximum.accumulate(np.concatenate(([-np.inf], rc.t[:-1])))
+            keep = rc.t > prev_max
+            kept[key] = (keep, rc.t[keep])
+        keep, t = kept[key]
+        n_bad = int(keep.size - np.count_nonzero(keep))
+        if n_bad:
+            dropped[name] = n_bad
+            rc.t, rc.values = t, rc.values[keep]
+    if dropped:
+        worst = max(dropped.values())
+        note = (
+            f'{where}: [time] repair = "drop": {worst} sample(s) with a repeated or backward '
+            f"time stamp dropped ({', '.join(sorted(dropped)[:5])}"
+            f"{', ...' if len(dropped) > 5 else ''})"
+        )
+        warnings.warn(note, UserWarning, stacklevel=3)
+        reader.warnings.append(note)
+        reader.info["time_repaired"] = dropped
+    return raw
+
+
 def _refuse_zero_quaternion(name: str, facts: dict[str, Any], where: str) -> None:
     """A quaternion of norm 0 carries no attitude at all (nothing to normalise): refuse it here,
     naming it, before its NaN angles reach the resampler."""
@@ -388,7 +418,9 @@ def _load(
         res, _ = choose_mapping(reader, mapping)
         simulate = _check_complete(reader, res)
         m = res.mapping
-        if reader.tabular:
+        if reader.tabular and m.time_rate_hz:
+            reader.fixed_rate_hz = m.time_rate_hz
+        elif reader.tabular:
             reader.set_time(res.time_column, m.time_unit)
         needed = sorted({n for names in res.found.values() for n in names})
         raw = reader.read(needed)
@@ -398,6 +430,8 @@ def _load(
         warnings.warn(str(w.message), w.category, stacklevel=2)
     for text in reader.warnings:
         warnings.warn(f"{path}: {text}", UserWarning, stacklevel=2)
+    if m.time_repair == "drop":
+        raw = _drop_bad_stamps(raw, where, reader)
     tunit = m.time_unit or reader.time_unit or "s"
     # the time column follows the channels' rule (mapping.apply): a time unit stored in the
     # file (a CSV units row) wins over a built-in preset's default and fills in for a mapping
@@ -580,6 +614,11 @@ def _tabular_timing(reader: Reader, res: M.Resolved | None) -> tuple[float, floa
     """Duration [s] and rate [Hz] of a tabular file's time column: the mapping's column and
     unit when it names them, else the detected column in the unit the file stores (else s).
     A backward step is reported (in :attr:`Reader.warnings`), not shown as a negative span."""
+    if res is not None and res.mapping.time_rate_hz:  # no time vector: a fixed rate
+        fixed = float(res.mapping.time_rate_hz)
+        reader.fixed_rate_hz = fixed
+        n = max((c.count or 0 for c in reader.channels()), default=0)
+        return max(n - 1, 0) / fixed, fixed
     column = res.time_column if res is not None else None
     reader.set_time(column)
     assert reader.time_column is not None
@@ -608,8 +647,8 @@ def _tabular_timing(reader: Reader, res: M.Resolved | None) -> tuple[float, floa
             f"row {int(dup[0]) + 1}"
         )
     duration = float(np.max(t) - np.min(t))
-    rate = 1.0 / float(np.median(dt[dt > 0])) if np.any(dt > 0) else None
-    return duration, rate
+    step = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 0.0
+    return duration, (1.0 / step if step > 0 else None)
 
 
 def inspect_session(path: Path | str, mapping: M.Mapping | str | Path | None = None) -> Inspection:

@@ -9,6 +9,8 @@ A mapping is a TOML file (the built-in presets are in ``importers/presets/``)::
     [time]                                # tabular formats: the time column and its unit
     source = ["time.TIME", "time"]        # first one present wins
     unit = "s"
+    # rate_hz = 200                       # instead of a source: a file without a time vector
+    # repair = "drop"                     # drop repeated stamps and samples that step back
 
     [channels.chassis_ay]
     source = "chassis_accelerations.lateral"   # column / variable / MCAP topic (or a list)
@@ -66,6 +68,10 @@ _CHANNEL_KEYS = {
     "constant",
     "doc",
 }
+_TIME_KEYS = {"source", "unit", "rate_hz", "repair"}
+#: "refuse": a repeated or backward stamp is an error; "drop": keep only the samples whose
+#: stamp is later than every one before it (the first of a repeated stamp survives)
+TIME_REPAIRS = ("refuse", "drop")
 _INTEGRABLE = ("chassis_roll", "chassis_pitch", "cueing_roll", "cueing_pitch")
 _TOP_KEYS = {"name", "description", "formats", "time", "channels", "accept"}
 
@@ -124,6 +130,10 @@ class Mapping:
     path: str = ""
     #: plausibility checks this mapping relaxes (importers.plausibility.CHECKS)
     accept: tuple[str, ...] = ()
+    #: a fixed sample rate [Hz] for files without a time vector ([time] rate_hz)
+    time_rate_hz: float | None = None
+    #: what to do with repeated or backward time stamps ([time] repair)
+    time_repair: str = "refuse"
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "path": self.path}
@@ -238,11 +248,28 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
             _mapping_unit(spec.unit, spec.dimension or None, f"{w}: ")
         channels[name] = spec
     time = doc.get("time") or {}
+    for key in time:
+        if key not in _TIME_KEYS:
+            raise ConfigError(
+                f"{where}: [time]: unknown key {key!r}{_suggest(key, sorted(_TIME_KEYS))}"
+            )
     tsrc = time.get("source", ())
     tsources = (tsrc,) if isinstance(tsrc, str) else tuple(tsrc)
     tunit = time.get("unit")
     if tunit is not None:
         _mapping_unit(tunit, "time", f"{where}: [time]: ")
+    trate = time.get("rate_hz")
+    if trate is not None and (
+        isinstance(trate, bool) or not isinstance(trate, int | float) or not trate > 0
+    ):
+        raise ConfigError(f"{where}: [time]: rate_hz must be a positive number [Hz], not {trate!r}")
+    if trate is not None and tsources:
+        raise ConfigError(f"{where}: [time]: give a source column or a fixed rate_hz, not both")
+    repair = time.get("repair", "refuse")
+    if repair not in TIME_REPAIRS:
+        raise ConfigError(
+            f"{where}: [time]: repair = {repair!r}; one of {', '.join(map(repr, TIME_REPAIRS))}"
+        )
     formats = doc.get("formats", [])
     accept = doc.get("accept", [])
     if not isinstance(accept, list) or not all(isinstance(a, str) for a in accept):
@@ -257,6 +284,8 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
         channels=channels,
         time_sources=tsources,
         time_unit=tunit,
+        time_rate_hz=None if trate is None else float(trate),
+        time_repair=repair,
         path=where,
     )
 
@@ -450,7 +479,7 @@ def apply(
         if spec.remove_gravity:
             axis = spec.field.rsplit(".", 1)[-1]
             q = [raw[n].values for n in names[1:5]]
-            _quaternion_norms(info, *q, names[1].rsplit(".", 1)[0])
+            _quaternion_norms(info, q[0], q[1], q[2], q[3], names[1].rsplit(".", 1)[0])
             values = values - gravity_in_body(q[0], q[1], q[2], q[3], axis)
             info["remove_gravity"] = spec.remove_gravity
     if spec.scale != 1.0:

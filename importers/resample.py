@@ -75,14 +75,15 @@ def check_track(track: Track, where: str) -> None:
         i = int(back[0]) + 1
         raise SessionError(
             f"{label}: time goes backwards at sample {i} (t[{i - 1}] = {t[i - 1]:.9f} s, "
-            f"t[{i}] = {t[i]:.9f} s); {back.size} such step(s)"
+            f"t[{i}] = {t[i]:.9f} s); {back.size} such step(s) (a mapping's [time] "
+            'repair = "drop" drops them)'
         )
     dup = np.flatnonzero(dt == 0)
     if dup.size:
         i = int(dup[0]) + 1
         raise SessionError(
             f"{label}: duplicate timestamp at sample {i} (t[{i - 1}] = t[{i}] = {t[i]:.9f} s); "
-            f"{dup.size} duplicate(s)"
+            f'{dup.size} duplicate(s) (a mapping\'s [time] repair = "drop" drops them)'
         )
     bad = np.flatnonzero(~np.isfinite(v))
     if bad.size:

@@ -169,3 +169,69 @@ def test_bursty_log_times_without_header_stamps_are_refused(tmp_path: Path) -> N
 
     with pytest.raises(SessionError, match="come in bursts.*header stamps cannot replace"):
         load_session(path)
+
+
+def _mat_without_time(tmp_path: Path, n: int, rate: float) -> tuple[Path, Path]:
+    from scipy.io import savemat
+
+    from tests.importers import writers as W
+
+    cols = W.canonical_columns(duration_s=(n - 1) / rate, rate_hz=rate)
+    cols.pop("t")
+    path = tmp_path / "notime.mat"
+    savemat(path, cols)
+    names = "\n".join(
+        f'{c} = {{ source = "{c}" }}' for c in cols if c.startswith(("chassis", "cueing"))
+    )
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(f'name = "fixed"\n[time]\nrate_hz = {rate}\n[channels]\n{names}\n')
+    return path, mapping
+
+
+def test_a_fixed_rate_gives_time_to_a_matlab_file_without_one(tmp_path: Path) -> None:
+    from tests.importers import writers as W
+
+    path, mapping = _mat_without_time(tmp_path, 1201, 200.0)
+    ins = inspect_session(path, mapping=mapping)
+    assert ins.duration_s == pytest.approx(6.0) and "rate" not in " ".join(ins.notes)
+    s = load_session(path, mapping=mapping, rate_hz=200.0)
+    assert s.duration_s == pytest.approx(6.0, abs=1e-12)
+    ref = W.canonical_columns(duration_s=6.0, rate_hz=200.0)
+    np.testing.assert_allclose(s.column("chassis_ay"), ref["chassis_ay"], atol=1e-12)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[time]\nrate_hz = 200\nsource = "t"\n[channels]\n')
+    from replay.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="not both"):
+        load_session(path, mapping=bad)
+
+
+def test_duplicate_and_backward_stamps_dropped_by_name(tmp_path: Path) -> None:
+    from replay.errors import SessionError
+    from tests.importers import writers as W
+
+    cols = W.canonical_columns(duration_s=6.0)
+    order = np.arange(cols["t"].size)
+    # a repeated row at 100 and a short backward step: rows 500..502 re-sent after row 505
+    order = np.concatenate([order[:101], [100], order[101:506], [500, 501, 502], order[506:]])
+    bad = {k: v[order] for k, v in cols.items()}
+    path = W.write_csv(tmp_path / "stamps.csv", bad)
+    with pytest.raises(SessionError, match='repair = "drop"'):
+        load_session(path)
+    ins = inspect_session(path)
+    assert any("steps backward 1 time(s)" in n for n in ins.notes)
+    assert any("repeats a stamp" in n for n in ins.notes)
+    names = "\n".join(
+        f'{c} = {{ source = "{c}" }}' for c in cols if c.startswith(("chassis", "cueing"))
+    )
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(f'name = "m"\n[time]\nsource = "t"\nrepair = "drop"\n[channels]\n{names}\n')
+    with pytest.warns(UserWarning, match="4 sample"):
+        s = load_session(path, mapping=mapping, rate_hz=W.CANON_HZ)
+    # what is left is the clean log, exactly
+    np.testing.assert_array_equal(
+        s.column("chassis_ay"),
+        load_session(
+            W.write_csv(tmp_path / "clean.csv", cols), mapping=mapping, rate_hz=W.CANON_HZ
+        ).column("chassis_ay"),
+    )
