@@ -335,21 +335,20 @@ def _refuse_zero_quaternion(name: str, facts: dict[str, Any], where: str) -> Non
 def _constant(spec: M.ChannelSpec, where: str) -> tuple[float, dict[str, Any]]:
     """A stated constant in SI, and its channel metadata."""
     assert spec.constant is not None
-    unit = spec.unit or M.CANONICAL_UNITS.get(spec.name, "1")
-    value = spec.constant * U.factor(unit, spec.dimension or None, where=f"{where}: {spec.name}: ")
-    value = value * spec.scale * spec.sign + spec.offset
+    unit = M.CANONICAL_UNITS.get(spec.name, "1")
+    value = float(spec.constant)
     return value, {"from": "constant", "constant": value, "unit": unit, "measured": False}
 
 
 def _not_measured(m: M.Mapping, channel_info: dict[str, Any]) -> dict[str, str]:
     """Channels the mapping fills in without measuring them, each with a sentence saying so."""
     out = {}
-    for name, spec in m.channels.items():
-        if name not in channel_info or spec.measured:
+    for name in m.channels:
+        info = channel_info.get(name) or {}
+        if info.get("from") != "constant" and info.get("derive") != "integrate":
             continue
-        info = channel_info[name]
         info["measured"] = False
-        if spec.constant is not None:
+        if info.get("from") == "constant":
             out[name] = (
                 f"{name} is not measured: the mapping states a constant "
                 f"{info['constant']:g} {M.CANONICAL_UNITS.get(name, '')}"
@@ -454,7 +453,7 @@ def _load(
     for name, spec in m.channels.items():
         if name not in res.found:
             continue
-        if spec.constant is not None:
+        if spec.constant is not None and not res.found[name]:
             constants[name], channel_info[name] = _constant(spec, where)
             continue
         names = res.found[name]
@@ -594,7 +593,8 @@ class Inspection:
             lines.append(f"  mapping: {self.mapping}")
             for canon in (*REQUIRED, *OPTIONAL, *RECORDED_PC):
                 if canon in self.found:
-                    lines.append(f"    {canon:<18} <- {', '.join(self.found[canon])}")
+                    src = ", ".join(self.found[canon]) or "a stated constant (not measured)"
+                    lines.append(f"    {canon:<18} <- {src}")
             for canon, extra in self.found.items():
                 if canon.startswith("extra_"):
                     lines.append(f"    {canon:<18} <- {', '.join(extra)}")

@@ -90,13 +90,9 @@ class ChannelSpec:
     optional: bool = False
     derive: str | None = None
     remove_gravity: str | None = None
-    #: a stated value [the mapping's unit, else SI] for a channel the log does not measure
+    #: a stated value [SI, the canonical unit] for a channel the log does not measure: used
+    #: alone, or when none of ``sources`` is in the file (a fallback)
     constant: float | None = None
-
-    @property
-    def measured(self) -> bool:
-        """False for fallbacks: a stated constant, or an angle integrated from its rate."""
-        return self.constant is None and self.derive != "integrate"
 
     @property
     def dimension(self) -> str:
@@ -304,7 +300,7 @@ def load_mapping(path: Path | str) -> Mapping:
 
 def preset_names() -> list[str]:
     """The built-in presets, in auto-detection order."""
-    order = ["asreplay", "ros2-imu", "vi-grade", "canonical"]
+    order = ["asreplay", "ros2-imu", "vi-grade-dim", "vi-grade", "canonical"]
     found = sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
     return [n for n in order if n in found] + [n for n in found if n not in order]
 
@@ -348,7 +344,7 @@ def resolve(mapping: Mapping, channels: Sequence[ChannelInfo], tabular: bool) ->
         lenient.setdefault(normalize_name(c.name), []).append(c.name)
     res = Resolved(mapping=mapping)
     for name, spec in mapping.channels.items():
-        if spec.constant is not None:
+        if spec.constant is not None and not spec.sources:
             res.found[name] = []
             continue
         options = spec.candidates()
@@ -358,7 +354,10 @@ def resolve(mapping: Mapping, channels: Sequence[ChannelInfo], tabular: bool) ->
                 res.found[name] = [g for g in got if g is not None]
                 break
         else:
-            res.missing[name] = options[0]
+            if spec.constant is not None:  # none of the sources: the stated fallback
+                res.found[name] = []
+            else:
+                res.missing[name] = options[0]
     if tabular:
         for cand in mapping.time_sources:
             hit = _lookup(cand, exact, lenient)

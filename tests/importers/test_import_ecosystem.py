@@ -235,3 +235,107 @@ def test_duplicate_and_backward_stamps_dropped_by_name(tmp_path: Path) -> None:
             W.write_csv(tmp_path / "clean.csv", cols), mapping=mapping, rate_hz=W.CANON_HZ
         ).column("chassis_ay"),
     )
+
+
+# --- VI-grade DiM motion-system logs -------------------------------------------------------
+# The layout of a DiM export (seen in public test data of an active-seat project, not
+# vendored: no licence): ';'-separated, 'time.TIME', 'cueing_position.*' [rad],
+# 'cueing_acceleration.*' [m/s^2], 'in_chassis_acceleration.*' [g], 'in_chassis_velocity.*',
+# empty column names, a trailing ';', names repeated, hundreds of columns.
+
+
+def write_dim_csv(path: Path, with_rates: bool = True, duration_s: float = 8.0) -> dict:
+    rate = 200.0
+    t = np.arange(int(duration_s * rate) + 1) / rate
+    cols: list[tuple[str, np.ndarray]] = [("time.TIME", t)]
+    truth = {
+        "cueing_position.pitch": 0.02 * np.sin(2 * np.pi * 0.2 * t),
+        "cueing_position.roll": -0.03 * np.sin(2 * np.pi * 0.5 * t),
+        "cueing_acceleration.longitudinal": 0.4 * np.sin(2 * np.pi * 0.3 * t),
+        "cueing_acceleration.lateral": 1.2 * np.sin(2 * np.pi * 0.5 * t),
+        "cueing_acceleration.vertical": 0.1 * np.sin(2 * np.pi * 1.0 * t),
+        "in_chassis_acceleration.longitudinal": 0.15 * np.sin(2 * np.pi * 0.3 * t),  # g
+        "in_chassis_acceleration.lateral": 0.6 * np.sin(2 * np.pi * 0.5 * t),
+        "in_chassis_acceleration.vertical": 0.03 * np.sin(2 * np.pi * 1.3 * t),
+        "in_chassis_velocity.longitudinal": 30 + np.sin(2 * np.pi * 0.05 * t),
+        "in_chassis_velocity.yaw": 0.2 * np.sin(2 * np.pi * 0.5 * t),
+    }
+    if with_rates:
+        truth["in_chassis_velocity.roll"] = 0.05 * np.cos(2 * np.pi * 0.5 * t)
+        truth["in_chassis_velocity.pitch"] = -0.01 * np.cos(2 * np.pi * 0.3 * t)
+    for axis in ("longitudinal", "lateral", "vertical", "yaw"):
+        cols.append((f"cueing_position.{axis}", 0.01 * np.sin(t)))
+    cols += [(k, v) for k, v in truth.items()]
+    cols += [("", np.zeros_like(t))] * 3  # the export's empty columns
+    cols += [
+        ("cueing_velocity.roll", np.zeros_like(t)),
+        ("in_cueing_velocity.yaw", np.zeros_like(t)),
+    ]
+    for k in range(190):  # the rest of a DiM export: seat, driver, engine channels
+        cols.append((f"out_channel_{k % 95}.value", np.full_like(t, float(k))))  # names repeat
+    with open(path, "w") as fh:
+        fh.write(";".join(n for n, _ in cols) + ";\n")
+        data = np.column_stack([v for _, v in cols])
+        for row in data:
+            fh.write(";".join(f"{x:.9g}" for x in row) + ";\n")
+    return {"t": t, **truth}
+
+
+def test_vi_grade_dim_layout_detected_with_its_units(tmp_path: Path) -> None:
+    truth = write_dim_csv(tmp_path / "dim.csv")
+    ins = inspect_session(tmp_path / "dim.csv")
+    assert ins.mapping == "vi-grade-dim"
+    assert sum(c.numeric for c in ins.channels) > 200
+    s = load_session(tmp_path / "dim.csv", rate_hz=200.0)
+    t = truth["t"]
+    np.testing.assert_allclose(
+        s.column("chassis_ay"), truth["in_chassis_acceleration.lateral"] * G0, atol=1e-7
+    )
+    np.testing.assert_allclose(
+        s.column("cueing_ay"), truth["cueing_acceleration.lateral"], atol=1e-8
+    )
+    np.testing.assert_allclose(s.column("cueing_roll"), truth["cueing_position.roll"], atol=1e-9)
+    roll = cumulative_trapezoid(truth["in_chassis_velocity.roll"], t, initial=0.0)
+    np.testing.assert_allclose(s.column("chassis_roll"), roll, atol=1e-8)
+    assert s.metadata["not_measured"] == ["chassis_pitch", "chassis_roll"]
+    assert s.metadata["platform_simulated"] is False
+    assert s.metadata["plausibility"]["findings"] == []
+
+
+def test_vi_grade_dim_without_rates_states_a_level_chassis(tmp_path: Path) -> None:
+    write_dim_csv(tmp_path / "dim.csv", with_rates=False)
+    with pytest.warns(
+        UserWarning, match="chassis_roll is not measured: the mapping states a constant 0"
+    ):
+        s = load_session(tmp_path / "dim.csv", rate_hz=200.0)
+    assert np.all(s.column("chassis_roll") == 0.0) and np.all(s.column("chassis_pitch") == 0.0)
+    assert s.metadata["channels"]["chassis_roll"]["from"] == "constant"
+    text = inspect_session(tmp_path / "dim.csv").render()
+    assert "chassis_roll" in text and "a stated constant (not measured)" in text
+
+
+def test_vi_grade_dim_runs_end_to_end_and_the_report_says_what_is_not_measured(
+    tmp_path: Path,
+) -> None:
+    from typer.testing import CliRunner
+
+    from replay.cli import _route, app
+
+    write_dim_csv(tmp_path / "dim.csv")
+    runner = CliRunner()
+    r = runner.invoke(app, _route(["inspect", str(tmp_path / "dim.csv")]))
+    assert r.exit_code == 0 and "vi-grade-dim" in r.output
+    r = runner.invoke(
+        app, _route(["import", str(tmp_path / "dim.csv"), "-o", str(tmp_path / "dim.parquet")])
+    )
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "run"
+    r = runner.invoke(
+        app, _route(["run", str(tmp_path / "dim.csv"), "-o", str(out), "-s", "actual", "-q"])
+    )
+    assert r.exit_code == 0, r.output
+    from replay.results import load_run
+    from reports.html import session_caveats
+
+    caveats = " ".join(session_caveats(load_run(out)))
+    assert "chassis_roll is not measured" in caveats
