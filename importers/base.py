@@ -153,10 +153,27 @@ def _registry() -> list[type[Reader]]:
 
 
 def open_reader(
-    path: Path | str, *, time_source: str = "log_time", recover: bool = False
+    path: Path | str,
+    *,
+    time_source: str = "log_time",
+    recover: bool = False,
+    dbc: Path | str | None = None,
 ) -> Reader:
-    """The reader for ``path``, chosen by content (magic bytes) first, then by suffix."""
-    path = Path(path)
+    """The reader for ``path``, chosen by content (magic bytes) first, then by suffix;
+    ``dbc`` (a CAN database) decodes an MDF file's raw CAN frames."""
+    reader = _open_reader(Path(path), time_source, recover)
+    if dbc is not None:
+        from importers.mdf_file import MdfReader
+
+        if not isinstance(reader, MdfReader):
+            raise SessionError(
+                f"{path}: --dbc decodes CAN frames of MDF files; this is {reader.format}"
+            )
+        reader.dbc = Path(dbc)
+    return reader
+
+
+def _open_reader(path: Path, time_source: str, recover: bool) -> Reader:
     if time_source not in ("log_time", "header"):
         raise SessionError(f"time_source must be 'log_time' or 'header', not {time_source!r}")
     if not path.exists():

@@ -180,6 +180,7 @@ def load_session(
     allow_gaps: bool = False,
     max_gap_s: float = 0.05,
     accept: Sequence[str] = (),
+    dbc: Path | str | None = None,
 ) -> Session:
     """Import a session log (MCAP, Parquet/Arrow, CSV, MAT, MDF4) as a canonical session.
 
@@ -202,6 +203,8 @@ def load_session(
     accept
         Plausibility checks relaxed by name (:data:`importers.plausibility.CHECKS`), besides
         those the mapping relaxes; a relaxed failure is a warning in the metadata.
+    dbc
+        A CAN database (.dbc) decoding an MDF file's raw CAN frames into signals.
 
     Raises
     ------
@@ -211,7 +214,7 @@ def load_session(
         The session fails a plausibility check (:func:`importers.plausibility.check_session`).
     """
     path = Path(path)
-    reader = open_reader(path, time_source=time_source, recover=recover)
+    reader = open_reader(path, time_source=time_source, recover=recover, dbc=dbc or None)
     sha = _BackgroundHash(path)
     try:
         from importers.plausibility import validate_names
@@ -651,13 +654,22 @@ def _tabular_timing(reader: Reader, res: M.Resolved | None) -> tuple[float, floa
     return duration, (1.0 / step if step > 0 else None)
 
 
-def inspect_session(path: Path | str, mapping: M.Mapping | str | Path | None = None) -> Inspection:
-    """List a log's channels and how a mapping (given or auto-detected) would use them."""
+def inspect_session(
+    path: Path | str,
+    mapping: M.Mapping | str | Path | None = None,
+    dbc: Path | str | None = None,
+) -> Inspection:
+    """List a log's channels and how a mapping (given or auto-detected) would use them;
+    ``dbc`` decodes an MDF file's raw CAN frames first."""
     path = Path(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        reader = open_reader(path, recover=True)
+        reader = open_reader(path, recover=True, dbc=dbc)
         listing = reader.channels()
+        group_rates = getattr(reader, "group_rates", None)
+        if group_rates is not None:  # MDF: each channel group's own clock
+            rates = group_rates()
+            listing = [ChannelInfo(**{**c.__dict__, "rate_hz": rates.get(c.name)}) for c in listing]
         duration: float | None = None
         try:
             res: M.Resolved | None

@@ -30,6 +30,8 @@ class MdfReader(Reader):
         self._mdf: Any = None
         self._index: dict[str, tuple[int, int]] = {}
         self._listing: list[ChannelInfo] | None = None
+        #: a CAN database decoding the file's raw CAN frames (``--dbc``)
+        self.dbc: Path | None = None
 
     @classmethod
     def sniff(cls, path: Path, head: bytes) -> bool:
@@ -55,7 +57,46 @@ class MdfReader(Reader):
                     sys.unraisablehook = hook
                 raise SessionError(msg) from None
             self.info["version"] = str(self._mdf.version)
+            if self.dbc is not None:
+                self._mdf = self._decode_can(self._mdf)
         return self._mdf
+
+    def _decode_can(self, mdf: Any) -> Any:
+        """The file's raw CAN frames decoded into signals with :attr:`dbc` (asammdf)."""
+        assert self.dbc is not None
+        if not self.dbc.is_file():
+            raise SessionError(f"--dbc {self.dbc}: no such file")
+        try:
+            decoded = mdf.extract_bus_logging({"CAN": [(str(self.dbc), 0)]})
+        except Exception as exc:  # canmatrix and asammdf raise many types for a bad DBC
+            raise SessionError(
+                f"{self.path}: cannot decode its CAN frames with {self.dbc}: "
+                f"{type(exc).__name__}: {exc}"
+            ) from None
+        if not any(len(g.channels) > 1 for g in decoded.groups):
+            raise SessionError(
+                f"{self.path}: the DBC {self.dbc} decodes none of its CAN frames (no message "
+                "ID of the database is in the log, or the log holds no raw CAN frames)"
+            )
+        self.info["dbc"] = str(self.dbc)
+        return decoded
+
+    def group_rates(self) -> dict[str, float]:
+        """Sample rate [Hz] of every channel, from its group's time stamps (for inspect)."""
+        mdf = self._open()
+        self.channels()
+        by_group: dict[int, float] = {}
+        for gi, group in enumerate(mdf.groups):
+            n = int(group.channel_group.cycles_nr)
+            if n < 2:
+                continue
+            try:
+                t = np.asarray(mdf.get_master(gi), dtype=np.float64)
+            except Exception:  # an unreadable master: no rate shown, the import will say why
+                continue
+            if t.size > 1 and t[-1] > t[0]:
+                by_group[gi] = (t.size - 1) / float(t[-1] - t[0])
+        return {k: by_group[g] for k, (g, _) in self._index.items() if g in by_group}
 
     def channels(self) -> list[ChannelInfo]:
         if self._listing is not None:
@@ -74,6 +115,13 @@ class MdfReader(Reader):
                 self._index[key] = (gi, ci)
                 unit = getattr(ch, "unit", "") or None
                 out.append(ChannelInfo(name=key, source=key, unit=unit, count=n))
+        raw_can = [c for c in out if c.name.split("#")[0] == "CAN_DataFrame.ID"]
+        if raw_can and self.dbc is None:
+            self.warnings.append(
+                f"raw CAN frames (CAN_DataFrame, {raw_can[0].count} frames in the first bus "
+                "group): their signals need a CAN database to decode: give it with --dbc "
+                "FILE.dbc"
+            )
         self._listing = out
         return out
 

@@ -123,6 +123,16 @@ TimeSourceOpt = Annotated[
     ),
 ]
 
+DbcOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--dbc",
+        help="CAN database decoding an MDF file's raw CAN frames (\\[session] dbc).",
+        exists=True,
+        dir_okay=False,
+    ),
+]
+
 
 def _err(message: str) -> None:
     typer.echo(f"asreplay: error: {message}", err=True)
@@ -379,7 +389,9 @@ def synth_cmd(
 @app.command("import")
 @handle_errors
 def import_cmd(
-    session: Annotated[Path, typer.Argument(help="Session log to import.")],
+    session: Annotated[
+        Path, typer.Argument(help="Session log to import (a file, or a ROS 2 bag folder).")
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Canonical Parquet file to write.")],
     mapping: MappingOpt = None,
     rate: Annotated[float, typer.Option(help="Output sample rate [Hz].")] = 1000.0,
@@ -391,6 +403,7 @@ def import_cmd(
         bool, typer.Option(help="Bridge gaps by interpolation (they are recorded in the metadata).")
     ] = False,
     accept: AcceptOpt = None,
+    dbc: DbcOpt = None,
 ) -> None:
     """Import a log into the canonical session table (Parquet, SI units, one clock).
 
@@ -413,6 +426,7 @@ def import_cmd(
         recover=recover,
         allow_gaps=allow_gaps,
         accept=accept or (),
+        dbc=dbc,
     )
     typer.echo(f"wrote {path}")
 
@@ -422,16 +436,19 @@ def import_cmd(
 def inspect_cmd(
     session: Annotated[Path, typer.Argument(help="Session log to look into.")],
     mapping: MappingOpt = None,
+    dbc: DbcOpt = None,
 ) -> None:
     """Show a log's channels, rates, duration, what maps where and what is missing.
 
-    Example:
+    Examples:
 
         asreplay inspect session.mcap
+
+        asreplay inspect canedge.mf4 --dbc vehicle.dbc
     """
     from importers import inspect_session
 
-    typer.echo(inspect_session(session, mapping=mapping).render())
+    typer.echo(inspect_session(session, mapping=mapping, dbc=dbc).render())
 
 
 @app.command("config")

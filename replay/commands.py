@@ -264,6 +264,7 @@ def import_to_parquet(
     recover: bool = False,
     allow_gaps: bool = False,
     accept: Sequence[str] = (),
+    dbc: Path | None = None,
 ) -> Path:
     """``asreplay import``: a log to the canonical Parquet table (atomic), after the
     plausibility gate (a refused session writes nothing)."""
@@ -278,6 +279,7 @@ def import_to_parquet(
         recover=recover,
         allow_gaps=allow_gaps,
         accept=accept,
+        dbc=dbc,
     )
     write_session_parquet(loaded, out)
     return Path(out)

@@ -79,6 +79,9 @@ class SessionConfig(Validated):
     allow_gaps: bool = param(False, "", "bridge gaps by interpolation (recorded in the metadata)")
     max_gap_s: float = param(0.05, "s", "longest gap accepted without allow_gaps", gt=0)
     recover: bool = param(False, "", "recover what is readable from a damaged file")
+    dbc: str = param(
+        "", "", "CAN database (.dbc) decoding an MDF file's raw CAN frames; empty = none"
+    )
     accept: tuple[str, ...] = param(
         (),
         "",

@@ -352,6 +352,7 @@ def _import(session_path: Path, config: RunConfig, mapping: str | None) -> Sessi
         allow_gaps=s.allow_gaps,
         max_gap_s=s.max_gap_s,
         accept=s.accept,
+        dbc=s.dbc or None,
     )
 
 

@@ -296,6 +296,7 @@ def _run_one(
                 allow_gaps=s.allow_gaps,
                 max_gap_s=s.max_gap_s,
                 accept=s.accept,
+                dbc=s.dbc or None,
             )
         results = run_results(session, config)
         track = track_key(session)
