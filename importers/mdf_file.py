@@ -118,9 +118,9 @@ class MdfReader(Reader):
         raw_can = [c for c in out if c.name.split("#")[0] == "CAN_DataFrame.ID"]
         if raw_can and self.dbc is None:
             self.warnings.append(
-                f"raw CAN frames (CAN_DataFrame, {raw_can[0].count} frames in the first bus "
-                "group): their signals need a CAN database to decode: give it with --dbc "
-                "FILE.dbc"
+                f"raw CAN frames (CAN_DataFrame, {sum(c.count or 0 for c in raw_can)} frames "
+                f"in {len(raw_can)} bus group(s)): their signals need a CAN database to "
+                "decode: give it with --dbc FILE.dbc"
             )
         self._listing = out
         return out
