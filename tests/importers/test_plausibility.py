@@ -308,3 +308,17 @@ def test_cli_run_accept_lands_in_run_json_and_the_summary(tmp_path: Path) -> Non
     meta = info["session"]["metadata"]
     assert meta["plausibility"]["findings"][0]["check"] == "gravity"
     assert any("gravity" in w for w in meta["warnings"])
+
+
+def test_cli_nightly_fails_the_implausible_session_and_accept_relaxes_it(tmp_path: Path) -> None:
+    sessions = tmp_path / "sessions"
+    sessions.mkdir()
+    cols = _cols()
+    cols["chassis_az"] = cols["chassis_az"] + G0
+    W.write_csv(sessions / "g.csv", cols)
+    code, text = _invoke("nightly", str(sessions), "-o", str(tmp_path / "n1"), "-j", "1", "-q")
+    assert code == 1 and "plausibility check 'gravity'" in text
+    code, text = _invoke(
+        "nightly", str(sessions), "-o", str(tmp_path / "n2"), "-j", "1", "-q", "--accept", "gravity"
+    )
+    assert code == 0, text
