@@ -308,6 +308,15 @@ def test_cli_run_accept_lands_in_run_json_and_the_summary(tmp_path: Path) -> Non
     meta = info["session"]["metadata"]
     assert meta["plausibility"]["findings"][0]["check"] == "gravity"
     assert any("gravity" in w for w in meta["warnings"])
+    # the report header ("Read this first") and the Rerun About page carry it too
+    from replay.rerun_log import _plausibility_lines
+    from replay.results import load_run
+    from reports.html import session_caveats
+
+    run = load_run(out)
+    assert any("plausibility check 'gravity'" in c for c in session_caveats(run))
+    about = "\n".join(_plausibility_lines(run.session.metadata))
+    assert "Plausibility warnings" in about and "'gravity'" in about and "relaxed" in about
 
 
 def test_cli_nightly_fails_the_implausible_session_and_accept_relaxes_it(tmp_path: Path) -> None:
