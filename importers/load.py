@@ -266,7 +266,11 @@ def _unburst(
 ) -> tuple[dict[str, Any], str]:
     """MCAP log times in bursts while the header stamps are regular: use the stamps (and say
     so); refuse, naming ``--time-source header``, when the stamps do not help."""
-    bursty = sorted(n for n, rc in raw.items() if _bursty(rc.t))
+    by_clock: dict[int, bool] = {}  # one clock per topic, shared by its fields
+    for rc in raw.values():
+        if id(rc.t) not in by_clock:
+            by_clock[id(rc.t)] = _bursty(rc.t)
+    bursty = sorted(n for n, rc in raw.items() if by_clock[id(rc.t)])
     if not bursty:
         return raw, "log_time"
     topics = sorted({n.split(".", 1)[0] for n in bursty})
