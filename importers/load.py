@@ -324,6 +324,41 @@ def _drop_bad_stamps(raw: dict[str, Any], where: str, reader: Reader) -> dict[st
     return raw
 
 
+def _join_segments(raw: dict[str, Any], where: str, reader: Reader) -> dict[str, Any]:
+    """``[time] repair = "segments"``: every backward step starts a new segment (the clock
+    restarted); each segment is shifted to follow the previous one at the median step, and
+    repeated stamps are dropped. The segment starts are recorded and said in a warning."""
+    done: dict[int, tuple[np.ndarray, np.ndarray, list[float]]] = {}
+    for rc in raw.values():
+        key = id(rc.t)
+        if key not in done:
+            t = rc.t
+            dt = np.diff(t)
+            step = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 0.0
+            back = np.flatnonzero(dt < 0)
+            shift = np.zeros_like(t)
+            for i in back:  # after sample i the clock restarted: continue one step later
+                shift[i + 1 :] += t[i] + step - t[i + 1]
+            joined = t + shift
+            keep = np.concatenate(([True], np.diff(joined) > 0))
+            done[key] = (keep, joined[keep], [float(joined[i + 1]) for i in back])
+        keep, t_new, starts = done[key]
+        rc.t, rc.values = t_new, rc.values[keep]
+    starts = sorted({s for _, _, st in done.values() for s in st})
+    dropped = sum(int(k.size - np.count_nonzero(k)) for k, _, _ in done.values())
+    if starts or dropped:
+        note = (
+            f'{where}: [time] repair = "segments": {len(starts)} backward step(s) taken as '
+            f"clock restarts (segments joined at t = {', '.join(f'{x:.3f}' for x in starts[:5])}"
+            f"{', ...' if len(starts) > 5 else ''} s in file time); {dropped} repeated stamp(s) "
+            "dropped"
+        )
+        warnings.warn(note, UserWarning, stacklevel=3)
+        reader.warnings.append(note)
+        reader.info["time_segments"] = starts
+    return raw
+
+
 def _refuse_zero_quaternion(name: str, facts: dict[str, Any], where: str) -> None:
     """A quaternion of norm 0 carries no attitude at all (nothing to normalise): refuse it here,
     naming it, before its NaN angles reach the resampler."""
@@ -438,6 +473,8 @@ def _load(
         warnings.warn(f"{path}: {text}", UserWarning, stacklevel=2)
     if m.time_repair == "drop":
         raw = _drop_bad_stamps(raw, where, reader)
+    elif m.time_repair == "segments":
+        raw = _join_segments(raw, where, reader)
     tunit = m.time_unit or reader.time_unit or "s"
     # the time column follows the channels' rule (mapping.apply): a time unit stored in the
     # file (a CSV units row) wins over a built-in preset's default and fills in for a mapping

@@ -11,6 +11,7 @@ A mapping is a TOML file (the built-in presets are in ``importers/presets/``)::
     unit = "s"
     # rate_hz = 200                       # instead of a source: a file without a time vector
     # repair = "drop"                     # drop repeated stamps and samples that step back
+    # repair = "segments"                 # or: a backward step starts a new segment
 
     [channels.chassis_ay]
     source = "chassis_accelerations.lateral"   # column / variable / MCAP topic (or a list)
@@ -70,8 +71,10 @@ _CHANNEL_KEYS = {
 }
 _TIME_KEYS = {"source", "unit", "rate_hz", "repair"}
 #: "refuse": a repeated or backward stamp is an error; "drop": keep only the samples whose
-#: stamp is later than every one before it (the first of a repeated stamp survives)
-TIME_REPAIRS = ("refuse", "drop")
+#: stamp is later than every one before it (the first of a repeated stamp survives);
+#: "segments": a backward step starts a new segment (a recorder whose clock restarted), laid
+#: after the previous one at the median step; repeated stamps dropped
+TIME_REPAIRS = ("refuse", "drop", "segments")
 _INTEGRABLE = ("chassis_roll", "chassis_pitch", "cueing_roll", "cueing_pitch")
 _TOP_KEYS = {"name", "description", "formats", "time", "channels", "accept"}
 

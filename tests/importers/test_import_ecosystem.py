@@ -339,3 +339,27 @@ def test_vi_grade_dim_runs_end_to_end_and_the_report_says_what_is_not_measured(
 
     caveats = " ".join(session_caveats(load_run(out)))
     assert "chassis_roll is not measured" in caveats
+
+
+def test_a_clock_restart_joined_as_segments(tmp_path: Path) -> None:
+    from tests.importers import writers as W
+
+    cols = W.canonical_columns(duration_s=8.0)  # 200 Hz
+    t = cols["t"].copy()
+    # the recorder restarted its clock at row 800 (t = 4 s): stamps begin again at 0.5 s
+    restarted = t.copy()
+    restarted[800:] = t[800:] - t[800] + 0.5
+    path = W.write_csv(tmp_path / "restart.csv", {**cols, "t": restarted})
+    names = "\n".join(
+        f'{c} = {{ source = "{c}" }}' for c in cols if c.startswith(("chassis", "cueing"))
+    )
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(
+        f'name = "m"\n[time]\nsource = "t"\nrepair = "segments"\n[channels]\n{names}\n'
+    )
+    with pytest.warns(UserWarning, match="1 backward step"):
+        s = load_session(path, mapping=mapping, rate_hz=W.CANON_HZ)
+    # laid end to end at the 5 ms step, the original clock comes back exactly
+    assert s.duration_s == pytest.approx(8.0, abs=1e-9)
+    np.testing.assert_allclose(s.column("chassis_ay"), cols["chassis_ay"], atol=1e-9)
+    assert s.metadata["reader"]["time_segments"] == [pytest.approx(4.0)]
