@@ -10,6 +10,8 @@
   header (``a_RS_S_x [m s^-2]``);
 * integer epoch stamps are read exactly (relative to the first), and integers of 1e17 and
   more without a unit are nanoseconds;
+* a preamble of metadata lines above the header (MoTeC CSV exports of racing games and
+  simulators) is skipped, with a units row under the header and a blank line before the data;
 * duplicated column names are kept, the second as ``name#2`` (with a warning).
 """
 
@@ -57,6 +59,35 @@ def _commented_header(comments: list[str], body: list[str]) -> str | None:
         return None
     text = last[1:].strip()
     return text if len(_split_fields(text)) == len(first) else None
+
+
+def _numeric_row(row: list[str]) -> bool:
+    """A data row: its non-empty fields all numbers (exports leave fields empty, end in ';')."""
+    filled = [x for x in row if x.strip()]
+    return bool(filled) and all(_is_number(x) for x in filled)
+
+
+def _after_preamble(body: list[str]) -> tuple[int, str] | None:
+    """Where the table starts below a preamble of metadata lines (MoTeC CSV exports of racing
+    games and simulators: ``"Format","MoTeC CSV File",...``, ``"Venue",...``): the first line
+    from which eight rows share one width, the first a header of names followed by numbers
+    (or by one units row, then numbers); blank lines do not count. Returns ``(line,
+    delimiter)`` or ``None``."""
+    for start in range(1, max(1, len(body) - 2)):
+        window = body[start : start + 8]
+        for delim in (";", "\t", ",", "|"):
+            rows = [r for r in csv.reader(io.StringIO("\n".join(window)), delimiter=delim) if r]
+            widths = {len(r) for r in rows}
+            if len(widths) != 1 or widths.pop() < 2 or len(rows) < 3:
+                continue
+            names_row = not any(_is_number(x) for x in rows[0])
+            numeric = [_numeric_row(r) for r in rows]
+            # names, then the data (or one units row, then the data)
+            if names_row and (numeric[1] or numeric[2]):
+                while not body[start].strip():  # the header itself, not a blank line above it
+                    start += 1
+                return start, delim
+    return None
 
 
 def _bracketed_units(header: list[str]) -> tuple[list[str], list[str] | None]:
@@ -107,6 +138,16 @@ class CsvReader(Reader):
             if len(widths) == 1 and widths.pop() > 1:
                 best = delim
                 break
+        if best is not None and len(body) > 8:
+            window = [r for r in csv.reader(io.StringIO("\n".join(body[:8])), delimiter=best)]
+            if not any(_numeric_row(r) for r in window[1:]):
+                best = None  # eight rows of text: a preamble above the table, not the table
+        if best is None:
+            found = _after_preamble(body)
+            if found is not None:  # MoTeC-style exports: key/value lines above the header
+                start, best = found
+                self.info["preamble_lines"] = start
+                body, skip = body[start:], skip + start
         if best is None:
             raise SessionError(
                 f"{self.path}: cannot tell the delimiter (tried ; tab , |): rows have different "

@@ -25,6 +25,7 @@ UNITS: dict[str, tuple[str, float]] = {
     "mm/s^2": ("acceleration", 1e-3),
     "g": ("acceleration", G0),
     "g0": ("acceleration", G0),
+    "G": ("acceleration", G0),  # MoTeC and game telemetry write G
     # angle
     "rad": ("angle", 1.0),
     "mrad": ("angle", 1e-3),

@@ -363,3 +363,51 @@ def test_a_clock_restart_joined_as_segments(tmp_path: Path) -> None:
     assert s.duration_s == pytest.approx(8.0, abs=1e-9)
     np.testing.assert_allclose(s.column("chassis_ay"), cols["chassis_ay"], atol=1e-9)
     assert s.metadata["reader"]["time_segments"] == [pytest.approx(4.0)]
+
+
+def test_a_motec_style_csv_export_with_a_preamble_reads(tmp_path: Path) -> None:
+    # the layout of a MoTeC i2 CSV export (what racing games' and simulators' telemetry goes
+    # through): quoted key/value lines, the names, the units, a blank line, the data
+    from tests.importers import writers as W
+
+    cols = W.canonical_columns(duration_s=6.0)
+    names = ["Time", "G Force Lat", "G Force Long", "G Force Vert", "Roll", "Pitch"]
+    data = np.column_stack(
+        [
+            cols["t"],
+            cols["chassis_ay"] / G0,
+            cols["chassis_ax"] / G0,
+            cols["chassis_az"] / G0,
+            np.degrees(cols["chassis_roll"]),
+            np.degrees(cols["chassis_pitch"]),
+        ]
+    )
+    lines = [
+        '"Format","MoTeC CSV File","","","Workbook","Untitled"',
+        '"Venue","calabogie","","","Worksheet","Lap"',
+        '"Vehicle","gt3","","","Vehicle Desc",""',
+        '"Driver","","","","Engine ID",""',
+        '"Device","ACC","","","Session","1"',
+        '"Sample Rate","200.000","","","Duration","6.000"',
+        "",
+        ",".join(f'"{n}"' for n in names),
+        ",".join(f'"{u}"' for u in ("s", "G", "G", "G", "deg", "deg")),
+        "",
+    ]
+    lines += [",".join(f'"{x!r}"' for x in map(float, row)) for row in data]
+    path = tmp_path / "motec.csv"
+    path.write_text("\n".join(lines) + "\n")
+    ins = inspect_session(path)
+    units = {c.name: c.unit for c in ins.channels}
+    assert units["G Force Lat"] == "G" and units["Roll"] == "deg"
+    assert ins.duration_s == pytest.approx(6.0)
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(
+        'name = "motec"\n[time]\nsource = "Time"\n[channels]\n'
+        'chassis_ax = { source = "G Force Long" }\nchassis_ay = { source = "G Force Lat" }\n'
+        'chassis_az = { source = "G Force Vert" }\nchassis_roll = { source = "Roll" }\n'
+        'chassis_pitch = { source = "Pitch" }\n'
+    )
+    s = load_session(path, mapping=mapping, rate_hz=W.CANON_HZ)
+    np.testing.assert_allclose(s.column("chassis_ay"), cols["chassis_ay"], atol=1e-9)
+    np.testing.assert_allclose(s.column("chassis_roll"), cols["chassis_roll"], atol=1e-12)
