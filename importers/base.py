@@ -94,6 +94,8 @@ class Reader(ABC):
         self.warnings: list[str] = []
         self.time_column: str | None = None
         self.time_unit: str | None = None
+        #: tabular files without a time vector: samples at this fixed rate [Hz]
+        self.fixed_rate_hz: float | None = None
 
     @classmethod
     def sniff(cls, path: Path, head: bytes) -> bool:
@@ -107,6 +109,10 @@ class Reader(ABC):
     @abstractmethod
     def read(self, names: Sequence[str]) -> dict[str, RawChannel]:
         """Read the named raw channels; unknown names raise :class:`SessionError`."""
+
+    def declared_rates(self) -> dict[str, float]:
+        """Sample rates [Hz] the file itself declares, by raw channel name (none by default)."""
+        return {}
 
     # -- tabular formats --------------------------------------------------------------------
     def set_time(self, column: str | None, unit: str | None = None) -> None:
@@ -144,21 +150,46 @@ def _registry() -> list[type[Reader]]:
     from importers.mcap_file import McapReader
     from importers.mdf_file import MdfReader
     from importers.parquet_file import ParquetReader
+    from importers.ros import RosbagReader
 
-    return [McapReader, ParquetReader, MdfReader, MatReader, CsvReader]
+    return [McapReader, ParquetReader, MdfReader, MatReader, RosbagReader, CsvReader]
 
 
 def open_reader(
-    path: Path | str, *, time_source: str = "log_time", recover: bool = False
+    path: Path | str,
+    *,
+    time_source: str = "log_time",
+    recover: bool = False,
+    dbc: Path | str | None = None,
 ) -> Reader:
-    """The reader for ``path``, chosen by content (magic bytes) first, then by suffix."""
-    path = Path(path)
+    """The reader for ``path``, chosen by content (magic bytes) first, then by suffix;
+    ``dbc`` (a CAN database) decodes an MDF file's raw CAN frames."""
+    reader = _open_reader(Path(path), time_source, recover)
+    if dbc is not None:
+        from importers.mdf_file import MdfReader
+
+        if not isinstance(reader, MdfReader):
+            raise SessionError(
+                f"{path}: --dbc decodes CAN frames of MDF files; this is {reader.format}"
+            )
+        reader.dbc = Path(dbc)
+    return reader
+
+
+def _open_reader(path: Path, time_source: str, recover: bool) -> Reader:
     if time_source not in ("log_time", "header"):
         raise SessionError(f"time_source must be 'log_time' or 'header', not {time_source!r}")
     if not path.exists():
         raise SessionError(f"{path}: no such file")
+    if path.is_dir() or path.suffix == ".db3":
+        from importers.ros import RosbagReader, bag_path
+
+        if bag_path(path) is not None:  # a ROS 2 bag folder (or its .db3)
+            return RosbagReader(path, time_source=time_source, recover=recover)
     if path.is_dir():
-        raise SessionError(f"{path}: is a folder, not a session file")
+        raise SessionError(
+            f"{path}: is a folder, not a session file (nor a ROS 2 bag: no metadata.yaml)"
+        )
     size = path.stat().st_size
     if size == 0:
         raise SessionError(f"{path}: the file is empty (0 bytes)")
@@ -185,10 +216,14 @@ class _Columns:
 
 def tabular_read(reader: Reader, cols: _Columns, names: Sequence[str]) -> dict[str, RawChannel]:
     """:meth:`Reader.read` for tabular readers: every channel on the time column."""
-    if reader.time_column is None:
-        reader.set_time(None)
-    assert reader.time_column is not None
-    t = _numeric_time(reader, cols.arrays[reader.time_column])
+    if reader.fixed_rate_hz:
+        n = max((len(a) for a in cols.arrays.values()), default=0)
+        t = np.arange(n, dtype=np.float64) / reader.fixed_rate_hz
+    else:
+        if reader.time_column is None:
+            reader.set_time(None)
+        assert reader.time_column is not None
+        t = _numeric_time(reader, cols.arrays[reader.time_column])
     out = {}
     for name in names:
         if name not in cols.arrays:
@@ -197,6 +232,11 @@ def tabular_read(reader: Reader, cols: _Columns, names: Sequence[str]) -> dict[s
         if not np.issubdtype(values.dtype, np.number) and values.dtype != np.bool_:
             raise SessionError(
                 f"{reader.path}: channel {name!r} is not numeric (dtype {values.dtype})"
+            )
+        if values.size != t.size:
+            raise SessionError(
+                f"{reader.path}: channel {name!r} has {values.size} samples, the time "
+                f"{t.size}: with [time] rate_hz every channel needs the same length"
             )
         out[name] = RawChannel(t=t, values=values.astype(np.float64), unit=cols.units.get(name))
     return out

@@ -9,6 +9,9 @@ A mapping is a TOML file (the built-in presets are in ``importers/presets/``)::
     [time]                                # tabular formats: the time column and its unit
     source = ["time.TIME", "time"]        # first one present wins
     unit = "s"
+    # rate_hz = 200                       # instead of a source: a file without a time vector
+    # repair = "drop"                     # drop repeated stamps and samples that step back
+    # repair = "segments"                 # or: a backward step starts a new segment
 
     [channels.chassis_ay]
     source = "chassis_accelerations.lateral"   # column / variable / MCAP topic (or a list)
@@ -52,7 +55,7 @@ from importers.schema import UNITS as CANONICAL_UNITS
 from replay.errors import ConfigError, SessionError
 
 PRESET_DIR = Path(__file__).parent / "presets"
-DERIVATIONS = ("quaternion_roll", "quaternion_pitch")
+DERIVATIONS = ("quaternion_roll", "quaternion_pitch", "integrate")
 _CHANNEL_KEYS = {
     "source",
     "field",
@@ -63,9 +66,17 @@ _CHANNEL_KEYS = {
     "optional",
     "derive",
     "remove_gravity",
+    "constant",
     "doc",
 }
-_TOP_KEYS = {"name", "description", "formats", "time", "channels"}
+_TIME_KEYS = {"source", "unit", "rate_hz", "repair"}
+#: "refuse": a repeated or backward stamp is an error; "drop": keep only the samples whose
+#: stamp is later than every one before it (the first of a repeated stamp survives);
+#: "segments": a backward step starts a new segment (a recorder whose clock restarted), laid
+#: after the previous one at the median step; repeated stamps dropped
+TIME_REPAIRS = ("refuse", "drop", "segments")
+_INTEGRABLE = ("chassis_roll", "chassis_pitch", "cueing_roll", "cueing_pitch")
+_TOP_KEYS = {"name", "description", "formats", "time", "channels", "accept"}
 
 
 @dataclass(frozen=True)
@@ -82,6 +93,9 @@ class ChannelSpec:
     optional: bool = False
     derive: str | None = None
     remove_gravity: str | None = None
+    #: a stated value [SI, the canonical unit] for a channel the log does not measure: used
+    #: alone, or when none of ``sources`` is in the file (a fallback)
+    constant: float | None = None
 
     @property
     def dimension(self) -> str:
@@ -93,7 +107,8 @@ class ChannelSpec:
         out = []
         for src in self.sources:
             base = f"{src}.{self.field}" if self.field else src
-            names = [f"{base}.{c}" for c in "xyzw"] if self.derive else [base]
+            quaternion = self.derive in ("quaternion_roll", "quaternion_pitch")
+            names = [f"{base}.{c}" for c in "xyzw"] if quaternion else [base]
             if self.remove_gravity:
                 q = f"{src}.{self.remove_gravity}"
                 names += [f"{q}.{c}" for c in "xyzw"]
@@ -112,9 +127,18 @@ class Mapping:
     time_sources: tuple[str, ...] = ()
     time_unit: str | None = None
     path: str = ""
+    #: plausibility checks this mapping relaxes (importers.plausibility.CHECKS)
+    accept: tuple[str, ...] = ()
+    #: a fixed sample rate [Hz] for files without a time vector ([time] rate_hz)
+    time_rate_hz: float | None = None
+    #: what to do with repeated or backward time stamps ([time] repair)
+    time_repair: str = "refuse"
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "path": self.path}
+        out: dict[str, Any] = {"name": self.name, "path": self.path}
+        if self.accept:
+            out["accept"] = list(self.accept)
+        return out
 
 
 @dataclass
@@ -167,8 +191,12 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
             if key not in _CHANNEL_KEYS:
                 raise ConfigError(f"{w}: unknown key {key!r}{_suggest(key, sorted(_CHANNEL_KEYS))}")
         src = table.get("source")
-        if isinstance(src, str):
-            sources: tuple[str, ...] = (src,)
+        if src is None and "constant" in table:
+            src = []
+        if isinstance(src, list) and not src and "constant" in table:
+            sources: tuple[str, ...] = ()
+        elif isinstance(src, str):
+            sources = (src,)
         elif isinstance(src, list) and src and all(isinstance(s, str) for s in src):
             sources = tuple(src)
         else:
@@ -180,6 +208,13 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
         if sign not in (1, -1):
             raise ConfigError(f"{w}: sign must be 1 or -1, not {sign!r}")
         unit = table.get("unit")
+        constant = table.get("constant")
+        if constant is not None and (
+            isinstance(constant, bool)
+            or not isinstance(constant, int | float)
+            or not math.isfinite(constant)
+        ):
+            raise ConfigError(f"{w}: constant must be a finite number, not {constant!r}")
         spec = ChannelSpec(
             name=name,
             sources=sources,
@@ -191,32 +226,65 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
             optional=bool(table.get("optional", False)),
             derive=derive,
             remove_gravity=table.get("remove_gravity"),
+            constant=None if constant is None else float(constant),
         )
         if not math.isfinite(spec.scale) or spec.scale == 0:
             raise ConfigError(f"{w}: scale must be finite and non-zero, not {spec.scale!r}")
-        if spec.derive and spec.unit is not None:
+        if spec.derive and spec.derive != "integrate" and spec.unit is not None:
             raise ConfigError(f"{w}: a derived angle has no unit (it is computed in rad)")
+        if spec.derive == "integrate" and name not in _INTEGRABLE:
+            raise ConfigError(
+                f"{w}: derive = 'integrate' makes an angle from its rate; only "
+                f"for {', '.join(_INTEGRABLE)}"
+            )
         if spec.remove_gravity and spec.field.rsplit(".", 1)[-1] not in ("x", "y", "z"):
             raise ConfigError(f"{w}: remove_gravity needs a field ending in .x, .y or .z")
-        if spec.unit is not None:
+        if spec.unit is not None and spec.derive == "integrate":
+            _mapping_unit(spec.unit, "angular_velocity", f"{w}: ")
+        elif spec.unit is not None:
             # refuse unknown units and wrong dimensions when the mapping is read: a mistake
             # in the mapping file is a configuration error (exit 2), not a bad log (exit 3)
             _mapping_unit(spec.unit, spec.dimension or None, f"{w}: ")
         channels[name] = spec
     time = doc.get("time") or {}
+    for key in time:
+        if key not in _TIME_KEYS:
+            raise ConfigError(
+                f"{where}: [time]: unknown key {key!r}{_suggest(key, sorted(_TIME_KEYS))}"
+            )
     tsrc = time.get("source", ())
     tsources = (tsrc,) if isinstance(tsrc, str) else tuple(tsrc)
     tunit = time.get("unit")
     if tunit is not None:
         _mapping_unit(tunit, "time", f"{where}: [time]: ")
+    trate = time.get("rate_hz")
+    if trate is not None and (
+        isinstance(trate, bool) or not isinstance(trate, int | float) or not trate > 0
+    ):
+        raise ConfigError(f"{where}: [time]: rate_hz must be a positive number [Hz], not {trate!r}")
+    if trate is not None and tsources:
+        raise ConfigError(f"{where}: [time]: give a source column or a fixed rate_hz, not both")
+    repair = time.get("repair", "refuse")
+    if repair not in TIME_REPAIRS:
+        raise ConfigError(
+            f"{where}: [time]: repair = {repair!r}; one of {', '.join(map(repr, TIME_REPAIRS))}"
+        )
     formats = doc.get("formats", [])
+    accept = doc.get("accept", [])
+    if not isinstance(accept, list) or not all(isinstance(a, str) for a in accept):
+        raise ConfigError(f"{where}: accept must be a list of plausibility check names")
+    from importers.plausibility import validate_names
+
     return Mapping(
+        accept=validate_names(accept, f"{where}: accept"),
         name=str(doc.get("name", Path(where).stem)),
         description=str(doc.get("description", "")),
         formats=tuple(formats),
         channels=channels,
         time_sources=tsources,
         time_unit=tunit,
+        time_rate_hz=None if trate is None else float(trate),
+        time_repair=repair,
         path=where,
     )
 
@@ -235,7 +303,7 @@ def load_mapping(path: Path | str) -> Mapping:
 
 def preset_names() -> list[str]:
     """The built-in presets, in auto-detection order."""
-    order = ["asreplay", "ros2-imu", "vi-grade", "canonical"]
+    order = ["asreplay", "ros2-imu", "vi-grade-dim", "vi-grade", "canonical"]
     found = sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
     return [n for n in order if n in found] + [n for n in found if n not in order]
 
@@ -279,6 +347,9 @@ def resolve(mapping: Mapping, channels: Sequence[ChannelInfo], tabular: bool) ->
         lenient.setdefault(normalize_name(c.name), []).append(c.name)
     res = Resolved(mapping=mapping)
     for name, spec in mapping.channels.items():
+        if spec.constant is not None and not spec.sources:
+            res.found[name] = []
+            continue
         options = spec.candidates()
         for wanted in options:
             got = [_lookup(w, exact, lenient) for w in wanted]
@@ -286,7 +357,10 @@ def resolve(mapping: Mapping, channels: Sequence[ChannelInfo], tabular: bool) ->
                 res.found[name] = [g for g in got if g is not None]
                 break
         else:
-            res.missing[name] = options[0]
+            if spec.constant is not None:  # none of the sources: the stated fallback
+                res.found[name] = []
+            else:
+                res.missing[name] = options[0]
     if tabular:
         for cand in mapping.time_sources:
             hit = _lookup(cand, exact, lenient)
@@ -332,6 +406,33 @@ def gravity_in_body(
     return U.G0 * r
 
 
+def _integrate(
+    spec: ChannelSpec, rate: RawChannel, name: str, where: str, info: dict[str, Any]
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """An angle [rad] from its rate channel: the cumulative trapezoid from 0 at the first
+    sample (``offset`` adds the initial angle). A fallback: gyro bias makes it drift."""
+    unit = spec.unit or rate.unit or "rad/s"
+    origin = "mapping" if spec.unit else ("file" if rate.unit else "assumed SI")
+    f = U.factor(unit, "angular_velocity", where=f"{where}: channel {spec.name} ({name}): ")
+    w = rate.values * f
+    t = rate.t
+    values = np.concatenate(([0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(t))))
+    info.update(unit="rad", derive="integrate", rate_unit=unit, unit_from=origin)
+    return values, info
+
+
+def _quaternion_norms(
+    info: dict[str, Any], x: np.ndarray, y: np.ndarray, z: np.ndarray, w: np.ndarray, what: str
+) -> None:
+    """Record the norm range of a quaternion field (the plausibility gate judges it)."""
+    if x.size == 0:
+        return
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    info["quaternion"] = what
+    info["quaternion_norm_range"] = [float(np.min(norm)), float(np.max(norm))]
+    info["quaternion_norm_deviation"] = float(np.max(np.abs(norm - 1.0)))
+
+
 def apply(
     spec: ChannelSpec,
     raw: dict[str, RawChannel],
@@ -353,8 +454,13 @@ def apply(
                 f"sample counts ({first.t.size} and {raw[n].t.size})"
             )
     info: dict[str, Any] = {"from": names if len(names) > 1 else names[0]}
-    if spec.derive:
+    if first.unit:
+        info["file_unit"] = first.unit
+    if spec.derive == "integrate":
+        values, info = _integrate(spec, first, names[0], where, info)
+    elif spec.derive:
         x, y, z, w = (raw[n].values for n in names[:4])
+        _quaternion_norms(info, x, y, z, w, names[0].rsplit(".", 1)[0])
         roll, pitch = quaternion_roll_pitch(x, y, z, w)
         values = roll if spec.derive == "quaternion_roll" else pitch
         info.update(unit="rad", derive=spec.derive)
@@ -375,6 +481,7 @@ def apply(
         if spec.remove_gravity:
             axis = spec.field.rsplit(".", 1)[-1]
             q = [raw[n].values for n in names[1:5]]
+            _quaternion_norms(info, q[0], q[1], q[2], q[3], names[1].rsplit(".", 1)[0])
             values = values - gravity_in_body(q[0], q[1], q[2], q[3], axis)
             info["remove_gravity"] = spec.remove_gravity
     if spec.scale != 1.0:

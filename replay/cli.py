@@ -113,6 +113,39 @@ AllowGapsOpt = Annotated[
     ),
 ]
 
+AcceptOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--accept",
+        help=(
+            "Relax a plausibility check by name (repeat; its failure becomes a warning): "
+            "gravity, acceleration_range, angle_range, angular_rate_range, unit_mismatch, "
+            "quaternion_norm, too_short, declared_rate (\\[session] accept = [...])."
+        ),
+    ),
+]
+
+TimeSourceOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--time-source",
+        help=(
+            "MCAP/ROS time stamps: log_time (record time) or header (header.stamp) "
+            "(\\[session] time_source; bursty log times fall back to header by themselves)."
+        ),
+    ),
+]
+
+DbcOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--dbc",
+        help="CAN database decoding an MDF file's raw CAN frames (\\[session] dbc).",
+        exists=True,
+        dir_okay=False,
+    ),
+]
+
 
 def _err(message: str) -> None:
     typer.echo(f"asreplay: error: {message}", err=True)
@@ -178,21 +211,31 @@ def _schemes(value: str | None) -> list[str] | None:
     return resolve_scheme_ids(ids)
 
 
-def _config(path: Path | None, *, recover: bool = False, allow_gaps: bool = False) -> Any:
-    """The configuration of ``--config`` (None: defaults), with ``--recover``/``--allow-gaps``
-    set in its ``[session]`` table (so they count in the configuration hash and run.json)."""
+def _config(
+    path: Path | None,
+    *,
+    recover: bool = False,
+    allow_gaps: bool = False,
+    accept: list[str] | None = None,
+    time_source: str | None = None,
+) -> Any:
+    """The configuration of ``--config`` (None: defaults), with ``--recover``/``--allow-gaps``/
+    ``--accept`` set in its ``[session]`` table (so they count in the configuration hash and
+    run.json)."""
     import dataclasses
 
     from replay.config import RunConfig, load_config
 
     cfg = load_config(path) if path else None
-    if not (recover or allow_gaps):
+    if not (recover or allow_gaps or accept or time_source):
         return cfg
     base = cfg if cfg is not None else RunConfig()
     session = dataclasses.replace(
         base.session,
+        time_source=time_source or base.session.time_source,
         recover=base.session.recover or recover,
         allow_gaps=base.session.allow_gaps or allow_gaps,
+        accept=tuple(dict.fromkeys([*base.session.accept, *(accept or [])])),
     )
     return dataclasses.replace(base, session=session)
 
@@ -239,6 +282,8 @@ def replay_cmd(
     mapping: MappingOpt = None,
     recover: RecoverOpt = False,
     allow_gaps: AllowGapsOpt = False,
+    accept: AcceptOpt = None,
+    time_source: TimeSourceOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Run every scheme on SESSION and show it in Rerun (the default command).
@@ -267,7 +312,13 @@ def replay_cmd(
     replay_session(
         session,
         out_dir=out,
-        config=_config(config, recover=recover, allow_gaps=allow_gaps),
+        config=_config(
+            config,
+            recover=recover,
+            allow_gaps=allow_gaps,
+            accept=accept,
+            time_source=time_source,
+        ),
         schemes=ids,
         mapping=mapping,
         open_rerun=open_rerun,
@@ -312,6 +363,8 @@ def run_cmd(
     mapping: MappingOpt = None,
     recover: RecoverOpt = False,
     allow_gaps: AllowGapsOpt = False,
+    accept: AcceptOpt = None,
+    time_source: TimeSourceOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Run the models and every control scheme over SESSION; write Parquet results to OUT.
@@ -326,7 +379,13 @@ def run_cmd(
     results = run_session(
         session,
         out,
-        config=_config(config, recover=recover, allow_gaps=allow_gaps),
+        config=_config(
+            config,
+            recover=recover,
+            allow_gaps=allow_gaps,
+            accept=accept,
+            time_source=time_source,
+        ),
         schemes=_schemes(schemes),
         mapping=mapping,
         progress=ui,
@@ -363,7 +422,9 @@ def synth_cmd(
 @app.command("import")
 @handle_errors
 def import_cmd(
-    session: Annotated[Path, typer.Argument(help="Session log to import.")],
+    session: Annotated[
+        Path, typer.Argument(help="Session log to import (a file, or a ROS 2 bag folder).")
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Canonical Parquet file to write.")],
     mapping: MappingOpt = None,
     rate: Annotated[float, typer.Option(help="Output sample rate [Hz].")] = 1000.0,
@@ -374,6 +435,8 @@ def import_cmd(
     allow_gaps: Annotated[
         bool, typer.Option(help="Bridge gaps by interpolation (they are recorded in the metadata).")
     ] = False,
+    accept: AcceptOpt = None,
+    dbc: DbcOpt = None,
 ) -> None:
     """Import a log into the canonical session table (Parquet, SI units, one clock).
 
@@ -395,6 +458,8 @@ def import_cmd(
         time_source=time_source,
         recover=recover,
         allow_gaps=allow_gaps,
+        accept=accept or (),
+        dbc=dbc,
     )
     typer.echo(f"wrote {path}")
 
@@ -404,16 +469,19 @@ def import_cmd(
 def inspect_cmd(
     session: Annotated[Path, typer.Argument(help="Session log to look into.")],
     mapping: MappingOpt = None,
+    dbc: DbcOpt = None,
 ) -> None:
     """Show a log's channels, rates, duration, what maps where and what is missing.
 
-    Example:
+    Examples:
 
         asreplay inspect session.mcap
+
+        asreplay inspect canedge.mf4 --dbc vehicle.dbc
     """
     from importers import inspect_session
 
-    typer.echo(inspect_session(session, mapping=mapping).render())
+    typer.echo(inspect_session(session, mapping=mapping, dbc=dbc).render())
 
 
 @app.command("config")
@@ -485,6 +553,8 @@ def compare_cmd(
             help="Configuration per source (repeat), e.g. one session under two configurations.",
         ),
     ] = None,
+    accept: AcceptOpt = None,
+    time_source: TimeSourceOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Compare sessions (or one session under several configurations) turn by turn.
@@ -497,7 +567,7 @@ def compare_cmd(
     """
     from replay.commands import compare_report
 
-    path = compare_report(sources, output, configs=config or [], ui=_ui(quiet))
+    path = compare_report(sources, output, configs=config or [], accept=accept or (), ui=_ui(quiet))
     typer.echo(f"wrote {path}")
 
 
@@ -518,6 +588,8 @@ def nightly_cmd(
     jobs: Annotated[
         int | None, typer.Option("--jobs", "-j", help="Parallel sessions (default: cores).")
     ] = None,
+    accept: AcceptOpt = None,
+    time_source: TimeSourceOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Process every new session of a folder; flag regressions against past nights.
@@ -531,7 +603,12 @@ def nightly_cmd(
     from reports.nightly import run_nightly
 
     outcome = run_nightly(
-        sessions_dir, out, history=history, config=_config(config), jobs=jobs, progress=_ui(quiet)
+        sessions_dir,
+        out,
+        history=history,
+        config=_config(config, accept=accept, time_source=time_source),
+        jobs=jobs,
+        progress=_ui(quiet),
     )
     typer.echo(outcome.render())
     raise typer.Exit(outcome.exit_code)

@@ -94,8 +94,13 @@ def results_for(
         return load_run(source)
     if not source.exists():
         raise InputError(f"{source}: no such file or run folder")
-    if source.is_dir():
-        raise InputError(f"{source} is a folder but not an asreplay run folder (no run.json)")
+    from importers.load import is_session_source
+
+    if source.is_dir() and not is_session_source(source):
+        raise InputError(
+            f"{source} is a folder but not an asreplay run folder (no run.json) "
+            "nor a ROS 2 bag (no metadata.yaml)"
+        )
     target = out_dir if out_dir is not None else default_run_dir(source, config)
     return ensure_results(source, target, config, schemes, mapping, ui)
 
@@ -201,12 +206,20 @@ def session_report(
 
 
 def compare_report(
-    sources: Sequence[Path], output: Path, *, configs: Sequence[Path] = (), ui: Any = None
+    sources: Sequence[Path],
+    output: Path,
+    *,
+    configs: Sequence[Path] = (),
+    accept: Sequence[str] = (),
+    time_source: str | None = None,
+    ui: Any = None,
 ) -> Path:
     """``asreplay compare``: two or more runs side by side, turn by turn.
 
     ``configs`` is empty (every source as it is), one file (applied to every session log), or
-    one per source (e.g. the same session under two configurations).
+    one per source (e.g. the same session under two configurations). ``accept`` relaxes
+    plausibility checks on the session logs imported (run folders were checked when run);
+    ``time_source`` sets their ``[session] time_source``.
     """
     from reports.html import write_compare_report
 
@@ -226,6 +239,8 @@ def compare_report(
     runs, labels = [], []
     for source, cfg_path in zip(sources, paths, strict=True):
         cfg = load_config(cfg_path) if cfg_path is not None else None
+        if (accept or time_source) and not is_run_dir(Path(source)):
+            cfg = with_accept(cfg, accept, time_source)
         runs.append(results_for(Path(source), config=cfg, ui=ui))
         name = Path(source).name.removesuffix(".asreplay")
         labels.append(f"{name} [{cfg_path.name}]" if cfg_path is not None else name)
@@ -248,8 +263,11 @@ def import_to_parquet(
     time_source: str = "log_time",
     recover: bool = False,
     allow_gaps: bool = False,
+    accept: Sequence[str] = (),
+    dbc: Path | None = None,
 ) -> Path:
-    """``asreplay import``: a log to the canonical Parquet table (atomic)."""
+    """``asreplay import``: a log to the canonical Parquet table (atomic), after the
+    plausibility gate (a refused session writes nothing)."""
     from importers import load_session, write_session_parquet
 
     refuse_overwriting_inputs(out, [session], "--out")
@@ -260,9 +278,26 @@ def import_to_parquet(
         time_source=time_source,
         recover=recover,
         allow_gaps=allow_gaps,
+        accept=accept,
+        dbc=dbc,
     )
     write_session_parquet(loaded, out)
     return Path(out)
+
+
+def with_accept(
+    config: RunConfig | None, accept: Sequence[str], time_source: str | None = None
+) -> RunConfig:
+    """``config`` (None: defaults) with plausibility checks ``accept`` relaxed in ``[session]``
+    (and its ``time_source`` set when given)."""
+    import dataclasses
+
+    base = config if config is not None else RunConfig()
+    names = tuple(dict.fromkeys([*base.session.accept, *accept]))
+    session = dataclasses.replace(
+        base.session, accept=names, time_source=time_source or base.session.time_source
+    )
+    return dataclasses.replace(base, session=session)
 
 
 def _info(ui: Any, message: str) -> None:
