@@ -464,6 +464,24 @@ class Inspection:
 def inspect_session(path: Path | str, mapping: M.Mapping | str | Path | None = None) -> Inspection:
     """List a log's channels and how a mapping (given or auto-detected) would use them."""
     path = Path(path)
+    probe = open_reader(path, recover=True)
+    if probe.native_code and not _in_isolated_child():
+        from replay.isolation import call_isolated, time_limit_s
+
+        out = call_isolated(
+            inspect_session,
+            path,
+            mapping,
+            timeout_s=time_limit_s(path.stat().st_size, IMPORT_BASE_S, IMPORT_PER_MB_S),
+        )
+        if out.ok:
+            return out.value
+        if out.exception is not None:
+            raise out.exception
+        raise SessionError(
+            f"{path}: the {probe.format} reader failed reading this file ({out.error}): it is "
+            "most likely damaged"
+        )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         reader = open_reader(path, recover=True)

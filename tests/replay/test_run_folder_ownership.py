@@ -161,3 +161,13 @@ def test_a_reader_crashing_natively_is_exit_3_naming_the_file_and_leaves_nothing
     monkeypatch.delenv("ASREPLAY_TEST_NATIVE_CRASH")
     pipeline.run_session(src, out, schemes=["actual"])  # the same file without the crash
     assert (out / "run.json").is_file()
+
+
+def test_inspect_of_a_file_crashing_its_reader_is_exit_3(tmp_path, monkeypatch):
+    from tests.importers import writers as W
+
+    src = W.write_mdf(tmp_path / "crash.mf4", W.canonical_columns(1.0))
+    monkeypatch.setenv("ASREPLAY_TEST_NATIVE_CRASH", "crash.mf4")
+    res = CliRunner().invoke(app, ["inspect", str(src)])
+    assert res.exit_code == 3, res.output
+    assert "crash.mf4" in res.output and "SIGSEGV" in res.output
