@@ -799,6 +799,7 @@ def inspect_session(
             inspect_session,
             path,
             mapping,
+            dbc,
             timeout_s=time_limit_s(path.stat().st_size, IMPORT_BASE_S, IMPORT_PER_MB_S),
         )
         if out.ok:
