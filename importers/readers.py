@@ -15,27 +15,41 @@ from importers.mat_file import MatReader
 from importers.mcap_file import McapReader
 from importers.mdf_file import MdfReader
 from importers.parquet_file import ParquetReader
+from importers.ros import RosbagReader, bag_path
 from replay.errors import SessionError
 
 __all__ = ["READERS", "open_reader"]
 
-READERS: tuple[type[Reader], ...] = (McapReader, ParquetReader, MdfReader, MatReader, CsvReader)
+READERS: tuple[type[Reader], ...] = (
+    McapReader,
+    ParquetReader,
+    MdfReader,
+    MatReader,
+    RosbagReader,
+    CsvReader,
+)
 """Every reader class, in the order their signatures (then suffixes) are tried."""
 
 
 def open_reader(
-    path: Path | str, *, time_source: str = "log_time", recover: bool = False
+    path: Path | str,
+    *,
+    time_source: str = "log_time",
+    recover: bool = False,
+    dbc: Path | str | None = None,
 ) -> Reader:
     """The reader for ``path``, chosen by content (magic bytes) first, then by suffix.
 
     Parameters
     ----------
     path : Path or str
-        The session file.
+        The session file, or a ROS 2 bag folder (or its ``.db3``).
     time_source : str
         MCAP timestamps to use: ``log_time`` or ``header`` (``header.stamp``).
     recover : bool
         Read what is readable of a damaged file.
+    dbc : Path or str, optional
+        A CAN database decoding an MDF file's raw CAN frames.
 
     Returns
     -------
@@ -45,16 +59,30 @@ def open_reader(
     Raises
     ------
     SessionError
-        No such file, a folder, an empty file or an unrecognised format (the supported ones
-        listed).
+        No such file, a folder that is no ROS 2 bag, an empty file, an unrecognised format (the
+        supported ones listed), or ``dbc`` given for a file that is not MDF.
     """
-    path = Path(path)
+    reader = _open_reader(Path(path), time_source, recover)
+    if dbc is not None:
+        if not isinstance(reader, MdfReader):
+            raise SessionError(
+                f"{path}: --dbc decodes CAN frames of MDF files; this is {reader.format}"
+            )
+        reader.dbc = Path(dbc)
+    return reader
+
+
+def _open_reader(path: Path, time_source: str, recover: bool) -> Reader:
     if time_source not in ("log_time", "header"):
         raise SessionError(f"time_source must be 'log_time' or 'header', not {time_source!r}")
     if not path.exists():
         raise SessionError(f"{path}: no such file")
+    if (path.is_dir() or path.suffix == ".db3") and bag_path(path) is not None:
+        return RosbagReader(path, time_source=time_source, recover=recover)  # a ROS 2 bag
     if path.is_dir():
-        raise SessionError(f"{path}: is a folder, not a session file")
+        raise SessionError(
+            f"{path}: is a folder, not a session file (nor a ROS 2 bag: no metadata.yaml)"
+        )
     size = path.stat().st_size
     if size == 0:
         raise SessionError(f"{path}: the file is empty (0 bytes)")

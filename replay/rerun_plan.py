@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from importers.plausibility import plausibility_warnings
 from importers.schema import WORLDS
 from replay.decimate import bucket_extremes
 from replay.errors import ConfigError, InputError
@@ -518,6 +519,16 @@ def turn_events(turns: pa.Table | None) -> list[tuple[float, str, float, str]]:
 # the about document
 
 
+def _plausibility_lines(meta: dict[str, Any]) -> list[str]:
+    """The plausibility gate's warnings (relaxed or borderline checks) for the About page."""
+    texts = plausibility_warnings(meta)
+    if not texts:
+        return []
+    return ["- **Plausibility warnings** (the numbers may not be physical):"] + [
+        f"    - {t}" for t in texts
+    ]
+
+
 def about_text(plan: Plan, track_top: float | None, n_turns: int) -> str:
     """The ``/about`` document: units, scales, decimation, the session and its notes (Markdown).
 
@@ -545,6 +556,7 @@ def about_text(plan: Plan, track_top: float | None, n_turns: int) -> str:
             "(platform motion, cueing trunk, platform-only baseline) is asreplay's built-in "
             "classical washout, not what the simulator did."
         )
+    lines += _plausibility_lines(meta)
     if plan.bucket > 1:
         lines.append(
             f"- **Decimated**: longer than {_minutes(plan.max_full_rate_s)}, so every series keeps "

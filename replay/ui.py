@@ -24,6 +24,7 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from importers.plausibility import plausibility_warnings
 from replay.progress import StageHandle
 from reports.analysis import summary_rows
 
@@ -94,6 +95,17 @@ class TerminalUI:
         for row in rows:
             table.add_row(*(escape(_fmt(v)) for v in row.values()))
         self.out.print(table)
+        self.plausibility(results)
+
+    def plausibility(self, results: Any) -> None:
+        """The plausibility gate's warnings under the summary: the numbers above rest on them."""
+        texts = plausibility_warnings(results.session.metadata or {})
+        if texts:
+            self.out.print(
+                "[bold yellow]plausibility warnings[/bold yellow] (relaxed or borderline):"
+            )
+            for text in texts:
+                self.out.print(f"  - {escape(text)}")
 
 
 def _fmt(value: Any) -> str:

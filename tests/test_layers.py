@@ -29,7 +29,9 @@ ALLOWED: dict[str, frozenset[str]] = {
     "schemes": frozenset({"foundation", "session", "models"}),
     "importers": frozenset({"foundation", "session"}),
     "report_parameters": frozenset({"foundation", "session"}),
-    "config": frozenset({"foundation", "models", "schemes", "report_parameters"}),
+    "config": frozenset(
+        {"foundation", "session", "models", "schemes", "importers", "report_parameters"}
+    ),
     "results": frozenset({"foundation", "session", "config"}),
     "analysis": frozenset({"foundation", "session", "report_parameters", "config", "results"}),
     "presentation": frozenset(
