@@ -116,14 +116,14 @@ def test_json_true_is_not_read_as_one(tmp_path: Path) -> None:
 
 def test_a_full_disk_on_import_is_exit_4_and_leaves_nothing(tmp_path: Path, monkeypatch) -> None:
     src = W.write_parquet(tmp_path / "in.parquet", W.canonical_columns(1.0))
-    import replay.results as results
+    import importers.load as load_module
 
     def full(table, path):
         with open(path, "wb") as fh:
             fh.write(b"PAR1")
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(results, "write_table", full)
+    monkeypatch.setattr(load_module, "write_table", full)
     out = tmp_path / "out" / "s.parquet"
     line = _one_line_error(runner.invoke(app, ["import", str(src), "--out", str(out)]), 4)
     assert "No space left on device" in line
