@@ -33,8 +33,6 @@ STRICT = (
     "replay.atomic",
     "replay.config",
     "replay.decimate",
-    "replay.rerun_plan",
-    "replay.rerun_viewer",
     "replay.results",
     "reports.analysis",
     "reports.metrics_config",

@@ -81,8 +81,6 @@ LAYERS: tuple[tuple[str, str], ...] = (
     ("replay.pipeline", "application"),
     ("replay.ui", "application"),
     ("replay.rerun_log", "application"),
-    ("replay.rerun_plan", "application"),
-    ("replay.rerun_viewer", "application"),
     ("reports.nightly", "application"),
 )
 

@@ -309,7 +309,7 @@ def test_cli_run_accept_lands_in_run_json_and_the_summary(tmp_path: Path) -> Non
     assert meta["plausibility"]["findings"][0]["check"] == "gravity"
     assert any("gravity" in w for w in meta["warnings"])
     # the report header ("Read this first") and the Rerun About page carry it too
-    from replay.rerun_plan import _plausibility_lines
+    from replay.rerun_log import _plausibility_lines
     from replay.results import load_run
     from reports.html import session_caveats
 

@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 from test_rerun_log import RTOL_UNITS, fabricate_run, flat, read_rrd
 
-from replay import rerun_log, rerun_viewer
+from replay import rerun_log
 from replay.errors import OutputError
 from replay.results import load_run, write_run
 
@@ -51,7 +51,7 @@ def test_spawn_with_a_dead_display_reports_the_viewer_error(monkeypatch, quiet_h
 
 def test_child_environment_turns_analytics_off(monkeypatch) -> None:
     monkeypatch.setenv("FORCE_RERUN_ANALYTICS", "1")
-    env = rerun_viewer.child_env({"X": "y"})
+    env = rerun_log._child_env({"X": "y"})
     assert env["CI"] == "1" and "FORCE_RERUN_ANALYTICS" not in env and env["X"] == "y"
 
 
@@ -129,13 +129,13 @@ def test_spawned_viewer_receives_the_recording(quiet_home, tmp_path) -> None:
     import rerun as rr
 
     run = fabricate_run(duration_s=1.0)
-    port = rerun_viewer.free_port()
+    port = rerun_log._free_port()
     try:
         info = rerun_log.spawn_viewer(run, port=port, headless=True, env=quiet_home)
     except OutputError as exc:  # no Vulkan/GL adapter on this machine
         pytest.skip(f"headless Rerun viewer unavailable: {str(exc)[:200]}")
     viewer = rr.Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
-    (proc,) = [p for p, _log in rerun_viewer.CHILDREN if p.pid == info.pid]
+    (proc,) = [p for p, _log in rerun_log._CHILDREN if p.pid == info.pid]
     try:
         try:
             state = viewer.get_state()
