@@ -61,6 +61,14 @@ def _commented_header(comments: list[str], body: list[str]) -> str | None:
     return text if len(_split_fields(text)) == len(first) else None
 
 
+def _rows(lines: list[str], delim: str) -> list[list[str]] | None:
+    """``lines`` split by the csv module; ``None`` where it cannot (a field over its limit)."""
+    try:
+        return list(csv.reader(io.StringIO("\n".join(lines)), delimiter=delim))
+    except csv.Error:
+        return None
+
+
 def _numeric_row(row: list[str]) -> bool:
     """A data row: its non-empty fields all numbers (exports leave fields empty, end in ';')."""
     filled = [x for x in row if x.strip()]
@@ -76,7 +84,7 @@ def _after_preamble(body: list[str]) -> tuple[int, str] | None:
     for start in range(1, max(1, len(body) - 2)):
         window = body[start : start + 8]
         for delim in (";", "\t", ",", "|"):
-            rows = [r for r in csv.reader(io.StringIO("\n".join(window)), delimiter=delim) if r]
+            rows = [r for r in _rows(window, delim) or [] if r]
             widths = {len(r) for r in rows}
             if len(widths) != 1 or widths.pop() < 2 or len(rows) < 3:
                 continue
@@ -141,11 +149,12 @@ class CsvReader(Reader):
             if len(widths) == 1 and widths.pop() > 1:
                 best = delim
                 break
+        text_only = False
         if best is not None and len(body) > 8:
-            window = [r for r in csv.reader(io.StringIO("\n".join(body[:8])), delimiter=best)]
-            if not any(_numeric_row(r) for r in window[1:]):
-                best = None  # eight rows of text: a preamble above the table, not the table
-        if best is None:
+            window = _rows(body[:8], best)
+            # eight rows of text: perhaps a preamble above the table (or a text column)
+            text_only = window is not None and not any(_numeric_row(r) for r in window[1:])
+        if best is None or text_only:
             found = _after_preamble(body)
             if found is not None:  # MoTeC-style exports: key/value lines above the header
                 start, best = found

@@ -489,15 +489,15 @@ def check_session(session: Session, accept: Iterable[str] = (), where: str = "")
     refused = [f for f in found if f.level == "refuse" and f.check not in accepted]
     prefix = f"{where}: " if where else ""
     if refused:
-        lines = []
-        for f in refused:
-            lines.append(f"{f.text()}. {CHECKS[f.check].reason}. Fix: {CHECKS[f.check].fix}")
+        # one line (errors are, see replay.errors.one_line): numbered findings
+        items = " ".join(
+            f"({i}) {f.text()}. {CHECKS[f.check].reason}. Fix: {CHECKS[f.check].fix}."
+            for i, f in enumerate(refused, 1)
+        )
         names = sorted({f.check for f in refused})
         raise ImplausibleSessionError(
-            f"{prefix}refused: {len(refused)} plausibility check(s) failed, nothing was "
-            f"written.\n  - "
-            + "\n  - ".join(lines)
-            + "\n  If the data really is like this, relax the check by name: "
+            f"{prefix}refused, nothing was written: {len(refused)} plausibility check(s) "
+            f"failed. {items} If the data really is like this, relax the check by name: "
             + " ".join(f"--accept {n}" for n in names)
             + f" (or accept = {names!r} in the mapping or [session])"
         )
