@@ -13,17 +13,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-AREAS = (
-    "models",
-    "import",
-    "synth",
-    "mpc",
-    "run",
-    "rerun",
-    "reports",
-    "hardening",
-    "plausibility",
-)
+AREAS = ("models", "import", "synth", "mpc", "run", "rerun", "reports", "hardening", "plausibility")
 
 
 def main(argv: list[str]) -> int:

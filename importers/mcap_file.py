@@ -155,18 +155,6 @@ def flatten(obj: Any, prefix: str = "", out: dict[str, Any] | None = None) -> di
     return out
 
 
-def _ros1_decoder(path: Path, topic: str, schema: _Schema) -> Any:
-    """ROS 1 messages in MCAP (``ros1`` encoding), decoded by ``rosbags`` from the schema."""
-    from importers.ros import ros1_decoder
-
-    try:
-        return ros1_decoder(schema.name, schema.data)
-    except Exception as exc:
-        raise SessionError(
-            f"{path}: topic {topic}: cannot read the ros1msg schema {schema.name!r}: {exc}"
-        ) from exc
-
-
 @njit(cache=True, nogil=True)
 def _tally(
     buf: np.ndarray, offsets: np.ndarray, counts: np.ndarray, known: np.ndarray
@@ -191,6 +179,18 @@ def _tally(
         lo = min(lo, t)
         hi = max(hi, t)
     return lo, hi, unknown
+
+
+def _ros1_decoder(path: Path, topic: str, schema: _Schema) -> Any:
+    """ROS 1 messages in MCAP (``ros1`` encoding), decoded by ``rosbags`` from the schema."""
+    from importers.ros import ros1_decoder
+
+    try:
+        return ros1_decoder(schema.name, schema.data)
+    except Exception as exc:
+        raise SessionError(
+            f"{path}: topic {topic}: cannot read the ros1msg schema {schema.name!r}: {exc}"
+        ) from exc
 
 
 class McapReader(Reader):
