@@ -31,6 +31,20 @@ WORLD_COLORS: dict[str, RGB] = {
 #: The perceived-pressure reference (the chassis world's perceived lateral pressure).
 REFERENCE_COLOR: RGB = WORLD_COLORS["chassis"]
 
+#: The reference in the Rerun viewer (dark background): white, a colour no scheme or world uses,
+#: drawn thicker than every scheme so that it stays visible on top of them.
+VIEWER_REFERENCE_COLOR: RGB = (255, 255, 255)
+
+#: Inner-pressure lines by bladder group (figure 2.1), for plots that show one scheme's bladders:
+#: the group is the hue; left is lighter and thicker, right darker and thinner. No group uses
+#: white (the reference).
+BLADDER_GROUP_COLORS: dict[str, RGB] = {
+    "trunk": (0, 200, 255),  # 2 and 5: the pair every scheme drives
+    "leg": (255, 150, 40),  # 1 and 6
+    "back": (200, 120, 255),  # 3 and 4
+    "seat": (120, 220, 90),  # 7 and 8 (seat pan)
+}
+
 #: Colour for anything not listed (an unknown scheme id, an undriven bladder).
 FALLBACK_COLOR: RGB = (128, 128, 128)
 

@@ -11,17 +11,21 @@ What the recording holds
 Timelines
     ``time``: session time, a duration [s]. ``distance``: lap distance in whole **millimetres**
     (a Rerun sequence timeline; integers only), when the session has ``chassis_distance``.
-Entities (all scalar series logged with ``send_columns``, named with their unit)
+Entities (all scalar series logged with ``send_columns``; short legend names, units in titles)
     ``/world/<w>/accel/x``, ``/world/<w>/accel/y`` [m/s²], ``/world/<w>/roll`` [deg],
     ``/world/<w>/d`` [mm] (trunk displacement), ``/world/<w>/p_lat`` (model),
     ``/world/<w>/p_star`` (haptic 4.4), ``/world/<w>/p_star_filtered`` (haptic 4.5),
     ``/world/<w>/p_lat_perceived`` [kPa] for ``w`` in chassis, cueing; the perceived reference is
-    ``/world/chassis/p_lat_perceived``. Per scheme ``/schemes/<id>/p0``, ``p0_delivered``,
-    ``y_total``, ``y_perceived`` [kPa], ``/schemes/<id>/pc/<n>`` [bar] for each bladder ``n`` the
-    scheme drives, ``/schemes/<id>/solve_time`` [ms] (MPC). Turns: ``/turns/log`` (text log
-    of entry, apex, exit with direction and turn id) and ``/turns/direction`` (+1 left, −1
-    right, 0 between turns). 3D seat ``/seat/...``, track map ``/track/...``, and ``/about``, a
-    text document that states units, scales and whether the recording was decimated.
+    ``/world/chassis/p_lat_perceived`` (white, drawn on top). Per scheme ``/schemes/<id>/p0``,
+    ``p0_delivered``, ``y_total``, ``y_perceived`` [kPa], ``/schemes/<id>/pc/<n>`` [bar] for each
+    bladder ``n`` the scheme drives, ``/schemes/<id>/solve_time`` [ms] (MPC). The comparison:
+    ``/compare/error/<id>`` = ``y_perceived − reference`` [kPa] for ``platform_only`` and each
+    scheme (its legend name carries the score), ``/scores`` (the score table, markdown) and
+    ``/scores/<id>`` (``session_rms_kpa``, ``worst_turn``, ``worst_turn_rms_kpa``). Turns:
+    ``/turns/log`` (text log of entry, apex, exit with the time, direction and turn id). 3D
+    seats ``/seat/<id>/bladders/<n>``, ``/seat/<id>/labels``, ``/seat/trunk/<w>``; track map
+    ``/track/error/<id>``, ``/track/legend``, ``/track/turns``, ``/track/car``; ``/about``, a
+    text document that states units, words, scales and whether the recording was decimated.
 Units
     Contact (driver-side) pressures are shown in **kPa**, inner bladder pressures ``pc`` in
     **bar** (the unit of the seat's valves and of ``/seat/command``); the unit is in every series
@@ -30,9 +34,13 @@ Units
     and NaN samples (e.g. p0 where a scheme has none) are left out rather than logged.
 3D seat and track
     The eight bladders of the thesis's figure 2.1 coloured by inner pressure (viridis,
-    0–1.5 bar) and the trunk displaced by d (solid: simulator, wireframe: real car), at 50 Hz;
-    the track drawn from chassis x/y, coloured per scheme by its worst |perceived y − reference|
-    over each stretch, with a car marker moving over time.
+    0–1.5 bar) and the trunk displaced by d (solid: cueing, wireframe: chassis), at 50 Hz, one
+    seat per scheme; the track drawn from chassis x/y, coloured per scheme by its worst
+    |perceived y − reference| over each stretch, with turn labels, a colour legend and a car
+    marker moving over time.
+Blueprint
+    :func:`blueprint_views` lays out the tabs of :data:`TAB_NAMES`; every plot's y range is set
+    from the data it shows (:func:`axis_range`), one range shared where schemes are compared.
 Long sessions
     Up to ``max_full_rate_s`` (10 minutes) every sample is logged. Beyond, each series is cut
     into buckets and only each bucket's minimum and maximum samples are kept (min/max
@@ -72,9 +80,10 @@ import rerun.blueprint as rrb
 from importers.schema import WORLDS
 from replay.errors import ConfigError, InputError, OutputError
 from replay.palette import (
+    BLADDER_GROUP_COLORS,
     FALLBACK_COLOR,
-    REFERENCE_COLOR,
     RGB,
+    VIEWER_REFERENCE_COLOR,
     WORLD_COLORS,
     scheme_color,
     shade,
@@ -131,6 +140,11 @@ BLADDERS: dict[int, tuple[str, str, tuple[float, float, float], tuple[float, flo
     6: ("pc_leg_right", "6 leg right", (0.30, -0.20, 0.12), (0.13, 0.02, 0.05)),
     7: ("pc_seat_left", "7 seat pan left", (0.14, 0.09, 0.04), (0.14, 0.07, 0.02)),
     8: ("pc_seat_right", "8 seat pan right", (0.14, -0.09, 0.04), (0.14, 0.07, 0.02)),
+}
+#: Short legend labels of the bladders: the number of figure 2.1, the group, L or R.
+BLADDER_SHORT = {
+    n: f"{n} {col.split('_')[1]} {col.split('_')[2][0].upper()}"
+    for n, (col, *_r) in BLADDERS.items()
 }
 #: The trunk: an ellipsoid between bladders 2 and 5, displaced laterally by d.
 TRUNK_CENTER = (0.04, 0.0, 0.33)  # sits on the seat pan, widest at the trunk bladders
@@ -294,6 +308,44 @@ class _Series:
     width: float = 1.5
 
 
+@dataclass(frozen=True)
+class Score:
+    """A scheme's score in the recording (the figures of the reports, from the Parquet results).
+
+    Attributes
+    ----------
+    session_rms_pa : float
+        RMS of ``y_perceived − reference`` over the whole session, full rate [Pa].
+    worst_turn : str or None
+        Id of the turn with the largest per-turn ``rms_err_perceived`` (None without turns).
+    worst_turn_rms_pa : float
+        That turn's ``rms_err_perceived`` from turns.parquet [Pa] (NaN without turns).
+    """
+
+    session_rms_pa: float
+    worst_turn: str | None
+    worst_turn_rms_pa: float
+
+    def label(self) -> str:
+        """``2.30 (worst T4 3.10)``: the error plot's legend (title: RMS, worst turn [kPa])."""
+        text = f"{self.session_rms_pa / PA_PER_KPA:.2f}"
+        if self.worst_turn is not None and math.isfinite(self.worst_turn_rms_pa):
+            text += (
+                f" (worst {turn_name(self.worst_turn)} {self.worst_turn_rms_pa / PA_PER_KPA:.2f})"
+            )
+        return text
+
+
+def turn_name(turn_id: Any) -> str:
+    """``T4`` for a numeric turn id, the id itself when it is already a name (``T04``)."""
+    text = str(turn_id)
+    return text if text[:1].isalpha() else f"T{text}"
+
+
+#: Id of the passive seat (the platform alone) in turns.parquet and in the error plot.
+BASELINE = "platform_only"
+
+
 @dataclass
 class _Clock:
     t_ns: np.ndarray
@@ -311,6 +363,11 @@ class _Plan:
     series: list[_Series]
     has_track: bool
     has_reference: bool
+    scores: dict[str, Score] = field(default_factory=dict)  # BASELINE first, then the schemes
+    #: finite (min, max) of each series as logged (filled by the emitter, else computed)
+    extents: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: what the track view shows: (x_min, x_max, y_min, y_max) in view coordinates [m]
+    track_bounds: tuple[float, float, float, float] | None = None
     max_full_rate_s: float = MAX_FULL_RATE_S
     notices: list[str] = field(default_factory=list)
     remarks: list[str] = field(default_factory=list)  # for /about only
@@ -382,8 +439,11 @@ def _plan(results: RunResults, seat_scheme: str | None, max_full_rate_s: float) 
     for sid, tbl in results.schemes.items():
         clocks[f"scheme:{sid}"] = _make_clock(_col(tbl, "t"), t_s, distance)
 
-    series = _world_series(results) + _scheme_series(results)
     has_reference = "chassis_p_lat_perceived" in results.models.column_names
+    series = _world_series(results) + _scheme_series(results)
+    scores = _scores(results) if has_reference else {}
+    if has_reference:
+        series += _error_series(results, scores, remarks)
     has_track = session.has("chassis_x") and session.has("chassis_y")
     if not has_track:
         remarks.append("The session has no chassis_x/chassis_y: no track map.")
@@ -411,6 +471,7 @@ def _plan(results: RunResults, seat_scheme: str | None, max_full_rate_s: float) 
         series=series,
         has_track=has_track,
         has_reference=has_reference,
+        scores=scores,
         max_full_rate_s=max_full_rate_s,
         notices=notices,
         remarks=remarks,
@@ -448,39 +509,37 @@ def _world_series(results: RunResults) -> list[_Series]:
         out += [
             _Series(
                 f"/world/{w}/accel/x",
-                f"{w} a_x [m/s²]",
+                f"{w} a_x",
                 color,
                 "session",
                 _getter(session_tbl, f"{w}_ax"),
             ),
             _Series(
                 f"/world/{w}/accel/y",
-                f"{w} a_y [m/s²]",
+                f"{w} a_y",
                 color,
                 "session",
                 _getter(session_tbl, f"{w}_ay"),
             ),
             _Series(
                 f"/world/{w}/roll",
-                f"{w} roll [deg]",
+                f"{w} roll",
                 color,
                 "session",
                 _getter(session_tbl, f"{w}_roll", op="deg"),
             ),
         ]
         spec = [
-            ("d", f"{w} trunk d [mm]", 1e3, "mul", color),
-            ("p_lat", f"{w} p_lat model [kPa]", PA_PER_KPA, "div", color),
-            ("p_star", f"{w} p* haptic (4.4) [kPa]", PA_PER_KPA, "div", shade(color, 0.7)),
-            ("p_star_filtered", f"{w} p̂* haptic (4.5) [kPa]", PA_PER_KPA, "div", shade(color, 1.4)),
+            ("d", f"{w} d", 1e3, "mul", color),
+            ("p_lat", f"{w} p_lat", PA_PER_KPA, "div", color),
+            ("p_star", f"{w} p* (4.4)", PA_PER_KPA, "div", shade(color, 0.7)),
+            ("p_star_filtered", f"{w} p̂* (4.5)", PA_PER_KPA, "div", shade(color, 1.4)),
             (
                 "p_lat_perceived",
-                "reference: chassis p_lat perceived [kPa]"
-                if w == "chassis"
-                else "cueing p_lat perceived (platform only) [kPa]",
+                "reference" if w == "chassis" else "platform only",
                 PA_PER_KPA,
                 "div",
-                REFERENCE_COLOR if w == "chassis" else shade(color, 0.6),
+                VIEWER_REFERENCE_COLOR if w == "chassis" else color,
             ),
         ]
         for suffix, name, scale, op, col in spec:
@@ -493,7 +552,7 @@ def _world_series(results: RunResults) -> list[_Series]:
                         col,
                         "models",
                         _getter(models, column, scale, op),
-                        width=2.5 if column == "chassis_p_lat_perceived" else 1.5,
+                        width=3.0 if column == "chassis_p_lat_perceived" else 1.5,
                     )
                 )
     return out
@@ -505,45 +564,128 @@ def _scheme_series(results: RunResults) -> list[_Series]:
         color = scheme_color(sid)
         key = f"scheme:{sid}"
         names = tbl.column_names
-        for col, label, factor in (
-            ("p0", "p0", 0.55),
-            ("p0_delivered", "p0 delivered", 0.8),
-            ("y_total", "total y", 1.35),
-            ("y_perceived", "perceived y", 1.0),
+        # one scheme's quantities in its hue, told apart by lightness and width; the perceived y
+        # is the scheme itself (its legend name is the id, as in the comparison plot)
+        for col, label, factor, width in (
+            ("p0", "p0", 0.5, 1.0),
+            ("p0_delivered", "p0 delivered", 0.75, 1.0),
+            ("y_total", "total y", 1.45, 1.0),
+            ("y_perceived", sid, 1.0, 2.0),
         ):
             if col in names:
                 out.append(
                     _Series(
                         f"/schemes/{sid}/{col}",
-                        f"{sid} {label} [kPa]",
+                        label,
                         shade(color, factor),
                         key,
                         _getter(tbl, col, PA_PER_KPA),
-                        width=2.0 if col == "y_perceived" else 1.5,
+                        width=width,
                     )
                 )
-        for n, (col, label, _c, _h) in BLADDERS.items():
+        for n, (col, _label, _c, _h) in BLADDERS.items():
             if col in names:
-                left = n in (1, 2, 3, 7)
-                out.append(
+                group, side = col.split("_")[1], col.split("_")[2]
+                hue = BLADDER_GROUP_COLORS[group]
+                out.append(  # left: lighter and thick; right: the plain hue and thin
                     _Series(
                         f"/schemes/{sid}/pc/{n}",
-                        f"{sid} pc {label} [bar]",
-                        shade(color, 1.3 if left else 0.7),
+                        BLADDER_SHORT[n],
+                        shade(hue, 1.35) if side == "left" else shade(hue, 0.8),
                         key,
                         _getter(tbl, col, PA_PER_BAR),
+                        width=2.5 if side == "left" else 1.0,
                     )
                 )
         if "solve_time_s" in names:
             out.append(
                 _Series(
                     f"/schemes/{sid}/solve_time",
-                    f"{sid} QP solve time [ms]",
+                    "QP solve",
                     color,
                     key,
                     _getter(tbl, "solve_time_s", 1e3, "mul"),
                 )
             )
+    return out
+
+
+def _session_rms(err: np.ndarray) -> float:
+    finite = err[np.isfinite(err)]
+    return float(np.sqrt(np.mean(finite * finite))) if finite.size else math.nan
+
+
+def _scores(results: RunResults) -> dict[str, Score]:
+    """Session RMS of ``y_perceived − reference`` and the worst turn of each scheme.
+
+    The same figures as the reports: the session RMS over every sample (as ``run.json``'s
+    ``rms_error_pa``), the worst turn from ``turns.parquet``'s ``rms_err_perceived``.
+    """
+    ref = _col(results.models, "chassis_p_lat_perceived")
+    errors: dict[str, float] = {}
+    if "cueing_p_lat_perceived" in results.models.column_names:
+        errors[BASELINE] = _session_rms(_col(results.models, "cueing_p_lat_perceived") - ref)
+    for sid, tbl in results.schemes.items():
+        if "y_perceived" in tbl.column_names and tbl.num_rows == ref.size:
+            errors[sid] = _session_rms(_col(tbl, "y_perceived") - ref)
+    worst: dict[str, tuple[str, float]] = {}
+    turns = results.turns
+    need = ("scheme", "turn_id", "rms_err_perceived")
+    if turns is not None and turns.num_rows and all(c in turns.column_names for c in need):
+        for row in turns.select(list(need)).to_pylist():
+            v = row["rms_err_perceived"]
+            if v is None or not math.isfinite(v):
+                continue
+            best = worst.get(row["scheme"])
+            if best is None or v > best[1]:
+                worst[row["scheme"]] = (str(row["turn_id"]), float(v))
+    return {sid: Score(rms, *(worst.get(sid) or (None, math.nan))) for sid, rms in errors.items()}
+
+
+def _difference(
+    a: Callable[[], np.ndarray], b: Callable[[], np.ndarray]
+) -> Callable[[], np.ndarray]:
+    def get() -> np.ndarray:
+        return (a() - b()) / PA_PER_KPA
+
+    return get
+
+
+def _error_series(
+    results: RunResults, scores: Mapping[str, Score], remarks: list[str]
+) -> list[_Series]:
+    """``/compare/error/<id>``: ``y_perceived − reference`` [kPa] of the passive seat and each scheme.
+
+    The legend name carries the scheme's score, so the result reads off the plot.
+    """
+    models = results.models
+    ref = _getter(models, "chassis_p_lat_perceived")
+    out: list[_Series] = []
+    if BASELINE in scores:
+        out.append(
+            _Series(
+                f"/compare/error/{BASELINE}",
+                f"{BASELINE}: {scores[BASELINE].label()}",
+                WORLD_COLORS["cueing"],
+                "models",
+                _difference(_getter(models, "cueing_p_lat_perceived"), ref),
+                width=1.0,
+            )
+        )
+    for sid, tbl in results.schemes.items():
+        if sid not in scores:
+            remarks.append(f"scheme {sid!r}: not on the reference's clock, no error series")
+            continue
+        out.append(
+            _Series(
+                f"/compare/error/{sid}",
+                f"{sid}: {scores[sid].label()}",
+                scheme_color(sid),
+                f"scheme:{sid}",
+                _difference(_getter(tbl, "y_perceived"), ref),
+                width=1.5,
+            )
+        )
     return out
 
 
@@ -624,6 +766,7 @@ class _Emitter:
                 return False  # e.g. p0 of a scheme that has none: no empty entity
             y = values[idx]
         self.static(s.path, rr.SeriesLines(names=s.name, colors=[s.color], widths=s.width))
+        self.plan.extents[s.path] = (float(np.min(y)), float(np.max(y)))  # for the axis ranges
         t = clock.t_ns if idx is None else clock.t_ns[idx]
         d = clock.distance_mm
         if d is not None and idx is not None:
@@ -637,44 +780,13 @@ class _Emitter:
 
     # -- 3D seat
     def seat(self) -> None:
+        """One seat per scheme under ``/seat/<id>`` (the scheme selector is the 3D tab's tabs)."""
         plan = self.plan
-        sid = plan.seat_scheme
-        tbl = plan.results.schemes[sid]
-        clock = plan.clocks[f"scheme:{sid}"]
-        n = clock.t_ns.size
         rate = plan.rate_hz if math.isfinite(plan.rate_hz) and plan.rate_hz > 0 else SEAT_RATE_HZ
         stride = max(1, round(rate / SEAT_RATE_HZ))
-        idx = np.arange(0, n, stride)
         self.static("/seat", rr.ViewCoordinates.FLU)
-        for num, (col, _label, center, half) in BLADDERS.items():
-            path = f"/seat/bladders/{num}"
-            if col in tbl.column_names:
-                # labelled with the number of figure 2.1 only (names in /about): no overlaps
-                self.static(
-                    path,
-                    rr.Boxes3D(
-                        centers=[center],
-                        half_sizes=[half],
-                        labels=[str(num)],
-                        fill_mode=rr.components.FillMode.Solid,
-                    ),
-                )
-                pc = _col(tbl, col)[idx]
-                colors = _colormap(pc / PC_COLOR_MAX_PA, _VIRIDIS)
-                self.send(
-                    path, self.indexes(clock, idx), rr.Boxes3D.columns(colors=colors), idx.size
-                )
-            else:
-                self.static(
-                    path,
-                    rr.Boxes3D(
-                        centers=[center],
-                        half_sizes=[half],
-                        labels=[f"{num} (not driven by {sid})"],
-                        colors=[(*FALLBACK_COLOR, 90)],
-                        fill_mode=rr.components.FillMode.MajorWireframe,
-                    ),
-                )
+        for sid in plan.results.schemes:
+            self.seat_of(sid, stride)
         models = plan.results.models
         mclock = plan.clocks["models"]
         midx = np.arange(0, mclock.t_ns.size, stride)
@@ -705,6 +817,52 @@ class _Emitter:
                 midx.size,
             )
 
+    def seat_of(self, sid: str, stride: int) -> None:
+        plan = self.plan
+        tbl = plan.results.schemes[sid]
+        clock = plan.clocks[f"scheme:{sid}"]
+        idx = np.arange(0, clock.t_ns.size, stride)
+        labels: list[str] = []
+        where: list[tuple[float, float, float]] = []
+        for num, (col, _label, center, half) in BLADDERS.items():
+            path = f"/seat/{sid}/bladders/{num}"
+            driven = col in tbl.column_names
+            # the number sits just outside the box, white on its own point: readable whatever
+            # the box's colour (labels on the boxes were dark on dark)
+            out = 1.0 if center[1] >= 0 else -1.0
+            where.append((center[0], center[1] + out * (half[1] + 0.03), center[2] + half[2]))
+            labels.append(str(num) if driven else f"{num} (not driven)")
+            if driven:
+                self.static(
+                    path,
+                    rr.Boxes3D(
+                        centers=[center], half_sizes=[half], fill_mode=rr.components.FillMode.Solid
+                    ),
+                )
+                pc = _col(tbl, col)[idx]
+                colors = _colormap(pc / PC_COLOR_MAX_PA, _VIRIDIS)
+                self.send(
+                    path, self.indexes(clock, idx), rr.Boxes3D.columns(colors=colors), idx.size
+                )
+            else:
+                self.static(
+                    path,
+                    rr.Boxes3D(
+                        centers=[center],
+                        half_sizes=[half],
+                        labels=[f"{num} (not driven by {sid})"],
+                        colors=[(*FALLBACK_COLOR, 90)],
+                        fill_mode=rr.components.FillMode.MajorWireframe,
+                        show_labels=False,
+                    ),
+                )
+        self.static(
+            f"/seat/{sid}/labels",
+            rr.Points3D(
+                where, labels=labels, colors=[(255, 255, 255)], radii=0.004, show_labels=True
+            ),
+        )
+
     # -- track map
     def track(self) -> float | None:
         """Log the map; return the top of its error scale [kPa] (None without errors)."""
@@ -722,6 +880,8 @@ class _Emitter:
             return None
         extent = float(np.max(np.ptp(pos[finite], axis=0)))
         radius = max(extent / 600.0, 0.3)
+        lo, hi = pos[finite].min(axis=0), pos[finite].max(axis=0)
+        margin = 0.05 * max(extent, 1.0)
         errors: dict[str, np.ndarray] = {}
         if plan.has_reference:
             ref = _col(plan.results.models, "chassis_p_lat_perceived")
@@ -758,6 +918,32 @@ class _Emitter:
                 "/track/error/none",
                 rr.Points2D(positions=pos[starts], radii=radius, colors=[FALLBACK_COLOR]),
             )
+        legend_bottom = hi[1] + margin
+        if top is not None:  # the colour legend, under the track in map units
+            knots = np.linspace(0.0, 1.0, 5)
+            width = max(float(hi[0] - lo[0]), 1.0) / 10.0
+            height = 0.25 * width
+            centers = [(lo[0] + (k + 0.5) * width, hi[1] + margin + height / 2) for k in range(5)]
+            words = [f"{v * top:.2g}" for v in knots]
+            words[-1] = f"≥ {top:.2g} kPa |error|"
+            self.static(  # filled discs: Boxes2D draws outlines only
+                "/track/legend",
+                rr.Points2D(
+                    positions=centers,
+                    radii=height / 2,
+                    colors=_colormap(knots, _ERROR_SCALE),
+                    labels=words,
+                    show_labels=True,
+                ),
+            )
+            legend_bottom = hi[1] + margin + height + margin
+        self.track_labels(pos, radius)
+        plan.track_bounds = (
+            float(lo[0] - margin),
+            float(hi[0] + margin),
+            float(lo[1] - margin),
+            float(legend_bottom + margin),
+        )
         clock = plan.clocks["session"]
         rate = plan.rate_hz if math.isfinite(plan.rate_hz) and plan.rate_hz > 0 else SEAT_RATE_HZ
         cidx = np.arange(0, n, max(1, round(rate / SEAT_RATE_HZ)))
@@ -772,6 +958,78 @@ class _Emitter:
             cidx.size,
         )
         return top
+
+    def track_labels(self, pos: np.ndarray, radius: float) -> None:
+        """``T<id> L/R`` at each corner's apex (its first occurrence), white."""
+        turns = self.plan.results.turns
+        need = ("turn_id", "direction", "t_apex")
+        if turns is None or not turns.num_rows or any(c not in turns.column_names for c in need):
+            return
+        t_s = self.plan.results.session.t
+        seen: set[str] = set()
+        where, words = [], []
+        for row in turns.select(list(need)).to_pylist():
+            tid = str(row["turn_id"])
+            ta = row["t_apex"]
+            if tid in seen or not isinstance(ta, (int, float)) or not math.isfinite(ta):
+                continue
+            i = int(np.clip(np.searchsorted(t_s, ta), 0, t_s.size - 1))
+            if not np.all(np.isfinite(pos[i])):
+                continue
+            seen.add(tid)
+            side = {1.0: " L", -1.0: " R"}.get(_direction_sign(row["direction"]), "")
+            where.append(pos[i])
+            words.append(f"{turn_name(tid)}{side}")
+        if where:
+            self.static(
+                "/track/turns",
+                rr.Points2D(
+                    positions=np.array(where),
+                    labels=words,
+                    radii=radius * 2.5,
+                    colors=[(255, 255, 255)],
+                    show_labels=True,
+                ),
+            )
+
+    # -- scores
+    def scores(self) -> None:
+        """``/scores``: the score table (markdown) and ``/scores/<id>`` the numbers themselves."""
+        plan = self.plan
+        if not plan.scores:
+            return
+        rows = [
+            "| scheme | RMS | worst | RMS |",
+            "|---|---:|---:|---:|",
+        ]
+        order = sorted(
+            plan.scores.items(), key=lambda kv: (kv[0] != BASELINE, kv[1].session_rms_pa)
+        )
+        for sid, sc in order:
+            worst = turn_name(sc.worst_turn) if sc.worst_turn is not None else "–"
+            rows.append(
+                f"| {sid} | {sc.session_rms_pa / PA_PER_KPA:.2f} | {worst} | "
+                + (
+                    f"{sc.worst_turn_rms_pa / PA_PER_KPA:.2f}"
+                    if math.isfinite(sc.worst_turn_rms_pa)
+                    else "–"
+                )
+                + " |"
+            )
+            self.static(
+                f"/scores/{sid}",
+                rr.AnyValues(
+                    session_rms_kpa=sc.session_rms_pa / PA_PER_KPA,
+                    worst_turn=sc.worst_turn or "",
+                    worst_turn_rms_kpa=sc.worst_turn_rms_pa / PA_PER_KPA,
+                ),
+            )
+        text = (
+            "## Scores [kPa]\n\nRMS of perceived y − reference over the session, and the worst "
+            "turn with its RMS; best first after the passive seat (platform_only, the baseline "
+            "to beat).\n\n" + "\n".join(rows) + "\n"
+        )
+        self.static("/scores", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
 
     # -- turns
     def turns(self) -> int:
@@ -792,22 +1050,9 @@ class _Emitter:
         self.send(
             "/turns/log",
             indexes,
-            rr.TextLog.columns(text=[e[1] for e in events], level=["INFO"] * len(events)),
-            len(events),
-        )
-        self.static(
-            "/turns/direction",
-            rr.SeriesLines(
-                names="turn: +1 left, -1 right, 0 straight",
-                colors=[(255, 255, 255)],
-                widths=1.0,
-                interpolation_mode="StepAfter",
+            rr.TextLog.columns(
+                text=[f"{e[0]:7.2f} s  {e[1]}" for e in events], level=["INFO"] * len(events)
             ),
-        )
-        self.send(
-            "/turns/direction",
-            indexes,
-            rr.Scalars.columns(scalars=np.array([e[2] for e in events], dtype=np.float64)),
             len(events),
         )
         return sum(1 for e in events if e[3] == "entry")
@@ -862,33 +1107,115 @@ def _turn_events(turns: pa.Table | None) -> list[tuple[float, str, float, str]]:
 # --------------------------------------------------------------------------------------------
 # blueprint
 
+#: Tab names, in order (the screenshot script and the tests address tabs by these).
+TAB_NAMES = (
+    "Overview",
+    "Comparison",
+    "Schemes",
+    "Bladders",
+    "3D seat",
+    "Track",
+    "Around the cursor",
+    "Models",
+    "About",
+)
+#: Half-width of the "Around the cursor" window: on ``time`` [s] and on ``distance`` [m].
+AROUND_CURSOR_S = 6.0
+AROUND_CURSOR_M = 150.0
+#: Axis ranges get this fraction of the data's span as margin on each side.
+AXIS_MARGIN = 0.06
 
-def _ts(name: str, contents: Sequence[str], legend: bool = True) -> rrb.TimeSeriesView:
+
+def _extent(plan: _Plan, paths: Iterable[str]) -> tuple[float, float] | None:
+    """Finite (min, max) over the series ``paths`` as logged (None when none has data)."""
+    by_path = {s.path: s for s in plan.series}
+    lo, hi = math.inf, -math.inf
+    for p in paths:
+        if p not in plan.extents and p in by_path:  # the blueprint built without emitting
+            v = by_path[p].values()
+            v = v[np.isfinite(v)]
+            if v.size:
+                plan.extents[p] = (float(v.min()), float(v.max()))
+        if p in plan.extents:
+            lo, hi = min(lo, plan.extents[p][0]), max(hi, plan.extents[p][1])
+    return (lo, hi) if lo <= hi else None
+
+
+def axis_range(
+    plan: _Plan, paths: Iterable[str], *, symmetric: bool = False, floor: float | None = None
+) -> tuple[float, float] | None:
+    """The y range a view gets: the data's extent plus a margin (``symmetric``: ±max|y|).
+
+    ``floor`` pins the lower end (inner pressures start at 0 bar). A flat series gets ±1 around
+    its value: never a zero-height axis (the viewer then labels only one tick).
+    """
+    ext = _extent(plan, paths)
+    if ext is None:
+        return None
+    lo, hi = ext
+    if symmetric:
+        m = max(abs(lo), abs(hi))
+        lo, hi = -m, m
+    span = hi - lo
+    if span <= 0:
+        return (lo - 1.0, hi + 1.0)
+    lo, hi = lo - AXIS_MARGIN * span, hi + AXIS_MARGIN * span
+    if floor is not None:
+        lo = min(floor, ext[0])
+    return (float(lo), float(hi))
+
+
+def _ts(
+    plan: _Plan,
+    name: str,
+    contents: Sequence[str],
+    *,
+    legend: bool = True,
+    y_range: tuple[float, float] | None | str = "data",
+    around_cursor: bool = False,
+) -> rrb.TimeSeriesView:
+    """A time-series view of ``contents`` with the y range set from the data (or ``y_range``).
+
+    Every plot follows the same time window (linked x axes); ``around_cursor`` shows
+    ±``AROUND_CURSOR_S`` on ``time`` and ±``AROUND_CURSOR_M`` on ``distance`` around the cursor
+    instead, so that a turn can be scrubbed by time or by lap distance.
+    """
+    rng = axis_range(plan, contents) if y_range == "data" else y_range
+    extra: dict[str, Any] = {}
+    if around_cursor:
+        extra["time_ranges"] = [
+            rrb.VisibleTimeRange(
+                TIME,
+                start=rrb.TimeRangeBoundary.cursor_relative(seconds=-AROUND_CURSOR_S),
+                end=rrb.TimeRangeBoundary.cursor_relative(seconds=AROUND_CURSOR_S),
+            ),
+            rrb.VisibleTimeRange(
+                DISTANCE,
+                start=rrb.TimeRangeBoundary.cursor_relative(seq=-round(AROUND_CURSOR_M * 1e3)),
+                end=rrb.TimeRangeBoundary.cursor_relative(seq=round(AROUND_CURSOR_M * 1e3)),
+            ),
+        ]
+    else:
+        extra["axis_x"] = rrb.TimeAxis(link="LinkToGlobal")
     return rrb.TimeSeriesView(
         name=name,
         origin="/",
         contents=list(contents),
-        axis_x=rrb.TimeAxis(link="LinkToGlobal"),  # every plot follows the same time window
-        plot_legend=rrb.PlotLegend(visible=legend, corner="RightTop"),
+        axis_y=rrb.ScalarAxis(range=rng, zoom_lock=False) if rng is not None else None,
+        # top left: sessions start on a straight, so the legend covers the least data there
+        plot_legend=rrb.PlotLegend(visible=legend, corner="LeftTop"),
+        **extra,
     )
 
 
-def build_blueprint(plan_or_results: Any, seat_scheme: str | None = None) -> rrb.Blueprint:
-    """The blueprint sent with the recording.
+def blueprint_views(plan: _Plan) -> dict[str, Any]:
+    """Every tab of the blueprint by name (:data:`TAB_NAMES`), as Rerun containers.
 
-    Tabs: *Overview* (chassis vs cueing acceleration and roll, trunk displacement in both
-    worlds, lateral pressures), *Perceived vs reference* (every scheme's perceived pressure
-    against the chassis reference in one plot), *Schemes* (one column per scheme, time axes
-    linked), *3D seat* (bladders coloured by inner pressure, trunk displaced by d, for
-    ``seat_scheme``), *Track* (map coloured by perceived-pressure error, when the session has
-    x/y) and *About*.
+    Kept apart from :func:`build_blueprint` so that a tab's layout can be read and tested on its
+    own, and the screenshot script can open the viewer on any tab.
     """
-    plan = (
-        plan_or_results
-        if isinstance(plan_or_results, _Plan)
-        else _plan(plan_or_results, seat_scheme, MAX_FULL_RATE_S)
-    )
     have = {s.path for s in plan.series}
+    schemes = list(plan.results.schemes)
 
     def only(paths: Iterable[str]) -> list[str]:
         return [p for p in paths if p in have]
@@ -896,88 +1223,231 @@ def build_blueprint(plan_or_results: Any, seat_scheme: str | None = None) -> rrb
     def world(suffixes: Sequence[str]) -> list[str]:
         return only(f"/world/{w}/{s}" for s in suffixes for w in WORLDS)
 
-    ref = ["/world/chassis/p_lat_perceived"] if plan.has_reference else []
-    overview = rrb.Vertical(
-        _ts("Lateral acceleration: chassis vs cueing", world(["accel/y"]) + ["/turns/direction"]),
-        _ts("Longitudinal acceleration: chassis vs cueing", world(["accel/x"])),
-        _ts("Roll: chassis vs cueing", world(["roll"])),
-        _ts("Trunk displacement d: both worlds", world(["d"])),
+    ref_path = "/world/chassis/p_lat_perceived"
+    ref = [ref_path] if plan.has_reference else []
+    # the reference is listed last in every contents list: drawn last, i.e. on top
+    perceived_all = only(f"/schemes/{sid}/y_perceived" for sid in schemes) + ref
+    errors = only(f"/compare/error/{sid}" for sid in [BASELINE, *schemes])
+    pressure_paths = {
+        sid: only(f"/schemes/{sid}/{c}" for c in ("p0", "p0_delivered", "y_total", "y_perceived"))
+        for sid in schemes
+    }
+    pc_paths = {sid: only(f"/schemes/{sid}/pc/{n}" for n in BLADDERS) for sid in schemes}
+    shared_pressure = axis_range(plan, [p for v in pressure_paths.values() for p in v] + ref)
+    shared_error = axis_range(plan, errors, symmetric=True)
+    shared_pc = axis_range(plan, [p for v in pc_paths.values() for p in v], floor=0.0)
+    seat_sid = plan.seat_scheme
+    tabs: dict[str, Any] = {}
+
+    tabs["Overview"] = rrb.Vertical(
+        _ts(plan, "Lateral acceleration a_y [m/s²]: chassis vs cueing", world(["accel/y"])),
+        _ts(plan, "Roll [deg]: chassis vs cueing", world(["roll"])),
+        _ts(plan, "Trunk displacement d [mm] (+ = left): chassis vs cueing", world(["d"])),
         _ts(
-            "Lateral pressure: model and haptic, both worlds",
-            world(["p_lat", "p_star", "p_star_filtered"]),
+            plan,
+            "Perceived lateral pressure [kPa]: reference (chassis) vs platform only",
+            world(["p_lat_perceived"])[::-1],  # cueing first: the reference on top
         ),
-        _ts("Perceived lateral pressure: reference and platform only", world(["p_lat_perceived"])),
         name="Overview",
     )
-    perceived = _ts(
-        "Perceived pressure: every scheme vs the reference",
-        ref + only(f"/schemes/{sid}/y_perceived" for sid in plan.results.schemes),
+    compare_views: list[Any] = [
+        _ts(
+            plan,
+            "Perceived lateral pressure [kPa]: every scheme vs the reference (white)",
+            perceived_all,
+            y_range=axis_range(plan, perceived_all),
+        )
+    ]
+    if errors:
+        compare_views.append(
+            _ts(
+                plan,
+                "Error y_perceived − reference [kPa]; legend: session RMS (worst turn, its RMS)",
+                errors,
+                y_range=shared_error,
+            )
+        )
+    tabs["Comparison"] = rrb.Horizontal(
+        rrb.Vertical(*compare_views),
+        rrb.TextDocumentView(name="Scores", origin="/scores"),
+        column_shares=[3, 1],
+        name="Comparison",
     )
-    columns = []
-    for sid in plan.results.schemes:
-        columns.append(
-            rrb.Vertical(
-                _ts(  # narrow columns: no legend over the data; series names show on hover
-                    f"{sid}: p0, delivered, total, perceived y vs reference [kPa]",
-                    ref
-                    + only(
-                        f"/schemes/{sid}/{c}"
-                        for c in ("p0", "p0_delivered", "y_total", "y_perceived")
+    tabs["Schemes"] = rrb.Grid(
+        *(
+            _ts(plan, f"{sid} [kPa]", pressure_paths[sid] + ref, y_range=shared_pressure)
+            for sid in schemes
+        ),
+        grid_columns=min(4, len(schemes)),
+        name="Schemes",
+    )
+    tabs["Bladders"] = rrb.Grid(
+        *(
+            _ts(plan, f"{sid}: inner pressure pc [bar]", pc_paths[sid], y_range=shared_pc)
+            for sid in schemes
+        ),
+        grid_columns=min(4, len(schemes)),
+        name="Bladders",
+    )
+    seats = []
+    for sid in schemes:
+        seats.append(
+            rrb.Horizontal(
+                rrb.Spatial3DView(
+                    name=f"{sid}: colour = pc, 0–1.5 bar",
+                    origin="/seat",
+                    contents=[f"/seat/{sid}/**", "/seat/trunk/**"],
+                    # from the front left, above the knees: the driver's face, both trunk bladders
+                    eye_controls=rrb.EyeControls3D(
+                        position=(0.95, 0.75, 0.85),
+                        look_target=(0.05, 0.0, 0.3),
+                        eye_up=(0.0, 0.0, 1.0),
                     ),
-                    legend=False,
                 ),
-                _ts(
-                    f"{sid}: inner pressures pc [bar]",
-                    only(f"/schemes/{sid}/pc/{n}" for n in BLADDERS),
-                    legend=False,
+                rrb.Vertical(
+                    _ts(plan, f"{sid}: inner pressure pc [bar]", pc_paths[sid], y_range=shared_pc),
+                    _ts(plan, "Trunk d [mm]: chassis (target) vs cueing", world(["d"])),
                 ),
+                column_shares=[3, 2],
                 name=sid,
             )
         )
-    schemes_tab = rrb.Horizontal(*columns, name="Schemes")
-    sid = plan.seat_scheme
-    seat_tab = rrb.Horizontal(
-        rrb.Spatial3DView(
-            name=f"3D seat: {sid} (colour = inner pressure, 0–1.5 bar)",
-            origin="/seat",
-            # from the front left, above the knees: the driver's face, both trunk bladders
-            eye_controls=rrb.EyeControls3D(
-                position=(0.95, 0.75, 0.85), look_target=(0.05, 0.0, 0.3), eye_up=(0.0, 0.0, 1.0)
-            ),
-        ),
-        rrb.Vertical(
-            _ts(
-                f"{sid}: inner pressures pc [bar]", only(f"/schemes/{sid}/pc/{n}" for n in BLADDERS)
-            ),
-            _ts("Trunk displacement d: both worlds", world(["d"])),
-        ),
-        column_shares=[3, 2],
-        name="3D seat",
-    )
-    tabs: list[Any] = [overview, perceived, schemes_tab, seat_tab]
+    tabs["3D seat"] = rrb.Tabs(*seats, active_tab=schemes.index(seat_sid), name="3D seat")
     if plan.has_track:
-        # the seat scheme's error map, or the plain map when there is no reference
-        track_contents = [f"/track/error/{sid}", "/track/error/none", "/track/car"]
-        tabs.append(
-            rrb.Horizontal(
-                rrb.Spatial2DView(
-                    name=f"Track: |perceived error| of {sid}",
-                    origin="/track",
-                    contents=track_contents,
-                ),
-                _ts(f"{sid}: perceived vs reference", ref + only([f"/schemes/{sid}/y_perceived"])),
-                name="Track",
+        bounds = plan.track_bounds or _track_bounds(plan)
+        tracks = []
+        for sid in schemes if plan.has_reference else [seat_sid]:
+            layer = f"/track/error/{sid}" if plan.has_reference else "/track/error/none"
+            tracks.append(
+                rrb.Horizontal(
+                    rrb.Spatial2DView(
+                        name=f"{sid}: worst |perceived error| per stretch",
+                        origin="/track",
+                        contents=[layer, "/track/legend", "/track/turns", "/track/car"],
+                        visual_bounds=rrb.VisualBounds2D(x_range=bounds[:2], y_range=bounds[2:])
+                        if bounds
+                        else None,
+                    ),
+                    rrb.Vertical(
+                        _ts(
+                            plan,
+                            f"{sid}: perceived vs reference [kPa]",
+                            only([f"/schemes/{sid}/y_perceived"]) + ref,
+                            y_range=axis_range(plan, perceived_all),
+                        ),
+                        _ts(
+                            plan,
+                            f"{sid}: error [kPa]",
+                            only([f"/compare/error/{sid}"]),
+                            y_range=shared_error,
+                        ),
+                    ),
+                    column_shares=[3, 2],
+                    name=sid,
+                )
             )
-        )
-    tabs.append(
-        rrb.Horizontal(
-            rrb.TextDocumentView(name="About this recording", origin="/about"),
-            rrb.TextLogView(name="Turns", origin="/turns/log"),
-            name="About",
-        )
+        start = schemes.index(seat_sid) if plan.has_reference else 0
+        tabs["Track"] = rrb.Tabs(*tracks, active_tab=start, name="Track")
+    tabs["Around the cursor"] = rrb.Vertical(
+        _ts(
+            plan,
+            f"Perceived [kPa] ±{AROUND_CURSOR_S:g} s or ±{AROUND_CURSOR_M:g} m around the cursor "
+            "(pick the distance timeline to scrub by lap distance)",
+            perceived_all,
+            y_range=axis_range(plan, perceived_all),
+            around_cursor=True,
+        ),
+        _ts(
+            plan,
+            "Perceived error [kPa] around the cursor",
+            errors,
+            y_range=shared_error,
+            around_cursor=True,
+        ),
+        _ts(
+            plan,
+            "Lateral acceleration a_y [m/s²] around the cursor",
+            world(["accel/y"]),
+            around_cursor=True,
+        ),
+        name="Around the cursor",
     )
+    tabs["Models"] = rrb.Vertical(
+        _ts(plan, "Longitudinal acceleration a_x [m/s²]: chassis vs cueing", world(["accel/x"])),
+        _ts(
+            plan,
+            "chassis: trunk model p_lat and haptic p* [kPa]",
+            only(f"/world/chassis/{x}" for x in ("p_lat", "p_star", "p_star_filtered")),
+        ),
+        _ts(
+            plan,
+            "cueing: trunk model p_lat and haptic p* [kPa]",
+            only(f"/world/cueing/{x}" for x in ("p_lat", "p_star", "p_star_filtered")),
+        ),
+        *(
+            [_ts(plan, "model_mpc: QP solve time [ms]", only(["/schemes/model_mpc/solve_time"]))]
+            if "/schemes/model_mpc/solve_time" in have
+            else []
+        ),
+        name="Models",
+    )
+    tabs["About"] = rrb.Horizontal(
+        rrb.TextDocumentView(name="About this recording", origin="/about"),
+        rrb.TextLogView(name="Turns (time, turn, event)", origin="/turns/log"),
+        column_shares=[3, 2],
+        name="About",
+    )
+    return tabs
+
+
+def _track_bounds(plan: _Plan) -> tuple[float, float, float, float] | None:
+    """The track's extent in view coordinates (x, −y) with a margin, from the session."""
+    session = plan.results.session
+    pos = np.column_stack(
+        [session.column("chassis_x").astype(float), -session.column("chassis_y").astype(float)]
+    )
+    pos = pos[np.isfinite(pos).all(axis=1)]
+    if not pos.size:
+        return None
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
+    pad = 0.05 * max(float(np.max(hi - lo)), 1.0)
+    return (float(lo[0] - pad), float(hi[0] + pad), float(lo[1] - pad), float(hi[1] + 4 * pad))
+
+
+def build_blueprint(
+    plan_or_results: Any, seat_scheme: str | None = None, *, active_tab: str = "Overview"
+) -> rrb.Blueprint:
+    """The blueprint sent with the recording: the tabs of :func:`blueprint_views`.
+
+    Tabs: *Overview* (a_y, roll, trunk d, perceived reference and platform only), *Comparison*
+    (every scheme's perceived pressure with the reference on top in white, the error of each
+    on one symmetric scale with its score in the legend, and the score table), *Schemes* (one
+    plot per scheme on one shared y scale: p0, delivered, total, perceived vs reference),
+    *Bladders* (inner pressures per scheme on one shared bar scale, left thick, right thin,
+    colour = bladder group), *3D seat* (one tab per scheme, opening on ``seat_scheme``),
+    *Track* (one map per scheme coloured by its error, fitted to the track, turn labels and a
+    colour legend), *Around the cursor* (the comparison in a window around the time or
+    lap-distance cursor), *Models* (longitudinal acceleration, model and haptic pressures, MPC
+    solve times) and *About* (units, vocabulary, the turns log).
+
+    Parameters
+    ----------
+    plan_or_results : _Plan or RunResults
+    seat_scheme : str, optional
+        The scheme the 3D seat and track tabs open on.
+    active_tab : str
+        The tab the viewer opens on (one of :data:`TAB_NAMES`).
+    """
+    plan = (
+        plan_or_results
+        if isinstance(plan_or_results, _Plan)
+        else _plan(plan_or_results, seat_scheme, MAX_FULL_RATE_S)
+    )
+    tabs = blueprint_views(plan)
+    if active_tab not in tabs:
+        raise ConfigError(f"no tab {active_tab!r} in this recording; it has: {', '.join(tabs)}")
     return rrb.Blueprint(
-        rrb.Tabs(*tabs, active_tab=0),
+        rrb.Tabs(*tabs.values(), active_tab=list(tabs).index(active_tab)),
         rrb.TimePanel(timeline=TIME, state="collapsed"),  # the plots get the height
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
@@ -1041,8 +1511,27 @@ def _about(plan: _Plan, track_top: float | None, n_turns: int) -> str:
         "Bladders as in the thesis's figure 2.1: 2/5 trunk sides, 1/6 leg sides, 3/4 back, "
         "7/8 seat pan (frame: x forward, y left, z up). Colour = inner pressure pc, viridis "
         f"from 0 (dark) to {PC_COLOR_MAX_PA / PA_PER_BAR:.1f} bar (yellow), drawn at "
-        f"{SEAT_RATE_HZ:.0f} Hz. Solid body: the simulator trunk displaced by the cueing d; "
-        "wireframe: the real-car trunk displaced by the chassis d (the target).",
+        f"{SEAT_RATE_HZ:.0f} Hz. Solid body: the cueing trunk (on the platform) displaced by "
+        "the cueing d; wireframe: the chassis trunk (in the real car) displaced by the chassis d "
+        "(the target). One tab per scheme.",
+        "",
+        "## Words and labels",
+        "- **chassis**: the real car (the vehicle body of the log), the world to reproduce. "
+        "**cueing**: the motion platform, what the driver on the simulator gets.",
+        "- **reference** (white, on top): the chassis perceived lateral pressure W_hp·p'_ch. "
+        "**platform only**: the passive seat, the cueing perceived pressure (the baseline).",
+        "- **error** of a scheme: its perceived y minus the reference; the legend of the error "
+        "plot gives the session RMS and the worst turn's RMS (turns.parquet "
+        "`rms_err_perceived`), the same figures as the reports.",
+        "- Per scheme: **p0** the commanded contact pressure, **p0 delivered** what the bladder "
+        "delivers, **total y** = cueing p_lat + p0 delivered, and the scheme id itself is its "
+        "perceived y.",
+        "- Bladders: `2 trunk L` is bladder 2 (trunk, left), `5 trunk R` bladder 5; left thick "
+        "and light, right thin; colour = group (trunk cyan, leg orange, back violet, seat pan "
+        "green).",
+        "- Schemes: "
+        + "; ".join(f"`{sid}`" for sid in res.schemes)
+        + " (see the README's scheme table).",
     ]
     if track_top is not None:
         lines += [
@@ -1071,6 +1560,7 @@ def _emit(rec: rr.RecordingStream, plan: _Plan) -> tuple[int, int]:
     em.seat()
     track_top = em.track() if plan.has_track else None
     n_turns = em.turns()
+    em.scores()
     em.static(
         "/about",
         rr.TextDocument(_about(plan, track_top, n_turns), media_type=rr.MediaType.MARKDOWN),

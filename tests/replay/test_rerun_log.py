@@ -7,6 +7,7 @@ here, or the Parquet folder ``write_run`` makes of it); no test needs a display 
 from __future__ import annotations
 
 import math
+import uuid
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,7 @@ from rerun.chunk import RrdReader
 from importers.schema import make_session
 from replay import rerun_log
 from replay.errors import ConfigError, InputError, OutputError
-from replay.palette import REFERENCE_COLOR, SCHEME_COLORS, WORLD_COLORS
+from replay.palette import SCHEME_COLORS, VIEWER_REFERENCE_COLOR, WORLD_COLORS
 from replay.rerun_log import BLADDERS, build_blueprint, minmax_indices, write_recording
 from replay.results import RunResults
 
@@ -126,7 +127,8 @@ def fabricate_run(
     turns_tbl = None
     if turns:
         rows = []
-        for sid in schemes:  # one row per turn and scheme, as reports.metrics writes it
+        # one row per turn and scheme, as reports.metrics writes it; the worst turn alternates
+        for j, sid in enumerate(("platform_only", *schemes)):
             rows.append(
                 {
                     "turn_id": 1,
@@ -135,6 +137,7 @@ def fabricate_run(
                     "t_apex": 0.3 * duration_s,
                     "t_exit": 0.4 * duration_s,
                     "scheme": sid,
+                    "rms_err_perceived": 1000.0 + 100.0 * j * (-1) ** j,
                 }
             )
             rows.append(
@@ -145,6 +148,7 @@ def fabricate_run(
                     "t_apex": 0.7 * duration_s,
                     "t_exit": 0.8 * duration_s,
                     "scheme": sid,
+                    "rms_err_perceived": 1000.0,
                 }
             )
         turns_tbl = pa.Table.from_pylist(rows)
@@ -168,9 +172,10 @@ def read_rrd(path: Path) -> dict[str, dict[str, Any]]:
     for chunk in reader.stream():
         rb = chunk.to_record_batch()
         if chunk.is_static:
+            static = out[chunk.entity_path]["static"]
             for name in rb.schema.names:
-                if ":" in name:
-                    out[chunk.entity_path]["static"][name] = rb.column(name).to_pylist()[-1]
+                if not name.startswith("rerun."):  # components, and AnyValues' plain names
+                    static[name] = rb.column(name).to_pylist()[-1]
         else:
             parts[chunk.entity_path].append(rb)
     for ent, batches in parts.items():
@@ -260,13 +265,20 @@ def test_entities_and_timelines(small_rrd) -> None:
         "/schemes/model_feedforward/pc/2",
         "/schemes/model_feedforward/pc/5",
         "/schemes/model_mpc/solve_time",
-        *(f"/seat/bladders/{n}" for n in range(1, 9)),
+        *(f"/seat/actual/bladders/{n}" for n in range(1, 9)),
+        *(f"/seat/model_mpc/bladders/{n}" for n in range(1, 9)),
+        "/seat/actual/labels",
         "/seat/trunk/cueing",
         "/seat/trunk/chassis",
         "/track/car",
         "/track/error/actual",
+        "/track/error/model_mpc",
+        "/track/legend",
+        "/track/turns",
         "/turns/log",
-        "/turns/direction",
+        "/compare/error/platform_only",
+        *(f"/compare/error/{sid}" for sid in ("actual", "model_feedforward", "model_mpc")),
+        "/scores",
         "/about",
     }
     assert expected <= set(rrd), sorted(expected - set(rrd))
@@ -274,7 +286,12 @@ def test_entities_and_timelines(small_rrd) -> None:
     assert "/schemes/actual/p0" not in rrd
     # model schemes drive only bladders 2 and 5
     assert "/schemes/model_feedforward/pc/1" not in rrd
-    for ent in ("/world/chassis/accel/y", "/schemes/model_mpc/y_perceived", "/seat/bladders/2"):
+    for ent in (
+        "/world/chassis/accel/y",
+        "/schemes/model_mpc/y_perceived",
+        "/seat/actual/bladders/2",
+        "/compare/error/model_mpc",
+    ):
         assert rrd[ent]["timelines"] == ["distance", "time"]
     assert not info.decimated and info.bucket == 1 and notices == []
     assert info.bytes == (info.path.stat().st_size) > 0
@@ -336,16 +353,36 @@ def test_series_names_units_and_colours(small_rrd) -> None:
         s = rrd[ent]["static"]
         return s["SeriesLines:names"][0], s["SeriesLines:colors"][0]
 
+    # short legend names (units are in the view titles): the perceived y is the scheme's id
     name, color = style("/schemes/model_mpc/y_perceived")
-    assert name.endswith("[kPa]") and "model_mpc" in name
+    assert name == "model_mpc"
     assert color == _rgba(SCHEME_COLORS["model_mpc"])  # the scheme's own colour, as in reports
     name, color = style("/schemes/model_feedforward/y_perceived")
     assert color == _rgba(SCHEME_COLORS["model_feedforward"])
-    assert style("/schemes/actual/pc/2")[0].endswith("[bar]")
-    assert style("/world/chassis/d")[0].endswith("[mm]")
-    assert style("/world/cueing/roll")[0].endswith("[deg]")
+    assert style("/schemes/actual/pc/2")[0] == "2 trunk L"
+    assert style("/schemes/actual/pc/5")[0] == "5 trunk R"
+    assert style("/world/chassis/d")[0] == "chassis d"
+    assert style("/world/cueing/roll")[0] == "cueing roll"
     assert style("/world/cueing/accel/y")[1] == _rgba(WORLD_COLORS["cueing"])
-    assert style("/world/chassis/p_lat_perceived")[1] == _rgba(REFERENCE_COLOR)
+    # the reference: white, a colour no scheme or world uses, and the thickest line
+    ref = rrd["/world/chassis/p_lat_perceived"]["static"]
+    assert ref["SeriesLines:names"][0] == "reference"
+    assert ref["SeriesLines:colors"][0] == _rgba(VIEWER_REFERENCE_COLOR)
+    assert VIEWER_REFERENCE_COLOR not in {*SCHEME_COLORS.values(), *WORLD_COLORS.values()}
+    widths = [
+        rrd[e]["static"]["SeriesLines:widths"][0]
+        for e in rrd
+        if "SeriesLines:widths" in rrd[e]["static"] and e != "/world/chassis/p_lat_perceived"
+    ]
+    assert ref["SeriesLines:widths"][0] > max(widths)
+    # left and right bladders of a group: one hue family, told apart by width and lightness
+    left, right = rrd["/schemes/actual/pc/2"]["static"], rrd["/schemes/actual/pc/5"]["static"]
+    assert left["SeriesLines:widths"][0] > right["SeriesLines:widths"][0]
+    assert left["SeriesLines:colors"][0] != right["SeriesLines:colors"][0]
+    groups = {
+        rrd[f"/schemes/actual/pc/{n}"]["static"]["SeriesLines:colors"][0] for n in (2, 1, 3, 7)
+    }
+    assert len(groups) == 4  # trunk, leg, back, seat pan: four colours
     # every y_perceived series has a distinct colour
     colours = {
         style(f"/schemes/{s}/y_perceived")[1] for s in ("actual", "model_feedforward", "model_mpc")
@@ -353,30 +390,227 @@ def test_series_names_units_and_colours(small_rrd) -> None:
     assert len(colours) == 3
 
 
-def test_blueprint_is_in_the_file(small_rrd) -> None:
-    info, _rrd, _, _ = small_rrd
-    reader = RrdReader(info.path)
-    (bp,) = reader.blueprints()
-    names, queries, classes = [], [], []
-    for chunk in reader.stream(store=bp):
+def read_blueprint(path: Path) -> dict[str, Any]:
+    """The blueprint store of a .rrd/.rbl: views and containers by id, and the root's tabs.
+
+    ``views[id]``: name, class, origin, contents (queries), y_range, bounds (2D), time_ranges.
+    ``containers[id]``: kind, name, contents (child ids), active (child id).
+    """
+    reader = RrdReader(path)
+    (store,) = reader.blueprints()
+    views: dict[str, dict[str, Any]] = defaultdict(dict)
+    containers: dict[str, dict[str, Any]] = defaultdict(dict)
+    root = None
+    for chunk in reader.stream(store=store):
         rb = chunk.to_record_batch()
-        for col, sink in (
-            ("ViewBlueprint:display_name", names),
-            ("ViewContents:query", queries),
-            ("ViewBlueprint:class_identifier", classes),
-        ):
-            if col in rb.schema.names:
-                for row in rb.column(col).to_pylist():
-                    sink.extend(row if isinstance(row, list) else [row])
-    assert "Perceived pressure: every scheme vs the reference" in names
-    assert "Lateral acceleration: chassis vs cueing" in names
-    assert any(n.startswith("3D seat: actual") for n in names)
-    assert any(n.startswith("Track:") for n in names)
-    assert {"TimeSeries", "3D", "2D", "TextDocument"} <= set(classes)
-    flat_q = " ".join(str(q) for q in queries)
-    for sid in ("actual", "model_feedforward", "model_mpc"):
-        assert f"/schemes/{sid}/y_perceived" in flat_q
-    assert reader.recordings()[0].application_id == bp.application_id == "asreplay"
+        parts = chunk.entity_path.strip("/").split("/")
+        row = {c: rb.column(c).to_pylist()[-1] for c in rb.schema.names if ":" in c}
+        if parts[0] == "view":
+            v = views[parts[1]]
+            prop = parts[2] if len(parts) > 2 else None
+            if prop is None:
+                v["name"] = (row.get("ViewBlueprint:display_name") or [None])[0]
+                v["class"] = row["ViewBlueprint:class_identifier"][0]
+                v["origin"] = row["ViewBlueprint:space_origin"][0]
+            elif prop == "ViewContents":
+                v["contents"] = row["ViewContents:query"]
+            elif prop == "ScalarAxis" and "ScalarAxis:range" in row:
+                v["y_range"] = tuple(row["ScalarAxis:range"][0])
+            elif prop == "VisualBounds2D":
+                v["bounds"] = row["VisualBounds2D:range"][0]
+            elif prop == "VisibleTimeRanges":
+                v["time_ranges"] = {
+                    r["timeline"]: r["range"] for r in row["VisibleTimeRanges:ranges"]
+                }
+        elif parts[0] == "container":
+            c = containers[parts[1]]
+            c["kind"] = row["ContainerBlueprint:container_kind"][0]
+            c["name"] = (row.get("ContainerBlueprint:display_name") or [None])[0]
+            c["contents"] = [x.split("/")[1] for x in row.get("ContainerBlueprint:contents") or []]
+            active = row.get("ContainerBlueprint:active_tab")
+            c["active"] = active[0].split("/")[1] if active else None
+        elif parts[0] == "viewport":
+            root = str(uuid.UUID(bytes=bytes(row["ViewportBlueprint:root_container"][0])))
+    return {"views": dict(views), "containers": dict(containers), "root": root}
+
+
+def views_under(bp: dict[str, Any], node: str) -> list[dict[str, Any]]:
+    """Every view below a container (depth first, in layout order)."""
+    if node in bp["views"]:
+        return [bp["views"][node]]
+    return [v for child in bp["containers"][node]["contents"] for v in views_under(bp, child)]
+
+
+def tab(bp: dict[str, Any], name: str) -> str:
+    (tid,) = [c for c in bp["containers"][bp["root"]]["contents"] if _name(bp, c) == name]
+    return tid
+
+
+def _name(bp: dict[str, Any], node: str) -> str | None:
+    return (bp["views"].get(node) or bp["containers"].get(node) or {}).get("name")
+
+
+def expected_range(values: list[np.ndarray], symmetric: bool = False) -> tuple[float, float]:
+    """The documented axis rule, from the Parquet values: extent plus AXIS_MARGIN of the span."""
+    allv = np.concatenate([v[np.isfinite(v)] for v in values])
+    lo, hi = float(allv.min()), float(allv.max())
+    if symmetric:
+        lo, hi = -max(-lo, hi), max(-lo, hi)
+    m = rerun_log.AXIS_MARGIN * (hi - lo)
+    return lo - m, hi + m
+
+
+def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
+    info, _rrd, run_dir, _ = small_rrd
+    bp = read_blueprint(info.path)
+    root = bp["containers"][bp["root"]]
+    assert [_name(bp, c) for c in root["contents"]] == list(rerun_log.TAB_NAMES)
+    assert root["active"] == tab(bp, "Overview")
+    schemes = list(small_run.schemes)
+    models = pq.read_table(run_dir / "models.parquet")
+    ref = models.column("chassis_p_lat_perceived").to_numpy()
+    tables = {sid: pq.read_table(run_dir / "schemes" / f"{sid}.parquet") for sid in schemes}
+
+    # few plots per tab, every time-series view with a y range from the data
+    for name in ("Overview", "Comparison", "Around the cursor", "Models"):
+        views = views_under(bp, tab(bp, name))
+        assert len([v for v in views if v["class"] == "TimeSeries"]) <= 4, name
+    for v in bp["views"].values():
+        if v["class"] == "TimeSeries" and v.get("contents"):
+            assert "y_range" in v, v["name"]
+    overview = views_under(bp, tab(bp, "Overview"))
+    session = pq.read_table(run_dir / "session.parquet")
+    ay = overview[0]
+    assert ay["contents"] == ["/world/chassis/accel/y", "/world/cueing/accel/y"]
+    np.testing.assert_allclose(
+        ay["y_range"],
+        expected_range([session.column(c).to_numpy() for c in ("chassis_ay", "cueing_ay")]),
+        rtol=1e-12,
+    )
+
+    # comparison: every scheme's perceived y with the reference listed last (drawn on top)
+    perceived, error, scores = views_under(bp, tab(bp, "Comparison"))
+    assert perceived["contents"] == [f"/schemes/{s}/y_perceived" for s in schemes] + [
+        "/world/chassis/p_lat_perceived"
+    ]
+    y_kpa = [tables[s].column("y_perceived").to_numpy() / 1e3 for s in schemes]
+    np.testing.assert_allclose(
+        perceived["y_range"], expected_range([*y_kpa, ref / 1e3]), rtol=1e-12
+    )
+    assert error["contents"] == [f"/compare/error/{s}" for s in ("platform_only", *schemes)]
+    errors = [y - ref / 1e3 for y in y_kpa] + [
+        (models.column("cueing_p_lat_perceived").to_numpy() - ref) / 1e3
+    ]
+    np.testing.assert_allclose(error["y_range"], expected_range(errors, symmetric=True), rtol=1e-9)
+    assert scores["class"] == "TextDocument" and scores["origin"] == "/scores"
+
+    # schemes and bladders: one shared y scale across the schemes
+    scheme_views = views_under(bp, tab(bp, "Schemes"))
+    assert [v["name"] for v in scheme_views] == [f"{s} [kPa]" for s in schemes]
+    assert len({v["y_range"] for v in scheme_views}) == 1
+    for sid, v in zip(schemes, scheme_views, strict=True):
+        assert v["contents"][-1] == "/world/chassis/p_lat_perceived"
+        assert f"/schemes/{sid}/y_perceived" in v["contents"]
+    pc_views = views_under(bp, tab(bp, "Bladders"))
+    assert len({v["y_range"] for v in pc_views}) == 1
+    pcs = [
+        tables[s].column(c).to_numpy() / 1e5
+        for s in schemes
+        for c in ALL_PC
+        if c in tables[s].column_names
+    ]
+    top = float(np.max(np.concatenate(pcs)))
+    lo, hi = pc_views[0]["y_range"]
+    assert lo == 0.0 and hi == pytest.approx(
+        top + rerun_log.AXIS_MARGIN * (top - min(map(np.min, pcs))), rel=1e-12
+    )
+
+    # 3D seat: one tab per scheme, opening on the seat scheme, each showing its own bladders
+    seat = bp["containers"][tab(bp, "3D seat")]
+    assert [_name(bp, c) for c in seat["contents"]] == schemes
+    assert _name(bp, seat["active"]) == info.seat_scheme == "actual"
+    for sid, child in zip(schemes, seat["contents"], strict=True):
+        view3d = [v for v in views_under(bp, child) if v["class"] == "3D"]
+        assert view3d[0]["contents"] == [f"/seat/{sid}/**", "/seat/trunk/**"]
+
+    # track: one map per scheme, fitted to the track (all of it inside, margins under 25 %)
+    x = session.column("chassis_x").to_numpy()
+    y = -session.column("chassis_y").to_numpy()
+    track = bp["containers"][tab(bp, "Track")]
+    assert [_name(bp, c) for c in track["contents"]] == schemes
+    for sid, child in zip(schemes, track["contents"], strict=True):
+        (map2d,) = [v for v in views_under(bp, child) if v["class"] == "2D"]
+        assert map2d["contents"] == [
+            f"/track/error/{sid}",
+            "/track/legend",
+            "/track/turns",
+            "/track/car",
+        ]
+        (x0, x1), (y0, y1) = map2d["bounds"]["x_range"], map2d["bounds"]["y_range"]
+        assert x0 < x.min() and x1 > x.max() and y0 < y.min() and y1 > y.max()
+        span = max(np.ptp(x), np.ptp(y))  # margins: 5 % of the larger side, legend below
+        assert (x1 - x0) < np.ptp(x) + 0.15 * span and (y1 - y0) < np.ptp(y) + 0.6 * span
+
+    # around the cursor: a window on both timelines, time in ns and lap distance in mm
+    for v in views_under(bp, tab(bp, "Around the cursor")):
+        tr = v["time_ranges"]
+        assert tr["time"]["start"] == -6_000_000_000 and tr["time"]["end"] == 6_000_000_000
+        assert tr["distance"]["start"] == -150_000 and tr["distance"]["end"] == 150_000
+
+
+def test_error_series_and_scores_equal_the_parquet_values(small_rrd, small_run) -> None:
+    _info, rrd, run_dir, _ = small_rrd
+    models = pq.read_table(run_dir / "models.parquet")
+    turns = pq.read_table(run_dir / "turns.parquet")
+    ref = models.column("chassis_p_lat_perceived").to_numpy()
+    t = models.column("t").to_numpy()
+    sources = {"platform_only": models.column("cueing_p_lat_perceived").to_numpy()}
+    for sid in small_run.schemes:
+        table = pq.read_table(run_dir / "schemes" / f"{sid}.parquet")
+        sources[sid] = table.column("y_perceived").to_numpy()
+    table_rows = rrd["/scores"]["static"]["TextDocument:text"][0].splitlines()
+    for sid, y in sources.items():
+        got = rrd[f"/compare/error/{sid}"]
+        np.testing.assert_allclose(flat(got["Scalars:scalars"]), (y - ref) / 1e3, rtol=RTOL_UNITS)
+        np.testing.assert_array_equal(got["time"], np.round(t * 1e9).astype(np.int64))
+        rms = float(np.sqrt(np.mean((y - ref) ** 2)))
+        mine = turns.filter(pc.equal(turns.column("scheme"), sid))
+        k = int(np.argmax(mine.column("rms_err_perceived").to_numpy()))
+        worst_id = f"T{mine.column('turn_id')[k].as_py()}"
+        worst = mine.column("rms_err_perceived")[k].as_py()
+        score = rrd[f"/scores/{sid}"]["static"]
+        assert score["session_rms_kpa"] == [pytest.approx(rms / 1e3, rel=1e-12)]
+        assert score["worst_turn"] == [worst_id[1:]]
+        assert score["worst_turn_rms_kpa"] == [pytest.approx(worst / 1e3, rel=1e-12)]
+        # visible without hovering: in the error plot's legend and in the score table
+        name = got_name = rrd[f"/compare/error/{sid}"]["static"]["SeriesLines:names"][0]
+        assert got_name == f"{sid}: {rms / 1e3:.2f} (worst {worst_id} {worst / 1e3:.2f})", name
+        assert f"| {sid} | {rms / 1e3:.2f} | {worst_id} | {worst / 1e3:.2f} |" in table_rows
+    # the worst turns differ by scheme here (the fixture alternates them): both ids appear
+    assert {rrd[f"/scores/{s}"]["static"]["worst_turn"][0] for s in sources} == {"1", "2"}
+
+
+def test_blueprint_for_every_scheme_opens_on_any_tab(tmp_path) -> None:
+    """All seven schemes, saved (``Blueprint.save``) and read back as a viewer would load it."""
+    run = fabricate_run(duration_s=0.5, schemes=tuple(SCHEME_COLORS))
+    for name in rerun_log.TAB_NAMES:
+        bp_path = tmp_path / f"{name}.rbl"
+        build_blueprint(run, seat_scheme="haptic_feedforward", active_tab=name).save(
+            "asreplay", bp_path
+        )
+        bp = read_blueprint(bp_path)
+        assert _name(bp, bp["containers"][bp["root"]]["active"]) == name
+    assert len(SCHEME_COLORS) == 7
+    names = [v["name"] for v in bp["views"].values()]
+    queries = [q for v in bp["views"].values() for q in v.get("contents", [])]
+    for sid in SCHEME_COLORS:
+        assert f"{sid} [kPa]" in names and f"{sid}: inner pressure pc [bar]" in names, sid
+        assert f"/schemes/{sid}/y_perceived" in queries and f"/compare/error/{sid}" in queries
+        assert f"/schemes/{sid}/pc/2" in queries and f"/schemes/{sid}/pc/5" in queries, sid
+    seat = bp["containers"][tab(bp, "3D seat")]
+    assert _name(bp, seat["active"]) == "haptic_feedforward"
+    with pytest.raises(ConfigError, match="no tab 'Nope'"):
+        build_blueprint(run, active_tab="Nope")
 
 
 def test_seat_colours_follow_inner_pressure_and_trunk_follows_d(small_rrd, small_run) -> None:
@@ -386,7 +620,7 @@ def test_seat_colours_follow_inner_pressure_and_trunk_follows_d(small_rrd, small
     stride = round(1000.0 / rerun_log.SEAT_RATE_HZ)
     idx = np.arange(0, t.size, stride)
     for n, (col, _label, center, half) in BLADDERS.items():
-        ent = rrd[f"/seat/bladders/{n}"]
+        ent = rrd[f"/seat/actual/bladders/{n}"]
         colors = flat(ent["Boxes3D:colors"])
         assert colors.size == idx.size
         np.testing.assert_array_equal(ent["time"], np.round(t[idx] * 1e9).astype(np.int64))
@@ -412,11 +646,18 @@ def test_seat_for_a_model_scheme_greys_undriven_bladders(tmp_path, small_run) ->
     rrd = read_rrd(path)
     assert info.seat_scheme == "model_feedforward"
     for n in (2, 5):
-        assert "Boxes3D:colors" in rrd[f"/seat/bladders/{n}"]
+        assert "Boxes3D:colors" in rrd[f"/seat/model_feedforward/bladders/{n}"]
     for n in (1, 3, 4, 6, 7, 8):
-        ent = rrd[f"/seat/bladders/{n}"]
+        ent = rrd[f"/seat/model_feedforward/bladders/{n}"]
         assert "Boxes3D:colors" not in ent  # nothing over time: not driven
         assert "not driven by model_feedforward" in ent["static"]["Boxes3D:labels"][0]
+    # the numbers are white points beside the boxes (readable whatever the box colour)
+    labels = rrd["/seat/model_feedforward/labels"]["static"]
+    assert labels["Points3D:labels"] == [
+        "1 (not driven)", "2", "3 (not driven)", "4 (not driven)",
+        "5", "6 (not driven)", "7 (not driven)", "8 (not driven)",
+    ]  # fmt: skip
+    assert labels["Points3D:colors"] == [_rgba((255, 255, 255))]
 
 
 def test_bad_seat_scheme_names_the_choices(tmp_path, small_run) -> None:
@@ -452,21 +693,23 @@ def test_turn_annotations(small_rrd, small_run) -> None:
     _info, rrd, _, _ = small_rrd
     log = rrd["/turns/log"]
     texts = flat(log["TextLog:text"]).tolist()
-    # two turns, each listed once although turns.parquet repeats them per scheme
+    # two turns, each listed once although turns.parquet repeats them per scheme; the time
+    # leads the text (the log view's own time column is cut at its default width)
     assert texts == [
-        "turn 1 (left): entry",
-        "turn 1 (left): apex",
-        "turn 1 (left): exit",
-        "turn 2 (right): entry",
-        "turn 2 (right): apex",
-        "turn 2 (right): exit",
+        "   0.75 s  turn 1 (left): entry",
+        "   0.90 s  turn 1 (left): apex",
+        "   1.20 s  turn 1 (left): exit",
+        "   1.80 s  turn 2 (right): entry",
+        "   2.10 s  turn 2 (right): apex",
+        "   2.40 s  turn 2 (right): exit",
     ]
     np.testing.assert_array_equal(
         log["time"], np.round(np.array([0.75, 0.9, 1.2, 1.8, 2.1, 2.4]) * 1e9).astype(np.int64)
     )
-    np.testing.assert_array_equal(
-        flat(rrd["/turns/direction"]["Scalars:scalars"]), [1, 1, 0, -1, -1, 0]
-    )
+    assert "/turns/direction" not in rrd  # the ±1 line is gone (it sat on the m/s² axis)
+    # the track labels each corner once, at its apex, with its direction
+    labels = rrd["/track/turns"]["static"]
+    assert labels["Points2D:labels"] == ["T1 L", "T2 R"]
 
 
 def test_without_distance_or_track(tmp_path) -> None:
@@ -569,34 +812,6 @@ def test_unwritable_target(tmp_path, small_run) -> None:
         write_recording(small_run, blocker / "x.rrd")
 
 
-def test_blueprint_builds_for_every_scheme(tmp_path) -> None:
-    """All seven schemes: each has its column of views and is in the perceived-pressure plot.
-
-    The blueprint is saved (``Blueprint.save``) and read back with ``RrdReader``, as a viewer
-    would load it; only building it would pass even if a scheme's views were left out.
-    """
-    run = fabricate_run(duration_s=0.5, schemes=tuple(SCHEME_COLORS))
-    bp = build_blueprint(run, seat_scheme="haptic_feedforward")
-    bp.save("asreplay", tmp_path / "bp.rbl")
-    reader = RrdReader(tmp_path / "bp.rbl")
-    (store,) = reader.blueprints()
-    names: list[str] = []
-    queries: list[str] = []
-    for chunk in reader.stream(store=store):
-        rb = chunk.to_record_batch()
-        for col, sink in (("ViewBlueprint:display_name", names), ("ViewContents:query", queries)):
-            if col in rb.schema.names:
-                for row in rb.column(col).to_pylist():
-                    sink.extend(str(q) for q in (row if isinstance(row, list) else [row]))
-    assert len(SCHEME_COLORS) == 7
-    for sid in SCHEME_COLORS:
-        assert f"{sid}: p0, delivered, total, perceived y vs reference [kPa]" in names, sid
-        assert f"{sid}: inner pressures pc [bar]" in names, sid
-        assert f"/schemes/{sid}/y_perceived" in queries, sid
-        assert f"/schemes/{sid}/pc/2" in queries and f"/schemes/{sid}/pc/5" in queries, sid
-    assert any(n.startswith("3D seat: haptic_feedforward") for n in names)
-
-
 def test_rerun_disabled_by_the_environment_is_an_error(tmp_path, small_run, monkeypatch) -> None:
     monkeypatch.setenv("RERUN", "off")  # Rerun's own switch: would silently write nothing
     with pytest.raises(OutputError, match="disabled"):
@@ -628,7 +843,7 @@ def test_seat_colour_scale_at_its_knots(tmp_path, small_run) -> None:
         (7, (253, 231, 37)),
         (8, (253, 231, 37)),
     ):
-        colors = flat(rrd[f"/seat/bladders/{num}"]["Boxes3D:colors"])
+        colors = flat(rrd[f"/seat/actual/bladders/{num}"]["Boxes3D:colors"])
         assert np.all(colors == _rgba(rgb)), num
 
 
