@@ -14,6 +14,7 @@ import datetime as _dt
 import html
 import json
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -387,6 +388,18 @@ def _color_of(sid: str) -> str:
     return hex_color(scheme_color(sid))
 
 
+_UNDERSCORE_IN_TEXT = re.compile(r"_(?![^<]*>)")
+
+
+def _breakable(header: str) -> str:
+    """A header that wraps between words and after underscores, never inside a word.
+
+    ``model_feedforward_straight`` may break as ``model_ / feedforward_ / straight``; the
+    underscores inside tags and attributes are left alone.
+    """
+    return _UNDERSCORE_IN_TEXT.sub("_<wbr>", header)
+
+
 def _table(
     headers: Sequence[str],
     rows: Sequence[Sequence[str]],
@@ -396,7 +409,8 @@ def _table(
 ) -> str:
     out = [f'<table class="rt {cls}">' if cls else '<table class="rt">', "<thead><tr>"]
     out += [
-        f'<th class="l">{h}</th>' if i < left else f"<th>{h}</th>" for i, h in enumerate(headers)
+        f'<th class="l">{_breakable(h)}</th>' if i < left else f"<th>{_breakable(h)}</th>"
+        for i, h in enumerate(headers)
     ]
     out.append("</tr></thead><tbody>")
     for k, row in enumerate(rows):
@@ -650,9 +664,37 @@ def _col(run: RunResults, table: pa.Table, name: str) -> np.ndarray:
     return np.interp(t_ref, t, values)
 
 
+def distance_driven(run: RunResults, t: np.ndarray) -> np.ndarray | None:
+    """Distance driven since the session start [m] at the times ``t``, or None without one.
+
+    From ``chassis_distance`` (the lap distance) with each lap reset bridged, so that it only
+    grows: the traces' x axis when the report is switched to distance. Without a lap distance,
+    from ``chassis_speed`` (trapezoidal integral).
+    """
+    s = run.session
+    if s.has("chassis_distance"):
+        d = np.asarray(s.column("chassis_distance"), dtype=np.float64)
+        if not np.all(np.isfinite(d)):
+            return None
+        step = np.diff(d)
+        resets = np.flatnonzero(step < 0)  # a new lap: the distance restarts, the car goes on
+        # the step across the line is the lap length unknown: take the step before it
+        step[resets] = np.where(resets > 0, step[np.maximum(resets - 1, 0)], 0.0)
+        driven = np.concatenate(([0.0], np.cumsum(step)))
+    elif s.has("chassis_speed"):
+        v = np.asarray(s.column("chassis_speed"), dtype=np.float64)
+        if not np.all(np.isfinite(v)):
+            return None
+        driven = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(s.t))))
+    else:
+        return None
+    return np.interp(t, s.t, driven)
+
+
 def _time_plots(run: RunResults, prefix: str = "", title_suffix: str = "") -> list[dict[str, Any]]:
     models = run.models
     t = models.column("t").to_numpy()
+    driven = distance_driven(run, t)
     ref = hex_color(REFERENCE_COLOR)
     cue = hex_color(WORLD_COLORS["cueing"])
     specs: list[tuple[str, str, str, float, list[tuple[str, str, np.ndarray, float, Any]]]] = []
@@ -736,6 +778,8 @@ def _time_plots(run: RunResults, prefix: str = "", title_suffix: str = "") -> li
                 "group": "time",
                 "shade": True,
                 "x": _js_list(t_ds, 4),
+                # the same samples against distance driven [m] (the time/distance switch)
+                "xd": None if driven is None else _js_list(np.interp(t_ds, t, driven), 2),
                 "series": [
                     {
                         "label": s[0],
@@ -837,6 +881,30 @@ def _turn_table(
     )
 
 
+def _trace_controls(has_distance: bool) -> str:
+    """Reset zoom, the time/distance switch of the x axis, and clearing the cursors."""
+    switch = (
+        '<span class="xmode">x axis: <label><input type="radio" name="xmode" value="t" checked> '
+        'time [s]</label><label><input type="radio" name="xmode" value="d"> distance driven '
+        "[m]</label></span>"
+        if has_distance
+        else '<span class="note">x axis: time (the session has no lap distance or speed)</span>'
+    )
+    return (
+        '<div class="controls"><button id="reset-zoom">reset zoom</button> '
+        f'{switch} <button id="clear-cursors">clear cursors</button> '
+        '<span class="note">turns shaded: blue left, orange right</span></div>'
+    )
+
+
+def _cursor_help() -> str:
+    return (
+        '<p class="note">Two cursors: click a plot to place cursor A, shift-click to place '
+        "cursor B; the table gives both readings and B − A in time, distance and every trace. "
+        "Drag to zoom.</p>"
+    )
+
+
 def _detail_table(metrics: pa.Table) -> str:
     skip = ("t_apex", "t_exit", "s_entry", "s_apex", "s_exit", "occurrence", "complex", "partial")
     cols = [c for c in metrics.column_names if c not in skip]
@@ -920,10 +988,11 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
     body.append(
         f'<section id="turns"><h2>Per-turn comparison</h2>{_turn_table(metrics, metrics_cfg.rank_metric, schemes)}</section>'
     )
+    has_distance = bool(plots) and plots[0].get("xd") is not None
     body.append(
-        '<section id="plots"><h2>Traces</h2><div class="controls"><button id="reset-zoom">reset zoom</button> '
-        '<span class="note">turns shaded: blue left, orange right</span></div>'
+        '<section id="plots"><h2>Traces</h2>' + _trace_controls(has_distance) + _cursor_help()
     )
+    body.append('<div id="cursor-readout" class="scroll"></div>')
     for p in plots:
         body.append(f'<div class="plot" id="{p["id"]}"></div>')
     body.append("</section>")
@@ -933,6 +1002,11 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
         f"<details><summary>what each column means</summary>{_columns_legend()}</details>"
         f"<details><summary>turn and metric thresholds used</summary>{_thresholds(turn_cfg, metrics_cfg)}</details></section>"
     )
+    driven = distance_driven(run, t)
+
+    def at(time_s: float) -> float | None:
+        return None if driven is None else round(float(np.interp(time_s, t, driven)), 2)
+
     data = {
         "plots": plots,
         "turns": [
@@ -941,12 +1015,16 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
                 "t0": tr["t_entry"],
                 "t1": tr["t_exit"],
                 "ta": tr["t_apex"],
+                "s0": at(tr["t_entry"]),
+                "s1": at(tr["t_exit"]),
+                "sa": at(tr["t_apex"]),
                 "dir": tr["direction"],
             }
             for tr in turns
         ],
         "map": map_data,
         "t_range": [float(t[0]), float(t[-1])],
+        "s_range": None if driven is None else [float(driven[0]), float(driven[-1])],
     }
     return _page(title, str(source), "".join(body), data)
 

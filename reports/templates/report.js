@@ -5,13 +5,30 @@
   const groups = {};        // group name -> [uPlot]
   let syncing = false;
   window.asreplayPlots = [];
+  // x axis of the trace plots: "t" time [s] or "d" distance driven [m] (spec.xd)
+  let xmode = "t";
+  // the two cursors, as session times [s] (null: not placed); shown in every time plot
+  const cursors = { A: null, B: null };
+  const CURSOR_STYLE = { A: ["#1d2330", []], B: ["#7a3cff", [6, 4]] };
+
+  function xOf(spec) { return xmode === "d" && spec.xd ? spec.xd : spec.x; }
+  function turnKeys() { return xmode === "d" ? ["s0", "s1", "sa"] : ["t0", "t1", "ta"]; }
+
+  // index of the sample of the non-decreasing array a nearest to v
+  function nearest(a, v) {
+    let lo = 0, hi = a.length - 1;
+    while (hi - lo > 1) { const mid = (lo + hi) >> 1; if (a[mid] <= v) lo = mid; else hi = mid; }
+    return Math.abs(a[hi] - v) < Math.abs(a[lo] - v) ? hi : lo;
+  }
 
   function turnShade(u) {
     if (!D.turns || !D.turns.length) return;
     const ctx = u.ctx, top = u.bbox.top, h = u.bbox.height;
+    const [k0, k1] = turnKeys();
     ctx.save();
     for (const tr of D.turns) {
-      const x0 = u.valToPos(tr.t0, "x", true), x1 = u.valToPos(tr.t1, "x", true);
+      if (tr[k0] === null || tr[k0] === undefined) continue;
+      const x0 = u.valToPos(tr[k0], "x", true), x1 = u.valToPos(tr[k1], "x", true);
       if (x1 < u.bbox.left || x0 > u.bbox.left + u.bbox.width) continue;
       ctx.fillStyle = tr.dir === "left" ? "rgba(0,114,178,0.09)" : "rgba(213,94,0,0.09)";
       ctx.fillRect(x0, top, Math.max(x1 - x0, 1), h);
@@ -27,12 +44,86 @@
     ctx.fillStyle = "#5d6675";
     ctx.textAlign = "center";
     const left = u.bbox.left, right = left + u.bbox.width;
+    const ka = turnKeys()[2];
     for (const tr of D.turns) {
-      const x = u.valToPos(tr.ta, "x", true);
+      if (tr[ka] === null || tr[ka] === undefined) continue;
+      const x = u.valToPos(tr[ka], "x", true);
       if (x < left || x > right) continue;
       ctx.fillText(tr.id, x, u.bbox.top + 13 * devicePixelRatio);
     }
     ctx.restore();
+  }
+
+  function drawCursors(u) {
+    const spec = u.asreplaySpec, ctx = u.ctx, top = u.bbox.top, h = u.bbox.height;
+    const xs = xOf(spec);
+    ctx.save();
+    ctx.font = Math.round(11 * devicePixelRatio) + "px system-ui, sans-serif";
+    for (const name of ["A", "B"]) {
+      if (cursors[name] === null) continue;
+      const x = u.valToPos(xs[nearest(spec.x, cursors[name])], "x", true);
+      if (x < u.bbox.left || x > u.bbox.left + u.bbox.width) continue;
+      ctx.strokeStyle = ctx.fillStyle = CURSOR_STYLE[name][0];
+      ctx.setLineDash(CURSOR_STYLE[name][1].map(v => v * devicePixelRatio));
+      ctx.lineWidth = 1.5 * devicePixelRatio;
+      ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, top + h); ctx.stroke();
+      ctx.fillText(name, x + 4 * devicePixelRatio, top + 26 * devicePixelRatio);
+    }
+    ctx.restore();
+  }
+
+  function fmt(v, digits) {
+    return v === null || v === undefined || !isFinite(v) ? "–" : v.toFixed(digits);
+  }
+
+  // the readings at both cursors and B − A: time, distance, then every trace of every plot
+  function updateReadout() {
+    const el = document.getElementById("cursor-readout");
+    if (!el) return;
+    const plots = groups.time || [];
+    if (!plots.length || (cursors.A === null && cursors.B === null)) { el.innerHTML = ""; return; }
+    const rows = [];
+    function row(label, a, b, digits, cls) {
+      const d = a !== null && b !== null && isFinite(a) && isFinite(b) ? b - a : null;
+      rows.push("<tr" + (cls ? ' class="' + cls + '"' : "") + '><td class="l">' + label + "</td><td>" +
+        fmt(a, digits) + "</td><td>" + fmt(b, digits) + "</td><td>" + fmt(d, digits) + "</td></tr>");
+    }
+    const first = plots[0].asreplaySpec;
+    const idx = n => (cursors[n] === null ? null : nearest(first.x, cursors[n]));
+    const ia = idx("A"), ib = idx("B");
+    const pick = (arr, i) => (i === null || !arr ? null : arr[i]);
+    row("time [s]", pick(first.x, ia), pick(first.x, ib), 3, "axis");
+    if (first.xd) row("distance driven [m]", pick(first.xd, ia), pick(first.xd, ib), 1, "axis");
+    for (const u of plots) {
+      const spec = u.asreplaySpec;
+      rows.push('<tr class="group"><td class="l" colspan="4">' + spec.title + "</td></tr>");
+      const ja = cursors.A === null ? null : nearest(spec.x, cursors.A);
+      const jb = cursors.B === null ? null : nearest(spec.x, cursors.B);
+      const digits = spec.ylabel === "bar" ? 3 : 2;
+      for (const s of spec.series) {
+        row(s.label + " [" + spec.ylabel + "]", pick(s.y, ja), pick(s.y, jb), digits);
+      }
+    }
+    el.innerHTML = '<table class="rt" id="cursor-table"><thead><tr><th class="l">at the cursors</th>' +
+      "<th>A</th><th>B</th><th>B − A</th></tr></thead><tbody>" + rows.join("") + "</tbody></table>";
+  }
+
+  function setCursor(name, t) {
+    cursors[name] = t;
+    for (const u of groups.time || []) u.redraw(false, false);
+    updateReadout();
+  }
+  window.asreplayCursor = setCursor;
+
+  function wireCursorClicks(u) {
+    let downX = null;
+    u.over.addEventListener("mousedown", e => { downX = e.clientX; });
+    u.over.addEventListener("click", e => {
+      if (downX !== null && Math.abs(e.clientX - downX) > 3) return;  // a drag: a zoom
+      const spec = u.asreplaySpec;
+      const i = nearest(xOf(spec), u.posToVal(u.cursor.left, "x"));
+      setCursor(e.shiftKey ? "B" : "A", spec.x[i]);
+    });
   }
 
   function syncX(u, key) {
@@ -49,9 +140,14 @@
     return Math.max(320, Math.floor(el.clientWidth || el.parentNode.clientWidth || 900));
   }
 
+  function xLabel(spec) {
+    if (spec.group === "time" && xmode === "d" && spec.xd) return "distance driven [m]";
+    return spec.xlabel || "t [s]";
+  }
+
   function makePlot(spec, el) {
-    const series = [{ label: spec.xlabel || "t [s]" }];
-    const data = [spec.x];
+    const series = [{ label: xLabel(spec) }];
+    const data = [spec.group === "time" ? xOf(spec) : spec.x];
     for (const s of spec.series) {
       series.push({
         label: s.label, stroke: s.color, width: s.width || 1.25,
@@ -62,12 +158,13 @@
     }
     const hooks = { setScale: [syncX] };
     if (spec.shade) { hooks.drawClear = [turnShade]; hooks.draw = [turnLabels]; }
+    if (spec.group === "time") (hooks.draw = hooks.draw || []).push(drawCursors);
     const opts = {
       title: spec.title, width: plotWidth(el), height: spec.height || 280,
       cursor: { sync: { key: "asreplay-" + spec.group }, drag: { x: true, y: false } },
       scales: { x: { time: false } },
       series: series,
-      axes: [{ label: spec.xlabel || "t [s]" }, { label: spec.ylabel, size: 64 }],
+      axes: [{ label: xLabel(spec) }, { label: spec.ylabel, size: 64 }],
       hooks: hooks,
     };
     if (spec.categories) {  // x is an index into labels (nights)
@@ -80,6 +177,9 @@
     }
     const u = new uPlot(opts, data, el);
     u.asreplayGroup = spec.group;
+    u.asreplaySpec = spec;
+    u.asreplayEl = el;
+    if (spec.group === "time") wireCursorClicks(u);
     (groups[spec.group] = groups[spec.group] || []).push(u);
     window.asreplayPlots.push(u);
     return u;
@@ -122,11 +222,39 @@
     for (const p of groups[group] || []) p.setScale("x", { min: min, max: max });
   }
 
+  // rebuild the trace plots on the other x axis: time [s] or distance driven [m]
+  function setXMode(mode) {
+    if (mode === xmode) return;
+    xmode = mode;
+    for (const u of (groups.time || []).slice()) {
+      const spec = u.asreplaySpec, el = u.asreplayEl;
+      u.destroy();
+      groups.time = groups.time.filter(p => p !== u);
+      window.asreplayPlots = window.asreplayPlots.filter(p => p !== u);
+      el.innerHTML = "";
+      makePlot(spec, el);
+    }
+    updateReadout();
+  }
+  window.asreplaySetXMode = setXMode;
+
+  // a turn's span on the current x axis, from the row's times (distances looked up in D.turns)
+  function span(t0, t1) {
+    if (xmode !== "d") return [t0, t1];
+    const tr = (D.turns || []).find(x => Math.abs(x.t0 - t0) < 1e-3 && x.s0 !== null);
+    return tr ? [tr.s0, tr.s1] : [t0, t1];
+  }
+
   function wireTurnRows() {
+    for (const input of document.querySelectorAll('input[name="xmode"]')) {
+      input.addEventListener("change", function () { if (input.checked) setXMode(input.value); });
+    }
+    const clear = document.getElementById("clear-cursors");
+    if (clear) clear.addEventListener("click", function () { setCursor("A", null); setCursor("B", null); });
     for (const row of document.querySelectorAll("tr[data-t0]")) {
       row.addEventListener("click", function () {
-        const t0 = parseFloat(row.dataset.t0), t1 = parseFloat(row.dataset.t1);
-        const pad = Math.max(0.5, 0.25 * (t1 - t0));
+        const [t0, t1] = span(parseFloat(row.dataset.t0), parseFloat(row.dataset.t1));
+        const pad = Math.max(xmode === "d" ? 10 : 0.5, 0.25 * (t1 - t0));
         zoomAll("time", t0 - pad, t1 + pad);
         const first = (groups.time || [])[0];
         if (first) first.root.scrollIntoView({ behavior: "smooth", block: "start" });
@@ -134,7 +262,8 @@
     }
     const reset = document.getElementById("reset-zoom");
     if (reset) reset.addEventListener("click", function () {
-      zoomAll("time", D.t_range[0], D.t_range[1]);
+      const r = xmode === "d" && D.s_range ? D.s_range : D.t_range;
+      zoomAll("time", r[0], r[1]);
     });
   }
 

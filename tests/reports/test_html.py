@@ -209,3 +209,141 @@ def test_session_without_turns_or_map_in_chromium(browser: Browser, tmp_path: Pa
     assert ids == ["plot-acc", "plot-pc", "plot-perceived", "plot-total"]  # no map
     assert browser.eval("document.querySelectorAll('#turn-table tbody tr').length") == 0
     assert "no chassis x/y position" in path.read_text()
+
+
+# JS: every table header cell whose words are broken inside (a word on two lines), and every
+# header wider than its cell. A word is a run of text between spaces and <wbr> break points.
+HEADER_CHECK = """
+(() => {
+  const broken = [], overflow = [];
+  for (const th of document.querySelectorAll('table.rt th')) {
+    if (th.offsetParent === null) continue;  // in a closed <details>
+    if (th.scrollWidth > th.clientWidth + 1) overflow.push(th.textContent);
+    const walker = document.createTreeWalker(th, NodeFilter.SHOW_TEXT);
+    for (let node = walker.nextNode(); node; node = walker.nextNode()) {
+      const re = /\\S+/g; let m;
+      while ((m = re.exec(node.textContent))) {
+        const r = document.createRange();
+        r.setStart(node, m.index); r.setEnd(node, m.index + m[0].length);
+        const lines = new Set(Array.from(r.getClientRects()).map(b => Math.round(b.top)));
+        if (lines.size > 1) broken.push(m[0]);
+      }
+    }
+  }
+  return {broken: broken, overflow: overflow, count: document.querySelectorAll('table.rt th').length};
+})()
+"""
+
+
+@pytest.mark.browser
+def test_session_report_headers_distance_switch_and_cursors(
+    browser: Browser, tmp_path: Path
+) -> None:
+    run = make_run(laps=2)
+    path = write_session_report(run, tmp_path / "layout.html")
+    browser.open(path)
+    browser.wait_for("window.asreplayReady === true")
+    # narrow page: the per-turn table's scheme columns must wrap their ids at underscores
+    browser.call(
+        "Emulation.setDeviceMetricsOverride",
+        width=900,
+        height=1000,
+        deviceScaleFactor=1,
+        mobile=False,
+    )
+    browser.eval("document.querySelectorAll('details').forEach(d => d.open = true)")
+    check = browser.eval(HEADER_CHECK)
+    assert check["count"] > 40
+    assert check["broken"] == [] and check["overflow"] == [], check
+    # a long id really wraps (between its parts), so the check above saw a wrapped header
+    heights = browser.eval(
+        "Array.from(document.querySelectorAll('#turn-table th')).map(th => [th.textContent, th.getBoundingClientRect().height])"
+    )
+    tallest = max(h for _, h in heights)
+    assert any("model_feedforward" in text and h == tallest for text, h in heights)
+    browser.call(
+        "Emulation.setDeviceMetricsOverride",
+        width=1400,
+        height=1000,
+        deviceScaleFactor=1,
+        mobile=False,
+    )
+
+    # the time/distance switch: the x values become distance driven (40 m/s in the fixture)
+    x_time = browser.eval("asreplayPlots.filter(u => u.asreplayGroup === 'time')[0].data[0]")
+    browser.eval("document.querySelector('input[name=xmode][value=d]').click()")
+    plots = browser.eval(
+        "asreplayPlots.filter(u => u.asreplayGroup === 'time').map(u => [u.data[0], u.axes[0].label])"
+    )
+    assert len(plots) == 4
+    for x_dist, label in plots:
+        assert label == "distance driven [m]"
+        np.testing.assert_allclose(x_dist, 40.0 * np.asarray(x_time), rtol=0, atol=0.011)
+    # a turn row zooms on the turn's distance span now
+    third = session_turns(run.session).to_pylist()[2]
+    browser.eval("document.querySelectorAll('#turn-table tbody tr')[2].click()")
+    lo, hi = browser.eval("[asreplayPlots[1].scales.x.min, asreplayPlots[1].scales.x.max]")
+    assert lo < 40 * third["t_entry"] < 40 * third["t_exit"] < hi
+    browser.eval("document.querySelector('input[name=xmode][value=t]').click()")
+    assert (
+        browser.eval("asreplayPlots.filter(u => u.asreplayGroup === 'time')[0].axes[0].label")
+        == "t [s]"
+    )
+
+    # two cursors: a click places A, a shift-click B; the table gives B − A for every trace
+    import json
+
+    payload = json.loads(browser.eval("document.getElementById('asreplay-data').textContent"))
+    spec = payload["plots"][1]  # physical pressure
+    x = np.asarray(spec["x"])
+    box = browser.eval(
+        "(() => { const u = asreplayPlots.filter(u => u.asreplayGroup === 'time')[1];"
+        " const r = u.over.getBoundingClientRect();"
+        " return [r.left, r.top, r.width, r.height, u.scales.x.min, u.scales.x.max]; })()"
+    )
+    left, top, width, height, xmin, xmax = box
+
+    def click(t: float, shift: bool) -> None:
+        px = left + (t - xmin) / (xmax - xmin) * width
+        for kind in ("mouseMoved", "mousePressed", "mouseReleased"):
+            browser.call(
+                "Input.dispatchMouseEvent", type=kind, x=px, y=top + height / 2,
+                button="left" if kind != "mouseMoved" else "none", clickCount=1,
+                modifiers=8 if shift else 0,
+            )  # fmt: skip
+
+    click(9.0, shift=False)
+    click(13.5, shift=True)
+    rows = browser.eval(
+        "Array.from(document.querySelectorAll('#cursor-table tbody tr'))"
+        ".map(r => Array.from(r.cells).map(c => c.textContent))"
+    )
+    groups: dict[str, dict[str, list[str]]] = {"": {}}
+    current = ""
+    for r in rows:
+        if len(r) == 1:  # a plot's title row
+            current = r[0]
+            groups[current] = {}
+        else:
+            groups[current][r[0]] = r[1:]
+    assert list(groups)[1:] == [p["title"] for p in payload["plots"]]
+    by_label = {**groups[""], **groups[spec["title"]]}
+    ta, tb = (float(v) for v in by_label["time [s]"][:2])
+    assert abs(ta - 9.0) < 0.05 and abs(tb - 13.5) < 0.05  # within a pixel of the click
+    assert float(by_label["time [s]"][2]) == pytest.approx(tb - ta, abs=1.5e-3)
+    assert float(by_label["distance driven [m]"][2]) == pytest.approx(40 * (tb - ta), abs=0.15)
+    # the downsampled x holds each bucket's first and last time: the readings are those of the
+    # sample shown at the cursor's time (the first of equal neighbours, as the page picks it)
+    ia, ib = (int(np.flatnonzero(np.abs(x - v) < 6e-4)[0]) for v in (ta, tb))
+    for s in spec["series"]:
+        a, b, d = by_label[f"{s['label']} [kPa]"]
+        assert float(a) == pytest.approx(s["y"][ia], abs=0.006)
+        assert float(b) == pytest.approx(s["y"][ib], abs=0.006)
+        assert float(d) == pytest.approx(s["y"][ib] - s["y"][ia], abs=0.011)
+    # both cursors are drawn in every trace plot (the cursor colours are in the canvases)
+    assert _colour_pixels(browser, "plot-acc", (122, 60, 255)) > 20  # B, violet
+    browser.eval("document.getElementById('clear-cursors').click()")
+    assert browser.eval("document.getElementById('cursor-readout').textContent") == ""
+    shot = browser.screenshot(tmp_path / "layout.png")
+    _keep(shot)
+    assert browser.errors == []
