@@ -1120,15 +1120,56 @@ def align_turns(
     return rows
 
 
-def _segment(run: RunResults, tr: dict[str, Any], grid: np.ndarray) -> dict[str, Any]:
+def _lap_distance_window(
+    run: RunResults, tr: dict[str, Any], margin_s: float = 5.0
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(sample indices, lap distance [m]) of one turn occurrence and ``margin_s`` around it.
+
+    The stretch is cut where the lap distance restarts (a new lap), keeping the apex's side,
+    so that the distance only grows over it. None without a usable lap distance.
+    """
+    s = run.session
+    if not s.has("chassis_distance"):
+        return None
     t = run.models.column("t").to_numpy()
-    x = tr["t_entry"] + grid
-    ref_p = np.interp(
-        x, t, run.models.column("chassis_p_lat_perceived").to_numpy(), left=np.nan, right=np.nan
-    )
-    ref_t = np.interp(
-        x, t, run.models.column("chassis_p_lat").to_numpy(), left=np.nan, right=np.nan
-    )
+    d = np.interp(t, s.t, np.asarray(s.column("chassis_distance"), dtype=np.float64))
+    i0, i1 = np.searchsorted(t, [tr["t_entry"] - margin_s, tr["t_exit"] + margin_s])
+    ia = int(np.clip(np.searchsorted(t, tr["t_apex"]), i0, max(i1 - 1, i0)))
+    idx = np.arange(i0, i1)
+    if idx.size < 2 or not np.all(np.isfinite(d[idx])):
+        return None
+    back = np.flatnonzero(np.diff(d[idx]) <= 0)  # lap resets (and standstill)
+    lo = idx[0] + (int(back[back < ia - idx[0]].max()) + 1 if np.any(back < ia - idx[0]) else 0)
+    after = back[back >= ia - idx[0]]
+    hi = idx[0] + int(after.min()) + 1 if after.size else idx[-1] + 1
+    keep = np.arange(lo, hi)
+    return (keep, d[keep]) if keep.size >= 2 else None
+
+
+def _segment(
+    run: RunResults, tr: dict[str, Any], grid: np.ndarray, by: str = "time"
+) -> dict[str, Any]:
+    """One run's reference and scheme traces of a turn on ``grid`` [kPa].
+
+    ``by="time"``: ``grid`` is the time from the turn's entry [s]; ``by="distance"``: the lap
+    distance [m], so that the same corner lines up in runs driven at different speeds.
+    """
+    t = run.models.column("t").to_numpy()
+    if by == "distance":
+        window = _lap_distance_window(run, tr)
+
+        def on_grid(y: np.ndarray) -> np.ndarray:
+            if window is None:
+                return np.full(grid.size, np.nan)
+            idx, d = window
+            return np.interp(grid, d, y[idx], left=np.nan, right=np.nan)
+    else:
+
+        def on_grid(y: np.ndarray) -> np.ndarray:
+            return np.interp(tr["t_entry"] + grid, t, y, left=np.nan, right=np.nan)
+
+    ref_p = on_grid(run.models.column("chassis_p_lat_perceived").to_numpy())
+    ref_t = on_grid(run.models.column("chassis_p_lat").to_numpy())
     out: dict[str, Any] = {
         "ref": {"perceived": _js_list(ref_p * 1e-3, 3), "total": _js_list(ref_t * 1e-3, 3)},
         "schemes": {},
@@ -1143,8 +1184,8 @@ def _segment(run: RunResults, tr: dict[str, Any], grid: np.ndarray) -> dict[str,
         sources[sid] = (_col(run, table, "y_perceived"), _col(run, table, "y_total"))
     for sid, (yp, yt) in sources.items():
         out["schemes"][sid] = {
-            "perceived": _js_list(np.interp(x, t, yp, left=np.nan, right=np.nan) * 1e-3, 3),
-            "total": _js_list(np.interp(x, t, yt, left=np.nan, right=np.nan) * 1e-3, 3),
+            "perceived": _js_list(on_grid(yp) * 1e-3, 3),
+            "total": _js_list(on_grid(yt) * 1e-3, 3),
         }
     return out
 
@@ -1245,6 +1286,22 @@ def compare_report_html(
             _segment(runs[j], p["first"], grid) if p is not None else None
             for j, p in enumerate(present)
         ]
+        # the same corner by lap distance: from the earliest entry to the latest exit of all
+        # runs, so that runs at different speeds line up where the car is on the track
+        s_in = [p["first"].get("s_entry") for p in present if p is not None]
+        s_out = [p["first"].get("s_exit") for p in present if p is not None]
+        by_distance = all(
+            isinstance(v, (int, float)) and math.isfinite(v) for v in (*s_in, *s_out)
+        ) and all(r.session.has("chassis_distance") for r in runs)
+        per_run_d: list[dict[str, Any] | None] = []
+        grid_s = np.empty(0)
+        if by_distance:
+            margin_m = 20.0
+            grid_s = np.linspace(min(s_in) - margin_m, max(s_out) + margin_m, ALIGNED_POINTS)
+            per_run_d = [
+                _segment(runs[j], p["first"], grid_s, by="distance") if p is not None else None
+                for j, p in enumerate(present)
+            ]
         label = f"{key}: " + " / ".join(k or "–" for k in row) + f" ({first['direction']})"
         compare_turns.append({"key": key, "label": label})
         empty = [None] * ALIGNED_POINTS
@@ -1254,16 +1311,25 @@ def compare_report_html(
             "ref": {"perceived": [], "total": []},
             "schemes": {},
         }
-        for kind in ("perceived", "total"):
-            entry["ref"][kind] = [seg["ref"][kind] if seg else empty for seg in per_run]
-        for sid in schemes:
-            entry["schemes"][sid] = {
-                kind: [
-                    seg["schemes"][sid][kind] if seg and sid in seg["schemes"] else empty
-                    for seg in per_run
-                ]
+        for suffix, segs in (("", per_run), ("_d", per_run_d)):
+            if not segs:
+                continue
+            entry["ref" + suffix] = {
+                kind: [seg["ref"][kind] if seg else empty for seg in segs]
                 for kind in ("perceived", "total")
             }
+            entry["schemes" + suffix] = {
+                sid: {
+                    kind: [
+                        seg["schemes"][sid][kind] if seg and sid in seg["schemes"] else empty
+                        for seg in segs
+                    ]
+                    for kind in ("perceived", "total")
+                }
+                for sid in schemes
+            }
+        if by_distance:
+            entry["xd"] = _js_list(grid_s, 2)
         grid_data[key] = entry
 
     # configuration differences between the runs
@@ -1324,8 +1390,12 @@ def compare_report_html(
             f'<option value="{_esc(s)}"{" selected" if s == default_scheme else ""}>{_esc(s)}</option>'
             for s in common
         ),
-        '</select></label><span class="note">first lap of the corner in each run; solid: '
-        f"{_esc(labels[0])}, dashed: the others; time from turn entry</span></div>"
+        '</select></label><label>align by <select id="cmp-align">'
+        '<option value="time">time from turn entry</option>'
+        '<option value="distance">lap distance</option></select></label>'
+        '<span class="note">first lap of the corner in each run; solid: '
+        f"{_esc(labels[0])}, dashed: the others; by lap distance the same corner lines up "
+        "even when the runs were driven at different speeds</span></div>"
         '<div class="plot" id="cmp-perceived"></div><div class="plot" id="cmp-total"></div></section>',
         '<section id="what"><h2>What was run</h2>',
     ]

@@ -271,24 +271,31 @@
     const C = D.compare;
     if (!C) return;
     const turnSel = document.getElementById("cmp-turn"), schemeSel = document.getElementById("cmp-scheme");
+    const alignSel = document.getElementById("cmp-align");
     const els = [document.getElementById("cmp-perceived"), document.getElementById("cmp-total")];
     const kinds = [["perceived", "perceived lateral pressure [kPa]"], ["total", "physical lateral pressure [kPa]"]];
     const plots = [];
     function build() {
       const d = C.data[turnSel.value], sid = schemeSel.value;
+      // by lap distance where the turn has it (every run with a lap distance), else by time
+      const byDist = alignSel && alignSel.value === "distance" && d.xd;
+      if (alignSel) alignSel.querySelector('option[value="distance"]').disabled = !d.xd;
+      const x = byDist ? d.xd : d.x, ref = byDist ? d.ref_d : d.ref;
+      const sch = byDist ? d.schemes_d : d.schemes;
       for (let k = 0; k < 2; k++) {
         const kind = kinds[k][0];
         const series = [];
         C.runs.forEach(function (label, r) {
           series.push({ label: "chassis reference (" + label + ")", color: "#e64b35", width: 2,
-                        dash: r ? [6, 4] : undefined, y: d.ref[kind][r] });
+                        dash: r ? [6, 4] : undefined, y: ref[kind][r] });
         });
         C.runs.forEach(function (label, r) {
           series.push({ label: sid + " (" + label + ")", color: C.run_colors[r], width: 1.6,
-                        dash: r ? [6, 4] : undefined, y: d.schemes[sid] ? d.schemes[sid][kind][r] : d.x.map(() => null) });
+                        dash: r ? [6, 4] : undefined, y: sch[sid] ? sch[sid][kind][r] : x.map(() => null) });
         });
-        const spec = { title: d.label + " — " + kinds[k][1], ylabel: "kPa", xlabel: "time since turn entry [s]",
-                       x: d.x, series: series, group: "aligned", shade: false, height: 260 };
+        const spec = { title: d.label + " — " + kinds[k][1], ylabel: "kPa",
+                       xlabel: byDist ? "lap distance [m]" : "time since turn entry [s]",
+                       x: x, series: series, group: "aligned", shade: false, height: 260 };
         if (plots[k]) { plots[k].destroy(); groups.aligned = groups.aligned.filter(p => p !== plots[k]);
                         window.asreplayPlots = window.asreplayPlots.filter(p => p !== plots[k]); }
         els[k].innerHTML = "";
@@ -297,6 +304,7 @@
     }
     turnSel.addEventListener("change", build);
     schemeSel.addEventListener("change", build);
+    if (alignSel) alignSel.addEventListener("change", build);
     build();
   }
 

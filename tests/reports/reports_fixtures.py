@@ -60,6 +60,7 @@ def make_run(
     noise: float = 0.0,
     seed: int = 0,
     bumps: Any = OPENING,
+    speed: float = 40.0,
 ) -> RunResults:
     """A RunResults with the opening repeated ``laps`` times.
 
@@ -77,7 +78,6 @@ def make_run(
     tl = t - lap * lap_len
     rng = np.random.default_rng(seed)
     ay = profile(tl, bumps) + noise * rng.standard_normal(t.size)
-    speed = 40.0
     dist = tl * speed
     cols: dict[str, Any] = {"t": t}
     for w, scale in (("chassis", 1.0), ("cueing", 0.05)):

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser import CANVAS_CHECK, Browser, find_chromium
-from reports_fixtures import make_run
+from reports_fixtures import OPENING, make_run
 
 from replay.errors import InputError
 from reports.html import (
@@ -346,4 +346,52 @@ def test_session_report_headers_distance_switch_and_cursors(
     assert browser.eval("document.getElementById('cursor-readout').textContent") == ""
     shot = browser.screenshot(tmp_path / "layout.png")
     _keep(shot)
+    assert browser.errors == []
+
+
+@pytest.mark.browser
+def test_compare_aligns_the_same_corner_by_lap_distance(browser: Browser, tmp_path: Path) -> None:
+    """Two laps of the same track, the second 25 % slower: by lap distance the corners coincide."""
+    import json
+
+    slow = 1.25
+    a = make_run()
+    b = make_run(
+        duration=30.0 * slow,
+        speed=40.0 / slow,
+        bumps=[(c * slow, w * slow, p) for c, w, p in OPENING],
+    )
+    path = write_compare_report([a, b], ["fast", "slow"], tmp_path / "by-distance.html")
+    browser.open(path)
+    browser.wait_for("window.asreplayReady === true")
+    payload = json.loads(browser.eval("document.getElementById('asreplay-data').textContent"))
+    data = payload["compare"]["data"]
+    assert len(data) == 4  # the four corners matched one to one
+    for key, turn in data.items():
+        # the chassis pressure is -k·a_y, a closed form of the track position: by lap distance
+        # both laps give the same trace; by time from entry they do not
+        fast_d, slow_d = (np.array(v, dtype=float) for v in turn["ref_d"]["total"])
+        both = np.isfinite(fast_d) & np.isfinite(slow_d)
+        assert both.sum() >= 0.9 * both.size, key  # the whole corner in both laps
+        peak = np.nanmax(np.abs(fast_d))
+        assert np.max(np.abs(fast_d - slow_d)[both]) < 0.02 * peak, key
+        fast_t, slow_t = (np.array(v, dtype=float) for v in turn["ref"]["total"])
+        both_t = np.isfinite(fast_t) & np.isfinite(slow_t)
+        assert np.max(np.abs(fast_t - slow_t)[both_t]) > 0.1 * peak, key
+        # the grid spans the corner on the lap: 40 m/s × the bump's time on the first lap
+        xd = np.asarray(turn["xd"])
+        assert xd[0] < xd[-1] and xd[0] + 20.0 >= 0 and xd[-1] - 20.0 <= 40.0 * 30.0
+    # in the page: switching to lap distance redraws with the distance grid
+    browser.eval(
+        "(() => { const s = document.getElementById('cmp-align'); s.value = 'distance';"
+        " s.dispatchEvent(new Event('change')); })()"
+    )
+    first = next(iter(data.values()))
+    x, label = browser.eval(
+        "(() => { const u = asreplayPlots.filter(u => u.asreplayGroup === 'aligned')[0];"
+        " return [u.data[0], u.axes[0].label]; })()"
+    )
+    assert label == "lap distance [m]"
+    np.testing.assert_allclose(x, first["xd"])
+    assert _colour_pixels(browser, "cmp-total", (0, 114, 178)) > 100  # run A drawn
     assert browser.errors == []
