@@ -1239,9 +1239,10 @@ def blueprint_views(plan: _Plan) -> dict[str, Any]:
     seat_sid = plan.seat_scheme
     tabs: dict[str, Any] = {}
 
+    # three plots: on a 1080p screen each is ~290 px high, enough for the viewer to label its
+    # y axis every decade step (with six it labelled only 0)
     tabs["Overview"] = rrb.Vertical(
         _ts(plan, "Lateral acceleration a_y [m/s²]: chassis vs cueing", world(["accel/y"])),
-        _ts(plan, "Roll [deg]: chassis vs cueing", world(["roll"])),
         _ts(plan, "Trunk displacement d [mm] (+ = left): chassis vs cueing", world(["d"])),
         _ts(
             plan,
@@ -1372,8 +1373,9 @@ def blueprint_views(plan: _Plan) -> dict[str, Any]:
         ),
         name="Around the cursor",
     )
-    tabs["Models"] = rrb.Vertical(
+    tabs["Models"] = rrb.Grid(
         _ts(plan, "Longitudinal acceleration a_x [m/s²]: chassis vs cueing", world(["accel/x"])),
+        _ts(plan, "Roll [deg]: chassis vs cueing", world(["roll"])),
         _ts(
             plan,
             "chassis: trunk model p_lat and haptic p* [kPa]",
@@ -1389,6 +1391,7 @@ def blueprint_views(plan: _Plan) -> dict[str, Any]:
             if "/schemes/model_mpc/solve_time" in have
             else []
         ),
+        grid_columns=2,
         name="Models",
     )
     tabs["About"] = rrb.Horizontal(
@@ -1419,7 +1422,7 @@ def build_blueprint(
 ) -> rrb.Blueprint:
     """The blueprint sent with the recording: the tabs of :func:`blueprint_views`.
 
-    Tabs: *Overview* (a_y, roll, trunk d, perceived reference and platform only), *Comparison*
+    Tabs: *Overview* (a_y, trunk d, perceived reference and platform only), *Comparison*
     (every scheme's perceived pressure with the reference on top in white, the error of each
     on one symmetric scale with its score in the legend, and the score table), *Schemes* (one
     plot per scheme on one shared y scale: p0, delivered, total, perceived vs reference),
@@ -1427,8 +1430,8 @@ def build_blueprint(
     colour = bladder group), *3D seat* (one tab per scheme, opening on ``seat_scheme``),
     *Track* (one map per scheme coloured by its error, fitted to the track, turn labels and a
     colour legend), *Around the cursor* (the comparison in a window around the time or
-    lap-distance cursor), *Models* (longitudinal acceleration, model and haptic pressures, MPC
-    solve times) and *About* (units, vocabulary, the turns log).
+    lap-distance cursor), *Models* (longitudinal acceleration, roll, model and haptic pressures,
+    MPC solve times) and *About* (units, vocabulary, the turns log).
 
     Parameters
     ----------

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import io
 import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -41,12 +40,24 @@ from PIL import Image  # noqa: E402
 from replay import rerun_log  # noqa: E402
 from replay.results import load_run  # noqa: E402
 
-WINDOW = "1600x900"  # logical points; the PNG is scaled to at most MAX_SIDE pixels
+WINDOW = "1920x1080"  # logical points (the 1080p screen of the issue); PNG scaled to MAX_SIDE
 MAX_SIDE = 1600
 #: How long a tab gets to load its chunks and draw before the screenshot [s]: the viewer loads
 #: a recording's chunks as the views ask for them, so a first visit draws from partial data for
 #: a moment (docs/screenshots/README.md, "first visit").
 SETTLE_S = 8.0
+
+
+def _retry(call, tries: int = 5):  # type: ignore[no-untyped-def]
+    """``call()``, again after a viewer timeout (each call waits 15 s; a busy machine is slow)."""
+    for attempt in range(tries):
+        try:
+            return call()
+        except TimeoutError:
+            if attempt == tries - 1:
+                raise
+            time.sleep(2.0)
+    return None
 
 
 def _free_port() -> int:
@@ -95,41 +106,78 @@ def viewer_screenshots(run_dir: Path, out: Path, settle_s: float) -> None:
             rec.send_blueprint(rerun_log.build_blueprint(plan, active_tab=tab), make_active=True)
             rec.flush()
             if apex is not None:
-                viewer.set_time(rerun_log.TIME, duration=apex, play_state="paused")
+                _retry(lambda: viewer.set_time(rerun_log.TIME, duration=apex, play_state="paused"))
             time.sleep(settle_s)
             slug = tab.lower().replace(" ", "-")
-            _save_png(viewer.take_screenshot(), out / f"rerun-{i + 1:02d}-{slug}.png")
+            _save_png(_retry(viewer.take_screenshot), out / f"rerun-{i + 1:02d}-{slug}.png")
         rec.disconnect()
     finally:
         viewer.quit()
 
 
-def report_screenshots(run_dir: Path, work: Path, out: Path) -> None:
-    from reports.html import write_session_report
+def _page_shot(browser, html: Path, out: Path, setup: str, anchor: str) -> None:  # type: ignore[no-untyped-def]
+    """Open ``html``, run the JS ``setup``, scroll to ``anchor`` and save the viewport."""
+    import base64
 
-    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    browser.open(html)
+    browser.wait_for("window.asreplayReady === true")
+    browser.call(
+        "Emulation.setDeviceMetricsOverride", width=1400, height=1500, deviceScaleFactor=1,
+        mobile=False,
+    )  # fmt: skip
+    time.sleep(0.5)
+    if setup:
+        browser.eval(setup)
+    browser.eval(f"document.querySelector({anchor!r}).scrollIntoView()")
+    time.sleep(0.5)
+    png = base64.b64decode(browser.call("Page.captureScreenshot", format="png")["data"])
+    _save_png(png, out)
+
+
+def report_screenshots(run_dir: Path, session: Path | None, work: Path, out: Path) -> None:
+    """The session report (top, and the traces with two cursors) and a compare report."""
+    sys.path.insert(0, str(ROOT / "tests" / "reports"))
+    from browser import Browser, find_chromium  # the test suite's DevTools driver
+
+    from reports.html import write_compare_report, write_session_report
+
+    chromium = find_chromium()
     if chromium is None:
         print("chromium not found (apt-get install chromium): no report screenshots")
         return
-    html = write_session_report(load_run(run_dir), work / "report.html")
-    png = work / "report.png"
-    subprocess.run(
-        [
-            chromium,
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--hide-scrollbars",
-            "--window-size=1400,2600",
-            f"--screenshot={png}",
-            "--virtual-time-budget=8000",
-            html.as_uri(),
-        ],
-        check=True,
-        capture_output=True,
-        timeout=180,
+    run = load_run(run_dir)
+    html = write_session_report(run, work / "report.html")
+    other = None
+    if session is not None:  # the same session with the MPC handing p0 itself to the bladder
+        from replay.config import load_config
+        from replay.pipeline import run_session
+
+        tuned = work / "tuned.toml"
+        tuned.write_text('[model_mpc]\nbladder_input = "command"\n')
+        run_session(session, work / "tuned", load_config(tuned))
+        other = load_run(work / "tuned")
+    compare = write_compare_report(
+        [run, other or run], ["default", "mpc command" if other else "again"], work / "cmp.html"
     )
-    _save_png(png.read_bytes(), out / "report-session.png")
+    apex = _apex_time(run) or 1.0
+    with Browser(chromium) as b:
+        _page_shot(b, html, out / "report-session.png", "", "h2")
+        _page_shot(
+            b,
+            html,
+            out / "report-traces.png",
+            f"asreplayCursor('A', {apex - 1.5}); asreplayCursor('B', {apex});",
+            "#plots",
+        )
+        _page_shot(
+            b,
+            compare,
+            out / "report-compare.png",
+            "(() => { const s = document.getElementById('cmp-align'); s.value = 'distance';"
+            " s.dispatchEvent(new Event('change')); const m = document.getElementById("
+            "'cmp-scheme'); m.value = 'model_mpc'; m.dispatchEvent(new Event('change')); })()",
+            "#aligned",
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -154,16 +202,20 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory(prefix="asreplay-shots-") as tmp:
             work = Path(tmp)
             run_dir = args.run
+            session = None
             if run_dir is None:
                 from replay.pipeline import run_demo
 
                 run_demo(work / "demo")
                 run_dir = work / "demo" / "results"
+            meta_input = (load_run(run_dir).run_info.get("input") or {}).get("path")
+            if meta_input and Path(meta_input).is_file():
+                session = Path(meta_input)
             args.out.mkdir(parents=True, exist_ok=True)
             if not args.skip_viewer:
                 viewer_screenshots(run_dir, args.out, args.settle)
             if not args.skip_report:
-                report_screenshots(run_dir, work, args.out)
+                report_screenshots(run_dir, session, work, args.out)
     finally:
         if xvfb is not None:
             xvfb.terminate()

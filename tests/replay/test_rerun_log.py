@@ -472,9 +472,9 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
     tables = {sid: pq.read_table(run_dir / "schemes" / f"{sid}.parquet") for sid in schemes}
 
     # few plots per tab, every time-series view with a y range from the data
-    for name in ("Overview", "Comparison", "Around the cursor", "Models"):
+    for name in ("Overview", "Comparison", "Around the cursor"):
         views = views_under(bp, tab(bp, name))
-        assert len([v for v in views if v["class"] == "TimeSeries"]) <= 4, name
+        assert len([v for v in views if v["class"] == "TimeSeries"]) <= 3, name
     for v in bp["views"].values():
         if v["class"] == "TimeSeries" and v.get("contents"):
             assert "y_range" in v, v["name"]
