@@ -1284,7 +1284,7 @@ def blueprint_views(plan: _Plan) -> dict[str, Any]:
     )
     tabs["Bladders"] = rrb.Grid(
         *(
-            _ts(plan, f"{sid}: inner pressure pc [bar]", pc_paths[sid], y_range=shared_pc)
+            _ts(plan, f"{sid} [bar]", pc_paths[sid], y_range=shared_pc)  # titles fit the cell
             for sid in schemes
         ),
         grid_columns=min(4, len(schemes)),
@@ -1358,10 +1358,11 @@ def blueprint_views(plan: _Plan) -> dict[str, Any]:
             y_range=axis_range(plan, perceived_all),
             around_cursor=True,
         ),
-        _ts(
+        _ts(  # the colours of the plot above; the scores are on the Comparison tab
             plan,
             "Perceived error [kPa] around the cursor",
             errors,
+            legend=False,
             y_range=shared_error,
             around_cursor=True,
         ),
@@ -1371,6 +1372,7 @@ def blueprint_views(plan: _Plan) -> dict[str, Any]:
             world(["accel/y"]),
             around_cursor=True,
         ),
+        row_shares=[2, 2, 1],
         name="Around the cursor",
     )
     tabs["Models"] = rrb.Grid(

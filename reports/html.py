@@ -992,9 +992,11 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
     body.append(
         '<section id="plots"><h2>Traces</h2>' + _trace_controls(has_distance) + _cursor_help()
     )
-    body.append('<div id="cursor-readout" class="scroll"></div>')
+    # the plots and, beside them, the cursor readings (sticky: they stay in view on scrolling)
+    body.append('<div class="traces"><div class="trace-plots">')
     for p in plots:
         body.append(f'<div class="plot" id="{p["id"]}"></div>')
+    body.append('</div><div id="cursor-readout"></div></div>')
     body.append("</section>")
     body.append(
         '<section id="details"><h2>All metrics</h2><details><summary>every metric, every turn and scheme '

@@ -81,7 +81,10 @@
     const el = document.getElementById("cursor-readout");
     if (!el) return;
     const plots = groups.time || [];
-    if (!plots.length || (cursors.A === null && cursors.B === null)) { el.innerHTML = ""; return; }
+    if (!plots.length || (cursors.A === null && cursors.B === null)) {
+      el.innerHTML = '<p class="note">Click a plot for cursor A, shift-click for cursor B.</p>';
+      return;
+    }
     const rows = [];
     function row(label, a, b, digits, cls) {
       const d = a !== null && b !== null && isFinite(a) && isFinite(b) ? b - a : null;
@@ -321,6 +324,7 @@
       for (const p of window.asreplayPlots) p.setSize({ width: plotWidth(p.root.parentNode), height: p.height });
       if (mapEl && D.map) drawMap(mapEl, D.map);
     });
+    updateReadout();
     window.asreplayReady = true;
   }
 

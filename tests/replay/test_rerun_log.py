@@ -604,7 +604,7 @@ def test_blueprint_for_every_scheme_opens_on_any_tab(tmp_path) -> None:
     names = [v["name"] for v in bp["views"].values()]
     queries = [q for v in bp["views"].values() for q in v.get("contents", [])]
     for sid in SCHEME_COLORS:
-        assert f"{sid} [kPa]" in names and f"{sid}: inner pressure pc [bar]" in names, sid
+        assert f"{sid} [kPa]" in names and f"{sid} [bar]" in names, sid
         assert f"/schemes/{sid}/y_perceived" in queries and f"/compare/error/{sid}" in queries
         assert f"/schemes/{sid}/pc/2" in queries and f"/schemes/{sid}/pc/5" in queries, sid
     seat = bp["containers"][tab(bp, "3D seat")]

@@ -133,7 +133,8 @@ def test_session_report_in_chromium(browser: Browser, tmp_path: Path) -> None:
         assert c["painted"] > 500 and c["colours"] > 20, c  # lines drawn, not a blank canvas
     # the chassis reference (vermillion) is drawn in the pressure plots, the scheme colour too
     assert _colour_pixels(browser, "plot-total", (230, 75, 53)) > 200
-    assert _colour_pixels(browser, "plot-perceived", (0, 158, 115)) > 200  # model_feedforward
+    # model_feedforward (plots narrower beside the cursor readings: fewer pixels than before)
+    assert _colour_pixels(browser, "plot-perceived", (0, 158, 115)) > 100
     n_turns = session_turns(run.session).num_rows
     assert n_turns == 8
     assert browser.eval("document.querySelectorAll('#turn-table tbody tr').length") == n_turns
@@ -343,7 +344,7 @@ def test_session_report_headers_distance_switch_and_cursors(
     # both cursors are drawn in every trace plot (the cursor colours are in the canvases)
     assert _colour_pixels(browser, "plot-acc", (122, 60, 255)) > 20  # B, violet
     browser.eval("document.getElementById('clear-cursors').click()")
-    assert browser.eval("document.getElementById('cursor-readout').textContent") == ""
+    assert browser.eval("document.querySelector('#cursor-readout table')") is None
     shot = browser.screenshot(tmp_path / "layout.png")
     _keep(shot)
     assert browser.errors == []
