@@ -1050,9 +1050,7 @@ class _Emitter:
         self.send(
             "/turns/log",
             indexes,
-            rr.TextLog.columns(
-                text=[f"{e[0]:7.2f} s  {e[1]}" for e in events], level=["INFO"] * len(events)
-            ),
+            rr.TextLog.columns(text=[e[1] for e in events], level=["INFO"] * len(events)),
             len(events),
         )
         return sum(1 for e in events if e[3] == "entry")
@@ -1398,7 +1396,7 @@ def blueprint_views(plan: _Plan) -> dict[str, Any]:
     )
     tabs["About"] = rrb.Horizontal(
         rrb.TextDocumentView(name="About this recording", origin="/about"),
-        rrb.TextLogView(name="Turns (time, turn, event)", origin="/turns/log"),
+        rrb.TextLogView(name="Turns: entry, apex, exit", origin="/turns/log"),
         column_shares=[3, 2],
         name="About",
     )

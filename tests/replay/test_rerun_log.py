@@ -693,15 +693,14 @@ def test_turn_annotations(small_rrd, small_run) -> None:
     _info, rrd, _, _ = small_rrd
     log = rrd["/turns/log"]
     texts = flat(log["TextLog:text"]).tolist()
-    # two turns, each listed once although turns.parquet repeats them per scheme; the time
-    # leads the text (the log view's own time column is cut at its default width)
+    # two turns, each listed once although turns.parquet repeats them per scheme
     assert texts == [
-        "   0.75 s  turn 1 (left): entry",
-        "   0.90 s  turn 1 (left): apex",
-        "   1.20 s  turn 1 (left): exit",
-        "   1.80 s  turn 2 (right): entry",
-        "   2.10 s  turn 2 (right): apex",
-        "   2.40 s  turn 2 (right): exit",
+        "turn 1 (left): entry",
+        "turn 1 (left): apex",
+        "turn 1 (left): exit",
+        "turn 2 (right): entry",
+        "turn 2 (right): apex",
+        "turn 2 (right): exit",
     ]
     np.testing.assert_array_equal(
         log["time"], np.round(np.array([0.75, 0.9, 1.2, 1.8, 2.1, 2.4]) * 1e9).astype(np.int64)
