@@ -1122,6 +1122,25 @@ AROUND_CURSOR_S = 6.0
 AROUND_CURSOR_M = 150.0
 #: Axis ranges get this fraction of the data's span as margin on each side.
 AXIS_MARGIN = 0.06
+#: The viewer labels a y axis only at multiples of a power of ten, and only those about 16 px
+#: apart or more: on a ~250 px plot, the power of ten with at most this many steps in the range.
+LABELLED_STEPS = 14
+
+
+def _labelled(lo: float, hi: float) -> tuple[float, float]:
+    """Widen ``[lo, hi]`` to the next multiples of the labelled power of ten when fewer than two
+    of them lie inside (a ±9.3 m/s² plot was labelled "0" only; now it spans ±10)."""
+    span = hi - lo
+    if not (span > 0 and math.isfinite(span)):
+        return lo, hi
+    step = 10.0 ** math.floor(math.log10(span / LABELLED_STEPS))  # the finest labelled one
+    if span / step > LABELLED_STEPS:
+        step *= 10.0
+    if math.floor(hi / step) - math.ceil(lo / step) + 1 >= 2:
+        return lo, hi
+    lo2, hi2 = math.floor(lo / step) * step, math.ceil(hi / step) * step
+    pad = 0.02 * (hi2 - lo2)  # the end ticks just inside the plot
+    return lo2 - pad, hi2 + pad
 
 
 def _extent(plan: _Plan, paths: Iterable[str]) -> tuple[float, float] | None:
@@ -1160,6 +1179,7 @@ def axis_range(
     lo, hi = lo - AXIS_MARGIN * span, hi + AXIS_MARGIN * span
     if floor is not None:
         lo = min(floor, ext[0])
+    lo, hi = _labelled(lo, hi)
     return (float(lo), float(hi))
 
 

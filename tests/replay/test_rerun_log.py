@@ -906,3 +906,29 @@ def test_without_the_perceived_reference(tmp_path, small_run) -> None:
     assert "/world/chassis/p_lat_perceived" not in rrd
     assert "/track/error/none" in rrd and not any(e.startswith("/track/error/a") for e in rrd)
     assert "no perceived-pressure reference" in rrd["/about"]["static"]["TextDocument:text"][0]
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi", "ticks"),
+    [
+        (-9.5, 9.2, [-10.0, 0.0, 10.0]),  # was labelled "0" only: widened to the tens
+        (-66.0, 66.0, None),  # tens inside already: unchanged
+        (0.0, 1.55, None),  # 0 and 1 inside: unchanged
+        (0.31, 0.93, None),
+    ],
+)
+def test_axis_ranges_hold_two_labelled_ticks(
+    lo: float, hi: float, ticks: list[float] | None
+) -> None:
+    got_lo, got_hi = rerun_log._labelled(lo, hi)
+    assert got_lo <= lo and got_hi >= hi
+    if ticks is None:
+        assert (got_lo, got_hi) == (lo, hi)
+    else:
+        assert all(got_lo < t < got_hi for t in ticks)
+        assert got_hi - got_lo < 1.1 * (max(ticks) - min(ticks))  # no wider than the ticks need
+    # the finest power of ten with at most LABELLED_STEPS steps: two of its multiples inside
+    span = got_hi - got_lo
+    step = next(10.0**k for k in range(-6, 7) if span / 10.0**k <= rerun_log.LABELLED_STEPS)
+    inside = [k * step for k in range(math.ceil(got_lo / step), math.floor(got_hi / step) + 1)]
+    assert len(inside) >= 2
