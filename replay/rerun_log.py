@@ -929,14 +929,20 @@ class _Emitter:
             self.static(  # filled discs: Boxes2D draws outlines only
                 "/track/legend",
                 rr.Points2D(
-                    positions=centers,
-                    radii=height / 2,
-                    colors=_colormap(knots, _ERROR_SCALE),
+                    positions=centers, radii=height / 2, colors=_colormap(knots, _ERROR_SCALE)
+                ),
+            )
+            self.static(  # the numbers under the discs, white (a label takes its point's colour)
+                "/track/legend_labels",
+                rr.Points2D(
+                    positions=[(x, y + 1.3 * height) for x, y in centers],
+                    radii=0.01 * height,
+                    colors=[(255, 255, 255)],
                     labels=words,
                     show_labels=True,
                 ),
             )
-            legend_bottom = hi[1] + margin + height + margin
+            legend_bottom = hi[1] + margin + 2.5 * height + margin
         self.track_labels(pos, radius)
         plan.track_bounds = (
             float(lo[0] - margin),
@@ -1342,7 +1348,13 @@ def blueprint_views(plan: _Plan) -> dict[str, Any]:
                     rrb.Spatial2DView(
                         name=f"{sid}: worst |perceived error| per stretch",
                         origin="/track",
-                        contents=[layer, "/track/legend", "/track/turns", "/track/car"],
+                        contents=[
+                            layer,
+                            "/track/legend",
+                            "/track/legend_labels",
+                            "/track/turns",
+                            "/track/car",
+                        ],
                         visual_bounds=rrb.VisualBounds2D(x_range=bounds[:2], y_range=bounds[2:])
                         if bounds
                         else None,

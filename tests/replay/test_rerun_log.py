@@ -543,6 +543,7 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
         assert map2d["contents"] == [
             f"/track/error/{sid}",
             "/track/legend",
+            "/track/legend_labels",
             "/track/turns",
             "/track/car",
         ]
@@ -684,6 +685,17 @@ def test_track_map_error_colours(tmp_path) -> None:
     assert np.all(colors == _rgba((26, 150, 65)))  # zero error: the bottom (green) of the scale
     worst = np.array(rrd["/track/error/actual"]["static"]["Points2D:colors"], dtype=np.uint32)
     assert np.any(worst != _rgba((26, 150, 65)))
+    # the colour legend: the five stops of the scale, numbered 0 .. the 99th percentile [kPa]
+    legend = np.array(rrd["/track/legend"]["static"]["Points2D:colors"], dtype=np.uint32)
+    stops = [(26, 150, 65), (166, 217, 106), (255, 255, 191), (253, 174, 97), (215, 25, 28)]
+    assert legend.tolist() == [_rgba(c) for c in stops]
+    ref_v = ref.to_numpy()
+    errs = np.concatenate(
+        [np.abs(run.schemes[s].column("y_perceived").to_numpy() - ref_v) / 1e3 for s in run.schemes]
+    )
+    top = max(float(np.percentile(errs, 99)), 0.05)
+    words = rrd["/track/legend_labels"]["static"]["Points2D:labels"]
+    assert words[0] == "0" and words[-1] == f"≥ {top:.2g} kPa |error|"
     pos = np.array(perfect["Points2D:positions"])
     np.testing.assert_allclose(pos[:, 0], run.session.column("chassis_x"), rtol=1e-6, atol=1e-4)
     np.testing.assert_allclose(pos[:, 1], -run.session.column("chassis_y"), rtol=1e-6, atol=1e-4)
