@@ -34,6 +34,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
 import rerun as rr  # noqa: E402
 from PIL import Image  # noqa: E402
 
@@ -110,6 +111,25 @@ def viewer_screenshots(run_dir: Path, out: Path, settle_s: float) -> None:
             time.sleep(settle_s)
             slug = tab.lower().replace(" ", "-")
             _save_png(_retry(viewer.take_screenshot), out / f"rerun-{i + 1:02d}-{slug}.png")
+            if (
+                tab == "Around the cursor"
+                and apex is not None
+                and plan.clocks["session"].distance_mm is not None
+            ):
+                # the same window on the lap-distance timeline, the cursor at the same apex
+                clock = plan.clocks["session"]
+                k = int(np.clip(np.searchsorted(clock.t_ns, apex * 1e9), 0, clock.t_ns.size - 1))
+                mm = int(clock.distance_mm[k])
+                _retry(
+                    lambda mm=mm: viewer.set_time(
+                        rerun_log.DISTANCE, sequence=mm, play_state="paused"
+                    )
+                )
+                time.sleep(settle_s)
+                _save_png(
+                    _retry(viewer.take_screenshot), out / f"rerun-{i + 1:02d}-{slug}-distance.png"
+                )
+                _retry(lambda: viewer.set_time(rerun_log.TIME, duration=apex, play_state="paused"))
         rec.disconnect()
     finally:
         viewer.quit()
