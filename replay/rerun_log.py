@@ -1120,6 +1120,7 @@ TAB_NAMES = (
     "3D seat",
     "Track",
     "Around the cursor",
+    "By lap distance",
     "Models",
     "About",
 )
@@ -1197,12 +1198,15 @@ def _ts(
     legend: bool = True,
     y_range: tuple[float, float] | None | str = "data",
     around_cursor: bool = False,
+    by_distance: bool = False,
 ) -> rrb.TimeSeriesView:
     """A time-series view of ``contents`` with the y range set from the data (or ``y_range``).
 
     Every plot follows the same time window (linked x axes); ``around_cursor`` shows
     ±``AROUND_CURSOR_S`` on ``time`` and ±``AROUND_CURSOR_M`` on ``distance`` around the cursor
-    instead, so that a turn can be scrubbed by time or by lap distance.
+    instead, so that a turn can be scrubbed by time or by lap distance; ``by_distance`` also
+    fixes the x axis to ±``AROUND_CURSOR_M`` of lap distance (on the ``distance`` timeline the
+    viewer otherwise opens on a few millimetres).
     """
     rng = axis_range(plan, contents) if y_range == "data" else y_range
     extra: dict[str, Any] = {}
@@ -1219,7 +1223,15 @@ def _ts(
                 end=rrb.TimeRangeBoundary.cursor_relative(seq=round(AROUND_CURSOR_M * 1e3)),
             ),
         ]
-    else:
+    if by_distance:  # x range in the timeline's own unit: mm of lap distance
+        half = round(AROUND_CURSOR_M * 1e3)
+        extra["axis_x"] = rrb.TimeAxis(
+            view_range=rr.TimeRange(
+                start=rrb.TimeRangeBoundary.cursor_relative(seq=-half),
+                end=rrb.TimeRangeBoundary.cursor_relative(seq=half),
+            )
+        )
+    elif not around_cursor:
         extra["axis_x"] = rrb.TimeAxis(link="LinkToGlobal")
     return rrb.TimeSeriesView(
         name=name,
@@ -1379,32 +1391,42 @@ def blueprint_views(plan: _Plan) -> dict[str, Any]:
             )
         start = schemes.index(seat_sid) if plan.has_reference else 0
         tabs["Track"] = rrb.Tabs(*tracks, active_tab=start, name="Track")
-    tabs["Around the cursor"] = rrb.Vertical(
-        _ts(
-            plan,
-            f"Perceived [kPa] ±{AROUND_CURSOR_S:g} s or ±{AROUND_CURSOR_M:g} m around the cursor "
-            "(pick the distance timeline to scrub by lap distance)",
-            perceived_all,
-            y_range=axis_range(plan, perceived_all),
-            around_cursor=True,
-        ),
-        _ts(  # the colours of the plot above; the scores are on the Comparison tab
-            plan,
-            "Perceived error [kPa] around the cursor",
-            errors,
-            legend=False,
-            y_range=shared_error,
-            around_cursor=True,
-        ),
-        _ts(
-            plan,
-            "Lateral acceleration a_y [m/s²] around the cursor",
-            world(["accel/y"]),
-            around_cursor=True,
-        ),
-        row_shares=[2, 2, 1],
-        name="Around the cursor",
-    )
+    for tab_name, on_distance in (("Around the cursor", False), ("By lap distance", True)):
+        if on_distance and plan.clocks["session"].distance_mm is None:
+            continue  # no lap distance in this session
+        where = (
+            f"±{AROUND_CURSOR_M:g} m of lap distance around the cursor (the distance timeline)"
+            if on_distance
+            else f"±{AROUND_CURSOR_S:g} s around the cursor"
+        )
+        tabs[tab_name] = rrb.Vertical(
+            _ts(
+                plan,
+                f"Perceived [kPa], {where}",
+                perceived_all,
+                y_range=axis_range(plan, perceived_all),
+                around_cursor=True,
+                by_distance=on_distance,
+            ),
+            _ts(  # the colours of the plot above; the scores are on the Comparison tab
+                plan,
+                "Perceived error [kPa]",
+                errors,
+                legend=False,
+                y_range=shared_error,
+                around_cursor=True,
+                by_distance=on_distance,
+            ),
+            _ts(
+                plan,
+                "Lateral acceleration a_y [m/s²]",
+                world(["accel/y"]),
+                around_cursor=True,
+                by_distance=on_distance,
+            ),
+            row_shares=[2, 2, 1],
+            name=tab_name,
+        )
     tabs["Models"] = rrb.Grid(
         _ts(plan, "Longitudinal acceleration a_x [m/s²]: chassis vs cueing", world(["accel/x"])),
         _ts(plan, "Roll [deg]: chassis vs cueing", world(["roll"])),
@@ -1461,8 +1483,8 @@ def build_blueprint(
     *Bladders* (inner pressures per scheme on one shared bar scale, left thick, right thin,
     colour = bladder group), *3D seat* (one tab per scheme, opening on ``seat_scheme``),
     *Track* (one map per scheme coloured by its error, fitted to the track, turn labels and a
-    colour legend), *Around the cursor* (the comparison in a window around the time or
-    lap-distance cursor), *Models* (longitudinal acceleration, roll, model and haptic pressures,
+    colour legend), *Around the cursor* and *By lap distance* (the comparison in a window around
+    the time cursor, or around the lap-distance cursor on the ``distance`` timeline), *Models* (longitudinal acceleration, roll, model and haptic pressures,
     MPC solve times) and *About* (units, vocabulary, the turns log).
 
     Parameters
@@ -1483,7 +1505,10 @@ def build_blueprint(
         raise ConfigError(f"no tab {active_tab!r} in this recording; it has: {', '.join(tabs)}")
     return rrb.Blueprint(
         rrb.Tabs(*tabs.values(), active_tab=list(tabs).index(active_tab)),
-        rrb.TimePanel(timeline=TIME, state="collapsed"),  # the plots get the height
+        # the plots get the height; opened on the distance tab, the distance timeline is active
+        rrb.TimePanel(
+            timeline=DISTANCE if active_tab == "By lap distance" else TIME, state="collapsed"
+        ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         auto_views=False,

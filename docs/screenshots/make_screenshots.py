@@ -83,7 +83,9 @@ def _apex_time(run) -> float | None:
     return apexes[len(apexes) // 2] if apexes else None
 
 
-def viewer_screenshots(run_dir: Path, out: Path, settle_s: float) -> None:
+def viewer_screenshots(
+    run_dir: Path, out: Path, settle_s: float, only: list[str] | None = None
+) -> None:
     run = load_run(run_dir)
     plan = rerun_log._plan(run, None, rerun_log.MAX_FULL_RATE_S)
     port = _free_port()
@@ -101,23 +103,16 @@ def viewer_screenshots(run_dir: Path, out: Path, settle_s: float) -> None:
         rec.flush()
         time.sleep(settle_s)
         apex = _apex_time(run)
+        tabs = rerun_log.blueprint_views(plan)
+        clock = plan.clocks["session"]
         for i, tab in enumerate(rerun_log.TAB_NAMES):
-            if tab == "Track" and not plan.has_track:
+            if tab not in tabs or (only and tab not in only):  # no track, or no lap distance
                 continue
             rec.send_blueprint(rerun_log.build_blueprint(plan, active_tab=tab), make_active=True)
             rec.flush()
-            if apex is not None:
-                _retry(lambda: viewer.set_time(rerun_log.TIME, duration=apex, play_state="paused"))
-            time.sleep(settle_s)
-            slug = tab.lower().replace(" ", "-")
-            _save_png(_retry(viewer.take_screenshot), out / f"rerun-{i + 1:02d}-{slug}.png")
-            if (
-                tab == "Around the cursor"
-                and apex is not None
-                and plan.clocks["session"].distance_mm is not None
-            ):
-                # the same window on the lap-distance timeline, the cursor at the same apex
-                clock = plan.clocks["session"]
+            time.sleep(1.0)  # the blueprint first, then the time cursor
+            if apex is not None and tab == "By lap distance" and clock.distance_mm is not None:
+                # the lap-distance timeline, the cursor at the same apex
                 k = int(np.clip(np.searchsorted(clock.t_ns, apex * 1e9), 0, clock.t_ns.size - 1))
                 mm = int(clock.distance_mm[k])
                 _retry(
@@ -125,11 +120,11 @@ def viewer_screenshots(run_dir: Path, out: Path, settle_s: float) -> None:
                         rerun_log.DISTANCE, sequence=mm, play_state="paused"
                     )
                 )
-                time.sleep(settle_s)
-                _save_png(
-                    _retry(viewer.take_screenshot), out / f"rerun-{i + 1:02d}-{slug}-distance.png"
-                )
+            elif apex is not None:
                 _retry(lambda: viewer.set_time(rerun_log.TIME, duration=apex, play_state="paused"))
+            time.sleep(settle_s)
+            slug = tab.lower().replace(" ", "-")
+            _save_png(_retry(viewer.take_screenshot), out / f"rerun-{i + 1:02d}-{slug}.png")
         rec.disconnect()
     finally:
         viewer.quit()
@@ -206,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=HERE, help="where the PNGs go")
     ap.add_argument("--settle", type=float, default=SETTLE_S, help="seconds per tab to draw")
     ap.add_argument("--skip-viewer", action="store_true")
+    ap.add_argument("--tab", action="append", help="only this viewer tab (repeatable)")
     ap.add_argument("--skip-report", action="store_true")
     args = ap.parse_args(argv)
     xvfb = None
@@ -233,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
                 session = Path(meta_input)
             args.out.mkdir(parents=True, exist_ok=True)
             if not args.skip_viewer:
-                viewer_screenshots(run_dir, args.out, args.settle)
+                viewer_screenshots(run_dir, args.out, args.settle, args.tab)
             if not args.skip_report:
                 report_screenshots(run_dir, session, work, args.out)
     finally:

@@ -418,6 +418,8 @@ def read_blueprint(path: Path) -> dict[str, Any]:
                 v["y_range"] = tuple(row["ScalarAxis:range"][0])
             elif prop == "VisualBounds2D":
                 v["bounds"] = row["VisualBounds2D:range"][0]
+            elif prop == "TimeAxis" and "TimeAxis:view_range" in row:
+                v["x_view_range"] = row["TimeAxis:view_range"][0]
             elif prop == "VisibleTimeRanges":
                 v["time_ranges"] = {
                     r["timeline"]: r["range"] for r in row["VisibleTimeRanges:ranges"]
@@ -553,10 +555,14 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
         assert (x1 - x0) < np.ptp(x) + 0.15 * span and (y1 - y0) < np.ptp(y) + 0.6 * span
 
     # around the cursor: a window on both timelines, time in ns and lap distance in mm
-    for v in views_under(bp, tab(bp, "Around the cursor")):
-        tr = v["time_ranges"]
-        assert tr["time"]["start"] == -6_000_000_000 and tr["time"]["end"] == 6_000_000_000
-        assert tr["distance"]["start"] == -150_000 and tr["distance"]["end"] == 150_000
+    for name in ("Around the cursor", "By lap distance"):
+        for v in views_under(bp, tab(bp, name)):
+            tr = v["time_ranges"]
+            assert tr["time"]["start"] == -6_000_000_000 and tr["time"]["end"] == 6_000_000_000
+            assert tr["distance"]["start"] == -150_000 and tr["distance"]["end"] == 150_000
+    # by lap distance the x axis itself spans ±150 m (the viewer's default was a few mm)
+    for v in views_under(bp, tab(bp, "By lap distance")):
+        assert v["x_view_range"] == {"start": -150_000, "end": 150_000}  # cursor-relative mm
 
 
 def test_error_series_and_scores_equal_the_parquet_values(small_rrd, small_run) -> None:
