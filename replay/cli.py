@@ -541,7 +541,10 @@ def report_cmd(
 @app.command("compare")
 @handle_errors
 def compare_cmd(
-    sources: Annotated[list[Path], typer.Argument(help="Two or more run folders or session logs.")],
+    sources: Annotated[
+        list[Path],
+        typer.Argument(help="Two or more run folders or session logs (one with --laps)."),
+    ],
     output: Annotated[Path, typer.Option("--output", "-o", help="HTML file to write.")] = Path(
         "compare.html"
     ),
@@ -555,19 +558,42 @@ def compare_cmd(
     ] = None,
     accept: AcceptOpt = None,
     time_source: TimeSourceOpt = None,
+    laps: Annotated[
+        str | None,
+        typer.Option("--laps", help="Compare these laps of one source instead, e.g. 1,2."),
+    ] = None,
     quiet: QuietOpt = False,
 ) -> None:
-    """Compare sessions (or one session under several configurations) turn by turn.
+    """Compare sessions (or one session under several configurations, or laps) turn by turn.
+
+    The same turn is drawn aligned by time from its entry or by lap distance.
 
     Examples:
 
         asreplay compare monday/ tuesday/ -o compare.html
 
         asreplay compare s.mcap s.mcap -c base.toml -c tuned.toml -o compare.html
+
+        asreplay compare results/ --laps 1,2 -o laps.html
     """
     from replay.commands import compare_report
 
-    path = compare_report(sources, output, configs=config or [], accept=accept or (), ui=_ui(quiet))
+    lap_ids: list[int] = []
+    if laps is not None:
+        try:
+            lap_ids = [int(x) for x in laps.split(",") if x.strip()]
+        except ValueError:
+            raise ConfigError(
+                f"--laps {laps!r}: give lap numbers separated by commas, e.g. 1,2"
+            ) from None
+    path = compare_report(
+        sources,
+        output,
+        configs=config or [],
+        accept=accept or (),
+        laps=lap_ids,
+        ui=_ui(quiet),
+    )
     typer.echo(f"wrote {path}")
 
 

@@ -212,6 +212,7 @@ def compare_report(
     configs: Sequence[Path] = (),
     accept: Sequence[str] = (),
     time_source: str | None = None,
+    laps: Sequence[int] = (),
     ui: Any = None,
 ) -> Path:
     """``asreplay compare``: two or more runs side by side, turn by turn.
@@ -219,10 +220,30 @@ def compare_report(
     ``configs`` is empty (every source as it is), one file (applied to every session log), or
     one per source (e.g. the same session under two configurations). ``accept`` relaxes
     plausibility checks on the session logs imported (run folders were checked when run);
-    ``time_source`` sets their ``[session] time_source``.
+    ``time_source`` sets their ``[session] time_source``. ``laps`` (two or more, with one
+    source): compare those laps of the one session instead.
     """
-    from reports.html import write_compare_report
+    from reports.html import select_lap, write_compare_report
 
+    if laps:
+        if len(sources) != 1 or len(laps) < 2:
+            raise ConfigError(
+                f"--laps compares laps of one source: give one source and two or more laps "
+                f"(got {len(sources)} source(s), laps {', '.join(map(str, laps))})"
+            )
+        if len(configs) > 1:
+            raise ConfigError("--laps takes at most one --config (the one source's)")
+        cfg = load_config(configs[0]) if configs else None
+        if (accept or time_source) and not is_run_dir(Path(sources[0])):
+            cfg = with_accept(cfg, accept, time_source)
+        refuse_overwriting_inputs(output, list(sources), "--output")
+        run = results_for(Path(sources[0]), config=cfg, ui=ui)
+        refuse_overwriting_inputs(output, _inputs_of(run), "--output")
+        lap_runs = [select_lap(run, k) for k in laps]
+        with ensure(ui).stage("write comparison report", total=1) as bar:
+            path = write_compare_report(lap_runs, [f"lap {k}" for k in laps], output)
+            bar.advance(1)
+        return path
     if len(sources) < 2:
         raise ConfigError("compare needs at least two sources (run folders or session logs)")
     if len(configs) not in (0, 1, len(sources)):

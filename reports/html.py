@@ -1075,6 +1075,43 @@ def _aggregate(metrics: pa.Table) -> dict[str, dict[str, Any]]:
     return out
 
 
+def select_lap(run: RunResults, lap: int) -> RunResults:
+    """The part of ``run`` driven on lap ``lap``: for comparing two laps of one session.
+
+    The session, models and scheme tables keep the rows of that lap (their absolute times);
+    the turns, the occurrences on that lap. Raises :class:`InputError` when the session has no
+    ``lap`` column or not that lap.
+    """
+    session = run.session
+    if not session.has("lap"):
+        raise InputError("the session has no 'lap' column: it cannot be split into laps")
+    laps = np.asarray(session.column("lap"))
+    keep = laps == lap
+    if not keep.any():
+        have = ", ".join(str(int(v)) for v in np.unique(laps))
+        raise InputError(f"lap {lap} is not in the session; its laps: {have}")
+    mask = pa.array(keep)
+
+    def rows(table: pa.Table, name: str) -> pa.Table:
+        if table.num_rows != keep.size:
+            raise InputError(
+                f"{name} has {table.num_rows} rows, the session {keep.size}: not one clock, "
+                "cannot cut a lap out of it"
+            )
+        return table.filter(mask)
+
+    turns = run.turns
+    if turns is not None and "lap" in turns.column_names:
+        turns = turns.filter(pc.equal(turns.column("lap"), lap))
+    return dataclasses.replace(
+        run,
+        session=dataclasses.replace(session, table=rows(session.table, "session")),
+        models=rows(run.models, "models"),
+        schemes={sid: rows(tbl, f"scheme {sid!r}") for sid, tbl in run.schemes.items()},
+        turns=turns,
+    )
+
+
 def align_turns(
     aggs: Sequence[dict[str, dict[str, Any]]], tolerance_m: float
 ) -> list[list[str | None]]:

@@ -396,3 +396,49 @@ def test_compare_aligns_the_same_corner_by_lap_distance(browser: Browser, tmp_pa
     np.testing.assert_allclose(x, first["xd"])
     assert _colour_pixels(browser, "cmp-total", (0, 114, 178)) > 100  # run A drawn
     assert browser.errors == []
+
+
+def test_compare_two_laps_of_one_run(tmp_path: Path) -> None:
+    """`asreplay compare RUN --laps 0,1`: the laps of one run, each corner matched by distance."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from replay.cli import _route, app
+    from replay.results import write_run
+    from reports.html import select_lap
+
+    run = make_run(laps=2)
+    run_dir = write_run(run, tmp_path / "run")
+    lap1 = select_lap(run, 1)
+    t = lap1.session.t
+    assert t[0] >= 30.0 and lap1.models.num_rows == lap1.schemes["actual"].num_rows == t.size
+    with pytest.raises(InputError, match=r"lap 7 is not in the session; its laps: 0, 1"):
+        select_lap(run, 7)
+
+    cli = CliRunner()
+    out = tmp_path / "laps.html"
+    result = cli.invoke(
+        app, _route(["compare", str(run_dir), "--laps", "0,1", "-o", str(out), "--quiet"])
+    )
+    assert result.exit_code == 0, result.output
+    text = out.read_text()
+    payload = json.loads(text.split('type="application/json">')[1].split("</script>")[0])
+    data = payload["compare"]["data"]
+    assert payload["compare"]["runs"] == ["A", "B"] and "lap 0" in text and "lap 1" in text
+    assert len(data) == 4  # the four corners of the lap, each on both laps
+    for turn in data.values():  # both laps are the same closed form: identical by distance
+        a, b = (np.array(v, dtype=float) for v in turn["ref_d"]["total"])
+        ok = np.isfinite(a) & np.isfinite(b)
+        assert ok.mean() > 0.9
+        np.testing.assert_allclose(a[ok], b[ok], atol=0.01)
+    # usage errors are exit 2, a lap the session lacks is bad input (3)
+    for args, code in (
+        (["compare", str(run_dir), str(run_dir), "--laps", "0,1"], 2),
+        (["compare", str(run_dir), "--laps", "0"], 2),
+        (["compare", str(run_dir), "--laps", "0,x"], 2),
+        (["compare", str(run_dir), "--laps", "0,5"], 3),
+    ):
+        result = cli.invoke(app, _route([*args, "-o", str(tmp_path / "x.html"), "--quiet"]))
+        assert result.exit_code == code, (args, result.output)
+    assert not (tmp_path / "x.html").exists()
