@@ -275,7 +275,10 @@ def replay_cmd(
     ] = None,
     seat_scheme: Annotated[
         str | None,
-        typer.Option("--seat-scheme", help="Scheme shown on the 3D seat (default: actual)."),
+        typer.Option(
+            "--seat-scheme",
+            help="Scheme the 3D seat and track tabs open on (default: actual; every scheme has one).",
+        ),
     ] = None,
     config: ConfigOpt = None,
     schemes: SchemesOpt = None,

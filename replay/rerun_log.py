@@ -180,7 +180,7 @@ class RecordingInfo:
     duration_s : float
         Session duration [s].
     seat_scheme : str
-        Scheme shown on the 3D seat.
+        Scheme the 3D seat and track tabs open on.
     bytes : int
         Size of the written file [bytes] (0 when streamed).
     notices : tuple of str
@@ -1658,7 +1658,8 @@ def write_recording(
     path : path-like
         The .rrd to write (replaced if it exists).
     seat_scheme : str, optional
-        Scheme shown on the 3D seat (default ``actual``, which drives all eight bladders).
+        Scheme the 3D seat and track tabs open on (default ``actual``, which drives all eight
+        bladders); every scheme has its seat and map.
     max_full_rate_s : float
         Sessions up to this long [s] are logged at full rate; longer ones are min/max-decimated.
     on_notice : callable, optional
