@@ -14,6 +14,7 @@ import datetime as _dt
 import html
 import json
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -387,6 +388,18 @@ def _color_of(sid: str) -> str:
     return hex_color(scheme_color(sid))
 
 
+_UNDERSCORE_IN_TEXT = re.compile(r"_(?![^<]*>)")
+
+
+def _breakable(header: str) -> str:
+    """A header that wraps between words and after underscores, never inside a word.
+
+    ``model_feedforward_straight`` may break as ``model_ / feedforward_ / straight``; the
+    underscores inside tags and attributes are left alone.
+    """
+    return _UNDERSCORE_IN_TEXT.sub("_<wbr>", header)
+
+
 def _table(
     headers: Sequence[str],
     rows: Sequence[Sequence[str]],
@@ -396,7 +409,8 @@ def _table(
 ) -> str:
     out = [f'<table class="rt {cls}">' if cls else '<table class="rt">', "<thead><tr>"]
     out += [
-        f'<th class="l">{h}</th>' if i < left else f"<th>{h}</th>" for i, h in enumerate(headers)
+        f'<th class="l">{_breakable(h)}</th>' if i < left else f"<th>{_breakable(h)}</th>"
+        for i, h in enumerate(headers)
     ]
     out.append("</tr></thead><tbody>")
     for k, row in enumerate(rows):
@@ -650,9 +664,37 @@ def _col(run: RunResults, table: pa.Table, name: str) -> np.ndarray:
     return np.interp(t_ref, t, values)
 
 
+def distance_driven(run: RunResults, t: np.ndarray) -> np.ndarray | None:
+    """Distance driven since the session start [m] at the times ``t``, or None without one.
+
+    From ``chassis_distance`` (the lap distance) with each lap reset bridged, so that it only
+    grows: the traces' x axis when the report is switched to distance. Without a lap distance,
+    from ``chassis_speed`` (trapezoidal integral).
+    """
+    s = run.session
+    if s.has("chassis_distance"):
+        d = np.asarray(s.column("chassis_distance"), dtype=np.float64)
+        if not np.all(np.isfinite(d)):
+            return None
+        step = np.diff(d)
+        resets = np.flatnonzero(step < 0)  # a new lap: the distance restarts, the car goes on
+        # the step across the line is the lap length unknown: take the step before it
+        step[resets] = np.where(resets > 0, step[np.maximum(resets - 1, 0)], 0.0)
+        driven = np.concatenate(([0.0], np.cumsum(step)))
+    elif s.has("chassis_speed"):
+        v = np.asarray(s.column("chassis_speed"), dtype=np.float64)
+        if not np.all(np.isfinite(v)):
+            return None
+        driven = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(s.t))))
+    else:
+        return None
+    return np.interp(t, s.t, driven)
+
+
 def _time_plots(run: RunResults, prefix: str = "", title_suffix: str = "") -> list[dict[str, Any]]:
     models = run.models
     t = models.column("t").to_numpy()
+    driven = distance_driven(run, t)
     ref = hex_color(REFERENCE_COLOR)
     cue = hex_color(WORLD_COLORS["cueing"])
     specs: list[tuple[str, str, str, float, list[tuple[str, str, np.ndarray, float, Any]]]] = []
@@ -736,6 +778,8 @@ def _time_plots(run: RunResults, prefix: str = "", title_suffix: str = "") -> li
                 "group": "time",
                 "shade": True,
                 "x": _js_list(t_ds, 4),
+                # the same samples against distance driven [m] (the time/distance switch)
+                "xd": None if driven is None else _js_list(np.interp(t_ds, t, driven), 2),
                 "series": [
                     {
                         "label": s[0],
@@ -837,6 +881,30 @@ def _turn_table(
     )
 
 
+def _trace_controls(has_distance: bool) -> str:
+    """Reset zoom, the time/distance switch of the x axis, and clearing the cursors."""
+    switch = (
+        '<span class="xmode">x axis: <label><input type="radio" name="xmode" value="t" checked> '
+        'time [s]</label><label><input type="radio" name="xmode" value="d"> distance driven '
+        "[m]</label></span>"
+        if has_distance
+        else '<span class="note">x axis: time (the session has no lap distance or speed)</span>'
+    )
+    return (
+        '<div class="controls"><button id="reset-zoom">reset zoom</button> '
+        f'{switch} <button id="clear-cursors">clear cursors</button> '
+        '<span class="note">turns shaded: blue left, orange right</span></div>'
+    )
+
+
+def _cursor_help() -> str:
+    return (
+        '<p class="note">Two cursors: click a plot to place cursor A, shift-click to place '
+        "cursor B; the table gives both readings and B − A in time, distance and every trace. "
+        "Drag to zoom.</p>"
+    )
+
+
 def _detail_table(metrics: pa.Table) -> str:
     skip = ("t_apex", "t_exit", "s_entry", "s_apex", "s_exit", "occurrence", "complex", "partial")
     cols = [c for c in metrics.column_names if c not in skip]
@@ -920,12 +988,15 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
     body.append(
         f'<section id="turns"><h2>Per-turn comparison</h2>{_turn_table(metrics, metrics_cfg.rank_metric, schemes)}</section>'
     )
+    has_distance = bool(plots) and plots[0].get("xd") is not None
     body.append(
-        '<section id="plots"><h2>Traces</h2><div class="controls"><button id="reset-zoom">reset zoom</button> '
-        '<span class="note">turns shaded: blue left, orange right</span></div>'
+        '<section id="plots"><h2>Traces</h2>' + _trace_controls(has_distance) + _cursor_help()
     )
+    # the plots and, beside them, the cursor readings (sticky: they stay in view on scrolling)
+    body.append('<div class="traces"><div class="trace-plots">')
     for p in plots:
         body.append(f'<div class="plot" id="{p["id"]}"></div>')
+    body.append('</div><div id="cursor-readout"></div></div>')
     body.append("</section>")
     body.append(
         '<section id="details"><h2>All metrics</h2><details><summary>every metric, every turn and scheme '
@@ -933,6 +1004,11 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
         f"<details><summary>what each column means</summary>{_columns_legend()}</details>"
         f"<details><summary>turn and metric thresholds used</summary>{_thresholds(turn_cfg, metrics_cfg)}</details></section>"
     )
+    driven = distance_driven(run, t)
+
+    def at(time_s: float) -> float | None:
+        return None if driven is None else round(float(np.interp(time_s, t, driven)), 2)
+
     data = {
         "plots": plots,
         "turns": [
@@ -941,12 +1017,16 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
                 "t0": tr["t_entry"],
                 "t1": tr["t_exit"],
                 "ta": tr["t_apex"],
+                "s0": at(tr["t_entry"]),
+                "s1": at(tr["t_exit"]),
+                "sa": at(tr["t_apex"]),
                 "dir": tr["direction"],
             }
             for tr in turns
         ],
         "map": map_data,
         "t_range": [float(t[0]), float(t[-1])],
+        "s_range": None if driven is None else [float(driven[0]), float(driven[-1])],
     }
     return _page(title, str(source), "".join(body), data)
 
@@ -993,6 +1073,43 @@ def _aggregate(metrics: pa.Table) -> dict[str, dict[str, Any]]:
         entry["s_ref"] = float(np.median(s)) if np.all(np.isfinite(s)) and s.size else math.nan
         entry["count"] = len(entry["occ"])
     return out
+
+
+def select_lap(run: RunResults, lap: int) -> RunResults:
+    """The part of ``run`` driven on lap ``lap``: for comparing two laps of one session.
+
+    The session, models and scheme tables keep the rows of that lap (their absolute times);
+    the turns, the occurrences on that lap. Raises :class:`InputError` when the session has no
+    ``lap`` column or not that lap.
+    """
+    session = run.session
+    if not session.has("lap"):
+        raise InputError("the session has no 'lap' column: it cannot be split into laps")
+    laps = np.asarray(session.column("lap"))
+    keep = laps == lap
+    if not keep.any():
+        have = ", ".join(str(int(v)) for v in np.unique(laps))
+        raise InputError(f"lap {lap} is not in the session; its laps: {have}")
+    mask = pa.array(keep)
+
+    def rows(table: pa.Table, name: str) -> pa.Table:
+        if table.num_rows != keep.size:
+            raise InputError(
+                f"{name} has {table.num_rows} rows, the session {keep.size}: not one clock, "
+                "cannot cut a lap out of it"
+            )
+        return table.filter(mask)
+
+    turns = run.turns
+    if turns is not None and "lap" in turns.column_names:
+        turns = turns.filter(pc.equal(turns.column("lap"), lap))
+    return dataclasses.replace(
+        run,
+        session=dataclasses.replace(session, table=rows(session.table, "session")),
+        models=rows(run.models, "models"),
+        schemes={sid: rows(tbl, f"scheme {sid!r}") for sid, tbl in run.schemes.items()},
+        turns=turns,
+    )
 
 
 def align_turns(
@@ -1042,15 +1159,56 @@ def align_turns(
     return rows
 
 
-def _segment(run: RunResults, tr: dict[str, Any], grid: np.ndarray) -> dict[str, Any]:
+def _lap_distance_window(
+    run: RunResults, tr: dict[str, Any], margin_s: float = 5.0
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(sample indices, lap distance [m]) of one turn occurrence and ``margin_s`` around it.
+
+    The stretch is cut where the lap distance restarts (a new lap), keeping the apex's side,
+    so that the distance only grows over it. None without a usable lap distance.
+    """
+    s = run.session
+    if not s.has("chassis_distance"):
+        return None
     t = run.models.column("t").to_numpy()
-    x = tr["t_entry"] + grid
-    ref_p = np.interp(
-        x, t, run.models.column("chassis_p_lat_perceived").to_numpy(), left=np.nan, right=np.nan
-    )
-    ref_t = np.interp(
-        x, t, run.models.column("chassis_p_lat").to_numpy(), left=np.nan, right=np.nan
-    )
+    d = np.interp(t, s.t, np.asarray(s.column("chassis_distance"), dtype=np.float64))
+    i0, i1 = np.searchsorted(t, [tr["t_entry"] - margin_s, tr["t_exit"] + margin_s])
+    ia = int(np.clip(np.searchsorted(t, tr["t_apex"]), i0, max(i1 - 1, i0)))
+    idx = np.arange(i0, i1)
+    if idx.size < 2 or not np.all(np.isfinite(d[idx])):
+        return None
+    back = np.flatnonzero(np.diff(d[idx]) <= 0)  # lap resets (and standstill)
+    lo = idx[0] + (int(back[back < ia - idx[0]].max()) + 1 if np.any(back < ia - idx[0]) else 0)
+    after = back[back >= ia - idx[0]]
+    hi = idx[0] + int(after.min()) + 1 if after.size else idx[-1] + 1
+    keep = np.arange(lo, hi)
+    return (keep, d[keep]) if keep.size >= 2 else None
+
+
+def _segment(
+    run: RunResults, tr: dict[str, Any], grid: np.ndarray, by: str = "time"
+) -> dict[str, Any]:
+    """One run's reference and scheme traces of a turn on ``grid`` [kPa].
+
+    ``by="time"``: ``grid`` is the time from the turn's entry [s]; ``by="distance"``: the lap
+    distance [m], so that the same corner lines up in runs driven at different speeds.
+    """
+    t = run.models.column("t").to_numpy()
+    if by == "distance":
+        window = _lap_distance_window(run, tr)
+
+        def on_grid(y: np.ndarray) -> np.ndarray:
+            if window is None:
+                return np.full(grid.size, np.nan)
+            idx, d = window
+            return np.interp(grid, d, y[idx], left=np.nan, right=np.nan)
+    else:
+
+        def on_grid(y: np.ndarray) -> np.ndarray:
+            return np.interp(tr["t_entry"] + grid, t, y, left=np.nan, right=np.nan)
+
+    ref_p = on_grid(run.models.column("chassis_p_lat_perceived").to_numpy())
+    ref_t = on_grid(run.models.column("chassis_p_lat").to_numpy())
     out: dict[str, Any] = {
         "ref": {"perceived": _js_list(ref_p * 1e-3, 3), "total": _js_list(ref_t * 1e-3, 3)},
         "schemes": {},
@@ -1065,8 +1223,8 @@ def _segment(run: RunResults, tr: dict[str, Any], grid: np.ndarray) -> dict[str,
         sources[sid] = (_col(run, table, "y_perceived"), _col(run, table, "y_total"))
     for sid, (yp, yt) in sources.items():
         out["schemes"][sid] = {
-            "perceived": _js_list(np.interp(x, t, yp, left=np.nan, right=np.nan) * 1e-3, 3),
-            "total": _js_list(np.interp(x, t, yt, left=np.nan, right=np.nan) * 1e-3, 3),
+            "perceived": _js_list(on_grid(yp) * 1e-3, 3),
+            "total": _js_list(on_grid(yt) * 1e-3, 3),
         }
     return out
 
@@ -1167,6 +1325,22 @@ def compare_report_html(
             _segment(runs[j], p["first"], grid) if p is not None else None
             for j, p in enumerate(present)
         ]
+        # the same corner by lap distance: from the earliest entry to the latest exit of all
+        # runs, so that runs at different speeds line up where the car is on the track
+        s_in = [p["first"].get("s_entry") for p in present if p is not None]
+        s_out = [p["first"].get("s_exit") for p in present if p is not None]
+        by_distance = all(
+            isinstance(v, (int, float)) and math.isfinite(v) for v in (*s_in, *s_out)
+        ) and all(r.session.has("chassis_distance") for r in runs)
+        per_run_d: list[dict[str, Any] | None] = []
+        grid_s = np.empty(0)
+        if by_distance:
+            margin_m = 20.0
+            grid_s = np.linspace(min(s_in) - margin_m, max(s_out) + margin_m, ALIGNED_POINTS)
+            per_run_d = [
+                _segment(runs[j], p["first"], grid_s, by="distance") if p is not None else None
+                for j, p in enumerate(present)
+            ]
         label = f"{key}: " + " / ".join(k or "–" for k in row) + f" ({first['direction']})"
         compare_turns.append({"key": key, "label": label})
         empty = [None] * ALIGNED_POINTS
@@ -1176,16 +1350,25 @@ def compare_report_html(
             "ref": {"perceived": [], "total": []},
             "schemes": {},
         }
-        for kind in ("perceived", "total"):
-            entry["ref"][kind] = [seg["ref"][kind] if seg else empty for seg in per_run]
-        for sid in schemes:
-            entry["schemes"][sid] = {
-                kind: [
-                    seg["schemes"][sid][kind] if seg and sid in seg["schemes"] else empty
-                    for seg in per_run
-                ]
+        for suffix, segs in (("", per_run), ("_d", per_run_d)):
+            if not segs:
+                continue
+            entry["ref" + suffix] = {
+                kind: [seg["ref"][kind] if seg else empty for seg in segs]
                 for kind in ("perceived", "total")
             }
+            entry["schemes" + suffix] = {
+                sid: {
+                    kind: [
+                        seg["schemes"][sid][kind] if seg and sid in seg["schemes"] else empty
+                        for seg in segs
+                    ]
+                    for kind in ("perceived", "total")
+                }
+                for sid in schemes
+            }
+        if by_distance:
+            entry["xd"] = _js_list(grid_s, 2)
         grid_data[key] = entry
 
     # configuration differences between the runs
@@ -1246,8 +1429,12 @@ def compare_report_html(
             f'<option value="{_esc(s)}"{" selected" if s == default_scheme else ""}>{_esc(s)}</option>'
             for s in common
         ),
-        '</select></label><span class="note">first lap of the corner in each run; solid: '
-        f"{_esc(labels[0])}, dashed: the others; time from turn entry</span></div>"
+        '</select></label><label>align by <select id="cmp-align">'
+        '<option value="time">time from turn entry</option>'
+        '<option value="distance">lap distance</option></select></label>'
+        '<span class="note">first lap of the corner in each run; solid: '
+        f"{_esc(labels[0])}, dashed: the others; by lap distance the same corner lines up "
+        "even when the runs were driven at different speeds</span></div>"
         '<div class="plot" id="cmp-perceived"></div><div class="plot" id="cmp-total"></div></section>',
         '<section id="what"><h2>What was run</h2>',
     ]
