@@ -32,6 +32,8 @@ from numba import njit
 
 from importers import _jsonscan as js
 from importers.base import ChannelInfo, RawChannel, Reader
+from importers.limits import chunk_budget_bytes, gib
+from importers.ros_messages import ros1_decoder
 from replay.errors import SessionError
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -183,8 +185,6 @@ def _tally(
 
 def _ros1_decoder(path: Path, topic: str, schema: _Schema) -> Any:
     """ROS 1 messages in MCAP (``ros1`` encoding), decoded by ``rosbags`` from the schema."""
-    from importers.ros import ros1_decoder
-
     try:
         return ros1_decoder(schema.name, schema.data)
     except Exception as exc:
@@ -355,8 +355,6 @@ class McapReader(Reader):
     @staticmethod
     def _check_chunk_size(comp: str, data: memoryview, usize: int) -> None:
         """Believe a chunk's declared decompressed size only within bounds, before allocating."""
-        from importers.limits import chunk_budget_bytes, gib
-
         budget = chunk_budget_bytes()
         if usize > budget:
             raise ValueError(

@@ -14,51 +14,21 @@ the plausibility gate's quaternion check rather than imported with gravity in.
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from importers.base import ChannelInfo, RawChannel, Reader
+from importers.mcap_file import flatten, tokens
+from importers.ros_messages import plain
 from replay.errors import SessionError
 
 IMU_TYPES = ("sensor_msgs/msg/Imu", "sensor_msgs/Imu")
 _PLATFORM_WORDS = ("platform", "motion", "cueing", "hexapod", "simulator", "mp")
 _VEHICLE_WORDS = ("vehicle", "chassis", "car", "base", "body", "ego")
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
-
-
-def plain(obj: Any) -> Any:
-    """A rosbags message (dataclasses, NumPy arrays) as dicts and lists of numbers."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {
-            f.name: plain(getattr(obj, f.name))
-            for f in dataclasses.fields(obj)
-            if not f.name.startswith("_")
-        }
-    if isinstance(obj, np.ndarray):
-        return obj.tolist() if obj.size <= 64 else None
-    if isinstance(obj, list | tuple):
-        return [plain(x) for x in obj] if len(obj) <= 64 else None
-    return obj
-
-
-def ros1_decoder(schema_name: str, msgdef: bytes) -> Callable[[bytes], Any]:
-    """A decoder of ROS 1 serialized messages (MCAP ``ros1`` encoding) from the schema's
-    ``ros1msg`` text (the concatenated definition of ``gendeps --cat``)."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    store = get_typestore(Stores.EMPTY)
-    types = get_types_from_msg(msgdef.decode("utf-8", errors="replace"), schema_name)
-    store.register(types)
-    name = next(iter(types))  # the message itself comes first, normalised (pkg/msg/Type)
-
-    def decode(data: bytes) -> Any:
-        return plain(store.deserialize_ros1(data, name))
-
-    return decode
 
 
 def _is_ros2_bag_dir(path: Path) -> bool:
@@ -114,8 +84,6 @@ class RosbagReader(Reader):
     def channels(self) -> list[ChannelInfo]:
         if self._listing is not None:
             return self._listing
-        from importers.mcap_file import flatten
-
         out: list[ChannelInfo] = []
         topics: dict[str, dict[str, Any]] = {}
         reader = self._open()
@@ -163,8 +131,6 @@ class RosbagReader(Reader):
         return out
 
     def read(self, names: Sequence[str]) -> dict[str, RawChannel]:
-        from importers.mcap_file import tokens
-
         listing = {c.name: c for c in self.channels()}
         wanted: dict[str, list[tuple[str, list[str | int]]]] = {}
         for n in names:

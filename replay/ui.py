@@ -24,7 +24,9 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from importers.plausibility import plausibility_warnings
 from replay.progress import StageHandle
+from reports.analysis import summary_rows
 
 
 class _Bar:
@@ -76,11 +78,9 @@ class TerminalUI:
             self.out.print(escape(message))
 
     def summary(self, results: Any, out_dir: Path | None = None) -> None:
-        """The per-scheme summary table (from ``replay.pipeline.summary_rows``)."""
+        """The per-scheme summary table (from ``reports.analysis.summary_rows``)."""
         if self.quiet:
             return
-        from replay.pipeline import summary_rows
-
         rows = summary_rows(results)
         table = Table(title="asreplay summary" + (f" - {out_dir}" if out_dir else ""))
         if not rows:
@@ -99,8 +99,6 @@ class TerminalUI:
 
     def plausibility(self, results: Any) -> None:
         """The plausibility gate's warnings under the summary: the numbers above rest on them."""
-        from importers.plausibility import plausibility_warnings
-
         texts = plausibility_warnings(results.session.metadata or {})
         if texts:
             self.out.print(

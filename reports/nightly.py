@@ -40,9 +40,17 @@ import duckdb
 import numpy as np
 import pyarrow as pa
 
+from importers import file_sha256, load_session
+from replay.atomic import write_text
+from replay.config import RunConfig, config_hash
 from replay.errors import AsreplayError, InputError, OutputError
-from replay.isolation import TaskOutcome, run_isolated
+from replay.isolation import TaskOutcome, run_isolated, time_limit_s
+from replay.pipeline import run_results
 from replay.progress import Progress, ensure
+from replay.results import write_run
+from reports import html as H
+from reports.analysis import rank_schemes
+from reports.html import run_metrics, write_session_report
 from reports.metrics import COLUMNS, MetricsConfig, metrics_schema
 from reports.turns import match_corners
 
@@ -294,12 +302,6 @@ def _run_one(
     p = Path(path)
     name = _session_name(p, sha)
     try:
-        from importers import load_session
-        from replay.pipeline import run_results
-        from replay.results import write_run
-        from reports.html import rank_schemes, run_metrics, write_session_report
-        from reports.turns import match_corners
-
         s = config.session
         with warnings.catch_warnings():
             # in a worker they would reach nobody; the metadata keeps them and they go back
@@ -351,8 +353,6 @@ def _run_one(
 def _session_time_limit(path: Path) -> float:
     """Wall time a session may take [s]: 30 min plus 10 s per MB (an hour at 1 kHz takes a
     minute); a damaged log that makes a reader loop is stopped, not waited for all night."""
-    from replay.isolation import time_limit_s
-
     try:
         size = path.stat().st_size
     except OSError:
@@ -444,8 +444,6 @@ def find_regressions(
 def _index_html(
     con: duckdb.DuckDBPyConnection, outcome: NightlyOutcome, config: MetricsConfig
 ) -> str:
-    from reports import html as H
-
     nights = [
         r[0] for r in con.execute("SELECT DISTINCT night FROM metrics ORDER BY night").fetchall()
     ]
@@ -662,8 +660,6 @@ def run_nightly(
     NightlyOutcome
         ``exit_code`` 1 when a session failed or a regression was found, else 0.
     """
-    from replay.config import RunConfig, config_hash
-
     sessions_dir, out_dir = Path(sessions_dir), Path(out_dir)
     config = config if config is not None else RunConfig()
     cfg_hash = config_hash(config)
@@ -673,8 +669,6 @@ def run_nightly(
     # only what the nightly itself writes is excluded: with -o the sessions folder (or its
     # parent) every session would otherwise be "inside the output folder"
     files = find_sessions(sessions_dir, exclude=[out_dir / "runs"])
-
-    from importers import file_sha256
 
     outcome = NightlyOutcome(
         night=night,
@@ -747,9 +741,7 @@ def run_nightly(
         ) from None
     finally:
         con.close()
-    from reports.html import _write
-
-    _write(outcome.index, text)
+    write_text(outcome.index, text)
     summary = {
         "night": night,
         "config_hash": cfg_hash,
@@ -769,7 +761,7 @@ def run_nightly(
             for r in outcome.regressions
         ],
     }
-    _write(out_dir / "nightly.json", json.dumps(summary, indent=2) + "\n")
+    write_text(out_dir / "nightly.json", json.dumps(summary, indent=2) + "\n")
     return outcome
 
 
