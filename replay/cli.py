@@ -643,6 +643,151 @@ def nightly_cmd(
     raise typer.Exit(outcome.exit_code)
 
 
+ClusterOpt = Annotated[
+    str,
+    typer.Option(
+        "--cluster",
+        help="Where tasks run: 'local' (a dask LocalCluster sized to this machine) or a dask "
+        "scheduler address, tcp://host:8786 (Slurm/PBS via dask-jobqueue, Kubernetes).",
+    ),
+]
+WorkersOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--workers", "-w", help="Worker processes of --cluster local (default: the cores)."
+    ),
+]
+SessionsArg = Annotated[list[Path], typer.Argument(help="Session logs (any supported format).")]
+
+
+@app.command("sweep")
+@handle_errors
+def sweep_cmd(
+    sessions: SessionsArg,
+    grid: Annotated[
+        Path,
+        typer.Option(
+            "--grid",
+            "-g",
+            help="TOML with the configuration's tables and keys: a list of values to try, or "
+            "{ min, max, steps, log = false }; the grid is their product.",
+            exists=True,
+            dir_okay=False,
+        ),
+    ],
+    out: Annotated[
+        Path,
+        typer.Option("--out", "-o", help="Sweep folder (an interrupted sweep there resumes)."),
+    ],
+    samples: Annotated[
+        int | None,
+        typer.Option("--samples", "-n", help="Draw N Latin-hypercube points instead of the grid."),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seed of --samples.")] = 0,
+    config: ConfigOpt = None,
+    schemes: SchemesOpt = None,
+    mapping: MappingOpt = None,
+    cluster: ClusterOpt = "local",
+    workers: WorkersOpt = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Run every point of a parameter grid on every session, in parallel on dask.
+
+    Writes OUT/sweep.parquet (point x session x scheme), OUT/pareto.parquet and
+    OUT/report.html. Exit code 1 when a task failed (the others are kept).
+
+    Examples:
+
+        asreplay sweep s1.mcap s2.mcap --grid grid.toml --out sweep/ --schemes actual
+
+        asreplay sweep /data/*.mcap --grid grid.toml --samples 64 --out sweep/ --cluster tcp://head:8786
+    """
+    from replay.sweep import run_sweep
+
+    outcome = run_sweep(
+        sessions,
+        grid,
+        out,
+        config=_config(config),
+        schemes=_schemes(schemes),
+        mapping=mapping,
+        samples=samples,
+        seed=seed,
+        cluster=cluster,
+        workers=workers,
+        progress=_ui(quiet),
+    )
+    typer.echo(outcome.render())
+    raise typer.Exit(outcome.exit_code)
+
+
+@app.command("tune")
+@handle_errors
+def tune_cmd(
+    sessions: SessionsArg,
+    scheme: Annotated[str, typer.Option("--scheme", help="Scheme id whose parameters are tuned.")],
+    params: Annotated[
+        str,
+        typer.Option(
+            "--params",
+            "-p",
+            help="TABLE.KEY[=LOW:HIGH],... to tune (bounds default to the declared range).",
+        ),
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Tuning folder (resumable).")],
+    objective: Annotated[
+        str, typer.Option(help="Metric to minimise (mean over the tuning sessions).")
+    ] = "rms_error_pa",
+    constraint: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--constraint", help="METRIC <= VALUE on the worst tuning session (repeatable)."
+        ),
+    ] = None,
+    holdout: Annotated[
+        list[Path] | None,
+        typer.Option("--holdout", help="A held-out session, not tuned on (repeatable)."),
+    ] = None,
+    budget: Annotated[int, typer.Option(help="At most this many points.")] = 60,
+    seed: Annotated[int, typer.Option(help="Seed of the optimiser.")] = 0,
+    config: ConfigOpt = None,
+    mapping: MappingOpt = None,
+    cluster: ClusterOpt = "local",
+    workers: WorkersOpt = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Tune a scheme's parameters (differential evolution) over sessions, on dask.
+
+    Writes OUT/best.toml (for `asreplay run --config`), OUT/trials.parquet, OUT/report.html,
+    and prints the objective on the tuning and on the held-out sessions.
+
+    Example:
+
+        asreplay tune s1.mcap s2.mcap --scheme actual --params actual.trunk_gain=0.5:2.5
+        --constraint "time_saturated_s <= 0.5" --holdout s3.mcap --out tune/
+    """
+    from replay.tune import run_tune
+
+    outcome = run_tune(
+        sessions,
+        scheme,
+        params,
+        out,
+        objective=objective,
+        constraints=constraint or [],
+        holdout=holdout or [],
+        budget=budget,
+        seed=seed,
+        config=_config(config),
+        mapping=mapping,
+        cluster=cluster,
+        workers=workers,
+        progress=_ui(quiet),
+    )
+    typer.echo(outcome.render())
+    raise typer.Exit(outcome.exit_code)
+
+
 _COMMANDS = {
     "replay",
     "demo",
@@ -654,6 +799,8 @@ _COMMANDS = {
     "report",
     "compare",
     "nightly",
+    "sweep",
+    "tune",
 }
 
 

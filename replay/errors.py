@@ -63,6 +63,12 @@ class OutputError(AsreplayError, OSError):
     exit_code = 4
 
 
+class ClusterError(AsreplayError, ConnectionError):
+    """The dask cluster cannot be reached or lost every worker (exit 1)."""
+
+    exit_code = 1
+
+
 EXIT_CODES = {
     "ok": 0,
     "failure_or_regression": 1,

@@ -17,14 +17,28 @@ from rich.markup import escape
 from rich.progress import (
     BarColumn,
     Progress,
+    ProgressColumn,
+    Task,
     TaskProgressColumn,
     TextColumn,
     TimeElapsedColumn,
     TimeRemainingColumn,
 )
 from rich.table import Table
+from rich.text import Text
 
 from replay.progress import StageHandle
+
+
+class _RateColumn(ProgressColumn):
+    """Items per second (or per minute when slow), once rich has an estimate."""
+
+    def render(self, task: Task) -> Text:
+        speed = task.finished_speed or task.speed
+        if speed is None or task.total is None or task.total <= 1:
+            return Text("")
+        text = f"{speed:.2f}/s" if speed >= 0.1 else f"{speed * 60:.2f}/min"
+        return Text(text, style="progress.data.speed")
 
 
 class _Bar:
@@ -58,6 +72,7 @@ class TerminalUI:
             TextColumn("[bold]{task.description:<28}"),
             BarColumn(),
             TaskProgressColumn(),
+            _RateColumn(),
             TimeElapsedColumn(),
             TimeRemainingColumn(),
         ]
