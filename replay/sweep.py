@@ -421,8 +421,8 @@ def run_tasks(
                     if on_landed is not None:
                         on_landed(task)
                 else:
-                    exc = fut.exception()
-                    text = _error_text(exc) if exc is not None else f"task {fut.status}"
+                    error = fut.exception()
+                    text = _error_text(error) if error is not None else f"task {fut.status}"
                     stats.failed[task.key] = text
                     with atomic_file(_failed_path(out_dir, task.key)) as tmp:
                         tmp.write_text(
@@ -433,9 +433,14 @@ def run_tasks(
                     )
                 fut.release()
                 bar.advance(1)
-    except BaseException:
+    except BaseException as exc:
         for fut in futures:
             fut.cancel()
+        if isinstance(exc, KeyboardInterrupt):
+            prog.notice(
+                f"{label}: interrupted; {stats.computed} finished task(s) are kept in "
+                f"{_points_dir(out_dir)}: the same command again computes only the missing ones"
+            )
         raise
     finally:
         for sfut in scattered.values():

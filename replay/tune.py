@@ -440,8 +440,9 @@ def run_tune(
             "optimiser": {
                 "method": "scipy.optimize.differential_evolution (vectorized, deferred updating)",
                 "message": str(result.message),
-                "nfev": int(result.nfev),
+                "calls": int(result.nfev),
                 "generations": int(result.nit),
+                "trials": len(trial_scores),
             },
             "sessions": [asdict(r) for r in refs],
             "holdout": [asdict(r) for r in hold_refs],

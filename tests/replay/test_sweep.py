@@ -392,11 +392,13 @@ def test_a_failing_task_is_retried_then_recorded_and_the_rest_go_on(
     import replay.cluster as cluster_mod
     import replay.sweep as sweep_mod
 
-    calls: list[float] = []
+    # the task is serialized even in-process: count calls in a file, not in a list
+    log = tmp_path / "calls.txt"
     real = sweep_mod.evaluate_point
 
     def flaky(session, config, schemes):  # type: ignore[no-untyped-def]
-        calls.append(config.actual.trunk_gain)
+        with open(log, "a") as fh:
+            fh.write(f"{config.actual.trunk_gain}\n")
         if config.actual.trunk_gain == 0.9:
             raise ValueError("made-up failure for trunk_gain 0.9")
         return real(session, config, schemes)
@@ -419,7 +421,9 @@ def test_a_failing_task_is_retried_then_recorded_and_the_rest_go_on(
     out = tmp_path / "flaky"
     outcome = run_sweep(sessions[:1], _grid(tmp_path), out, schemes=["actual"])
     assert outcome.exit_code == 1 and len(outcome.stats.failed) == 1
+    calls = [float(x) for x in log.read_text().split()]
     assert calls.count(0.9) == 2  # tried, retried once
+    assert calls.count(1.6) == 1
     rows = pq.read_table(out / "sweep.parquet").to_pylist()
     bad = [r for r in rows if r["actual.trunk_gain"] == 0.9]
     assert bad and all("made-up failure" in r["error"] and r["rms_error_pa"] is None for r in bad)
