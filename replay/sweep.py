@@ -6,7 +6,7 @@ Latin-hypercube sample) on every session, one dask task per point and session, a
     DIR/sweep.parquet     one row per point × session × scheme: point, session, session_sha256,
                           scheme, one column per swept parameter ("table.key"), the metrics
                           (see METRIC_COLUMNS), task_time_s, error
-    DIR/pareto.parquet    the non-dominated (point, scheme) pairs on perceived error, time at
+    DIR/pareto.parquet    per scheme, the non-dominated points on perceived error, time at
                           the pressure ceiling and air use, aggregated over the sessions
     DIR/report.html       parameter-vs-metric plots, the Pareto front, the best point per scheme
     DIR/sweep.json        the arguments, the sessions, counts and timings
@@ -592,12 +592,17 @@ def pareto_front(
 
 
 def pareto_table(agg: Sequence[Mapping[str, Any]], params: Sequence[str]) -> pa.Table:
-    """pareto.parquet: the non-dominated aggregated rows, by perceived error."""
+    """pareto.parquet: per scheme, its non-dominated aggregated points, by perceived error.
+
+    The front is taken within each scheme: its parameters are the ones being chosen, and a
+    scheme that beats another everywhere would otherwise hide the other's trade-off.
+    """
     candidates = [r for r in agg if r["point"] != BASE_POINT]
-    idx = pareto_front(candidates)
-    rows = sorted(
-        (candidates[i] for i in idx), key=lambda r: (r["rms_error_pa"], r["point"], r["scheme"])
-    )
+    rows: list[Mapping[str, Any]] = []
+    for scheme in dict.fromkeys(r["scheme"] for r in candidates):
+        mine = [r for r in candidates if r["scheme"] == scheme]
+        rows += [mine[i] for i in pareto_front(mine)]
+    rows.sort(key=lambda r: (r["scheme"], r["rms_error_pa"], r["point"]))
     keys = ["point", "scheme", *params, "sessions", *PARETO_OBJECTIVES, "peak_pc_pa"]
     cols = {k: [r[k] for r in rows] for k in keys}
     fields = [pa.field("point", pa.int64()), pa.field("scheme", pa.string())]

@@ -252,8 +252,9 @@ def sweep_report_html(
     pp = _pareto_plot(pareto, schemes)
     body.append('<section id="pareto"><h2>Pareto front</h2>')
     body.append(
-        '<p class="note">Non-dominated on perceived error, time at the pressure ceiling and air '
-        "use together; the plot shows two of the three.</p>"
+        '<p class="note">Per scheme, its points that no other of its points beats on perceived '
+        "error, time at the pressure ceiling and air use together; the plot shows two of the "
+        "three.</p>"
     )
     if pp is not None:
         plots.append(pp)

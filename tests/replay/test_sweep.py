@@ -19,7 +19,7 @@ import pytest
 
 from importers.synth import write_demo_session
 from replay.config import RunConfig
-from replay.errors import OutputError
+from replay.errors import ConfigError, OutputError
 from replay.param_space import apply_point
 from replay.results import write_table
 from replay.sweep import (
@@ -163,6 +163,32 @@ def test_pareto_front_is_the_non_dominated_set(local_sweep: Path) -> None:
     pareto = pq.read_table(local_sweep / "pareto.parquet").to_pylist()
     assert pareto and all(r["point"] != BASE_POINT for r in pareto)
     assert all(r["sessions"] == 2 for r in pareto)
+    # per scheme, from sweep.parquet by hand: RMS averaged, time and air use summed over sessions
+    sweep = pq.read_table(local_sweep / "sweep.parquet").to_pylist()
+    for sid in SCHEMES:
+        agg = {}
+        for p in {r["point"] for r in sweep if r["point"] != BASE_POINT}:
+            mine = [r for r in sweep if r["point"] == p and r["scheme"] == sid]
+            agg[p] = np.array(
+                [
+                    np.mean([r["rms_error_pa"] for r in mine]),
+                    sum(r["time_saturated_s"] for r in mine),
+                    sum(r["valve_tv_pa"] for r in mine),
+                ]
+            )
+        expected_points = {
+            p
+            for p, v in agg.items()
+            if not any(np.all(w <= v) and np.any(w < v) for w in agg.values())
+        }
+        got = [r for r in pareto if r["scheme"] == sid]
+        assert {r["point"] for r in got} == expected_points
+        for r in got:
+            np.testing.assert_allclose(
+                [r["rms_error_pa"], r["time_saturated_s"], r["valve_tv_pa"]],
+                agg[r["point"]],
+                rtol=1e-12,
+            )
 
 
 def test_bad_grid_key_is_refused_before_anything_runs(sessions: list[Path], tmp_path: Path) -> None:
@@ -430,3 +456,23 @@ def test_a_failing_task_is_retried_then_recorded_and_the_rest_go_on(
     assert all(
         r["error"] is None and r["rms_error_pa"] > 0 for r in rows if r["actual.trunk_gain"] != 0.9
     )
+
+
+def test_cluster_addresses_are_checked() -> None:
+    from replay.cluster import open_client
+    from replay.errors import ClusterError
+
+    with (
+        pytest.raises(ConfigError, match="neither 'local' nor a scheduler address"),
+        open_client("my-cluster"),
+    ):
+        pass
+    with pytest.raises(ConfigError, match="--workers must be at least 1"), open_client("local", 0):
+        pass
+    t0 = time.monotonic()
+    with (
+        pytest.raises(ClusterError, match=r"tcp://127.0.0.1:9: no dask scheduler answered"),
+        open_client("tcp://127.0.0.1:9", timeout_s=2.0),
+    ):
+        pass
+    assert time.monotonic() - t0 < 30
