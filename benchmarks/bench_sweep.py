@@ -27,6 +27,7 @@ import json
 import math
 import os
 import platform
+import resource
 import sys
 import tempfile
 import time
@@ -88,6 +89,15 @@ def on_dask(paths: list[Path], grid: Path, out: Path, workers: int) -> tuple[flo
     return wall, info
 
 
+def _cpu_s() -> float:
+    """CPU time [s] of this process and its reaped children (LocalCluster's worker processes)."""
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        ru = resource.getrusage(who)
+        total += ru.ru_utime + ru.ru_stime
+    return total
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0, help="length of each session [min]")
@@ -113,12 +123,22 @@ def main() -> int:
         serial([warm], _one_point(tmpd))
 
         load0 = os.getloadavg()
+        c0 = _cpu_s()
         s_wall, s_times = serial(paths, grid)
+        c1 = _cpu_s()
         load1 = os.getloadavg()
         d1_wall, d1 = on_dask(paths, grid, tmpd / "d1", 1)
+        c2 = _cpu_s()
         load2 = os.getloadavg()
         d2_wall, d2 = on_dask(paths, grid, tmpd / "d2", 2)
+        c3 = _cpu_s()
         load3 = os.getloadavg()
+    s_cpu, d1_cpu, d2_cpu = c1 - c0, c2 - c1, c3 - c2
+    # on a busy machine wall times measure the other work; CPU time does not: the dask runs'
+    # extra CPU over S is their whole overhead (cluster start, transfers, landing, report), and
+    # an idle 2-core machine would run D2 in about its CPU time / 2 (a lower bound)
+    cpu_over_task = (d1_cpu - s_cpu) / len(s_times)
+    idle_ratio2 = (d2_cpu / 2.0) / s_cpu
 
     n = len(s_times)
     t_task = float(np.median(s_times))
@@ -154,6 +174,9 @@ def main() -> int:
         f"{100 * n} tasks {p64_big[0]:.0f} s (efficiency {p64_big[1]:.2f})",
         f"floors: D2/S <= 0.6: {'MET' if ok_ratio else 'NOT MET'}; overhead < 5 %: "
         f"{'MET' if ok_over else 'NOT MET'}",
+        f"CPU time: S {s_cpu:.1f} s, D1 {d1_cpu:.1f} s, D2 {d2_cpu:.1f} s; D1's extra CPU per task "
+        f"{cpu_over_task * 1e3:.0f} ms = {100 * cpu_over_task / (s_cpu / len(s_times)):.1f} % of a "
+        f"task's CPU; idle-machine estimate D2/S = (CPU D2 / 2) / CPU S = {idle_ratio2:.2f}",
     ]
     print("\n".join(lines_out))
     if not args.no_write:
@@ -198,6 +221,23 @@ def main() -> int:
             "",
             "A sweep of one wave is dominated by the fixed start-up; a fleet-sized one by the "
             "tasks themselves.",
+            "",
+            "## CPU time (what the load of other work does not change)",
+            "",
+            "Process CPU (user + sys) of this process and its reaped children (the LocalCluster's "
+            "worker processes), per run:",
+            "",
+            "| run | CPU [s] | CPU / S |",
+            "|---|---:|---:|",
+            f"| S | {s_cpu:.1f} | 1 |",
+            f"| D1 | {d1_cpu:.1f} | {d1_cpu / s_cpu:.2f} |",
+            f"| D2 | {d2_cpu:.1f} | {d2_cpu / s_cpu:.2f} |",
+            "",
+            f"D1's extra CPU over S per task (cluster start, session transfer, results, report "
+            f"included): {cpu_over_task * 1e3:.0f} ms = "
+            f"{100 * cpu_over_task / (s_cpu / len(s_times)):.1f} % of a task's CPU. On an idle "
+            f"2-core machine D2 would take about its CPU / 2: **estimated D2/S = "
+            f"{idle_ratio2:.2f}** (a lower bound: it assumes the two workers always busy).",
             "",
         ]
         (ROOT / "benchmarks" / "sweep.md").write_text("\n".join(md))

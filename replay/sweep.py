@@ -361,12 +361,15 @@ def run_tasks(
     *,
     label: str = "sweep",
     on_landed: Callable[[Task], None] | None = None,
+    scattered: dict[str, Any] | None = None,
 ) -> TaskRunStats:
     """Run the tasks not finished yet in ``out_dir/points`` on ``client``; land each as it ends.
 
     Each session is scattered to every worker once; a task is retried once on error (a lost
     worker's tasks are rescheduled by dask itself), then recorded as failed. Ctrl-C cancels
-    what is still running; what landed stays.
+    what is still running; what landed stays. ``scattered`` (``{sha256: future}``) keeps the
+    scattered sessions across calls (tuning: one call per generation); without it they are
+    released at the end.
 
     Raises
     ------
@@ -392,10 +395,11 @@ def run_tasks(
     if not todo:
         stats.wall_s = time.perf_counter() - t_start
         return stats
-    needed = {t.session.sha256 for t in todo.values()}
-    scattered = {
-        sha: client.scatter(sessions[sha], broadcast=True, hash=False) for sha in sorted(needed)
-    }
+    keep = scattered is not None
+    scattered = scattered if scattered is not None else {}
+    for sha in sorted({t.session.sha256 for t in todo.values()}):
+        if sha not in scattered:
+            scattered[sha] = client.scatter(sessions[sha], broadcast=True, hash=False)
     futures = {}
     for key, task in todo.items():
         fut = client.submit(
@@ -443,8 +447,9 @@ def run_tasks(
             )
         raise
     finally:
-        for sfut in scattered.values():
-            sfut.release()
+        if not keep:
+            for sfut in scattered.values():
+                sfut.release()
     if not client.scheduler_info().get("workers") and stats.failed:
         raise ClusterError("the dask cluster has no worker left")
     stats.wall_s = time.perf_counter() - t_start

@@ -337,9 +337,12 @@ def run_tune(
     t0 = time.perf_counter()
 
     with open_client(cluster, workers) as client:
+        scattered: dict[str, Any] = {}  # each session sent to the workers once, not per generation
 
         def run(batch: list[Task], label: str) -> None:
-            stats = run_tasks(client, batch, loaded, ids, out_dir, progress, label=label)
+            stats = run_tasks(
+                client, batch, loaded, ids, out_dir, progress, label=label, scattered=scattered
+            )
             counts["computed"] += stats.computed
             counts["reused"] += stats.reused
             failed.update(stats.failed)
