@@ -57,18 +57,24 @@ def open_client(
     ClusterError
         No scheduler answered at the address within ``timeout_s``.
     """
+    import dask
     from distributed import Client, LocalCluster
 
     if cluster == LOCAL:
         n = _local_workers(workers)
-        local = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-            host="127.0.0.1",
-        )
+        # dask's nanny sets MALLOC_TRIM_THRESHOLD_ in its workers, which turns off glibc's
+        # adaptive mmap threshold: every large NumPy array is then mmapped and zero-filled
+        # afresh, and a task costs about 1.6x the CPU it takes in one process (measured, see
+        # benchmarks/sweep.md). The other settings (one BLAS thread) stay.
+        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+            local = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+                host="127.0.0.1",
+            )
         try:
             client = Client(local, timeout=timeout_s)
         except BaseException:
