@@ -71,7 +71,7 @@ def open_client(
                 n_workers=n,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
+                dashboard_address=":0",  # no fixed port: another cluster may hold 8787
                 silence_logs=logging.ERROR,
                 host="127.0.0.1",
             )
