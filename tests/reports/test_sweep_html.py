@@ -64,7 +64,9 @@ def test_report_content(sweep_dir: Path) -> None:
     assert f"<td>{best_actual[0] / 1e3:.2f}</td>" in row
     assert "against the base, turn by turn" in text
     pareto = pq.read_table(sweep_dir / "pareto.parquet")
-    assert text.count("<tr>", text.index('class="rt pareto-table"')) == pareto.num_rows + 1
+    table_html = text[text.index('class="rt pareto-table"') :]
+    table_html = table_html[: table_html.index("</table>")]
+    assert table_html.count("<tr>") == pareto.num_rows + 1  # the header and one row each
 
 
 @pytest.mark.browser
