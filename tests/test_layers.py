@@ -82,6 +82,11 @@ LAYERS: tuple[tuple[str, str], ...] = (
     ("replay.ui", "application"),
     ("replay.rerun_log", "application"),
     ("reports.nightly", "application"),
+    ("replay.param_space", "application"),
+    ("replay.sweep", "application"),
+    ("replay.tune", "application"),
+    ("replay.cluster", "application"),
+    ("reports.sweep_html", "presentation"),
 )
 
 
