@@ -352,6 +352,10 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
+#: how often a task cancelled because its scattered session was lost with a worker is run again
+LOST_DATA_RESUBMITS = 2
+
+
 def run_tasks(
     client: Any,
     tasks: Sequence[Task],
@@ -401,23 +405,52 @@ def run_tasks(
     for sha in sorted({t.session.sha256 for t in todo.values()}):
         if sha not in scattered:
             scattered[sha] = client.scatter(sessions[sha], broadcast=True, hash=False)
-    futures = {}
-    for key, task in todo.items():
+
+    generation = dict.fromkeys(scattered, 0)  # bumped each time a session is scattered again
+
+    def submit(task: Task, attempt: int) -> Any:
+        suffix = f"-again{attempt}" if attempt else ""
         fut = client.submit(
             evaluate_point,
             scattered[task.session.sha256],
             task.config,
             list(schemes),
-            key=f"asreplay-{label}-{key}",
+            key=f"asreplay-{label}-{task.key}{suffix}",
             retries=1,
             pure=False,
         )
-        futures[fut] = task
+        used[fut] = generation[task.session.sha256]
+        return fut
+
+    used: dict[Any, int] = {}
+    futures = {submit(task, 0): task for task in todo.values()}
+    resubmitted: dict[str, int] = {}
     prog = ensure(progress)
     try:
         with prog.stage(f"{label}: {len(todo)} task(s)", total=len(todo)) as bar:
-            for fut in as_completed(list(futures)):
+            pending = as_completed(list(futures))
+            for fut in pending:
                 task = futures.pop(fut)
+                attempt = resubmitted.get(task.key, 0)
+                if (
+                    fut.status == "cancelled"
+                    and attempt < LOST_DATA_RESUBMITS
+                    and client.scheduler_info().get("workers")
+                ):
+                    # a lost worker held the only copy of the scattered session (a worker
+                    # that joined after the broadcast has none): scatter it again, once per
+                    # loss, and run the task again
+                    sha = task.session.sha256
+                    if used.pop(fut) == generation[sha]:
+                        scattered[sha] = client.scatter(sessions[sha], broadcast=True, hash=False)
+                        generation[sha] += 1
+                    resubmitted[task.key] = attempt + 1
+                    again = submit(task, attempt + 1)
+                    futures[again] = task
+                    pending.add(again)
+                    fut.release()
+                    continue
+                used.pop(fut, None)
                 if fut.status == "finished":
                     metrics, turns, seconds = fut.result()
                     _land(out_dir, task.key, metrics, turns, seconds)
