@@ -2,16 +2,22 @@
 
 A run folder holds::
 
-    session.parquet          the canonical session as imported (metadata included)
-    models.parquet           t, per world w: w_d, w_v, w_p_lat, w_p_lat_original, w_p_star,
+    session.parquet          the canonical session as imported (metadata included): the
+                             run's one time base ``t``
+    models.parquet           per world w: w_d, w_v, w_p_lat, w_p_lat_original, w_p_star,
                              w_p_star_filtered, w_f_vest; chassis_p_lat_perceived
-    schemes/<id>.parquet     t, pc_trunk_left, pc_trunk_right, p0, p0_delivered, y_total,
+    schemes/<id>.parquet     pc_trunk_left, pc_trunk_right, p0, p0_delivered, y_total,
                              y_perceived (+ other bladders, MPC solve times)
     turns.parquet            one row per turn and scheme (reports.metrics)
-    run.json                 versions, full configuration, input hash, timings per stage
+    run.json                 versions, full configuration, input hash, timings per stage,
+                             ``layout`` (2)
+
+On disk, columns that are exact functions of others (``t``, ``y_total``, ``y_perceived``, ...)
+are not stored; :mod:`replay.storage` lists them and how they are rebuilt. In memory
+(:class:`RunResults`) every table has all its columns, ``t`` included.
 
 :func:`write_run` writes everything into a hidden sibling folder and renames it into place, so a
-failed run never leaves a partial folder; :func:`load_run` reads one back.
+failed run never leaves a partial folder; :func:`load_run` reads one back (layout 1 or 2).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,6 +39,8 @@ import pyarrow.parquet as pq
 
 from importers.schema import Session
 from replay.errors import InputError, OutputError
+from replay.storage import LAYOUT_VERSION, encode_run, read_stored_run
+from replay.storage import write_table as write_table
 
 RUN_JSON = "run.json"
 
@@ -56,18 +65,6 @@ class RunResults:
     schemes: dict[str, pa.Table]
     turns: pa.Table | None = None
     run_info: dict[str, Any] = field(default_factory=dict)
-
-
-def write_table(table: pa.Table, path: Path) -> None:
-    """Parquet with settings fixed for byte-identical output run to run."""
-    pq.write_table(
-        table,
-        path,
-        compression="zstd",
-        use_dictionary=False,
-        write_statistics=True,
-        store_schema=True,
-    )
 
 
 @contextlib.contextmanager
@@ -133,18 +130,26 @@ def _strict_json(obj: Any) -> Any:
 
 def write_run(results: RunResults, out_dir: Path) -> Path:
     """Write ``results`` as a run folder at ``out_dir``, atomically."""
+    stored = encode_run(
+        results.session.table,
+        results.models,
+        results.schemes,
+        results.run_info.get("config") if isinstance(results.run_info, dict) else None,
+    )
+    info = {**results.run_info, "layout": LAYOUT_VERSION}
     try:
         with atomic_dir(Path(out_dir)) as tmp:
-            write_table(results.session.table, tmp / "session.parquet")
-            write_table(results.models, tmp / "models.parquet")
             (tmp / "schemes").mkdir()
-            for scheme_id, table in results.schemes.items():
-                write_table(table, tmp / "schemes" / f"{scheme_id}.parquet")
+            files = [(tmp / f"{key}.parquet", table) for key, table in stored.tables.items()]
             if results.turns is not None:
-                write_table(results.turns, tmp / "turns.parquet")
+                files.append((tmp / "turns.parquet", results.turns))
+            # Parquet encoding releases the GIL: the files are written side by side
+            with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+                for fut in [pool.submit(write_table, table, path) for path, table in files]:
+                    fut.result()
             (tmp / RUN_JSON).write_text(
                 json.dumps(
-                    _strict_json(results.run_info),
+                    _strict_json(info),
                     indent=2,
                     sort_keys=True,
                     default=str,
@@ -164,17 +169,42 @@ def is_run_dir(path: Path) -> bool:
     return path.is_dir() and (path / RUN_JSON).is_file() and (path / "models.parquet").is_file()
 
 
+def run_layout(info: dict[str, Any], run_dir: Path) -> int:
+    """The layout of a run folder from its run.json; InputError when this version cannot read it."""
+    layout = info.get("layout", 1)
+    if not isinstance(layout, int) or isinstance(layout, bool) or layout < 1:
+        raise InputError(f"{run_dir / RUN_JSON}: 'layout' must be a positive integer, got {layout!r}")
+    if layout > LAYOUT_VERSION:
+        writer = info.get("versions", {}).get("asreplay", "a newer version")
+        raise InputError(
+            f"{run_dir} was written by asreplay {writer} in run-folder layout {layout}; this "
+            f"asreplay reads layouts 1 to {LAYOUT_VERSION}: upgrade, or re-run the session"
+        )
+    return layout
+
+
 def load_run(run_dir: Path) -> RunResults:
-    """Read a run folder back."""
+    """Read a run folder back (layout 1, or layout 2 with its derived columns rebuilt)."""
     run_dir = Path(run_dir)
     if not is_run_dir(run_dir):
         raise InputError(
             f"{run_dir} is not an asreplay run folder (no {RUN_JSON} / models.parquet)"
         )
-    session = Session.from_table(pq.read_table(run_dir / "session.parquet"), str(run_dir))
-    models = pq.read_table(run_dir / "models.parquet")
-    schemes = {p.stem: pq.read_table(p) for p in sorted((run_dir / "schemes").glob("*.parquet"))}
+    try:
+        info = json.loads((run_dir / RUN_JSON).read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{run_dir / RUN_JSON}: cannot read it: {exc}") from exc
+    if not isinstance(info, dict):
+        raise InputError(f"{run_dir / RUN_JSON}: not a JSON object")
+    run_layout(info, run_dir)
+    writer = f"asreplay {info.get('versions', {}).get('asreplay', '(unknown version)')}"
+    scheme_ids = [p.stem for p in sorted((run_dir / "schemes").glob("*.parquet"))]
+    keys = ["session", "models", *(f"schemes/{sid}" for sid in scheme_ids)]
+    tables = read_stored_run(run_dir, keys, writer)
+    session = Session.from_table(tables["session"], str(run_dir))
+    schemes = {sid: tables[f"schemes/{sid}"] for sid in scheme_ids}
     turns_path = run_dir / "turns.parquet"
     turns = pq.read_table(turns_path) if turns_path.exists() else None
-    info = json.loads((run_dir / RUN_JSON).read_text())
-    return RunResults(session=session, models=models, schemes=schemes, turns=turns, run_info=info)
+    return RunResults(
+        session=session, models=tables["models"], schemes=schemes, turns=turns, run_info=info
+    )

@@ -1,0 +1,475 @@
+"""How a run folder stores its tables: the on-disk layout, lossless and without repetition.
+
+Layout 2 (this version) stores every value of layout 1 bit for bit, but not twice:
+
+- **one time base**: ``t`` is stored in ``session.parquet`` only; ``models.parquet`` and every
+  ``schemes/<id>.parquet`` get it back from there;
+- **no column that is an exact function of others already stored** (:data:`RECIPES`):
+
+  ============================  ==========================================================
+  column                        rebuilt as
+  ============================  ==========================================================
+  models ``t``, schemes ``t``   session ``t`` (``time_base``)
+  ``w_p_star``                  ``haptic_pressure(session w_ay, w_roll, [trunk])`` (4.4)
+  ``w_p_star_filtered``         ``haptic_pressure_filtered(t, w_ay, w_roll, [trunk],
+                                [haptic])`` (4.5)
+  ``w_f_vest``                  ``vestibular_filter(t, specific_force_y(w_ay, w_roll, g))``
+                                (3.13)
+  ``w_p_lat_perceived``         ``tactile_highpass(t, models w_p_lat, tau_hp)`` (3.17)
+  schemes ``y_total``           ``models cueing_p_lat + p0_delivered`` (common ground, 4)
+  schemes ``y_perceived``       ``tactile_highpass(t, y_total, tau_hp)`` (3.17)
+  a scheme's column equal to    a reference to that column (``copy``: ``actual_enhanced``
+  an earlier scheme's           shares the VI legs, back and seat pan with ``actual``)
+  ============================  ==========================================================
+
+  The writer computes each recipe from the values it is about to store and drops the column
+  only when the result is **bit-identical** to the column (else the column is stored as in
+  layout 1); the parameters a recipe needs travel with it, and a CRC-32 of the dropped values
+  is kept so that a reader whose code rebuilds anything else refuses the folder (naming the
+  column and the asreplay version that wrote it) instead of showing other numbers;
+- **Parquet settings for float64 signals**: ``BYTE_STREAM_SPLIT`` encoding with zstd for
+  floating-point columns (the exponent and high mantissa bytes compress, the noisy low ones do
+  not drag them down), dictionary encoding only for text columns (numbers rarely repeat),
+  row groups of 2^20 rows (one page index per ~17 min at 1 kHz; readers read whole columns).
+
+What was dropped is recorded in each file's schema metadata under ``asreplay.derived`` (JSON,
+one entry per column: name, position, recipe, inputs, parameters, CRC-32), and ``run.json``
+says ``"layout": 2``. Layout 1 folders (no ``layout`` key) are read as they are; a folder of a
+later layout is refused with the version that wrote it.
+"""
+
+from __future__ import annotations
+
+import json
+import zlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from replay.errors import InputError
+
+__all__ = [
+    "DERIVED_KEY",
+    "LAYOUT_VERSION",
+    "RECIPES",
+    "StoredRun",
+    "encode_run",
+    "read_stored_run",
+    "write_table",
+]
+
+LAYOUT_VERSION = 2
+"""Run-folder layout this version writes (``run.json["layout"]``; absent means 1)."""
+
+DERIVED_KEY = b"asreplay.derived"
+"""Schema-metadata key of a Parquet file listing the columns rebuilt on reading."""
+
+ROW_GROUP_ROWS = 1 << 20
+"""Rows per Parquet row group: readers read whole columns, so few, large groups."""
+
+WORLDS = ("chassis", "cueing")
+
+
+def write_table(table: pa.Table, path: Path) -> None:
+    """Parquet with the layout-2 settings, fixed for byte-identical output run to run.
+
+    Floating-point columns are ``BYTE_STREAM_SPLIT`` + zstd; dictionary encoding only for
+    text (string) columns, where values repeat; statistics and the Arrow schema are stored.
+    """
+    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+    texts = [f.name for f in table.schema if pa.types.is_string(f.type)]
+    pq.write_table(
+        table,
+        path,
+        compression="zstd",
+        use_dictionary=texts if texts else False,
+        column_encoding=dict.fromkeys(floats, "BYTE_STREAM_SPLIT") if floats else None,
+        write_statistics=True,
+        store_schema=True,
+        row_group_size=ROW_GROUP_ROWS,
+    )
+
+
+# --- recipes -------------------------------------------------------------------------------
+
+Resolve = Callable[[str], np.ndarray]
+"""Gives a column by reference: ``"session:chassis_ay"``, ``"models:cueing_p_lat"``,
+``"schemes/actual:pc_leg_left"``, or ``"self:y_total"`` (the table being rebuilt)."""
+
+
+def _trunk(params: Mapping[str, Any]) -> Any:
+    from replay.params import from_mapping
+    from schemes.models.parameters import TrunkParameters
+
+    return from_mapping(TrunkParameters, params, "trunk")
+
+
+def _haptic(params: Mapping[str, Any]) -> Any:
+    from replay.params import from_mapping
+    from schemes.models.parameters import HapticParameters
+
+    return from_mapping(HapticParameters, params, "haptic")
+
+
+def _time_base(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    return resolve(inputs[0])
+
+
+def _copy(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    return resolve(inputs[0])
+
+
+def _sum(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    a, b = (resolve(ref) for ref in inputs)
+    return np.asarray(a + b, dtype=np.float64)
+
+
+def _tactile(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    from schemes.models.filters import tactile_highpass
+
+    t, p = (resolve(ref) for ref in inputs)
+    return np.asarray(
+        tactile_highpass(t, p, float(params["tau_hp"]), method=str(params["method"])),
+        dtype=np.float64,
+    )
+
+
+def _haptic_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    from schemes.models.haptic import haptic_pressure
+
+    ay, roll = (resolve(ref) for ref in inputs)
+    return np.asarray(haptic_pressure(ay, roll, _trunk(params["trunk"])), dtype=np.float64)
+
+
+def _haptic_filtered(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    from schemes.models.haptic import haptic_pressure_filtered
+
+    t, ay, roll = (resolve(ref) for ref in inputs)
+    return np.asarray(
+        haptic_pressure_filtered(t, ay, roll, _trunk(params["trunk"]), _haptic(params["haptic"])),
+        dtype=np.float64,
+    )
+
+
+def _vestibular(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    from schemes.models.filters import specific_force_y, vestibular_filter
+
+    t, ay, roll = (resolve(ref) for ref in inputs)
+    f_y = specific_force_y(ay, roll, float(params["g"]))
+    return np.asarray(vestibular_filter(t, f_y, method=str(params["method"])), dtype=np.float64)
+
+
+RECIPES: dict[str, Callable[[Resolve, list[str], Mapping[str, Any]], np.ndarray]] = {
+    "time_base": _time_base,
+    "copy": _copy,
+    "sum": _sum,
+    "tactile_highpass": _tactile,
+    "haptic_pressure": _haptic_pressure,
+    "haptic_pressure_filtered": _haptic_filtered,
+    "vestibular_filter": _vestibular,
+}
+"""Recipe name -> ``f(resolve, inputs, params)`` giving the column's float64 values."""
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    column: str
+    recipe: str
+    inputs: list[str]
+    params: dict[str, Any]
+
+
+def _model_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
+    out = [_Candidate("t", "time_base", ["session:t"], {})]
+    if not config:
+        return out
+    filters = config.get("filters") or {}
+    trunk = config.get("trunk") or {}
+    haptic = config.get("haptic") or {}
+    hp = {"tau_hp": filters.get("tau_hp"), "method": filters.get("discretization")}
+    for w in WORLDS:
+        ay, roll = f"session:{w}_ay", f"session:{w}_roll"
+        if trunk:
+            out.append(_Candidate(f"{w}_p_star", "haptic_pressure", [ay, roll], {"trunk": trunk}))
+            if haptic:
+                out.append(
+                    _Candidate(
+                        f"{w}_p_star_filtered",
+                        "haptic_pressure_filtered",
+                        ["session:t", ay, roll],
+                        {"trunk": trunk, "haptic": haptic},
+                    )
+                )
+            if "g" in trunk and hp["method"]:
+                out.append(
+                    _Candidate(
+                        f"{w}_f_vest",
+                        "vestibular_filter",
+                        ["session:t", ay, roll],
+                        {"g": trunk["g"], "method": hp["method"]},
+                    )
+                )
+        if hp["tau_hp"] is not None and hp["method"]:
+            out.append(
+                _Candidate(
+                    f"{w}_p_lat_perceived",
+                    "tactile_highpass",
+                    ["session:t", f"self:{w}_p_lat"],
+                    hp,
+                )
+            )
+    return out
+
+
+def _scheme_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
+    out = [
+        _Candidate("t", "time_base", ["session:t"], {}),
+        _Candidate("y_total", "sum", ["models:cueing_p_lat", "self:p0_delivered"], {}),
+    ]
+    filters = (config or {}).get("filters") or {}
+    if filters.get("tau_hp") is not None and filters.get("discretization"):
+        hp = {"tau_hp": filters["tau_hp"], "method": filters["discretization"]}
+        out.append(
+            _Candidate("y_perceived", "tactile_highpass", ["session:t", "self:y_total"], hp)
+        )
+    return out
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Bit-for-bit equality of two float64 arrays (NaN payloads and signed zeros included)."""
+    if a.shape != b.shape:
+        return False
+    ua, ub = a.view(np.uint64), np.ascontiguousarray(b).view(np.uint64)
+    # a sparse look first: most candidate pairs differ almost everywhere
+    step = max(1, ua.size // 256)
+    return bool(np.array_equal(ua[::step], ub[::step]) and np.array_equal(ua, ub))
+
+
+def _float64(table: pa.Table, name: str) -> np.ndarray | None:
+    if name not in table.column_names:
+        return None
+    col = table.column(name)
+    if col.type != pa.float64() or col.null_count:
+        return None
+    return np.ascontiguousarray(col.to_numpy())
+
+
+def _crc(values: np.ndarray) -> int:
+    return zlib.crc32(memoryview(np.ascontiguousarray(values)).cast("B"))
+
+
+@dataclass
+class StoredRun:
+    """The tables of a run as stored: every key is a file stem (``models``, ``schemes/<id>``)."""
+
+    tables: dict[str, pa.Table]
+
+
+def encode_run(
+    session: pa.Table,
+    models: pa.Table,
+    schemes: Mapping[str, pa.Table],
+    config: Mapping[str, Any] | None,
+) -> StoredRun:
+    """The tables to store: derivable columns dropped after a bit-exact check (module doc).
+
+    Parameters
+    ----------
+    session, models : pa.Table
+        The session (stored whole: it holds the time base) and the models table.
+    schemes : mapping
+        Scheme id -> scheme table, in run order (a later scheme may refer to an earlier one).
+    config : mapping, optional
+        ``run.json["config"]``: the parameters the recipes need; without it only the time base,
+        sums and copies are dropped.
+
+    Returns
+    -------
+    StoredRun
+        ``session``, ``models`` and ``schemes/<id>`` tables, each with ``asreplay.derived``.
+    """
+    full: dict[str, pa.Table] = {"session": session, "models": models}
+    full.update({f"schemes/{sid}": tab for sid, tab in schemes.items()})
+
+    def resolver(own: str) -> Resolve:
+        def resolve(ref: str) -> np.ndarray:
+            where, _, name = ref.partition(":")
+            table = full[own if where == "self" else where]
+            values = _float64(table, name)
+            if values is None:
+                raise KeyError(ref)
+            return values
+
+        return resolve
+
+    out: dict[str, pa.Table] = {"session": session}
+    earlier: list[str] = []
+    for key, table in full.items():
+        if key == "session":
+            continue
+        candidates = (
+            _model_candidates(config) if key == "models" else _scheme_candidates(config)
+        )
+        derived: list[dict[str, Any]] = []
+        names = table.column_names
+        for cand in candidates:
+            actual = _float64(table, cand.column)
+            if actual is None:
+                continue
+            try:
+                rebuilt = RECIPES[cand.recipe](resolver(key), cand.inputs, cand.params)
+            except (KeyError, ValueError, TypeError):
+                continue  # an input is missing or unusable: the column stays stored
+            if _same_bits(actual, np.asarray(rebuilt, dtype=np.float64)):
+                derived.append(
+                    {
+                        "column": cand.column,
+                        "recipe": cand.recipe,
+                        "inputs": cand.inputs,
+                        "params": cand.params,
+                        "crc32": _crc(actual),
+                    }
+                )
+        if key.startswith("schemes/"):
+            taken = {d["column"] for d in derived}
+            for name in names:
+                actual = _float64(table, name)
+                if name in taken or actual is None:
+                    continue
+                for other in earlier:
+                    theirs = _float64(full[other], name)
+                    if theirs is not None and _same_bits(actual, theirs):
+                        derived.append(
+                            {
+                                "column": name,
+                                "recipe": "copy",
+                                "inputs": [f"{other}:{name}"],
+                                "params": {},
+                                "crc32": _crc(actual),
+                            }
+                        )
+                        break
+            earlier.append(key)
+        for d in derived:
+            d["index"] = names.index(d["column"])
+        derived.sort(key=lambda d: d["index"])
+        out[key] = _with_derived(table, derived)
+    return StoredRun(tables=out)
+
+
+def _with_derived(table: pa.Table, derived: list[dict[str, Any]]) -> pa.Table:
+    dropped = table.drop_columns([d["column"] for d in derived]) if derived else table
+    meta = dict(table.schema.metadata or {})
+    meta[DERIVED_KEY] = json.dumps(derived, sort_keys=True, separators=(",", ":")).encode()
+    return dropped.replace_schema_metadata(meta)
+
+
+def derived_entries(table: pa.Table) -> list[dict[str, Any]]:
+    """The ``asreplay.derived`` entries of a stored table (empty for layout 1)."""
+    raw = (table.schema.metadata or {}).get(DERIVED_KEY)
+    return json.loads(raw) if raw else []
+
+
+def read_stored_run(
+    run_dir: Path,
+    keys: list[str],
+    writer: str = "an unknown version",
+) -> dict[str, pa.Table]:
+    """Read ``keys`` (file stems) of a run folder and rebuild their derived columns.
+
+    Parameters
+    ----------
+    run_dir : Path
+        The run folder.
+    keys : list of str
+        ``session``, ``models``, ``schemes/<id>``: the tables wanted (others are read only as
+        far as a recipe needs them).
+    writer : str
+        The asreplay version that wrote the folder (for error messages).
+
+    Returns
+    -------
+    dict
+        Key -> the table as :func:`encode_run` received it (columns in their order, the
+        file's own schema metadata without ``asreplay.derived``).
+
+    Raises
+    ------
+    InputError
+        A file is missing or unreadable, a recipe is unknown, or a rebuilt column's CRC-32
+        differs from the one written (the message names the file, column and writer).
+    """
+    stored: dict[str, pa.Table] = {}
+    rebuilt: dict[str, pa.Table] = {}
+    building: set[str] = set()
+
+    def path_of(key: str) -> Path:
+        return run_dir / f"{key}.parquet"
+
+    def raw(key: str) -> pa.Table:
+        if key not in stored:
+            path = path_of(key)
+            try:
+                stored[key] = pq.read_table(path)
+            except (OSError, pa.ArrowException) as exc:
+                raise InputError(f"{path}: cannot read it as Parquet: {exc}") from exc
+        return stored[key]
+
+    def table(key: str) -> pa.Table:
+        if key in rebuilt:
+            return rebuilt[key]
+        if key in building:
+            raise InputError(f"{path_of(key)}: its derived columns refer to each other in a loop")
+        building.add(key)
+        tab = raw(key)
+        entries = derived_entries(tab)
+        have: dict[str, np.ndarray] = {}
+
+        def resolve(ref: str) -> np.ndarray:
+            where, _, name = ref.partition(":")
+            if where == "self":
+                if name in have:
+                    return have[name]
+                values = _float64(tab, name)
+            else:
+                values = _float64(table(where), name)
+            if values is None:
+                raise InputError(
+                    f"{path_of(key)}: a derived column needs {ref}, which the run folder lacks"
+                )
+            return values
+
+        for entry in entries:
+            recipe = RECIPES.get(entry.get("recipe", ""))
+            name = entry.get("column", "?")
+            if recipe is None:
+                raise InputError(
+                    f"{path_of(key)}: column {name!r} is stored as recipe "
+                    f"{entry.get('recipe')!r}, unknown to this asreplay (written by {writer}); "
+                    "read it with that version or re-run the session"
+                )
+            values = np.asarray(recipe(resolve, entry["inputs"], entry["params"]), np.float64)
+            if _crc(values) != int(entry["crc32"]):
+                raise InputError(
+                    f"{path_of(key)}: column {name!r} ({entry['recipe']} of "
+                    f"{', '.join(entry['inputs'])}) rebuilt by this asreplay differs from the "
+                    f"values {writer} wrote (CRC-32 mismatch); read the folder with that "
+                    "version or re-run the session"
+                )
+            have[name] = values
+        out = tab
+        for entry in sorted(entries, key=lambda e: int(e["index"])):
+            name = entry["column"]
+            out = out.add_column(int(entry["index"]), pa.field(name, pa.float64()), [have[name]])
+        meta = {k: v for k, v in (tab.schema.metadata or {}).items() if k != DERIVED_KEY}
+        out = out.replace_schema_metadata(meta or None)
+        building.discard(key)
+        rebuilt[key] = out
+        return out
+
+    return {key: table(key) for key in keys}
