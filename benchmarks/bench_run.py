@@ -1,7 +1,9 @@
-"""Benchmark of ``asreplay run`` on a one-hour, 1 kHz session with every scheme (MPC included).
+"""Benchmark of ``asreplay run`` on a one-hour, 1 kHz session with every scheme (MPC included),
+side by side with an earlier version of asreplay in the same run, and a profile of the run.
 
-Floor (issue #4): under 60 s wall time and under 4 GB peak memory on the 2-core machine, with
-the MPC at its default settings (5 ms steps: 720 k control steps in an hour).
+Floors (issue #12, on the 2-core machine): ``asreplay run`` of one hour with every scheme
+<= 10 s wall and <= 1.5 GB peak RSS; the run folder <= 400 MB with the same float64 values;
+``asreplay report`` of that folder <= 3 s.
 
 The session is built in memory (a deterministic sequence of turns of random strength and
 side, a platform that gives a delayed, scaled part of it plus tilt and noise) and written as a
@@ -9,35 +11,47 @@ canonical Parquet file in a temporary folder, so the run goes through the real p
 import, models, every scheme with its evaluation, turns, metrics and the atomic write. With
 ``--source synth`` the demo synthesizer's MCAP (``importers.synth``) is used instead.
 
+The baseline (``--baseline REF``, default the commit before issue #12) is extracted with
+``git archive`` into a temporary folder and run with the same interpreter and packages
+(``PYTHONPATH`` first), on the same input, one after the other; each child's own CPU time,
+peak RSS and page faults come from ``os.wait4``. The two run folders are then compared value by
+value (``benchmarks/check_layout.py``). The profile is a third run of the current code under
+py-spy (all threads, native numba time included), summarised per stage and per function.
+
 Usage::
 
     .venv/bin/python benchmarks/bench_run.py            # one hour, writes benchmarks/run.md
     .venv/bin/python benchmarks/bench_run.py --minutes 5 --no-write
+    .venv/bin/python benchmarks/bench_run.py --baseline none --no-profile
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import datetime as dt
 import json
 import os
 import platform
-import resource
+import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from importers.schema import make_session  # noqa: E402
 from replay.results import write_table  # noqa: E402
 
 G = 9.81
+BASELINE = "b11b796"  # main before issue #12 (layout 1, the pipeline it profiled)
 
 
 def synthetic_session(duration_s: float, rate_hz: float = 1000.0, seed: int = 0):
@@ -73,27 +87,158 @@ def synthetic_session(duration_s: float, rate_hz: float = 1000.0, seed: int = 0)
     return make_session(cols, {"source": f"benchmarks/bench_run.py synthetic {duration_s:.0f} s"})
 
 
-def _cli(args: list[str]) -> float:
-    """Run ``asreplay ARGS`` as a child process; its wall time [s]."""
-    exe = Path(sys.executable).with_name("asreplay")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "replay.cli"]
+@dataclass
+class Child:
+    """One child process: wall [s], user and system CPU [s], peak RSS [bytes], minor faults."""
+
+    wall: float
+    user: float
+    sys: float
+    rss: int
+    minflt: int
+
+
+def _child(cmd: list[str], cwd: Path, env: dict[str, str] | None = None) -> Child:
+    """Run ``cmd``; its own resource usage (``os.wait4``), not that of earlier children."""
     t0 = time.perf_counter()
-    subprocess.run([*cmd, *args], check=True, cwd=ROOT)
-    return time.perf_counter() - t0
+    proc = subprocess.Popen(cmd, cwd=cwd, env=env)
+    _, status, ru = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode:
+        raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}")
+    return Child(wall, ru.ru_utime, ru.ru_stime, ru.ru_maxrss * 1024, ru.ru_minflt)
+
+
+@dataclass
+class Code:
+    """A version of asreplay to run: its source folder and how to start its CLI."""
+
+    label: str
+    root: Path
+
+    def cmd(self, *args: str) -> list[str]:
+        return [sys.executable, "-m", "replay.cli", *args]
+
+    def env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env["PYTHONPATH"] = str(self.root) + os.pathsep + env.get("PYTHONPATH", "")
+        return env
+
+    def run(self, *args: str) -> Child:
+        return _child(self.cmd(*args), self.root, self.env())
+
+
+def _extract(ref: str, dest: Path) -> Path:
+    """The tree of git ``ref`` in ``dest`` (no worktree registered in the repository)."""
+    dest.mkdir(parents=True)
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", "--format=tar", ref],
+        check=True,
+        capture_output=True,
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    return dest
+
+
+def _dir_mb(path: Path) -> float:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) / 1e6
+
+
+def _files_mb(path: Path) -> dict[str, float]:
+    return {
+        str(p.relative_to(path)): p.stat().st_size / 1e6 for p in sorted(path.rglob("*.parquet"))
+    }
+
+
+# --- profile ---------------------------------------------------------------------------------
+
+_STAGES = (
+    ("import the session", ("load_session",)),
+    ("models (world_models.compute_models)", ("compute_models",)),
+    ("turns", ("session_turns",)),
+    ("metrics (reports.metrics.turn_metrics)", ("turn_metrics",)),
+    ("write the run folder", ("write_run",)),
+    ("summary (pipeline.scheme_summary)", ("scheme_summary", "summary_rows")),
+    ("start-up: module imports", ("_find_and_load",)),
+)
+
+
+def _frame(frame: str) -> tuple[str, str]:
+    name, _, where = frame.partition(" (")
+    return name.strip(), where.rstrip(")")
+
+
+def _stage_of(frames: list[tuple[str, str]]) -> str:
+    for i, (name, _) in enumerate(frames):
+        if name == "run_scheme" and i + 1 < len(frames):
+            # the scheme's own function is the next frame; its evaluation is split off
+            inner = frames[i + 1][0]
+            if any(n == "finish_scheme" for n, _ in frames[i + 1 :]):
+                return f"scheme {inner}: common-ground evaluation"
+            return f"scheme {inner}"
+        for label, names in _STAGES:
+            if name in names:
+                return label
+    return "other"
+
+
+def profile_summary(
+    raw: Path, rate: int
+) -> tuple[list[tuple[str, float]], list[tuple[str, float]]]:
+    """Seconds per stage and per leaf function from py-spy's raw (collapsed) stacks.
+
+    Samples of every thread add up, so the stage figures are CPU-side seconds (threads
+    overlap in wall time); idle threads are not sampled.
+    """
+    stages: collections.Counter[str] = collections.Counter()
+    leaves: collections.Counter[str] = collections.Counter()
+    for line in raw.read_text().splitlines():
+        stack, _, count = line.rpartition(" ")
+        if not stack or not count.isdigit():
+            continue
+        frames = [_frame(f) for f in stack.split(";")]
+        n = int(count) / rate
+        stages[_stage_of(frames)] += n
+        name, where = frames[-1]
+        short = where.split("site-packages/")[-1].replace(str(ROOT) + "/", "")
+        leaves[f"{name} ({short.rsplit(':', 1)[0]})"] += n
+    return stages.most_common(), leaves.most_common(15)
+
+
+def cprofile_summary(prof: Path) -> list[tuple[str, float]]:
+    import pstats
+
+    st = pstats.Stats(str(prof))
+    rows = []
+    for (file, _line, func), (_cc, _nc, _tt, ct, _callers) in st.stats.items():  # type: ignore[attr-defined]
+        rows.append((f"{func} ({file.replace(str(ROOT) + '/', '')})", ct))
+    rows.sort(key=lambda r: -r[1])
+    return rows[:25]
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0, help="session length [min]")
     ap.add_argument("--source", choices=("memory", "synth"), default="memory")
+    ap.add_argument("--baseline", default=BASELINE, help="git ref to measure beside (none: skip)")
+    ap.add_argument("--no-profile", action="store_true", help="skip the profiled third run")
     ap.add_argument("--no-write", action="store_true", help="do not update benchmarks/run.md")
     args = ap.parse_args()
+
+    from check_layout import compare_run_dirs
 
     from schemes.registry import SCHEME_IDS
 
     duration = args.minutes * 60.0
+    current = Code("this version", ROOT)
     with tempfile.TemporaryDirectory(prefix="asreplay-bench-run-") as tmp:
         tmpd = Path(tmp)
+        codes = [current]
+        if args.baseline.lower() != "none":
+            codes.insert(
+                0, Code(f"baseline {args.baseline}", _extract(args.baseline, tmpd / "base"))
+            )
         t0 = time.perf_counter()
         if args.source == "synth":
             from importers.synth import write_demo_session
@@ -107,69 +252,107 @@ def main() -> int:
         # warm-up on 10 s: numba's on-disk caches are compiled, as on a user's second run
         warm = tmpd / "warm.parquet"
         write_table(synthetic_session(10.0).table, warm)
-        _cli(["run", str(warm), "--out", str(tmpd / "warm-run"), "--quiet"])
-        rss_warm = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024 / 1e9
+        for i, code in enumerate(codes):
+            code.run("run", str(warm), "--out", str(tmpd / f"warm-{i}"), "--quiet")
 
-        load_before = os.getloadavg()[0]
-        ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        wall = _cli(["run", str(src), "--out", str(tmpd / "run"), "--quiet"])
-        ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
-        # the largest child's peak: the one-hour run (the warm-up peaks far lower)
-        rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024 / 1e9
-        info = json.loads((tmpd / "run" / "run.json").read_text())
-        out_mb = sum(p.stat().st_size for p in (tmpd / "run").rglob("*") if p.is_file()) / 1e6
+        results: dict[str, dict[str, object]] = {}
+        loads = []
+        for i, code in enumerate(codes):
+            out = tmpd / f"run-{i}"
+            loads.append(os.getloadavg()[0])
+            ran = code.run("run", str(src), "--out", str(out), "--quiet")
+            rep = code.run("report", str(out), "-o", str(tmpd / f"report-{i}.html"))
+            results[code.label] = {
+                "run": ran,
+                "report": rep,
+                "out": out,
+                "folder_mb": _dir_mb(out),
+                "files": _files_mb(out),
+                "info": json.loads((out / "run.json").read_text()),
+            }
+            print(
+                f"{code.label}: run {ran.wall:.1f} s wall, {ran.user:.1f} s user, "
+                f"{ran.sys:.1f} s sys, peak {ran.rss / 1e9:.2f} GB, folder "
+                f"{results[code.label]['folder_mb']:.0f} MB; report {rep.wall:.1f} s"
+            )
+        same: tuple[list[str], int] | None = None
+        if len(codes) == 2:
+            same = compare_run_dirs(tmpd / "run-0", tmpd / "run-1")
+            print("values:", "identical" if not same[0] else same[0][:5])
 
-    timings = info["timings_s"]
-    n = info["session"]["samples"]
-    mpc = info["summary"].get("model_mpc", {}).get("solve_time", {})
-    rss_stage = info.get("peak_rss_mb", {})
+        stages: list[tuple[str, float]] = []
+        leaves: list[tuple[str, float]] = []
+        prof_kind = ""
+        if not args.no_profile:
+            spy = Path(sys.executable).with_name("py-spy")
+            rate = 100
+            if spy.exists() or shutil.which("py-spy"):
+                raw = tmpd / "profile.txt"
+                exe = str(spy) if spy.exists() else "py-spy"
+                cmd = [exe, "record", "-r", str(rate), "-f", "raw", "--nonblocking", "-o", str(raw)]
+                _child(
+                    [
+                        *cmd,
+                        "--",
+                        *current.cmd("run", str(src), "--out", str(tmpd / "prof"), "--quiet"),
+                    ],
+                    ROOT,
+                    current.env(),
+                )
+                stages, leaves = profile_summary(raw, rate)
+                prof_kind = f"py-spy {rate} Hz, all threads"
+            else:
+                prof = tmpd / "run.prof"
+                _child(
+                    [
+                        sys.executable,
+                        "-m",
+                        "cProfile",
+                        "-o",
+                        str(prof),
+                        "-m",
+                        "replay.cli",
+                        "run",
+                        str(src),
+                        "--out",
+                        str(tmpd / "prof"),
+                        "--quiet",
+                    ],
+                    ROOT,
+                    current.env(),
+                )
+                leaves = cprofile_summary(prof)
+                prof_kind = "cProfile (main thread only; py-spy not installed), cumulative"
 
-    def order(key: str) -> tuple[int, str]:
-        head = ["import", "models"]
-        tail = ["schemes", "scheme.model_mpc", "turns", "metrics"]
-        if key in head:
-            return head.index(key), key
-        if key in tail:
-            return 100 + tail.index(key), key
-        return 50, key
-
-    rows = [
-        (k, v, rss_stage.get(k, float("nan")) / 1e3)
-        for k, v in sorted(timings.items(), key=lambda kv: order(kv[0]))
-        if k != "total"
-    ]
-    rest = wall - timings.get("total", 0.0) - timings.get("import", 0.0)
-    rows.append(("rest: interpreter start, imports, write", rest, float("nan")))
-    print(
-        f"session: {duration:.0f} s at 1 kHz = {n} samples ({args.source}, {size_mb:.0f} MB input)"
-    )
-    print(f"{'stage':<40} {'time [s]':>10} {'peak RSS after [GB]':>20}")
-    for k, v, r in rows:
-        print(f"{k:<40} {v:>10.2f} {r:>20.2f}")
-    print(f"{'asreplay run (process wall)':<40} {wall:>10.2f}")
-    print(f"CPU time of the run (user + sys): {cpu:.1f} s")
-    print(f"peak RSS {rss:.2f} GB (warm-up run: {rss_warm:.2f} GB); output {out_mb:.0f} MB")
-    if mpc:
-        print(
-            f"MPC: {mpc.get('count', 0)} control steps, solve median {mpc['median_s'] * 1e6:.2f} us, "
-            f"p99 {mpc['p99_s'] * 1e6:.2f} us, max {mpc['max_s'] * 1e6:.1f} us"
-        )
-    ok = wall < 60.0 and rss < 4.0
-    print(f"load average before the run: {load_before:.1f}")
-    print("floor (< 60 s, < 4 GB):", "MET" if ok else "NOT MET")
+    now = results[current.label]
+    ran_now: Child = now["run"]  # type: ignore[assignment]
+    rep_now: Child = now["report"]  # type: ignore[assignment]
+    info = now["info"]
+    n = info["session"]["samples"]  # type: ignore[index]
+    mpc = info["summary"].get("model_mpc", {}).get("solve_time", {})  # type: ignore[index,union-attr]
+    floors = {
+        "run wall <= 10 s": ran_now.wall <= 10.0,
+        "peak RSS <= 1.5 GB": ran_now.rss <= 1.5e9,
+        "run folder <= 400 MB": float(now["folder_mb"]) <= 400.0,  # type: ignore[arg-type]
+        "report <= 3 s": rep_now.wall <= 3.0,
+        "same values": same is None or not same[0],
+    }
+    for k, v in floors.items():
+        print(f"floor {k}: {'met' if v else 'NOT met'}")
 
     if not args.no_write:
+        labels = list(results)
         lines = [
             "# `asreplay run` benchmark (benchmarks/bench_run.py)",
             "",
             f"Measured {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')} on "
             f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
-            f"load average before the run {load_before:.1f} (the machine is shared with other "
-            "work: figures are an upper bound).",
+            f"load average before the runs {', '.join(f'{x:.1f}' for x in loads)} (the machine is "
+            "shared with other work: compare the columns, measured one after the other in this "
+            "run, rather than the absolute figures).",
             "",
-            f"Command: `asreplay run SESSION --out DIR --quiet` in a child process. Session: "
-            f"{duration:.0f} s at 1 kHz ({n} samples; "
+            f"Command: `asreplay run SESSION --out DIR --quiet`, then `asreplay report DIR -o "
+            f"FILE`, each in a child process. Session: {duration:.0f} s at 1 kHz ({n} samples; "
             + (
                 "in-memory generator written as canonical Parquet"
                 if args.source == "memory"
@@ -178,38 +361,121 @@ def main() -> int:
             + f", {size_mb:.0f} MB), every scheme: {', '.join(SCHEME_IDS)}; MPC at its defaults "
             f"({mpc.get('count', 0)} control steps). Numba caches warm (a 10 s run first).",
             "",
-            "Floor: < 60 s wall, < 4 GB peak RSS. "
-            f"**Result: {wall:.1f} s, {rss:.2f} GB peak RSS: {'met' if ok else 'NOT met'}.**",
-            "",
-            "| stage (run.json) | time [s] | process peak RSS after it [GB] |",
-            "|---|---:|---:|",
-            *(f"| {k} | {v:.2f} | {r:.2f} |" for k, v, r in rows),
-            f"| **asreplay run, process wall** | **{wall:.2f}** | **{rss:.2f}** |",
-            "",
-            f"CPU time of the run (user + sys, all threads): {cpu:.1f} s: the load-independent "
-            "figure; on an idle machine the wall time is at most this (threads overlap parts).",
-            "",
-            f"Output folder: {out_mb:.0f} MB (zstd Parquet).",
+            "| | " + " | ".join(labels) + " | floor |",
+            "|---|" + "---:|" * len(labels) + "---|",
         ]
+
+        def row(name: str, fmt: str, get, floor: str = "") -> str:  # type: ignore[no-untyped-def]
+            return (
+                f"| {name} | "
+                + " | ".join(fmt.format(get(results[k])) for k in labels)
+                + f" | {floor} |"
+            )
+
+        lines += [
+            row("`asreplay run` wall [s]", "{:.1f}", lambda r: r["run"].wall, "≤ 10"),
+            row("user CPU [s]", "{:.1f}", lambda r: r["run"].user),
+            row("system CPU [s]", "{:.1f}", lambda r: r["run"].sys),
+            row(
+                "minor page faults [GB of fresh pages]",
+                "{:.1f}",
+                lambda r: r["run"].minflt * 4096 / 1e9,
+            ),
+            row("peak RSS [GB]", "{:.2f}", lambda r: r["run"].rss / 1e9, "≤ 1.5"),
+            row("run folder [MB]", "{:.0f}", lambda r: r["folder_mb"], "≤ 400"),
+            row("`asreplay report` wall [s]", "{:.1f}", lambda r: r["report"].wall, "≤ 3"),
+            row("`report` peak RSS [GB]", "{:.2f}", lambda r: r["report"].rss / 1e9),
+        ]
+        if same is not None:
+            lines += [
+                "",
+                f"Values: the two run folders compared column by column ({same[1]} columns, "
+                "`benchmarks/check_layout.py`): "
+                + (
+                    "**bit-identical** (the MPC's measured solve times aside)."
+                    if not same[0]
+                    else "**DIFFERENT**: " + "; ".join(same[0][:5])
+                ),
+            ]
+        lines += [
+            "",
+            "Floors: "
+            + ", ".join(f"{k}: {'met' if v else '**not met**'}" for k, v in floors.items())
+            + ".",
+        ]
+        lines += [
+            "",
+            "## Stages (run.json `timings_s`)",
+            "",
+            "| stage | " + " | ".join(labels) + " |",
+            "|---|" + "---:|" * len(labels),
+        ]
+        keys: list[str] = []
+        for k in labels:
+            for key in results[k]["info"].get("timings_s", {}):  # type: ignore[union-attr]
+                if key not in keys:
+                    keys.append(key)
+        for key in keys:
+            vals = [results[k]["info"].get("timings_s", {}).get(key) for k in labels]  # type: ignore[union-attr]
+            lines.append(
+                f"| {key} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in vals) + " |"
+            )
+        lines += [
+            "",
+            "## Files [MB]",
+            "",
+            "| file | " + " | ".join(labels) + " |",
+            "|---|" + "---:|" * len(labels),
+        ]
+        files: list[str] = []
+        for k in labels:
+            for f in results[k]["files"]:  # type: ignore[union-attr]
+                if f not in files:
+                    files.append(f)
+        for f in files:
+            vals = [results[k]["files"].get(f) for k in labels]  # type: ignore[union-attr]
+            lines.append(
+                f"| {f} | " + " | ".join("–" if v is None else f"{v:.1f}" for v in vals) + " |"
+            )
+        if stages or leaves:
+            lines += ["", f"## Profile of this version's run ({prof_kind})", ""]
+        if stages:
+            lines += [
+                "Samples of all threads per stage [s] (threads overlap in wall time):",
+                "",
+                "| stage | s |",
+                "|---|---:|",
+                *(f"| {k} | {v:.2f} |" for k, v in stages),
+                "",
+            ]
+        if leaves:
+            lines += [
+                "Functions where the samples were taken (self time) [s]:"
+                if stages
+                else "Cumulative [s]:",
+                "",
+                "| function | s |",
+                "|---|---:|",
+                *(f"| `{k}` | {v:.2f} |" for k, v in leaves),
+            ]
         if mpc:
             lines += [
                 "",
                 f"MPC per-step solve time: median {mpc['median_s'] * 1e6:.2f} us, p99 "
                 f"{mpc['p99_s'] * 1e6:.2f} us, max {mpc['max_s'] * 1e6:.1f} us (5 ms budget).",
             ]
-        lines += [
-            "",
-            "`scheme.<id>` includes the common-ground evaluation of that scheme (valve lag, bladder",
-            "forward model, tactile high-pass); the schemes other than the MPC run on two threads,",
-            "so their own times overlap and `schemes` is that stage's wall time; the MPC runs",
-            "alone (its solve times are measured). `import` includes the SHA-256 of the input",
-            "(computed beside it); `write` is the atomic write of every Parquet file and run.json",
-            "(not in run.json itself: it is measured while run.json is written). The process wall",
-            "time also counts the interpreter start and module imports.",
-        ]
+        lines += ["", NOTES]
         (ROOT / "benchmarks" / "run.md").write_text("\n".join(lines) + "\n")
         print("wrote benchmarks/run.md")
-    return 0 if ok else 1
+    return 0 if all(floors.values()) else 1
+
+
+NOTES = """`scheme.<id>` includes the common-ground evaluation of that scheme; the schemes other than
+the MPC run on two threads, so their own times overlap and `schemes` is that stage's wall time;
+the MPC runs alone (its solve times are measured). `write` is the atomic write of every Parquet
+file and run.json. The process wall time also counts the interpreter start and module imports.
+Minor page faults times 4 KiB is the fresh memory the process touched: the kernel zeroes every
+such page, which is most of the system time."""
 
 
 if __name__ == "__main__":

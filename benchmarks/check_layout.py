@@ -4,7 +4,8 @@ Made to check the run-folder layout 2 (``replay.storage``) against folders the p
 wrote for the same input: every table the run holds (session, models, each scheme, turns) must
 have the same columns in the same order with bit-identical values. The MPC's measured solve
 times (``solve_time_s``, and the turn metrics computed from them) differ run to run and are
-compared by where they are finite only.
+compared by where they are finite only. Schema metadata (the MPC's solve statistics
+aside, which are measured) must match too.
 
 Usage::
 
@@ -21,14 +22,17 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.parquet as pq
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from replay.results import load_run  # noqa: E402
+from replay.results import is_run_dir  # noqa: E402
+from replay.storage import read_stored_run  # noqa: E402
 
 MEASURED = {"solve_time_s"}
 MEASURED_METRICS = {"solve_p99_s", "missed_deadlines"}
+MEASURED_METADATA = {b"mpc_solve_stats"}
 
 
 def _bits(col: pa.ChunkedArray) -> np.ndarray:
@@ -57,10 +61,7 @@ def compare_tables(label: str, old: pa.Table, new: pa.Table, measured: set[str])
                 problems.append(f"{label}.{name}: finite at other samples")
             continue
         va, vb = _bits(a), _bits(b)
-        if va.dtype == object:
-            same = a.equals(b)
-        else:
-            same = bool(np.array_equal(va, vb))
+        same = a.equals(b) if va.dtype == object else bool(np.array_equal(va, vb))
         if not same:
             where = np.flatnonzero(va != vb) if va.dtype != object else np.array([-1])
             problems.append(
@@ -69,31 +70,60 @@ def compare_tables(label: str, old: pa.Table, new: pa.Table, measured: set[str])
     return problems
 
 
+def compare_run_dirs(old_dir: Path, new_dir: Path) -> tuple[list[str], int]:
+    """Every difference between two run folders, table by table (one table in memory at a time).
+
+    Returns
+    -------
+    problems : list of str
+        Empty when every value matches.
+    columns : int
+        Columns compared.
+    """
+    problems: list[str] = []
+    ids = [sorted(p.stem for p in (d / "schemes").glob("*.parquet")) for d in (old_dir, new_dir)]
+    if ids[0] != ids[1]:
+        problems.append(f"schemes differ: {ids[0]} vs {ids[1]}")
+    keys = ["session", "models", *(f"schemes/{sid}" for sid in ids[0] if sid in ids[1])]
+    columns = 0
+    for key in keys:
+        old = read_stored_run(old_dir, [key])[key]
+        new = read_stored_run(new_dir, [key])[key]
+        columns += old.num_columns
+        measured = MEASURED if key.startswith("schemes/") else set()
+        problems += compare_tables(key, old, new, measured)
+        meta = [
+            {k: (b"(measured)" if k in MEASURED_METADATA else v) for k, v in m.items()}
+            for m in (old.schema.metadata or {}, new.schema.metadata or {})
+        ]
+        if meta[0] != meta[1]:
+            problems.append(f"{key}: schema metadata differs")
+        del old, new
+    turns = [d / "turns.parquet" for d in (old_dir, new_dir)]
+    if all(p.exists() for p in turns):
+        problems += compare_tables(
+            "turns", pq.read_table(turns[0]), pq.read_table(turns[1]), MEASURED_METRICS
+        )
+    elif any(p.exists() for p in turns):
+        problems.append("turns.parquet in only one of the folders")
+    return problems, columns
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("old", type=Path, help="run folder of the previous layout (or any)")
     ap.add_argument("new", type=Path, help="run folder to check against it")
     args = ap.parse_args()
-    old, new = load_run(args.old), load_run(args.new)
-    problems = compare_tables("session", old.session.table, new.session.table, set())
-    problems += compare_tables("models", old.models, new.models, set())
-    if list(old.schemes) != list(new.schemes):
-        problems.append(f"schemes differ: {list(old.schemes)} vs {list(new.schemes)}")
-    for sid in old.schemes:
-        if sid in new.schemes:
-            problems += compare_tables(
-                f"schemes/{sid}", old.schemes[sid], new.schemes[sid], MEASURED
-            )
-    if old.turns is not None and new.turns is not None:
-        problems += compare_tables("turns", old.turns, new.turns, MEASURED_METRICS)
-    elif (old.turns is None) != (new.turns is None):
-        problems.append("turns.parquet in only one of the folders")
+    for d in (args.old, args.new):
+        if not is_run_dir(d):
+            print(f"{d}: not a run folder")
+            return 2
+    problems, columns = compare_run_dirs(args.old, args.new)
     for line in problems:
         print(line)
-    cols = old.models.num_columns + sum(t.num_columns for t in old.schemes.values())
     print(
-        f"{args.old} vs {args.new}: {cols} model and scheme columns, "
-        f"{old.models.num_rows} rows: " + ("identical" if not problems else "DIFFERENT")
+        f"{args.old} vs {args.new}: {columns} columns compared: "
+        + ("identical" if not problems else "DIFFERENT")
     )
     return 0 if not problems else 1
 

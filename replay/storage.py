@@ -234,9 +234,7 @@ def _scheme_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
     filters = (config or {}).get("filters") or {}
     if filters.get("tau_hp") is not None and filters.get("discretization"):
         hp = {"tau_hp": filters["tau_hp"], "method": filters["discretization"]}
-        out.append(
-            _Candidate("y_perceived", "tactile_highpass", ["session:t", "self:y_total"], hp)
-        )
+        out.append(_Candidate("y_perceived", "tactile_highpass", ["session:t", "self:y_total"], hp))
     return out
 
 
@@ -312,9 +310,7 @@ def encode_run(
     for key, table in full.items():
         if key == "session":
             continue
-        candidates = (
-            _model_candidates(config) if key == "models" else _scheme_candidates(config)
-        )
+        candidates = _model_candidates(config) if key == "models" else _scheme_candidates(config)
         derived: list[dict[str, Any]] = []
         names = table.column_names
         for cand in candidates:
@@ -407,6 +403,7 @@ def read_stored_run(
     stored: dict[str, pa.Table] = {}
     rebuilt: dict[str, pa.Table] = {}
     building: set[str] = set()
+    arrays: dict[tuple[str, str], np.ndarray] = {}
 
     def path_of(key: str) -> Path:
         return run_dir / f"{key}.parquet"
@@ -432,12 +429,14 @@ def read_stored_run(
 
         def resolve(ref: str) -> np.ndarray:
             where, _, name = ref.partition(":")
-            if where == "self":
-                if name in have:
-                    return have[name]
-                values = _float64(tab, name)
-            else:
-                values = _float64(table(where), name)
+            source = key if where == "self" else where
+            if where == "self" and name in have:
+                return have[name]
+            if (source, name) in arrays:  # e.g. session t: one concatenation for all tables
+                return arrays[(source, name)]
+            values = _float64(tab if where == "self" else table(where), name)
+            if values is not None:
+                arrays[(source, name)] = values
             if values is None:
                 raise InputError(
                     f"{path_of(key)}: a derived column needs {ref}, which the run folder lacks"
