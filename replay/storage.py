@@ -156,6 +156,15 @@ def _haptic_filtered(resolve: Resolve, inputs: list[str], params: Mapping[str, A
     )
 
 
+def _trunk_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    from schemes.models.trunk import contact_pressure
+
+    d, v = (resolve(ref) for ref in inputs)
+    return np.asarray(
+        contact_pressure(d, v, _trunk(params["trunk"]), str(params["variant"])), dtype=np.float64
+    )
+
+
 def _vestibular(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     from schemes.models.filters import specific_force_y, vestibular_filter
 
@@ -172,6 +181,7 @@ RECIPES: dict[str, Callable[[Resolve, list[str], Mapping[str, Any]], np.ndarray]
     "haptic_pressure": _haptic_pressure,
     "haptic_pressure_filtered": _haptic_filtered,
     "vestibular_filter": _vestibular,
+    "trunk_pressure": _trunk_pressure,
 }
 """Recipe name -> ``f(resolve, inputs, params)`` giving the column's float64 values."""
 
@@ -195,6 +205,14 @@ def _model_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
     for w in WORLDS:
         ay, roll = f"session:{w}_ay", f"session:{w}_roll"
         if trunk:
+            out.append(
+                _Candidate(
+                    f"{w}_p_lat",
+                    "trunk_pressure",
+                    [f"self:{w}_d", f"self:{w}_v"],
+                    {"trunk": trunk, "variant": "extended"},
+                )
+            )
             out.append(_Candidate(f"{w}_p_star", "haptic_pressure", [ay, roll], {"trunk": trunk}))
             if haptic:
                 out.append(
@@ -258,7 +276,7 @@ def _float64(table: pa.Table, name: str) -> np.ndarray | None:
 
 
 def _crc(values: np.ndarray) -> int:
-    return zlib.crc32(memoryview(np.ascontiguousarray(values)).cast("B"))
+    return zlib.crc32(np.ascontiguousarray(values).view(np.uint8).data)
 
 
 @dataclass
@@ -425,13 +443,14 @@ def read_stored_run(
         building.add(key)
         tab = raw(key)
         entries = derived_entries(tab)
+        by_name = {str(e.get("column")): e for e in entries}
         have: dict[str, np.ndarray] = {}
 
         def resolve(ref: str) -> np.ndarray:
             where, _, name = ref.partition(":")
             source = key if where == "self" else where
-            if where == "self" and name in have:
-                return have[name]
+            if where == "self" and name in by_name:
+                return have[name] if name in have else build(by_name[name])
             if (source, name) in arrays:  # e.g. session t: one concatenation for all tables
                 return arrays[(source, name)]
             values = _float64(tab if where == "self" else table(where), name)
@@ -443,16 +462,27 @@ def read_stored_run(
                 )
             return values
 
-        for entry in entries:
+        def build(entry: dict[str, Any]) -> np.ndarray:
             recipe = RECIPES.get(entry.get("recipe", ""))
-            name = entry.get("column", "?")
+            name = str(entry.get("column", "?"))
             if recipe is None:
                 raise InputError(
                     f"{path_of(key)}: column {name!r} is stored as recipe "
                     f"{entry.get('recipe')!r}, unknown to this asreplay (written by {writer}); "
                     "read it with that version or re-run the session"
                 )
-            values = np.asarray(recipe(resolve, entry["inputs"], entry["params"]), np.float64)
+            if name in pending:
+                raise InputError(f"{path_of(key)}: derived column {name!r} refers to itself")
+            pending.add(name)
+            try:
+                values = np.asarray(recipe(resolve, entry["inputs"], entry["params"]), np.float64)
+            except InputError:
+                raise
+            except (KeyError, TypeError, ValueError) as exc:
+                raise InputError(
+                    f"{path_of(key)}: cannot rebuild column {name!r} ({entry.get('recipe')}, "
+                    f"written by {writer}): {exc}"
+                ) from exc
             if _crc(values) != int(entry["crc32"]):
                 raise InputError(
                     f"{path_of(key)}: column {name!r} ({entry['recipe']} of "
@@ -461,6 +491,12 @@ def read_stored_run(
                     "version or re-run the session"
                 )
             have[name] = values
+            return values
+
+        pending: set[str] = set()
+        for entry in entries:
+            if str(entry.get("column")) not in have:
+                build(entry)
         out = tab
         for entry in sorted(entries, key=lambda e: int(e["index"])):
             name = entry["column"]
