@@ -497,12 +497,19 @@ def read_stored_run(
         for entry in entries:
             if str(entry.get("column")) not in have:
                 build(entry)
-        out = tab
-        for entry in sorted(entries, key=lambda e: int(e["index"])):
-            name = entry["column"]
-            out = out.add_column(int(entry["index"]), pa.field(name, pa.float64()), [have[name]])
+        # every column back at its place (a table may have had nothing but derived columns)
+        slots: dict[int, tuple[pa.Field, Any]] = {
+            int(e["index"]): (pa.field(str(e["column"]), pa.float64()), pa.array(have[e["column"]]))
+            for e in entries
+        }
+        stored_cols = iter(zip(tab.schema, tab.columns, strict=True))
+        fields, columns = [], []
+        for i in range(tab.num_columns + len(entries)):
+            field, column = slots[i] if i in slots else next(stored_cols)
+            fields.append(field)
+            columns.append(column)
         meta = {k: v for k, v in (tab.schema.metadata or {}).items() if k != DERIVED_KEY}
-        out = out.replace_schema_metadata(meta or None)
+        out = pa.Table.from_arrays(columns, schema=pa.schema(fields, metadata=meta or None))
         building.discard(key)
         rebuilt[key] = out
         return out

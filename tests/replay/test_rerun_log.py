@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.parquet as pq
 import pytest
 from rerun.chunk import RrdReader
 
@@ -23,7 +22,7 @@ from replay import rerun_log
 from replay.errors import ConfigError, InputError, OutputError
 from replay.palette import REFERENCE_COLOR, SCHEME_COLORS, WORLD_COLORS
 from replay.rerun_log import BLADDERS, build_blueprint, minmax_indices, write_recording
-from replay.results import RunResults
+from replay.results import RunResults, load_run
 
 SCHEME_IDS = (
     "actual",
@@ -283,11 +282,9 @@ def test_entities_and_timelines(small_rrd) -> None:
 
 def test_rows_and_values_equal_the_parquet_results(small_rrd) -> None:
     _info, rrd, run_dir, _ = small_rrd
-    session = pq.read_table(run_dir / "session.parquet")
-    models = pq.read_table(run_dir / "models.parquet")
-    mpc = pq.read_table(run_dir / "schemes" / "model_mpc.parquet")
-    ff = pq.read_table(run_dir / "schemes" / "model_feedforward.parquet")
-    actual = pq.read_table(run_dir / "schemes" / "actual.parquet")
+    back = load_run(run_dir)  # whatever the layout stores, the values read back
+    session, models = back.session.table, back.models
+    mpc, ff, actual = (back.schemes[s] for s in ("model_mpc", "model_feedforward", "actual"))
     t = session.column("t").to_numpy()
     n = t.size
     dist_mm = np.round(session.column("chassis_distance").to_numpy() * 1e3).astype(np.int64)

@@ -8,7 +8,6 @@ import time
 import urllib.request
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
 from test_rerun_log import RTOL_UNITS, fabricate_run, flat, read_rrd
 
@@ -96,7 +95,7 @@ def test_recording_of_a_real_pipeline_run(tmp_path) -> None:
     rrd = read_rrd(path)
     t = session.t
     for sid in results.schemes:
-        table = pq.read_table(run_dir / "schemes" / f"{sid}.parquet")
+        table = results.schemes[sid]  # the values before the run folder stored them
         y = table.column("y_perceived").to_numpy()
         got = rrd[f"/schemes/{sid}/y_perceived"]
         finite = np.isfinite(y)
@@ -104,7 +103,7 @@ def test_recording_of_a_real_pipeline_run(tmp_path) -> None:
         np.testing.assert_array_equal(got["time"], np.round(t[finite] * 1e9).astype(np.int64))
         for n, (col, *_rest) in rerun_log.BLADDERS.items():
             assert (f"/schemes/{sid}/pc/{n}" in rrd) == (col in table.column_names)
-    models = pq.read_table(run_dir / "models.parquet")
+    models = results.models
     ref = rrd["/world/chassis/p_lat_perceived"]
     np.testing.assert_allclose(
         flat(ref["Scalars:scalars"]),
