@@ -41,8 +41,10 @@ later layout is refused with the version that wrote it.
 from __future__ import annotations
 
 import json
+import os
 import zlib
 from collections.abc import Callable, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -323,11 +325,11 @@ def encode_run(
 
         return resolve
 
-    out: dict[str, pa.Table] = {"session": session}
-    earlier: list[str] = []
-    for key, table in full.items():
-        if key == "session":
-            continue
+    order = [key for key in full if key != "session"]
+
+    def encode_one(position: int) -> pa.Table:
+        key = order[position]
+        table = full[key]
         candidates = _model_candidates(config) if key == "models" else _scheme_candidates(config)
         derived: list[dict[str, Any]] = []
         names = table.column_names
@@ -350,6 +352,8 @@ def encode_run(
                     }
                 )
         if key.startswith("schemes/"):
+            # a column equal to an earlier scheme's (never a later one's: no loops)
+            earlier = [k for k in order[:position] if k.startswith("schemes/")]
             taken = {d["column"] for d in derived}
             for name in names:
                 actual = _float64(table, name)
@@ -368,11 +372,15 @@ def encode_run(
                             }
                         )
                         break
-            earlier.append(key)
         for d in derived:
             d["index"] = names.index(d["column"])
         derived.sort(key=lambda d: d["index"])
-        out[key] = _with_derived(table, derived)
+        return _with_derived(table, derived)
+
+    # the recipes are NumPy and numba (nogil) work on separate tables: both cores
+    with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+        encoded = list(pool.map(encode_one, range(len(order))))
+    out: dict[str, pa.Table] = {"session": session, **dict(zip(order, encoded, strict=True))}
     return StoredRun(tables=out)
 
 

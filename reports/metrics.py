@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -356,8 +358,8 @@ def turn_metrics(
 
     names = list(_TURN_KEYS) + list(COLUMNS)
     rows: dict[str, list[Any]] = {name: [] for name in names}
-    turn_rows = turns.to_pylist()
-    for turn in turn_rows:
+    windows = []
+    for turn in turns.to_pylist():
         i0 = int(np.searchsorted(t, turn["t_entry"] - 1e-9 * dt, side="left"))
         i1 = int(np.searchsorted(t, turn["t_exit"] + 1e-9 * dt, side="right"))
         if i1 - i0 < 1:
@@ -366,8 +368,11 @@ def turn_metrics(
         loaded_left = (
             bool(chassis[apex] > 0) if chassis[apex] != 0 else turn["direction"] == "right"
         )
-        for scheme_id, src in sources:
-            m = _window_metrics(
+        windows.append((turn, i0, i1, loaded_left))
+
+    def source_metrics(src: dict[str, np.ndarray | None]) -> list[dict[str, Any]]:
+        return [
+            _window_metrics(
                 t=t,
                 i0=i0,
                 i1=i1,
@@ -385,10 +390,19 @@ def turn_metrics(
                 ceiling=ceiling,
                 config=config,
             )
+            for _turn, i0, i1, loaded_left in windows
+        ]
+
+    # the sources are independent and the correlations release the GIL: both cores, and the
+    # same numbers as one after the other
+    with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+        per_source = list(pool.map(source_metrics, [src for _sid, src in sources]))
+    for k, (turn, *_window) in enumerate(windows):
+        for (scheme_id, _src), metrics in zip(sources, per_source, strict=True):
             for key in _TURN_KEYS:
                 rows[key].append(turn.get(key))
             rows["scheme"].append(scheme_id)
-            for key, value in m.items():
+            for key, value in metrics[k].items():
                 rows[key].append(value)
     return pa.table(rows, schema=metrics_schema())
 
