@@ -129,11 +129,11 @@ class Code:
         return _child(self.cmd(*args), self.root, self.env())
 
 
-def _extract(ref: str, dest: Path) -> Path:
-    """The tree of git ``ref`` in ``dest`` (no worktree registered in the repository)."""
+def _extract(ref: str, dest: Path, repo: Path = ROOT) -> Path:
+    """The tree of git ``ref`` of ``repo`` in ``dest`` (no worktree registered in the repository)."""
     dest.mkdir(parents=True)
     archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", "--format=tar", ref],
+        ["git", "-C", str(repo), "archive", "--format=tar", ref],
         check=True,
         capture_output=True,
     ).stdout
@@ -222,6 +222,7 @@ def main() -> int:
     ap.add_argument("--minutes", type=float, default=60.0, help="session length [min]")
     ap.add_argument("--source", choices=("memory", "synth"), default="memory")
     ap.add_argument("--baseline", default=BASELINE, help="git ref to measure beside (none: skip)")
+    ap.add_argument("--repo", type=Path, default=ROOT, help="git repository of --baseline")
     ap.add_argument("--no-profile", action="store_true", help="skip the profiled third run")
     ap.add_argument("--no-write", action="store_true", help="do not update benchmarks/run.md")
     args = ap.parse_args()
@@ -237,7 +238,10 @@ def main() -> int:
         codes = [current]
         if args.baseline.lower() != "none":
             codes.insert(
-                0, Code(f"baseline {args.baseline}", _extract(args.baseline, tmpd / "base"))
+                0,
+                Code(
+                    f"baseline {args.baseline}", _extract(args.baseline, tmpd / "base", args.repo)
+                ),
             )
         t0 = time.perf_counter()
         if args.source == "synth":
