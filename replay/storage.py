@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import zlib
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -428,8 +429,12 @@ def read_stored_run(
     """
     stored: dict[str, pa.Table] = {}
     rebuilt: dict[str, pa.Table] = {}
-    building: set[str] = set()
     arrays: dict[tuple[str, str], np.ndarray] = {}
+    # tables are rebuilt on two threads; a table's lock is held while it is built, and a
+    # table only waits for the tables its recipes read (session <- models <- earlier schemes)
+    guard = threading.Lock()
+    locks: dict[str, threading.Lock] = {}
+    chain = threading.local()  # the tables this thread is building: a loop is an error
 
     def path_of(key: str) -> Path:
         return run_dir / f"{key}.parquet"
@@ -446,9 +451,21 @@ def read_stored_run(
     def table(key: str) -> pa.Table:
         if key in rebuilt:
             return rebuilt[key]
+        building: list[str] = chain.__dict__.setdefault("keys", [])
         if key in building:
             raise InputError(f"{path_of(key)}: its derived columns refer to each other in a loop")
-        building.add(key)
+        with guard:
+            lock = locks.setdefault(key, threading.Lock())
+        building.append(key)
+        try:
+            with lock:
+                if key not in rebuilt:
+                    rebuilt[key] = build_table(key)
+        finally:
+            building.remove(key)
+        return rebuilt[key]
+
+    def build_table(key: str) -> pa.Table:
         tab = raw(key)
         entries = derived_entries(tab)
         by_name = {str(e.get("column")): e for e in entries}
@@ -517,9 +534,8 @@ def read_stored_run(
             fields.append(field)
             columns.append(column)
         meta = {k: v for k, v in (tab.schema.metadata or {}).items() if k != DERIVED_KEY}
-        out = pa.Table.from_arrays(columns, schema=pa.schema(fields, metadata=meta or None))
-        building.discard(key)
-        rebuilt[key] = out
-        return out
+        return pa.Table.from_arrays(columns, schema=pa.schema(fields, metadata=meta or None))
 
-    return {key: table(key) for key in keys}
+    with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+        done = list(pool.map(table, keys))
+    return dict(zip(keys, done, strict=True))
