@@ -4,8 +4,8 @@ Made to check the run-folder layout 2 (``replay.storage``) against folders the p
 wrote for the same input: every table the run holds (session, models, each scheme, turns) must
 have the same columns in the same order with bit-identical values. The MPC's measured solve
 times (``solve_time_s``, and the turn metrics computed from them) differ run to run and are
-compared by where they are finite only. Schema metadata (the MPC's solve statistics
-aside, which are measured) must match too.
+compared by where they are finite only. Schema metadata must match too (the MPC's
+measured solve statistics and the session file's path aside).
 
 Usage::
 
@@ -17,6 +17,7 @@ Exit code 0 when every value matches, 1 otherwise (each difference is printed).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -70,6 +71,17 @@ def compare_tables(label: str, old: pa.Table, new: pa.Table, measured: set[str])
     return problems
 
 
+def _comparable(key: bytes, value: bytes) -> object:
+    """A schema-metadata value as compared: measured values and the input's path left out."""
+    if key in MEASURED_METADATA:
+        return "(measured)"
+    if key == b"asreplay":  # the session's metadata: the same input may sit at another path
+        meta = json.loads(value)
+        meta.pop("source", None)
+        return meta
+    return value
+
+
 def compare_run_dirs(old_dir: Path, new_dir: Path) -> tuple[list[str], int]:
     """Every difference between two run folders, table by table (one table in memory at a time).
 
@@ -93,7 +105,7 @@ def compare_run_dirs(old_dir: Path, new_dir: Path) -> tuple[list[str], int]:
         measured = MEASURED if key.startswith("schemes/") else set()
         problems += compare_tables(key, old, new, measured)
         meta = [
-            {k: (b"(measured)" if k in MEASURED_METADATA else v) for k, v in m.items()}
+            {k: _comparable(k, v) for k, v in m.items()}
             for m in (old.schema.metadata or {}, new.schema.metadata or {})
         ]
         if meta[0] != meta[1]:
