@@ -155,13 +155,20 @@ def _files_mb(path: Path) -> dict[str, float]:
 
 _STAGES = (
     ("import the session", ("load_session",)),
-    ("models (world_models.compute_models)", ("compute_models",)),
+    ("models (world_models.compute_models)", ("compute_models", "simulate_trunk")),
     ("turns", ("session_turns",)),
-    ("metrics (reports.metrics.turn_metrics)", ("turn_metrics",)),
-    ("write the run folder", ("write_run",)),
+    ("metrics (reports.metrics.turn_metrics)", ("turn_metrics", "source_metrics")),
+    ("write the run folder (encode + Parquet)", ("write_run", "encode_one", "write_table")),
     ("summary (pipeline.scheme_summary)", ("scheme_summary", "summary_rows")),
     ("start-up: module imports", ("_find_and_load",)),
 )
+_SCHEME_FILES = {
+    "actual.py",
+    "actual_enhanced.py",
+    "model_feedforward.py",
+    "model_mpc.py",
+    "haptic_feedforward.py",
+}
 
 
 def _frame(frame: str) -> tuple[str, str]:
@@ -170,17 +177,27 @@ def _frame(frame: str) -> tuple[str, str]:
 
 
 def _stage_of(frames: list[tuple[str, str]]) -> str:
+    """The stage of one stack (root first); worker threads' stacks start at their own task."""
     for i, (name, _) in enumerate(frames):
-        if name == "run_scheme" and i + 1 < len(frames):
-            # the scheme's own function is the next frame; its evaluation is split off
-            inner = frames[i + 1][0]
+        if name == "run_scheme":
+            # the scheme is the first frame in one of the scheme modules
+            inner = next(
+                (
+                    w.rsplit("/", 1)[-1].split(":")[0]
+                    for _n, w in frames[i + 1 :]
+                    if w.rsplit("/", 1)[-1].split(":")[0] in _SCHEME_FILES
+                ),
+                "?",
+            )
+            label = f"scheme module {inner.removesuffix('.py')}"
             if any(n == "finish_scheme" for n, _ in frames[i + 1 :]):
-                return f"scheme {inner}: common-ground evaluation"
-            return f"scheme {inner}"
+                return f"{label}: common-ground evaluation"
+            return label
+        short = name.rsplit(".", 1)[-1]  # py-spy names nested functions outer.<locals>.inner
         for label, names in _STAGES:
-            if name in names:
+            if name in names or short in names:
                 return label
-    return "other"
+    return "other (interpreter, CLI, waiting threads)"
 
 
 def profile_summary(

@@ -27,7 +27,7 @@ Layout 2 (this version) stores every value of layout 1 bit for bit, but not twic
   layout 1); the parameters a recipe needs travel with it, and a CRC-32 of the dropped values
   is kept so that a reader whose code rebuilds anything else refuses the folder (naming the
   column and the asreplay version that wrote it) instead of showing other numbers;
-- **Parquet settings for float64 signals**: ``BYTE_STREAM_SPLIT`` encoding with zstd for
+- **Parquet settings for float64 signals**: ``BYTE_STREAM_SPLIT`` encoding with zstd (level 1) for
   floating-point columns (the exponent and high mantissa bytes compress, the noisy low ones do
   not drag them down), dictionary encoding only for text columns (numbers rarely repeat),
   row groups of 2^20 rows (one page index per ~17 min at 1 kHz; readers read whole columns).
@@ -90,6 +90,8 @@ def write_table(table: pa.Table, path: Path) -> None:
         table,
         path,
         compression="zstd",
+        # level 1: 0.5 % larger than the default 3 on these signals, 15 % faster to write
+        compression_level=1,
         use_dictionary=texts if texts else False,
         column_encoding=dict.fromkeys(floats, "BYTE_STREAM_SPLIT") if floats else None,
         write_statistics=True,
