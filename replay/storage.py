@@ -138,10 +138,45 @@ def _tactile(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> 
     from schemes.models.filters import tactile_highpass
 
     t, p = (resolve(ref) for ref in inputs)
+    step = getattr(resolve, "step", None)
     return np.asarray(
-        tactile_highpass(t, p, float(params["tau_hp"]), method=str(params["method"])),
+        tactile_highpass(
+            t,
+            p,
+            float(params["tau_hp"]),
+            method=str(params["method"]),
+            step=step(inputs[0]) if step is not None else None,
+        ),
         dtype=np.float64,
     )
+
+
+class _Steps:
+    """Sample times of the time bases one encode or read uses, each checked once.
+
+    Keyed by reference (``session:t``); the arrays stay referenced by the caller's cache for
+    the whole call, so a reference always names the same array.
+    """
+
+    def __init__(
+        self, resolve: Callable[[str], np.ndarray], shared: dict[str, float], lock: threading.Lock
+    ) -> None:
+        self._resolve = resolve
+        self._steps = shared  # one per encode or read, shared by its tables
+        self._lock = lock
+
+    def __call__(self, ref: str) -> np.ndarray:
+        return self._resolve(ref)
+
+    def step(self, ref: str) -> float:
+        from schemes.models._validate import check_time, uniform_step
+
+        if ref.startswith("self:"):  # another table's "self" is another array: not cached
+            return uniform_step(check_time(self._resolve(ref), ref), ref)
+        with self._lock:
+            if ref not in self._steps:
+                self._steps[ref] = uniform_step(check_time(self._resolve(ref), ref), ref)
+            return self._steps[ref]
 
 
 def _haptic_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
@@ -317,6 +352,9 @@ def encode_run(
     full: dict[str, pa.Table] = {"session": session, "models": models}
     full.update({f"schemes/{sid}": tab for sid, tab in schemes.items()})
 
+    steps: dict[str, float] = {}
+    steps_lock = threading.Lock()
+
     def resolver(own: str) -> Resolve:
         def resolve(ref: str) -> np.ndarray:
             where, _, name = ref.partition(":")
@@ -326,7 +364,7 @@ def encode_run(
                 raise KeyError(ref)
             return values
 
-        return resolve
+        return _Steps(resolve, steps, steps_lock)
 
     order = [key for key in full if key != "session"]
 
@@ -437,6 +475,8 @@ def read_stored_run(
     guard = threading.Lock()
     locks: dict[str, threading.Lock] = {}
     chain = threading.local()  # the tables this thread is building: a loop is an error
+    steps: dict[str, float] = {}
+    steps_lock = threading.Lock()
 
     def path_of(key: str) -> Path:
         return run_dir / f"{key}.parquet"
@@ -502,7 +542,8 @@ def read_stored_run(
                 raise InputError(f"{path_of(key)}: derived column {name!r} refers to itself")
             pending.add(name)
             try:
-                values = np.asarray(recipe(resolve, entry["inputs"], entry["params"]), np.float64)
+                context = _Steps(resolve, steps, steps_lock)
+                values = np.asarray(recipe(context, entry["inputs"], entry["params"]), np.float64)
             except InputError:
                 raise
             except (KeyError, TypeError, ValueError) as exc:

@@ -25,6 +25,7 @@ import numpy as np
 import pyarrow as pa
 
 from replay.errors import ModelInputError
+from schemes.models._validate import check_time, uniform_step
 from schemes.models.bladder import bladder_inverse, contact_from_inner
 from schemes.models.filters import tactile_highpass, valve_lag
 from schemes.models.parameters import BladderParameters, FilterParameters
@@ -175,14 +176,17 @@ def evaluate(
                 f"evaluate: {name} has shape {np.shape(arr)}, expected {t.shape} like t"
             )
     disc = filters.discretization
-    lag_l = valve_lag(t, np.asarray(pc_left, dtype=np.float64), filters.tau_lp, method=disc)
-    lag_r = valve_lag(t, np.asarray(pc_right, dtype=np.float64), filters.tau_lp, method=disc)
+    step = uniform_step(check_time(t))  # one clock for the three filters: checked once
+    pc_l = np.asarray(pc_left, dtype=np.float64)
+    pc_r = np.asarray(pc_right, dtype=np.float64)
+    lag_l = valve_lag(t, pc_l, filters.tau_lp, method=disc, step=step)
+    lag_r = valve_lag(t, pc_r, filters.tau_lp, method=disc, step=step)
     eps_l, eps_r = compenetration(cueing_d)
     p0_l = np.asarray(contact_from_inner(lag_l, eps_l, bladder), dtype=np.float64)
     p0_r = np.asarray(contact_from_inner(lag_r, eps_r, bladder), dtype=np.float64)
     p0_delivered = p0_l - p0_r
     y_total = np.asarray(cueing_p_lat, dtype=np.float64) + p0_delivered
-    y_perceived = tactile_highpass(t, y_total, filters.tau_hp, method=disc)
+    y_perceived = tactile_highpass(t, y_total, filters.tau_hp, method=disc, step=step)
     return {
         "p0_delivered": p0_delivered,
         "y_total": y_total,

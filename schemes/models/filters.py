@@ -161,6 +161,7 @@ def lti_filter(
     method: str = "foh",
     initial: str = "rest",
     name: str = "u",
+    step: float | None = None,
 ) -> FloatArray:
     """Filter a uniformly sampled signal through ``num(s)/den(s)``, discretized exactly.
 
@@ -180,16 +181,19 @@ def lti_filter(
         of ``u[0]`` (the input held before ``t[0]``; needs a non-integrating filter).
     name : str
         Argument name used in error messages.
+    step : float, optional
+        The sample time [s] of ``t`` as :func:`uniform_step` gave it for this very ``t``: the
+        caller filtering many signals on one clock checks it once (``t`` is not checked again).
 
     Returns
     -------
     numpy.ndarray
         Output samples at ``t``.
     """
-    tt = check_time(t)
+    tt = check_time(t) if step is None else np.asarray(t, dtype=np.float64)
     uu = as_float_array(name, u)
     check_same_length("t", tt.size, **{name: uu})
-    dt = uniform_step(tt)
+    dt = uniform_step(tt) if step is None else float(step)
     if initial not in ("rest", "steady"):
         raise ConfigError(f"initial = {initial!r} is not one of 'rest', 'steady'")
     f = discretize(num, den, dt, method)
@@ -274,7 +278,13 @@ def _tau(name: str, tau: float) -> float:
 
 
 def tactile_highpass(
-    t: Any, p: Any, tau_hp: float = 20.99, *, method: str = "foh", initial: str = "rest"
+    t: Any,
+    p: Any,
+    tau_hp: float = 20.99,
+    *,
+    method: str = "foh",
+    initial: str = "rest",
+    step: float | None = None,
 ) -> FloatArray:
     """Perceived pressure under tactile adaptation, ``W_hp(s) = tau_hp s / (1 + tau_hp s)`` (3.17).
 
@@ -286,7 +296,7 @@ def tactile_highpass(
         Pressure [Pa].
     tau_hp : float
         Adaptation time constant [s].
-    method, initial : str
+    method, initial, step
         See :func:`lti_filter`.
 
     Returns
@@ -295,11 +305,19 @@ def tactile_highpass(
         Perceived pressure [Pa].
     """
     tau = _tau("tau_hp", tau_hp)
-    return lti_filter(t, p, (tau, 0.0), (tau, 1.0), method=method, initial=initial, name="p")
+    return lti_filter(
+        t, p, (tau, 0.0), (tau, 1.0), method=method, initial=initial, name="p", step=step
+    )
 
 
 def valve_lag(
-    t: Any, p: Any, tau_lp: float = 0.1, *, method: str = "foh", initial: str = "rest"
+    t: Any,
+    p: Any,
+    tau_lp: float = 0.1,
+    *,
+    method: str = "foh",
+    initial: str = "rest",
+    step: float | None = None,
 ) -> FloatArray:
     """Valve / actuator first-order lag ``W_lp(s) = 1 / (1 + tau_lp s)`` (3.19).
 
@@ -311,7 +329,7 @@ def valve_lag(
         Commanded pressure [Pa].
     tau_lp : float
         Lag time constant [s].
-    method, initial : str
+    method, initial, step
         See :func:`lti_filter`.
 
     Returns
@@ -320,4 +338,4 @@ def valve_lag(
         Delivered pressure [Pa].
     """
     tau = _tau("tau_lp", tau_lp)
-    return lti_filter(t, p, (1.0,), (tau, 1.0), method=method, initial=initial, name="p")
+    return lti_filter(t, p, (1.0,), (tau, 1.0), method=method, initial=initial, name="p", step=step)
