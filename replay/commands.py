@@ -7,7 +7,7 @@ Each function takes paths and typed objects, reports through a :class:`replay.pr
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -80,8 +80,12 @@ def results_for(
     schemes: Sequence[str] | None = None,
     mapping: str | None = None,
     ui: Any = None,
+    columns: Mapping[str, Sequence[str]] | None = None,
 ) -> RunResults:
-    """The results of ``source``: a run folder is read back; a session log is run (or reused)."""
+    """The results of ``source``: a run folder is read back; a session log is run (or reused).
+
+    ``columns`` (see :func:`replay.results.load_run`) limits what is read of a run folder.
+    """
     from replay.pipeline import ensure_results
 
     source = Path(source)
@@ -91,7 +95,7 @@ def results_for(
                 f"{source} is a run folder: --config/--schemes apply to a session log, "
                 "not to finished results"
             )
-        return load_run(source)
+        return load_run(source, columns)
     if not source.exists():
         raise InputError(f"{source}: no such file or run folder")
     if source.is_dir():
@@ -189,10 +193,10 @@ def session_report(
     source: Path, output: Path, *, config: RunConfig | None = None, ui: Any = None
 ) -> Path:
     """``asreplay report``: the HTML report of a run folder or a session log."""
-    from reports.html import write_session_report
+    from reports.html import REPORT_COLUMNS, write_session_report
 
     refuse_overwriting_inputs(output, [source], "--output")
-    results = results_for(source, config=config, ui=ui)
+    results = results_for(source, config=config, ui=ui, columns=REPORT_COLUMNS)
     refuse_overwriting_inputs(output, _inputs_of(results), "--output")
     with ensure(ui).stage("write HTML report", total=1) as bar:
         path = write_session_report(results, output)
@@ -208,7 +212,7 @@ def compare_report(
     ``configs`` is empty (every source as it is), one file (applied to every session log), or
     one per source (e.g. the same session under two configurations).
     """
-    from reports.html import write_compare_report
+    from reports.html import REPORT_COLUMNS, write_compare_report
 
     if len(sources) < 2:
         raise ConfigError("compare needs at least two sources (run folders or session logs)")
@@ -226,7 +230,7 @@ def compare_report(
     runs, labels = [], []
     for source, cfg_path in zip(sources, paths, strict=True):
         cfg = load_config(cfg_path) if cfg_path is not None else None
-        runs.append(results_for(Path(source), config=cfg, ui=ui))
+        runs.append(results_for(Path(source), config=cfg, ui=ui, columns=REPORT_COLUMNS))
         name = Path(source).name.removesuffix(".asreplay")
         labels.append(f"{name} [{cfg_path.name}]" if cfg_path is not None else name)
     if len(set(labels)) < len(labels):

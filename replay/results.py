@@ -28,8 +28,8 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -144,9 +144,17 @@ def write_run(results: RunResults, out_dir: Path) -> Path:
             if results.turns is not None:
                 files.append((tmp / "turns.parquet", results.turns))
             # Parquet encoding releases the GIL: the files are written side by side
-            with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
-                for fut in [pool.submit(write_table, table, path) for path, table in files]:
+            pool = ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1))
+            try:
+                futures = [pool.submit(write_table, table, path) for path, table in files]
+                wait(futures, return_when=FIRST_EXCEPTION)
+                for fut in futures:
+                    if fut.done():
+                        fut.result()  # the first error (or Ctrl-C in a writer) surfaces here
+                for fut in futures:
                     fut.result()
+            finally:  # on Ctrl-C or an error, files not yet started are not written at all
+                pool.shutdown(wait=True, cancel_futures=True)
             (tmp / RUN_JSON).write_text(
                 json.dumps(
                     _strict_json(info),
@@ -173,7 +181,9 @@ def run_layout(info: dict[str, Any], run_dir: Path) -> int:
     """The layout of a run folder from its run.json; InputError when this version cannot read it."""
     layout = info.get("layout", 1)
     if not isinstance(layout, int) or isinstance(layout, bool) or layout < 1:
-        raise InputError(f"{run_dir / RUN_JSON}: 'layout' must be a positive integer, got {layout!r}")
+        raise InputError(
+            f"{run_dir / RUN_JSON}: 'layout' must be a positive integer, got {layout!r}"
+        )
     if layout > LAYOUT_VERSION:
         writer = info.get("versions", {}).get("asreplay", "a newer version")
         raise InputError(
@@ -183,8 +193,17 @@ def run_layout(info: dict[str, Any], run_dir: Path) -> int:
     return layout
 
 
-def load_run(run_dir: Path) -> RunResults:
-    """Read a run folder back (layout 1, or layout 2 with its derived columns rebuilt)."""
+def load_run(run_dir: Path, columns: Mapping[str, Sequence[str]] | None = None) -> RunResults:
+    """Read a run folder back (layout 1, or layout 2 with its derived columns rebuilt).
+
+    Parameters
+    ----------
+    run_dir : Path
+    columns : mapping, optional
+        ``{"models": [...], "schemes": [...]}``: the only columns of the models and scheme
+        tables a reader uses (``t`` is always kept); the others are neither read nor rebuilt.
+        The session is always read whole. Default: everything.
+    """
     run_dir = Path(run_dir)
     if not is_run_dir(run_dir):
         raise InputError(
@@ -200,7 +219,15 @@ def load_run(run_dir: Path) -> RunResults:
     writer = f"asreplay {info.get('versions', {}).get('asreplay', '(unknown version)')}"
     scheme_ids = [p.stem for p in sorted((run_dir / "schemes").glob("*.parquet"))]
     keys = ["session", "models", *(f"schemes/{sid}" for sid in scheme_ids)]
-    tables = read_stored_run(run_dir, keys, writer)
+    wanted: dict[str, list[str] | None] | None = None
+    if columns is not None:
+        models_cols = columns.get("models")
+        scheme_cols = columns.get("schemes")
+        wanted = {"session": None}
+        wanted["models"] = None if models_cols is None else ["t", *models_cols]
+        for sid in scheme_ids:
+            wanted[f"schemes/{sid}"] = None if scheme_cols is None else ["t", *scheme_cols]
+    tables = read_stored_run(run_dir, keys, writer, wanted)
     session = Session.from_table(tables["session"], str(run_dir))
     schemes = {sid: tables[f"schemes/{sid}"] for sid in scheme_ids}
     turns_path = run_dir / "turns.parquet"

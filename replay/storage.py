@@ -44,7 +44,7 @@ import json
 import os
 import threading
 import zlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -434,14 +434,26 @@ def _with_derived(table: pa.Table, derived: list[dict[str, Any]]) -> pa.Table:
 
 def derived_entries(table: pa.Table) -> list[dict[str, Any]]:
     """The ``asreplay.derived`` entries of a stored table (empty for layout 1)."""
-    raw = (table.schema.metadata or {}).get(DERIVED_KEY)
-    return json.loads(raw) if raw else []
+    return derived_entries_of(table.schema)
+
+
+def derived_entries_of(schema: pa.Schema) -> list[dict[str, Any]]:
+    """The ``asreplay.derived`` entries of a stored file's schema (empty for layout 1)."""
+    raw = (schema.metadata or {}).get(DERIVED_KEY)
+    try:
+        entries = json.loads(raw) if raw else []
+    except ValueError as exc:
+        raise InputError(f"the {DERIVED_KEY.decode()} metadata is not JSON: {exc}") from exc
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise InputError(f"the {DERIVED_KEY.decode()} metadata is not a list of objects")
+    return entries
 
 
 def read_stored_run(
     run_dir: Path,
     keys: list[str],
     writer: str = "an unknown version",
+    columns: Mapping[str, Collection[str] | None] | None = None,
 ) -> dict[str, pa.Table]:
     """Read ``keys`` (file stems) of a run folder and rebuild their derived columns.
 
@@ -454,12 +466,15 @@ def read_stored_run(
         far as a recipe needs them).
     writer : str
         The asreplay version that wrote the folder (for error messages).
+    columns : mapping, optional
+        Key -> the columns a reader uses (None or absent: all). Only those, and what their
+        recipes need, are read from disk and rebuilt.
 
     Returns
     -------
     dict
         Key -> the table as :func:`encode_run` received it (columns in their order, the
-        file's own schema metadata without ``asreplay.derived``).
+        file's own schema metadata without ``asreplay.derived``), restricted to ``columns``.
 
     Raises
     ------
@@ -481,11 +496,42 @@ def read_stored_run(
     def path_of(key: str) -> Path:
         return run_dir / f"{key}.parquet"
 
+    def schema_of(key: str) -> pa.Schema:
+        path = path_of(key)
+        try:
+            return pq.read_schema(path)
+        except (OSError, pa.ArrowException) as exc:
+            raise InputError(f"{path}: cannot read it as Parquet: {exc}") from exc
+
+    # which columns of which table are needed: the wanted ones and, transitively, the inputs
+    # of the recipes that rebuild them (in their own or another table)
+    schemas: dict[str, pa.Schema] = {}
+    need: dict[str, set[str]] = {}
+    todo: list[tuple[str, set[str] | None]] = [
+        (key, None if columns is None or columns.get(key) is None else set(columns[key] or ()))
+        for key in keys
+    ]
+    while todo:
+        key, names = todo.pop()
+        if key not in schemas:
+            schemas[key] = schema_of(key)
+        schema = schemas[key]
+        entries = {str(e.get("column")): e for e in derived_entries_of(schema)}
+        every = set(schema.names) | set(entries)
+        wanted = every if names is None else names & every
+        new_names = wanted - need.setdefault(key, set())
+        need[key] |= new_names
+        for name in new_names:
+            for ref in entries.get(name, {}).get("inputs", []):
+                where, _, other = str(ref).partition(":")
+                todo.append((key if where == "self" else where, {other}))
+
     def raw(key: str) -> pa.Table:
         if key not in stored:
             path = path_of(key)
+            wanted = [n for n in schemas[key].names if n in need[key]]
             try:
-                stored[key] = pq.read_table(path)
+                stored[key] = pq.read_table(path, columns=wanted)
             except (OSError, pa.ArrowException) as exc:
                 raise InputError(f"{path}: cannot read it as Parquet: {exc}") from exc
         return stored[key]
@@ -509,7 +555,7 @@ def read_stored_run(
 
     def build_table(key: str) -> pa.Table:
         tab = raw(key)
-        entries = derived_entries(tab)
+        entries = [e for e in derived_entries_of(schemas[key]) if e.get("column") in need[key]]
         by_name = {str(e.get("column")): e for e in entries}
         have: dict[str, np.ndarray] = {}
 
@@ -565,20 +611,34 @@ def read_stored_run(
         for entry in entries:
             if str(entry.get("column")) not in have:
                 build(entry)
-        # every column back at its place (a table may have had nothing but derived columns)
-        slots: dict[int, tuple[pa.Field, Any]] = {
-            int(e["index"]): (pa.field(str(e["column"]), pa.float64()), pa.array(have[e["column"]]))
-            for e in entries
-        }
-        stored_cols = iter(zip(tab.schema, tab.columns, strict=True))
-        fields, columns = [], []
-        for i in range(tab.num_columns + len(entries)):
-            field, column = slots[i] if i in slots else next(stored_cols)
-            fields.append(field)
-            columns.append(column)
+        # every column back at its place (a table may have had nothing but derived columns);
+        # the stored ones keep their order around the derived ones' recorded positions
+        everything = derived_entries_of(schemas[key])
+        derived_at = {int(e["index"]): str(e["column"]) for e in everything}
+        stored_names = iter(schemas[key].names)
+        order = [
+            derived_at[i] if i in derived_at else next(stored_names)
+            for i in range(len(schemas[key].names) + len(everything))
+        ]
+        fields, arrays_out = [], []
+        for name in order:
+            if name not in need[key]:
+                continue
+            if name in have:
+                fields.append(pa.field(name, pa.float64()))
+                arrays_out.append(pa.chunked_array([have[name]]))
+            else:
+                fields.append(tab.schema.field(name))
+                arrays_out.append(tab.column(name))
         meta = {k: v for k, v in (tab.schema.metadata or {}).items() if k != DERIVED_KEY}
-        return pa.Table.from_arrays(columns, schema=pa.schema(fields, metadata=meta or None))
+        return pa.Table.from_arrays(arrays_out, schema=pa.schema(fields, metadata=meta or None))
 
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
         done = list(pool.map(table, keys))
-    return dict(zip(keys, done, strict=True))
+    out = {}
+    for key, tab in zip(keys, done, strict=True):
+        keep = None if columns is None else columns.get(key)
+        if keep is not None:  # recipe inputs the reader did not ask for are left out
+            tab = tab.select([n for n in tab.column_names if n in set(keep)])
+        out[key] = tab
+    return out

@@ -28,6 +28,27 @@ from replay.results import RunResults, atomic_file
 from reports.metrics import BASELINE, COLUMNS, MetricsConfig, turn_metrics
 from reports.turns import TURN_COLUMNS, TurnConfig, session_turns
 
+REPORT_COLUMNS: dict[str, tuple[str, ...]] = {
+    "models": (
+        "chassis_p_lat",
+        "chassis_p_lat_perceived",
+        "cueing_p_lat",
+        "cueing_p_lat_perceived",
+    ),
+    "schemes": (
+        "y_total",
+        "y_perceived",
+        "pc_trunk_left",
+        "pc_trunk_right",
+        # what reports.metrics reads when a run folder has no turns.parquet
+        "pc_clipped",
+        "bladder_valid",
+        "solve_time_s",
+    ),
+}
+"""The columns of the models and scheme tables the session and compare reports read (with
+``t``): ``replay.results.load_run(dir, REPORT_COLUMNS)`` reads and rebuilds nothing else."""
+
 try:
     from replay.palette import REFERENCE_COLOR, WORLD_COLORS, hex_color, scheme_color
 except ImportError:  # pragma: no cover - the palette ships with asreplay

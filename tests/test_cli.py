@@ -113,7 +113,9 @@ def test_ctrl_c_while_writing_is_exit_130_and_leaves_nothing(
     code, text = invoke("run", str(demo_mcap), "--out", str(out), "-q", "-s", "actual")
     assert code == 130, text
     assert "interrupted" in text
-    assert calls[0].name == "session.parquet" and len(calls) == 2  # written, then Ctrl-C
+    # session.parquet written, then Ctrl-C; files are written two at a time, so others may
+    # have started beside the interrupted one: nothing of them may be left either
+    assert calls[0].name == "session.parquet" and len(calls) >= 2
     assert list(tmp_path.iterdir()) == []  # neither the run folder nor its temporary
 
 

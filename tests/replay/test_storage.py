@@ -199,3 +199,17 @@ def test_a_later_layout_is_refused_with_its_version(results, tmp_path):
     info_path.write_text(json.dumps(info))
     with pytest.raises(InputError, match=r"asreplay 9\.9\.9 in run-folder layout 3"):
         load_run(tmp_path / "run")
+
+
+def test_a_reader_gets_only_the_columns_it_asks_for(results, tmp_path):
+    write_run(results, tmp_path / "run")
+    wanted = {"models": ["chassis_p_lat_perceived"], "schemes": ["y_perceived"]}
+    part = load_run(tmp_path / "run", wanted)
+    assert part.models.column_names == ["t", "chassis_p_lat_perceived"]
+    assert _bits_equal(part.models, results.models.select(part.models.column_names)) == []
+    for sid, table in results.schemes.items():
+        assert part.schemes[sid].column_names == ["t", "y_perceived"], sid
+        # y_perceived is rebuilt through y_total, itself rebuilt from p0_delivered and the
+        # models' cueing_p_lat: both read for it, neither handed out
+        assert _bits_equal(part.schemes[sid], table.select(["t", "y_perceived"])) == [], sid
+    assert _bits_equal(part.session.table, results.session.table) == []
