@@ -491,12 +491,38 @@ def main() -> int:
     return 0 if all(floors.values()) else 1
 
 
-NOTES = """`scheme.<id>` includes the common-ground evaluation of that scheme; the schemes other than
+NOTES = """## Reading the figures
+
+`scheme.<id>` includes the common-ground evaluation of that scheme; the schemes other than
 the MPC run on two threads, so their own times overlap and `schemes` is that stage's wall time;
 the MPC runs alone (its solve times are measured). `write` is the atomic write of every Parquet
 file and run.json. The process wall time also counts the interpreter start and module imports.
 Minor page faults times 4 KiB is the fresh memory the process touched: the kernel zeroes every
-such page, which is most of the system time."""
+such page, which is most of the system time. On this shared machine the load average was far
+above its two cores: the CPU times (user + system) are the figures to compare.
+
+## What changed against the baseline (issue #12) and what the profile says is left
+
+- Run folder, layout 2 (`replay/storage.py`): one time base (`t` in session.parquet only);
+  columns that are exact functions of stored ones are rebuilt on reading, each checked bit for
+  bit by the writer (`y_total`, `y_perceived`, the two perceived references, `w_p_lat`,
+  `w_p_star`, `w_p_star_filtered`, `w_f_vest`, `actual_enhanced`'s copies of `actual`'s
+  legs, back and seat pan); BYTE_STREAM_SPLIT + zstd level 1 for floats. The values are
+  bit-identical (`benchmarks/check_layout.py`, run above on the two folders).
+- The write encodes and writes two files at a time; the writer's bit-exact checks of the
+  recipes run on two threads; readers rebuild on two threads, and `report`/`compare` read
+  only the columns they plot (`reports.html.REPORT_COLUMNS`).
+- Metrics: the sources' per-turn windows on two threads (the same numbers).
+- Filters on one clock check that clock once (`step=`), in the evaluation and the storage.
+
+Left, by the profile: the per-turn lagged cross-correlation (`numpy` direct correlation,
+±1 s of lags on every turn of every source) is the largest CPU item; an FFT correlation would
+cut it by two orders of magnitude but changes `corr_at_lag` (and possibly `lag_s`) in the last
+bits, which the issue rules out. The four trunk simulations are the next (numba, already on
+the cores). Peak memory is the run held in memory (about 100 float64 columns of the hour:
+2.9 GB): below 1.5 GB needs the pipeline to write and release each scheme as it finishes,
+which is the reshaped pipeline's (#10) to carry. The remaining floors (10 s, 1.5 GB, 400 MB,
+3 s report) are not met."""
 
 
 if __name__ == "__main__":
