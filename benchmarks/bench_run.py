@@ -499,7 +499,9 @@ the MPC runs alone (its solve times are measured). `write` is the atomic write o
 file and run.json. The process wall time also counts the interpreter start and module imports.
 Minor page faults times 4 KiB is the fresh memory the process touched: the kernel zeroes every
 such page, which is most of the system time. On this shared machine the load average was far
-above its two cores: the CPU times (user + system) are the figures to compare.
+above its two cores: the CPU times (user + system) are the figures to compare. py-spy
+counts a thread that is runnable but waiting for a core as busy, so under such load its
+seconds add up to more than the CPU time: read them as shares.
 
 ## What changed against the baseline (issue #12) and what the profile says is left
 
