@@ -21,9 +21,11 @@ UNITS: dict[str, tuple[str, float]] = {
     "m/s**2": ("acceleration", 1.0),
     "m s^-2": ("acceleration", 1.0),
     "m/s²": ("acceleration", 1.0),
+    "m.s^-2": ("acceleration", 1.0),
     "mm/s^2": ("acceleration", 1e-3),
     "g": ("acceleration", G0),
     "g0": ("acceleration", G0),
+    "G": ("acceleration", G0),  # MoTeC and game telemetry write G
     # angle
     "rad": ("angle", 1.0),
     "mrad": ("angle", 1e-3),
@@ -34,9 +36,12 @@ UNITS: dict[str, tuple[str, float]] = {
     # angular velocity
     "rad/s": ("angular_velocity", 1.0),
     "deg/s": ("angular_velocity", math.pi / 180.0),
+    "rad s^-1": ("angular_velocity", 1.0),
+    "rad.s^-1": ("angular_velocity", 1.0),
     "°/s": ("angular_velocity", math.pi / 180.0),
     # speed
     "m/s": ("speed", 1.0),
+    "m s^-1": ("speed", 1.0),
     "km/h": ("speed", 1.0 / 3.6),
     "kph": ("speed", 1.0 / 3.6),
     "kmh": ("speed", 1.0 / 3.6),
@@ -61,6 +66,9 @@ UNITS: dict[str, tuple[str, float]] = {
     "µs": ("time", 1e-6),
     "ns": ("time", 1e-9),
     "min": ("time", 60.0),
+    "h": ("time", 3600.0),
+    "hour": ("time", 3600.0),
+    "hours": ("time", 3600.0),
     # dimensionless (lap counters, flags)
     "1": ("dimensionless", 1.0),
     "-": ("dimensionless", 1.0),

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import threading
 import zlib
 from collections.abc import Callable, Collection, Mapping
@@ -76,6 +77,9 @@ ROW_GROUP_ROWS = 1 << 20
 """Rows per Parquet row group: readers read whole columns, so few, large groups."""
 
 WORLDS = ("chassis", "cueing")
+
+_TABLE_KEY = re.compile(r"session|models|schemes/[A-Za-z0-9_]+")
+"""The tables a recipe may read: the run folder's own files, nothing outside it."""
 
 
 def write_table(table: pa.Table, path: Path) -> None:
@@ -500,8 +504,10 @@ def read_stored_run(
         path = path_of(key)
         try:
             return pq.read_schema(path)
-        except (OSError, pa.ArrowException) as exc:
-            raise InputError(f"{path}: cannot read it as Parquet: {exc}") from exc
+        except (OSError, pa.ArrowException, ValueError) as exc:
+            raise InputError(
+                f"{path}: damaged run folder file ({exc}); run the session again into a new folder"
+            ) from None
 
     # which columns of which table are needed: the wanted ones and, transitively, the inputs
     # of the recipes that rebuild them (in their own or another table)
@@ -516,14 +522,26 @@ def read_stored_run(
         if key not in schemas:
             schemas[key] = schema_of(key)
         schema = schemas[key]
-        entries = {str(e.get("column")): e for e in derived_entries_of(schema)}
+        try:
+            entries = {str(e.get("column")): e for e in derived_entries_of(schema)}
+        except InputError as exc:
+            raise InputError(f"{path_of(key)}: {exc}; the run folder is damaged") from None
         every = set(schema.names) | set(entries)
         wanted = every if names is None else names & every
         new_names = wanted - need.setdefault(key, set())
         need[key] |= new_names
         for name in new_names:
-            for ref in entries.get(name, {}).get("inputs", []):
+            inputs = entries.get(name, {}).get("inputs", [])
+            if not isinstance(inputs, list):
+                raise InputError(f"{path_of(key)}: derived column {name!r}: inputs not a list")
+            for ref in inputs:
                 where, _, other = str(ref).partition(":")
+                if where != "self" and not _TABLE_KEY.fullmatch(where):
+                    # a reference outside the run folder's own tables: a damaged or forged file
+                    raise InputError(
+                        f"{path_of(key)}: derived column {name!r} refers to {ref!r}, not a "
+                        "table of this run folder"
+                    )
                 todo.append((key if where == "self" else where, {other}))
 
     def raw(key: str) -> pa.Table:
@@ -532,8 +550,11 @@ def read_stored_run(
             wanted = [n for n in schemas[key].names if n in need[key]]
             try:
                 stored[key] = pq.read_table(path, columns=wanted)
-            except (OSError, pa.ArrowException) as exc:
-                raise InputError(f"{path}: cannot read it as Parquet: {exc}") from exc
+            except (OSError, pa.ArrowException, ValueError) as exc:
+                raise InputError(
+                    f"{path}: damaged run folder file ({exc}); run the session again into a "
+                    "new folder"
+                ) from None
         return stored[key]
 
     def table(key: str) -> pa.Table:

@@ -213,3 +213,16 @@ def test_a_reader_gets_only_the_columns_it_asks_for(results, tmp_path):
         # models' cueing_p_lat: both read for it, neither handed out
         assert _bits_equal(part.schemes[sid], table.select(["t", "y_perceived"])) == [], sid
     assert _bits_equal(part.session.table, results.session.table) == []
+
+
+def test_a_recipe_input_outside_the_run_folder_is_refused(results, tmp_path):
+    write_run(results, tmp_path / "run")
+    path = tmp_path / "run" / "schemes" / "actual.parquet"
+    table = pq.read_table(path)
+    entries = derived_entries(table)
+    entries[0]["inputs"] = ["../../elsewhere:t"]
+    meta = dict(table.schema.metadata)
+    meta[DERIVED_KEY] = json.dumps(entries).encode()
+    pq.write_table(table.replace_schema_metadata(meta), path)
+    with pytest.raises(InputError, match=r"not a table of this run folder"):
+        load_run(tmp_path / "run")
