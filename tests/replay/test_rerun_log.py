@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+import pyarrow.parquet as pq
 import pytest
 from rerun.chunk import RrdReader
 
@@ -466,9 +467,10 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
     assert [_name(bp, c) for c in root["contents"]] == list(rerun_log.TAB_NAMES)
     assert root["active"] == tab(bp, "Overview")
     schemes = list(small_run.schemes)
-    models = pq.read_table(run_dir / "models.parquet")
+    back = load_run(run_dir)  # the run folder's values, whatever its layout stores
+    models = back.models
     ref = models.column("chassis_p_lat_perceived").to_numpy()
-    tables = {sid: pq.read_table(run_dir / "schemes" / f"{sid}.parquet") for sid in schemes}
+    tables = {sid: back.schemes[sid] for sid in schemes}
 
     # few plots per tab, every time-series view with a y range from the data
     for name in ("Overview", "Comparison", "Around the cursor"):
@@ -478,7 +480,7 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
         if v["class"] == "TimeSeries" and v.get("contents"):
             assert "y_range" in v, v["name"]
     overview = views_under(bp, tab(bp, "Overview"))
-    session = pq.read_table(run_dir / "session.parquet")
+    session = back.session.table
     ay = overview[0]
     assert ay["contents"] == ["/world/chassis/accel/y", "/world/cueing/accel/y"]
     np.testing.assert_allclose(
@@ -564,14 +566,14 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
 
 def test_error_series_and_scores_equal_the_parquet_values(small_rrd, small_run) -> None:
     _info, rrd, run_dir, _ = small_rrd
-    models = pq.read_table(run_dir / "models.parquet")
+    back = load_run(run_dir)  # the run folder's values, whatever its layout stores
+    models = back.models
     turns = pq.read_table(run_dir / "turns.parquet")
     ref = models.column("chassis_p_lat_perceived").to_numpy()
     t = models.column("t").to_numpy()
     sources = {"platform_only": models.column("cueing_p_lat_perceived").to_numpy()}
     for sid in small_run.schemes:
-        table = pq.read_table(run_dir / "schemes" / f"{sid}.parquet")
-        sources[sid] = table.column("y_perceived").to_numpy()
+        sources[sid] = back.schemes[sid].column("y_perceived").to_numpy()
     table_rows = rrd["/scores"]["static"]["TextDocument:text"][0].splitlines()
     for sid, y in sources.items():
         got = rrd[f"/compare/error/{sid}"]
