@@ -19,10 +19,15 @@ import numpy as np
 
 from importers import mapping as M
 from importers import units as U
-from importers.base import ChannelInfo, Reader, open_reader
+from importers.base import ChannelInfo, Reader
+from importers.plausibility import check_session, plausibility_warnings, validate_names
+from importers.readers import open_reader
 from importers.resample import Track, resample
+from importers.ros import imu_mapping_doc
 from importers.schema import OPTIONAL, RECORDED_PC, REQUIRED, Session, make_session
+from replay.atomic import atomic_file, write_table
 from replay.errors import MissingChannelError, SessionError
+from replay.isolation import call_isolated, in_child, time_limit_s
 
 CUEING = tuple(c for c in REQUIRED if c.startswith("cueing_"))
 CHASSIS = tuple(c for c in REQUIRED if c.startswith("chassis_"))
@@ -137,8 +142,6 @@ def _imu_by_type(reader: Reader) -> M.Resolved | None:
     """A mapping for ``sensor_msgs/Imu`` topics found by message type (MCAP, ROS bags)."""
     if reader.tabular:
         return None
-    from importers.ros import imu_mapping_doc
-
     doc = imu_mapping_doc(reader)
     if doc is None:
         return None
@@ -230,8 +233,6 @@ def load_session(
         )
     sha = _BackgroundHash(path)
     try:
-        from importers.plausibility import validate_names
-
         accepted = validate_names(accept)
         session = _load(path, reader, sha, mapping, rate_hz, time_source, allow_gaps, max_gap_s)
         return _gate(session, accepted, str(path))
@@ -240,8 +241,6 @@ def load_session(
 
 
 def _in_isolated_child() -> bool:
-    from replay.isolation import in_child
-
     return in_child()
 
 
@@ -279,8 +278,6 @@ def _load_isolated(
 ) -> Session:
     """Import in a child process: a reader whose native code crashes on a damaged file (a
     signal, not an exception) becomes a :class:`SessionError` naming the file."""
-    from replay.isolation import call_isolated, time_limit_s
-
     out = call_isolated(
         _load_capturing,
         path,
@@ -316,8 +313,6 @@ def _load_isolated(
 
 def _gate(session: Session, accept: Sequence[str], where: str) -> Session:
     """The plausibility gate on a freshly imported session (the mapping's relaxations too)."""
-    from importers.plausibility import check_session, plausibility_warnings
-
     mapped = tuple((session.metadata.get("mapping") or {}).get("accept") or ())
     checked = check_session(session, (*accept, *mapped), where)
     for text in plausibility_warnings(checked.metadata):
@@ -618,6 +613,8 @@ def _load(
         warnings.warn(note, UserWarning, stacklevel=2)
         reader.warnings.append(note)
     if simulate:
+        # lazy: importing importers.synth loads the whole synthesizer (MCAP writer, numba
+        # kernels); only a log without platform channels needs its washout
         from importers.synth.washout import simulate_platform
 
         note = (
@@ -681,8 +678,6 @@ def _make(columns: dict[str, np.ndarray], meta: dict[str, Any], where: str) -> S
 
 def write_session_parquet(session: Session, path: Path | str) -> Path:
     """Write ``session`` (table and metadata) as Parquet, atomically."""
-    from replay.results import atomic_file, write_table
-
     path = Path(path)
     with atomic_file(path) as tmp:
         write_table(session.table, tmp)
@@ -793,8 +788,6 @@ def inspect_session(
     path = Path(path)
     probe = open_reader(path, recover=True)
     if probe.native_code and not _in_isolated_child():
-        from replay.isolation import call_isolated, time_limit_s
-
         out = call_isolated(
             inspect_session,
             path,

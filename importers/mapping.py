@@ -50,6 +50,7 @@ import numpy as np
 
 from importers import units as U
 from importers.base import ChannelInfo, RawChannel, normalize_name
+from importers.plausibility import validate_names
 from importers.schema import OPTIONAL, RECORDED_PC, REQUIRED
 from importers.schema import UNITS as CANONICAL_UNITS
 from replay.errors import ConfigError, SessionError
@@ -273,8 +274,6 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
     accept = doc.get("accept", [])
     if not isinstance(accept, list) or not all(isinstance(a, str) for a in accept):
         raise ConfigError(f"{where}: accept must be a list of plausibility check names")
-    from importers.plausibility import validate_names
-
     return Mapping(
         accept=validate_names(accept, f"{where}: accept"),
         name=str(doc.get("name", Path(where).stem)),

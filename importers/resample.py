@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from importers.limits import gib, memory_budget_bytes
 from replay.errors import ConfigError, SessionError
 
 ANTI_ALIAS_ORDER = 4
@@ -119,8 +120,6 @@ def find_gaps(track: Track, max_gap_s: float) -> list[dict[str, Any]]:
 
 def _check_memory(n: float, n_tracks: int, rate_hz: float, span_s: float, where: str) -> None:
     """Refuse a clock whose columns cannot fit in memory before numpy is asked for them."""
-    from importers.limits import gib, memory_budget_bytes
-
     # the grid, its offsets and one column per channel, float64
     need = float(n) * 8.0 * (n_tracks + 2)
     budget = memory_budget_bytes()

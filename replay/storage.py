@@ -27,7 +27,8 @@ Layout 2 (this version) stores every value of layout 1 bit for bit, but not twic
   layout 1); the parameters a recipe needs travel with it, and a CRC-32 of the dropped values
   is kept so that a reader whose code rebuilds anything else refuses the folder (naming the
   column and the asreplay version that wrote it) instead of showing other numbers;
-- **Parquet settings for float64 signals**: ``BYTE_STREAM_SPLIT`` encoding with zstd (level 1) for
+- **Parquet settings for float64 signals** (:func:`replay.atomic.write_table`, which every
+  Parquet writer uses): ``BYTE_STREAM_SPLIT`` encoding with zstd (level 1) for
   floating-point columns (the exponent and high mantissa bytes compress, the noisy low ones do
   not drag them down), dictionary encoding only for text columns (numbers rarely repeat),
   row groups of 2^20 rows (one page index per ~17 min at 1 kHz; readers read whole columns).
@@ -55,12 +56,20 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from replay.atomic import ROW_GROUP_ROWS, write_table
 from replay.errors import InputError
+from replay.params import from_mapping
+from schemes.models._validate import check_time, uniform_step
+from schemes.models.filters import specific_force_y, tactile_highpass, vestibular_filter
+from schemes.models.haptic import haptic_pressure, haptic_pressure_filtered
+from schemes.models.parameters import HapticParameters, TrunkParameters
+from schemes.models.trunk import contact_pressure
 
 __all__ = [
     "DERIVED_KEY",
     "LAYOUT_VERSION",
     "RECIPES",
+    "ROW_GROUP_ROWS",
     "StoredRun",
     "encode_run",
     "read_stored_run",
@@ -73,35 +82,10 @@ LAYOUT_VERSION = 2
 DERIVED_KEY = b"asreplay.derived"
 """Schema-metadata key of a Parquet file listing the columns rebuilt on reading."""
 
-ROW_GROUP_ROWS = 1 << 20
-"""Rows per Parquet row group: readers read whole columns, so few, large groups."""
-
 WORLDS = ("chassis", "cueing")
 
 _TABLE_KEY = re.compile(r"session|models|schemes/[A-Za-z0-9_]+")
 """The tables a recipe may read: the run folder's own files, nothing outside it."""
-
-
-def write_table(table: pa.Table, path: Path) -> None:
-    """Parquet with the layout-2 settings, fixed for byte-identical output run to run.
-
-    Floating-point columns are ``BYTE_STREAM_SPLIT`` + zstd; dictionary encoding only for
-    text (string) columns, where values repeat; statistics and the Arrow schema are stored.
-    """
-    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
-    texts = [f.name for f in table.schema if pa.types.is_string(f.type)]
-    pq.write_table(
-        table,
-        path,
-        compression="zstd",
-        # level 1: 0.5 % larger than the default 3 on these signals, 15 % faster to write
-        compression_level=1,
-        use_dictionary=texts if texts else False,
-        column_encoding=dict.fromkeys(floats, "BYTE_STREAM_SPLIT") if floats else None,
-        write_statistics=True,
-        store_schema=True,
-        row_group_size=ROW_GROUP_ROWS,
-    )
 
 
 # --- recipes -------------------------------------------------------------------------------
@@ -112,16 +96,10 @@ Resolve = Callable[[str], np.ndarray]
 
 
 def _trunk(params: Mapping[str, Any]) -> Any:
-    from replay.params import from_mapping
-    from schemes.models.parameters import TrunkParameters
-
     return from_mapping(TrunkParameters, params, "trunk")
 
 
 def _haptic(params: Mapping[str, Any]) -> Any:
-    from replay.params import from_mapping
-    from schemes.models.parameters import HapticParameters
-
     return from_mapping(HapticParameters, params, "haptic")
 
 
@@ -139,8 +117,6 @@ def _sum(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.n
 
 
 def _tactile(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
-    from schemes.models.filters import tactile_highpass
-
     t, p = (resolve(ref) for ref in inputs)
     step = getattr(resolve, "step", None)
     return np.asarray(
@@ -173,8 +149,6 @@ class _Steps:
         return self._resolve(ref)
 
     def step(self, ref: str) -> float:
-        from schemes.models._validate import check_time, uniform_step
-
         if ref.startswith("self:"):  # another table's "self" is another array: not cached
             return uniform_step(check_time(self._resolve(ref), ref), ref)
         with self._lock:
@@ -184,15 +158,11 @@ class _Steps:
 
 
 def _haptic_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
-    from schemes.models.haptic import haptic_pressure
-
     ay, roll = (resolve(ref) for ref in inputs)
     return np.asarray(haptic_pressure(ay, roll, _trunk(params["trunk"])), dtype=np.float64)
 
 
 def _haptic_filtered(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
-    from schemes.models.haptic import haptic_pressure_filtered
-
     t, ay, roll = (resolve(ref) for ref in inputs)
     return np.asarray(
         haptic_pressure_filtered(t, ay, roll, _trunk(params["trunk"]), _haptic(params["haptic"])),
@@ -201,8 +171,6 @@ def _haptic_filtered(resolve: Resolve, inputs: list[str], params: Mapping[str, A
 
 
 def _trunk_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
-    from schemes.models.trunk import contact_pressure
-
     d, v = (resolve(ref) for ref in inputs)
     return np.asarray(
         contact_pressure(d, v, _trunk(params["trunk"]), str(params["variant"])), dtype=np.float64
@@ -210,8 +178,6 @@ def _trunk_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, An
 
 
 def _vestibular(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
-    from schemes.models.filters import specific_force_y, vestibular_filter
-
     t, ay, roll = (resolve(ref) for ref in inputs)
     f_y = specific_force_y(ay, roll, float(params["g"]))
     return np.asarray(vestibular_filter(t, f_y, method=str(params["method"])), dtype=np.float64)

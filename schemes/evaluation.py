@@ -1,7 +1,7 @@
 """Common-ground evaluation of a scheme's bladder commands, and the scheme table every scheme returns.
 
 Every scheme ends with inner pressures for bladders 2 (left) and 5 (right). To compare schemes,
-each command goes through the same chain (MODEL.md, "Comparing schemes on common ground"):
+each command goes through the same chain (docs/MODEL.md, "Comparing schemes on common ground"):
 
 1. the valve delivers the commanded inner pressure with the lag W_lp(s) = 1/(1 + tau_lp s) (3.19);
 2. the bladder forward model (2.32) turns the delivered inner pressure into a contact pressure,
@@ -53,15 +53,6 @@ SCHEME_COLUMNS = (
 """Columns every scheme table starts with, in this order (docs/ARCHITECTURE.md)."""
 
 
-def _params(params: Any) -> tuple[BladderParameters, FilterParameters]:
-    """``(bladder, filters)`` from a RunConfig-like object (``.bladder``, ``.filters``) or None."""
-    if params is None:
-        return BladderParameters(), FilterParameters()
-    return getattr(params, "bladder", BladderParameters()), getattr(
-        params, "filters", FilterParameters()
-    )
-
-
 def compenetration(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Compenetration of the trunk into the left and right bladders (2.28-2.29).
 
@@ -81,6 +72,13 @@ def compenetration(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def saturate(pc: np.ndarray, ceiling_pa: float) -> tuple[np.ndarray, np.ndarray]:
     """Saturate an inner-pressure command to ``[0, ceiling_pa]`` [Pa].
+
+    Parameters
+    ----------
+    pc : array
+        Commanded inner pressure [Pa].
+    ceiling_pa : float
+        The bladders' ceiling [Pa].
 
     Returns
     -------
@@ -136,7 +134,8 @@ def evaluate(
     pc_right: np.ndarray,
     cueing_d: np.ndarray,
     cueing_p_lat: np.ndarray,
-    params: Any = None,
+    bladder: BladderParameters | None = None,
+    filters: FilterParameters | None = None,
 ) -> dict[str, np.ndarray]:
     """What the driver on the platform gets from commanded inner pressures (common ground).
 
@@ -150,9 +149,10 @@ def evaluate(
         Cueing-world trunk displacement of the extended model [m] (for eps, 2.28-2.29).
     cueing_p_lat : array
         Cueing-world contact pressure of the extended trunk model, p'_lat,cu [Pa] (3.9).
-    params : RunConfig-like, optional
-        Anything with ``.bladder`` (BladderParameters) and ``.filters`` (FilterParameters);
-        None uses the defaults.
+    bladder : BladderParameters, optional
+        The bladders' forward model (default: :class:`BladderParameters` defaults).
+    filters : FilterParameters, optional
+        The valve lag and the tactile high-pass (default: :class:`FilterParameters` defaults).
 
     Returns
     -------
@@ -161,9 +161,10 @@ def evaluate(
 
     References
     ----------
-    MODEL.md "Comparing schemes on common ground"; thesis (2.32), (3.17), (3.19).
+    docs/MODEL.md "Comparing schemes on common ground"; thesis (2.32), (3.17), (3.19).
     """
-    bladder, filters = _params(params)
+    bladder = bladder if bladder is not None else BladderParameters()
+    filters = filters if filters is not None else FilterParameters()
     t = np.asarray(t, dtype=np.float64)
     for name, arr in (
         ("pc_left", pc_left),
@@ -196,8 +197,9 @@ def evaluate(
 
 def finish_scheme(
     models: pa.Table,
-    config: Any,
     *,
+    bladder: BladderParameters,
+    filters: FilterParameters,
     pc_left: np.ndarray,
     pc_right: np.ndarray,
     p0: np.ndarray | None = None,
@@ -212,8 +214,10 @@ def finish_scheme(
     models : pa.Table
         The models table of :func:`schemes.world_models.compute_models` (``t``, ``cueing_d``,
         ``cueing_p_lat`` are used).
-    config : RunConfig-like
-        ``.bladder`` gives the ceiling and the forward model, ``.filters`` the lags.
+    bladder : BladderParameters
+        The ceiling and the forward model.
+    filters : FilterParameters
+        The valve lag and the tactile high-pass of the evaluation.
     pc_left, pc_right : arrays
         Inner pressures the scheme asks for, bladders 2 and 5 [Pa], before the ceiling.
     p0 : array, optional
@@ -232,7 +236,6 @@ def finish_scheme(
         ``t, pc_trunk_left, pc_trunk_right, p0, p0_delivered, y_total, y_perceived, pc_clipped,
         bladder_valid`` then ``extra``.
     """
-    bladder, _ = _params(config)
     t = models.column("t").to_numpy()
     n = t.shape[0]
     pcl, clip_l = saturate(pc_left, bladder.ceiling_pa)
@@ -254,7 +257,8 @@ def finish_scheme(
         pcr,
         models.column("cueing_d").to_numpy(),
         models.column("cueing_p_lat").to_numpy(),
-        config,
+        bladder,
+        filters,
     )
     p0_arr = np.full(n, np.nan) if p0 is None else np.asarray(p0, dtype=np.float64)
     cols: dict[str, Any] = {
