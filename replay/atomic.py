@@ -24,6 +24,7 @@ import pyarrow.parquet as pq
 from replay.errors import AsreplayError, OutputError
 
 __all__ = [
+    "ROW_GROUP_ROWS",
     "atomic_file",
     "publish_mode",
     "sweep_stale_partials",
@@ -52,8 +53,17 @@ def publish_mode(path: Path, directory: bool) -> None:
     os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
 
 
+ROW_GROUP_ROWS = 1 << 20
+"""Rows per Parquet row group: readers read whole columns, so few, large groups."""
+
+
 def write_table(table: pa.Table, path: Path) -> None:
-    """Parquet with settings fixed for byte-identical output run to run.
+    """Parquet with the run-folder settings, fixed for byte-identical output run to run.
+
+    Floating-point columns are ``BYTE_STREAM_SPLIT`` + zstd (level 1); dictionary encoding
+    only for text (string) columns, where values repeat; statistics and the Arrow schema are
+    stored; row groups of :data:`ROW_GROUP_ROWS` rows. These are the settings of run-folder
+    layout 2 (:mod:`replay.storage`), used for every Parquet file asreplay writes.
 
     Parameters
     ----------
@@ -62,13 +72,19 @@ def write_table(table: pa.Table, path: Path) -> None:
     path : Path
         The file to write (not atomic by itself: write into :func:`atomic_file`'s path).
     """
+    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+    texts = [f.name for f in table.schema if pa.types.is_string(f.type)]
     pq.write_table(
         table,
         path,
         compression="zstd",
-        use_dictionary=False,
+        # level 1: 0.5 % larger than the default 3 on these signals, 15 % faster to write
+        compression_level=1,
+        use_dictionary=texts if texts else False,
+        column_encoding=dict.fromkeys(floats, "BYTE_STREAM_SPLIT") if floats else None,
         write_statistics=True,
         store_schema=True,
+        row_group_size=ROW_GROUP_ROWS,
     )
 
 

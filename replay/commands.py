@@ -7,7 +7,7 @@ Each function takes paths and typed objects, reports through a :class:`replay.pr
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +19,7 @@ from replay.errors import ConfigError, InputError, OutputError
 from replay.pipeline import demo_session_path, ensure_results, run_demo
 from replay.progress import ensure
 from replay.results import RunResults, is_run_dir, load_run
-from reports.html import select_lap, write_compare_report, write_session_report
+from reports.html import REPORT_COLUMNS, select_lap, write_compare_report, write_session_report
 
 
 def _inputs_of(results: RunResults) -> list[str]:
@@ -84,8 +84,12 @@ def results_for(
     schemes: Sequence[str] | None = None,
     mapping: str | None = None,
     ui: Any = None,
+    columns: Mapping[str, Sequence[str]] | None = None,
 ) -> RunResults:
-    """The results of ``source``: a run folder is read back; a session log is run (or reused)."""
+    """The results of ``source``: a run folder is read back; a session log is run (or reused).
+
+    ``columns`` (see :func:`replay.results.load_run`) limits what is read of a run folder.
+    """
     source = Path(source)
     if is_run_dir(source):
         if config is not None or schemes:
@@ -93,7 +97,7 @@ def results_for(
                 f"{source} is a run folder: --config/--schemes apply to a session log, "
                 "not to finished results"
             )
-        return load_run(source)
+        return load_run(source, columns)
     if not source.exists():
         raise InputError(f"{source}: no such file or run folder")
     if source.is_dir() and not is_session_source(source):
@@ -195,7 +199,7 @@ def session_report(
 ) -> Path:
     """``asreplay report``: the HTML report of a run folder or a session log."""
     refuse_overwriting_inputs(output, [source], "--output")
-    results = results_for(source, config=config, ui=ui)
+    results = results_for(source, config=config, ui=ui, columns=REPORT_COLUMNS)
     refuse_overwriting_inputs(output, _inputs_of(results), "--output")
     with ensure(ui).stage("write HTML report", total=1) as bar:
         path = write_session_report(results, output)
@@ -258,7 +262,7 @@ def compare_report(
         cfg = load_config(cfg_path) if cfg_path is not None else None
         if (accept or time_source) and not is_run_dir(Path(source)):
             cfg = with_accept(cfg, accept, time_source)
-        runs.append(results_for(Path(source), config=cfg, ui=ui))
+        runs.append(results_for(Path(source), config=cfg, ui=ui, columns=REPORT_COLUMNS))
         name = Path(source).name.removesuffix(".asreplay")
         labels.append(f"{name} [{cfg_path.name}]" if cfg_path is not None else name)
     if len(set(labels)) < len(labels):

@@ -2,16 +2,23 @@
 
 A run folder holds::
 
-    session.parquet          the canonical session as imported (metadata included)
-    models.parquet           t, per world w: w_d, w_v, w_p_lat, w_p_lat_original, w_p_star,
+    session.parquet          the canonical session as imported (metadata included): the
+                             run's one time base ``t``
+    models.parquet           per world w: w_d, w_v, w_p_lat, w_p_lat_original, w_p_star,
                              w_p_star_filtered, w_f_vest; chassis_p_lat_perceived
-    schemes/<id>.parquet     t, pc_trunk_left, pc_trunk_right, p0, p0_delivered, y_total,
+    schemes/<id>.parquet     pc_trunk_left, pc_trunk_right, p0, p0_delivered, y_total,
                              y_perceived (+ other bladders, MPC solve times)
     turns.parquet            one row per turn and scheme (reports.metrics)
-    run.json                 versions, full configuration, input hash, timings per stage
+    run.json                 versions, full configuration, input hash, timings per stage,
+                             ``layout`` (2)
+
+On disk, columns that are exact functions of others (``t``, ``y_total``, ``y_perceived``, ...)
+are not stored; :mod:`replay.storage` lists them and how they are rebuilt. In memory
+(:class:`RunResults`) every table has all its columns, ``t`` included.
 
 :func:`write_run` writes everything into a hidden sibling folder and renames it into place, so a
-failed run never leaves a partial folder; :func:`load_run` reads one back. The folder's marker
+failed run never leaves a partial folder; :func:`load_run` reads one back (layout 1 or 2). The
+folder's marker
 (``.asreplay-run.json``) lists the files the run wrote: a later run replaces such a folder only
 when it holds nothing else and not its own input (:func:`check_replaceable`), and temporaries
 of killed runs are swept (:func:`sweep_stale_partials`).
@@ -23,9 +30,11 @@ import contextlib
 import fnmatch
 import json
 import math
+import os
 import shutil
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,6 +52,7 @@ from replay.atomic import (
 )
 from replay.config import RunConfig, config_from_mapping
 from replay.errors import ConfigError, InputError, OutputError
+from replay.storage import LAYOUT_VERSION, encode_run, read_stored_run
 
 __all__ = [
     "MARKER",
@@ -54,6 +64,7 @@ __all__ = [
     "is_run_dir",
     "load_run",
     "read_run_json",
+    "run_layout",
     "sweep_stale_partials",
     "write_run",
     "write_table",
@@ -268,18 +279,34 @@ def write_run(results: RunResults, out_dir: Path, inputs: Sequence[Path | str] =
         The folder cannot be written, or replacing it would lose files asreplay did not write.
     """
     check_replaceable(Path(out_dir), inputs)
+    stored = encode_run(
+        results.session.table,
+        results.models,
+        results.schemes,
+        results.run_info.get("config") if isinstance(results.run_info, dict) else None,
+    )
+    info = {**results.run_info, "layout": LAYOUT_VERSION}
     try:
         with atomic_dir(Path(out_dir), inputs=inputs) as tmp:
-            write_table(results.session.table, tmp / "session.parquet")
-            write_table(results.models, tmp / "models.parquet")
             (tmp / "schemes").mkdir()
-            for scheme_id, table in results.schemes.items():
-                write_table(table, tmp / "schemes" / f"{scheme_id}.parquet")
+            files = [(tmp / f"{key}.parquet", table) for key, table in stored.tables.items()]
             if results.turns is not None:
-                write_table(results.turns, tmp / "turns.parquet")
+                files.append((tmp / "turns.parquet", results.turns))
+            # Parquet encoding releases the GIL: the files are written two at a time
+            pool = ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1))
+            try:
+                futures = [pool.submit(write_table, table, path) for path, table in files]
+                wait(futures, return_when=FIRST_EXCEPTION)
+                for fut in futures:
+                    if fut.done():
+                        fut.result()  # the first error (or Ctrl-C in a writer) surfaces here
+                for fut in futures:
+                    fut.result()
+            finally:  # on Ctrl-C or an error, files not yet started are not written at all
+                pool.shutdown(wait=True, cancel_futures=True)
             (tmp / RUN_JSON).write_text(
                 json.dumps(
-                    _strict_json(results.run_info),
+                    _strict_json(info),
                     indent=2,
                     sort_keys=True,
                     default=str,
@@ -309,13 +336,60 @@ def is_run_dir(path: Path) -> bool:
     return path.is_dir() and (path / RUN_JSON).is_file() and (path / "models.parquet").is_file()
 
 
-def load_run(run_dir: Path) -> RunResults:
+def run_layout(info: dict[str, Any], run_dir: Path) -> int:
+    """The layout of a run folder from its run.json; InputError when this version cannot read it.
+
+    Parameters
+    ----------
+    info : dict
+        The folder's run.json (no ``layout`` key: layout 1).
+    run_dir : Path
+        The folder, for the messages.
+
+    Returns
+    -------
+    int
+        The layout, 1 to :data:`replay.storage.LAYOUT_VERSION`.
+
+    Raises
+    ------
+    InputError
+        ``layout`` is not a positive integer, or a later layout than this version reads
+        (the message names it and the asreplay version that wrote the folder).
+    """
+    layout = info.get("layout", 1)
+    if not isinstance(layout, int) or isinstance(layout, bool) or layout < 1:
+        raise InputError(
+            f"{run_dir / RUN_JSON}: 'layout' must be a positive integer, got {layout!r}"
+        )
+    if layout > LAYOUT_VERSION:
+        versions = info.get("versions")
+        writer = (
+            versions.get("asreplay", "a newer version")
+            if isinstance(versions, dict)
+            else "a newer version"
+        )
+        raise InputError(
+            f"{run_dir} was written by asreplay {writer} in run-folder layout {layout}; this "
+            f"asreplay reads layouts 1 to {LAYOUT_VERSION}: upgrade, or re-run the session"
+        )
+    return layout
+
+
+def load_run(run_dir: Path, columns: Mapping[str, Sequence[str]] | None = None) -> RunResults:
     """Read a run folder back, its configuration typed (:attr:`RunResults.config`).
+
+    Layout 1 folders are read as they are; layout 2 ones get their derived columns rebuilt
+    (:mod:`replay.storage`); a later layout is refused (:func:`run_layout`).
 
     Parameters
     ----------
     run_dir : Path
         A folder :func:`write_run` wrote (older run folders included).
+    columns : mapping, optional
+        ``{"models": [...], "schemes": [...]}``: the only columns of the models and scheme
+        tables a reader uses (``t`` is always kept); the others are neither read nor rebuilt.
+        The session is always read whole. Default: everything.
 
     Raises
     ------
@@ -327,16 +401,29 @@ def load_run(run_dir: Path) -> RunResults:
         raise InputError(
             f"{run_dir} is not an asreplay run folder (no {RUN_JSON} / models.parquet)"
         )
-    session = Session.from_table(_read_part(run_dir / "session.parquet"), str(run_dir))
-    models = _read_part(run_dir / "models.parquet")
-    schemes = {p.stem: _read_part(p) for p in sorted((run_dir / "schemes").glob("*.parquet"))}
+    info = read_run_json(run_dir)
+    run_layout(info, run_dir)
+    versions = info.get("versions")
+    writer = f"asreplay {versions.get('asreplay', '(unknown version)') if isinstance(versions, dict) else '(unknown version)'}"
+    scheme_ids = [p.stem for p in sorted((run_dir / "schemes").glob("*.parquet"))]
+    keys = ["session", "models", *(f"schemes/{sid}" for sid in scheme_ids)]
+    wanted: dict[str, list[str] | None] | None = None
+    if columns is not None:
+        models_cols = columns.get("models")
+        scheme_cols = columns.get("schemes")
+        wanted = {"session": None}
+        wanted["models"] = None if models_cols is None else ["t", *models_cols]
+        for sid in scheme_ids:
+            wanted[f"schemes/{sid}"] = None if scheme_cols is None else ["t", *scheme_cols]
+    tables = read_stored_run(run_dir, keys, writer, wanted)
+    session = Session.from_table(tables["session"], str(run_dir))
+    schemes = {sid: tables[f"schemes/{sid}"] for sid in scheme_ids}
     turns_path = run_dir / "turns.parquet"
     turns = _read_part(turns_path) if turns_path.exists() else None
-    info = read_run_json(run_dir)
     config, note = _read_config(info)
     return RunResults(
         session=session,
-        models=models,
+        models=tables["models"],
         schemes=schemes,
         turns=turns,
         run_info=info,

@@ -32,7 +32,8 @@ ALLOWED: dict[str, frozenset[str]] = {
     "config": frozenset(
         {"foundation", "session", "models", "schemes", "importers", "report_parameters"}
     ),
-    "results": frozenset({"foundation", "session", "config"}),
+    "storage": frozenset({"foundation", "models"}),
+    "results": frozenset({"foundation", "session", "storage", "config"}),
     "analysis": frozenset({"foundation", "session", "report_parameters", "config", "results"}),
     "presentation": frozenset(
         {"foundation", "session", "report_parameters", "config", "results", "analysis"}
@@ -46,6 +47,7 @@ ALLOWED: dict[str, frozenset[str]] = {
             "importers",
             "report_parameters",
             "config",
+            "storage",
             "results",
             "analysis",
             "presentation",
@@ -68,6 +70,7 @@ LAYERS: tuple[tuple[str, str], ...] = (
     ("importers.schema", "session"),
     ("schemes", "schemes"),
     ("schemes.models", "models"),
+    ("replay.storage", "storage"),
     ("replay.results", "results"),
     ("importers", "importers"),
     ("reports.turns", "report_parameters"),

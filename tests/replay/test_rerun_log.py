@@ -24,7 +24,7 @@ from replay import rerun_log
 from replay.errors import ConfigError, InputError, OutputError
 from replay.palette import SCHEME_COLORS, VIEWER_REFERENCE_COLOR, WORLD_COLORS
 from replay.rerun_log import BLADDERS, build_blueprint, minmax_indices, write_recording
-from replay.results import RunResults
+from replay.results import RunResults, load_run
 
 SCHEME_IDS = (
     "actual",
@@ -300,11 +300,9 @@ def test_entities_and_timelines(small_rrd) -> None:
 
 def test_rows_and_values_equal_the_parquet_results(small_rrd) -> None:
     _info, rrd, run_dir, _ = small_rrd
-    session = pq.read_table(run_dir / "session.parquet")
-    models = pq.read_table(run_dir / "models.parquet")
-    mpc = pq.read_table(run_dir / "schemes" / "model_mpc.parquet")
-    ff = pq.read_table(run_dir / "schemes" / "model_feedforward.parquet")
-    actual = pq.read_table(run_dir / "schemes" / "actual.parquet")
+    back = load_run(run_dir)  # whatever the layout stores, the values read back
+    session, models = back.session.table, back.models
+    mpc, ff, actual = (back.schemes[s] for s in ("model_mpc", "model_feedforward", "actual"))
     t = session.column("t").to_numpy()
     n = t.size
     dist_mm = np.round(session.column("chassis_distance").to_numpy() * 1e3).astype(np.int64)
@@ -469,9 +467,10 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
     assert [_name(bp, c) for c in root["contents"]] == list(rerun_log.TAB_NAMES)
     assert root["active"] == tab(bp, "Overview")
     schemes = list(small_run.schemes)
-    models = pq.read_table(run_dir / "models.parquet")
+    back = load_run(run_dir)  # the run folder's values, whatever its layout stores
+    models = back.models
     ref = models.column("chassis_p_lat_perceived").to_numpy()
-    tables = {sid: pq.read_table(run_dir / "schemes" / f"{sid}.parquet") for sid in schemes}
+    tables = {sid: back.schemes[sid] for sid in schemes}
 
     # few plots per tab, every time-series view with a y range from the data
     for name in ("Overview", "Comparison", "Around the cursor"):
@@ -481,7 +480,7 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
         if v["class"] == "TimeSeries" and v.get("contents"):
             assert "y_range" in v, v["name"]
     overview = views_under(bp, tab(bp, "Overview"))
-    session = pq.read_table(run_dir / "session.parquet")
+    session = back.session.table
     ay = overview[0]
     assert ay["contents"] == ["/world/chassis/accel/y", "/world/cueing/accel/y"]
     np.testing.assert_allclose(
@@ -567,14 +566,14 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
 
 def test_error_series_and_scores_equal_the_parquet_values(small_rrd, small_run) -> None:
     _info, rrd, run_dir, _ = small_rrd
-    models = pq.read_table(run_dir / "models.parquet")
+    back = load_run(run_dir)  # the run folder's values, whatever its layout stores
+    models = back.models
     turns = pq.read_table(run_dir / "turns.parquet")
     ref = models.column("chassis_p_lat_perceived").to_numpy()
     t = models.column("t").to_numpy()
     sources = {"platform_only": models.column("cueing_p_lat_perceived").to_numpy()}
     for sid in small_run.schemes:
-        table = pq.read_table(run_dir / "schemes" / f"{sid}.parquet")
-        sources[sid] = table.column("y_perceived").to_numpy()
+        sources[sid] = back.schemes[sid].column("y_perceived").to_numpy()
     table_rows = rrd["/scores"]["static"]["TextDocument:text"][0].splitlines()
     for sid, y in sources.items():
         got = rrd[f"/compare/error/{sid}"]

@@ -18,7 +18,7 @@ from toy_scheme import TOY_HALF, ToyHalfParams
 from replay.config import RunConfig, config_from_mapping, default_config_toml, with_scheme_tables
 from replay.errors import ConfigError
 from replay.pipeline import run_results
-from replay.results import write_run
+from replay.results import load_run, write_run
 from schemes.registry import REGISTRY
 
 # the one registry line: REGISTRY with the toy appended
@@ -63,7 +63,12 @@ def test_the_toy_runs_in_the_pipeline_beside_the_registered_schemes(tmp_path):
     assert "toy_half" in res.run_info["summary"]
     assert "toy_half" in set(res.turns.column("scheme").to_pylist())
     out = write_run(res, tmp_path / "run")
-    assert pq.read_table(out / "schemes" / "toy_half.parquet").equals(toy)
+    # layout 2 stores what cannot be rebuilt (t, y_total, y_perceived are): read back whole
+    assert load_run(out).schemes["toy_half"].equals(toy)
+    stored = pq.read_table(out / "schemes" / "toy_half.parquet")
+    assert "p0_double" in stored.column_names
+    for name in stored.column_names:
+        assert stored.column(name).equals(toy.column(name)), name
 
 
 def test_every_scheme_parameter_is_enumerable_from_the_declarations():
