@@ -182,6 +182,50 @@ def _turns_and_metrics(
         return turn_metrics(results, turns, config.metrics)
 
 
+def _seat_check_figures(
+    results: RunResults, config: RunConfig, timer: _Timer, notes: list[str]
+) -> None:
+    """Session conflict and headroom per scheme (``summary``) and chain responses (``response``).
+
+    Flat numbers in ``summary.<scheme>`` (``conflict_s``, ``headroom_min_pa``, ``cut_pa_s``,
+    ``latency_phase_s``...) are what a sweep can rank on like any other figure.
+    """
+    try:
+        from reports.seat_checks import (
+            headroom_summary,
+            scheme_conflict,
+            session_conflict_summary,
+            session_responses,
+        )
+    except ImportError as exc:  # the reports package is optional for a run
+        notes.append(f"conflict, headroom and response analyses skipped: {exc}")
+        return
+    models = results.models
+    t = models.column("t").to_numpy()
+    dt = float((t[-1] - t[0]) / (len(t) - 1)) if len(t) > 1 else 0.0
+    summary = results.run_info["summary"]
+    summary["platform_only"].update(
+        {"conflict_s": 0.0, "conflict_peak_pa": 0.0, "conflict_count": 0}
+    )
+    with timer.stage("seat_checks", "conflict, headroom"):
+        for sid, table in results.schemes.items():
+            summary[sid].update(
+                session_conflict_summary(t, scheme_conflict(models, table, config.metrics))
+            )
+            summary[sid].update(
+                headroom_summary(table, dt, config.bladder.ceiling_pa, config.metrics)
+            )
+    with timer.stage("response", "chain response"):
+        response = session_responses(
+            models, results.session.column("chassis_ay"), results.schemes, config.metrics
+        )
+    results.run_info["response"] = response
+    for sid in ("platform_only", *results.schemes):
+        chain = response.get(sid, {}).get("ay_to_perceived", {})
+        summary[sid]["latency_phase_s"] = chain.get("latency_phase_s")
+        summary[sid]["latency_xcorr_s"] = chain.get("latency_xcorr_s")
+
+
 # schemes that time themselves: run alone, so that other threads do not inflate the solve-time
 # distribution a replay reports against the live seat's budget
 _TIMED_SCHEMES = frozenset({"model_mpc"})
@@ -328,6 +372,7 @@ def run_results(
         "platform_only": {"rms_error_pa": _baseline_rms(models)},
         **{sid: scheme_summary(models, tab) for sid, tab in tables.items()},
     }
+    _seat_check_figures(results, config, timer, notes)
     if "model_mpc" in tables:
         # a live seat has one control period per QP: would this replay have kept up?
         budget = float(config.model_mpc.sample_time_s)

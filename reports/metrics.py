@@ -14,6 +14,8 @@ from scipy import signal
 from replay.errors import ConfigError, InputError, MissingChannelError
 from replay.params import Validated, param
 from replay.results import RunResults
+from reports.headroom import bladder_headroom
+from reports.seat_checks import SIDES, scheme_conflict
 from reports.turns import TURN_COLUMNS, TURN_SCHEMA
 
 RANK_METRICS = (
@@ -58,6 +60,59 @@ class MetricsConfig(Validated):
         "",
         "metric (lower is better) that picks the best scheme per turn and ranks the session",
         choices=RANK_METRICS,
+    )
+    conflict_threshold_pa: float = param(
+        1000.0,
+        "Pa",
+        "platform-seat conflict: both the seat's p0_delivered and the platform's p'_cu at least "
+        "this large in magnitude (smaller is no cue, like cue_threshold_pa)",
+        ge=0,
+    )
+    conflict_rate_pa_s: float = param(
+        2000.0,
+        "Pa/s",
+        "platform-seat conflict: one magnitude rising and the other washing out at least this "
+        "fast (a cue_threshold_pa change within half a second)",
+        gt=0,
+    )
+    conflict_rate_window_s: float = param(
+        0.5,
+        "s",
+        "platform-seat conflict: window of the centred difference giving the rates (a trend "
+        "shorter than this, e.g. the trunk breaking away from friction, is not a washout)",
+        gt=0,
+    )
+    conflict_min_duration_s: float = param(
+        0.1,
+        "s",
+        "platform-seat conflict: shorter conflicts are dropped (tactile and vestibular onsets "
+        "take about this long)",
+        ge=0,
+    )
+    response_segment_s: float = param(
+        10.0,
+        "s",
+        "chain response: Welch segment (frequency resolution 1/segment; shortened to average at "
+        "least five segments)",
+        gt=0,
+    )
+    response_coherence_min: float = param(
+        0.6,
+        "1",
+        "chain response: a frequency is identified where the coherence reaches this (the "
+        "flight-test system-identification level: gain error below about 20 %)",
+        gt=0,
+        le=1,
+    )
+    response_excitation_db: float = param(
+        30.0,
+        "dB",
+        "chain response: and where the input PSD is within this of its peak (coherence alone "
+        "reports noise where nothing is excited)",
+        gt=0,
+    )
+    response_max_hz: float = param(
+        10.0, "Hz", "chain response: highest frequency reported (the haptic low-pass)", gt=0
     )
     regression_margin: float = param(
         0.10,
@@ -138,6 +193,35 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "clipped_s": ("s", "time the scheme asked for more than the ceiling (pc_clipped)"),
     "invalid_s": ("s", "time the bladder model was outside its valid range (not bladder_valid)"),
     "valve_tv_pa": ("Pa", "valve activity: total variation sum |Δpc| of both trunk bladders"),
+    "conflict_s": (
+        "s",
+        "platform-seat conflict: time the seat's p0_delivered and the platform's p'_cu (or their "
+        "perceived forms) push opposite ways, or one rises while the other washes out, both "
+        "above conflict_threshold_pa (reports/README.md)",
+    ),
+    "conflict_peak_pa": (
+        "Pa",
+        "largest min(|seat|, |platform|) while in conflict: the pressure spent against each other",
+    ),
+    "at_ceiling_left_s": ("s", "left trunk bladder (2) within ceiling_tolerance_pa of the ceiling"),
+    "at_ceiling_right_s": (
+        "s",
+        "right trunk bladder (5) within ceiling_tolerance_pa of the ceiling",
+    ),
+    "headroom_left_pa": ("Pa", "smallest margin of the left trunk pc to the ceiling"),
+    "headroom_right_pa": ("Pa", "smallest margin of the right trunk pc to the ceiling"),
+    "floor_margin_left_pa": (
+        "Pa",
+        "smallest margin of the left trunk pc above the valve floor (0)",
+    ),
+    "floor_margin_right_pa": (
+        "Pa",
+        "smallest margin of the right trunk pc above the valve floor (0)",
+    ),
+    "cut_peak_left_pa": ("Pa", "largest part of the left trunk demand the valve limits cut"),
+    "cut_peak_right_pa": ("Pa", "largest part of the right trunk demand the valve limits cut"),
+    "cut_left_pa_s": ("Pa·s", "left trunk demand cut by the valve limits, integrated over time"),
+    "cut_right_pa_s": ("Pa·s", "right trunk demand cut by the valve limits, integrated over time"),
     "solve_p99_s": ("s", "model_mpc: 99th percentile of the QP solve times in the turn"),
     "missed_deadlines": ("1", "model_mpc: QP solves longer than deadline_s in the turn"),
 }
@@ -233,6 +317,8 @@ def _window_metrics(
     clipped: np.ndarray | None,
     valid: np.ndarray | None,
     solve: np.ndarray | None,
+    conflict: tuple[np.ndarray, np.ndarray] | None,
+    pc_cut: dict[str, np.ndarray | None] | None,
     loaded_left: bool,
     dt: float,
     ceiling: float,
@@ -278,6 +364,31 @@ def _window_metrics(
     else:
         for key in ("onset_delay_s", "pc_peak_pa", "ceiling_s", "valve_tv_pa"):
             out[key] = math.nan
+    if conflict is not None:
+        mask, strength = conflict
+        out["conflict_s"] = float(np.count_nonzero(mask[sl])) * dt
+        out["conflict_peak_pa"] = float(strength[sl].max()) if n else 0.0
+    else:  # the passive seat adds nothing to conflict with
+        out["conflict_s"] = 0.0
+        out["conflict_peak_pa"] = 0.0
+    for which, pc_side in (("left", pc_left), ("right", pc_right)):
+        if pc_side is None:  # the passive seat has no bladder
+            for key in _headroom_keys(which):
+                out[key] = math.nan
+            continue
+        cut = (pc_cut or {}).get(which)
+        h = bladder_headroom(
+            pc_side[sl],
+            None if cut is None else cut[sl],
+            dt,
+            ceiling,
+            tolerance_pa=config.ceiling_tolerance_pa,
+        )
+        out[f"at_ceiling_{which}_s"] = h.at_ceiling_s
+        out[f"headroom_{which}_pa"] = h.ceiling_margin_pa
+        out[f"floor_margin_{which}_pa"] = h.floor_margin_pa
+        out[f"cut_peak_{which}_pa"] = h.cut_peak_pa
+        out[f"cut_{which}_pa_s"] = h.cut_pa_s
     out["clipped_s"] = (
         float(np.count_nonzero(clipped[sl])) * dt if clipped is not None else math.nan
     )
@@ -290,6 +401,16 @@ def _window_metrics(
         out["solve_p99_s"] = math.nan
         out["missed_deadlines"] = None
     return out
+
+
+def _headroom_keys(side: str) -> tuple[str, ...]:
+    return (
+        f"at_ceiling_{side}_s",
+        f"headroom_{side}_pa",
+        f"floor_margin_{side}_pa",
+        f"cut_peak_{side}_pa",
+        f"cut_{side}_pa_s",
+    )
 
 
 def turn_metrics(
@@ -323,7 +444,7 @@ def turn_metrics(
     chassis_perc = _column(models, "chassis_p_lat_perceived", "models", t)
     ceiling = _ceiling_pa(results.run_info)
 
-    sources: list[tuple[str, dict[str, np.ndarray | None]]] = [
+    sources: list[tuple[str, dict[str, Any]]] = [
         (
             BASELINE,
             {
@@ -350,6 +471,11 @@ def turn_metrics(
                     if "bladder_valid" in cols
                     else None,
                     "solve": _solve_column(table, t) if "solve_time_s" in cols else None,
+                    "conflict": _conflict_arrays(models, table, config),
+                    "pc_cut": {
+                        side: _column(table, cut_col, where, t) if cut_col in cols else None
+                        for side, _, cut_col in SIDES
+                    },
                 },
             )
         )
@@ -373,13 +499,15 @@ def turn_metrics(
                 i1=i1,
                 chassis=chassis,
                 chassis_perceived=chassis_perc,
-                y_total=src["y_total"],  # type: ignore[arg-type]
-                y_perceived=src["y_perceived"],  # type: ignore[arg-type]
+                y_total=src["y_total"],
+                y_perceived=src["y_perceived"],
                 pc_left=src.get("pc_left"),
                 pc_right=src.get("pc_right"),
                 clipped=src.get("clipped"),
                 valid=src.get("valid"),
                 solve=src.get("solve"),
+                conflict=src.get("conflict"),
+                pc_cut=src.get("pc_cut"),
                 loaded_left=loaded_left,
                 dt=dt,
                 ceiling=ceiling,
@@ -406,6 +534,15 @@ def metrics_schema() -> pa.Schema:
         **{k: u for k, (u, _) in COLUMNS.items()},
     }
     return pa.schema(fields, metadata={b"asreplay.units": json.dumps(units).encode()})
+
+
+def _conflict_arrays(
+    models: pa.Table, table: pa.Table, config: MetricsConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    # on the whole session (the models' clock), so a conflict crossing a turn boundary is
+    # judged as one
+    c = scheme_conflict(models, table, config)
+    return c.mask, c.strength
 
 
 def _bool_column(table: pa.Table, name: str, t_ref: np.ndarray) -> np.ndarray:

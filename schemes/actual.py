@@ -207,7 +207,8 @@ def vi_baseline(
         ``pc_leg_left`` (1), ``pc_trunk_left`` (2), ``pc_back_left`` (3), ``pc_back_right``
         (4), ``pc_trunk_right`` (5), ``pc_leg_right`` (6), ``pc_seat_left`` (7),
         ``pc_seat_right`` (8) [Pa], each saturated to [pc_min_bar, pc_max_bar]; and
-        ``trunk_clipped`` (bool): the unsaturated trunk pair asked for more than pc_max_bar.
+        ``trunk_clipped`` (bool): the unsaturated trunk pair asked for more than pc_max_bar;
+        ``trunk_demand_left``, ``trunk_demand_right`` [Pa]: the trunk pair before saturation.
 
     References
     ----------
@@ -262,6 +263,9 @@ def vi_baseline(
         raw[f"pc_{pair}_right"] = base - skew
 
     out = {name: np.clip(v, config.pc_min_bar, config.pc_max_bar) * BAR for name, v in raw.items()}
+    # the trunk pair's demand before the limits (the headroom analysis reports the cut)
+    out["trunk_demand_left"] = raw["pc_trunk_left"] * BAR
+    out["trunk_demand_right"] = raw["pc_trunk_right"] * BAR
     out["trunk_clipped"] = (raw["pc_trunk_left"] > config.pc_max_bar) | (
         raw["pc_trunk_right"] > config.pc_max_bar
     )
@@ -358,4 +362,6 @@ def actual(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Ta
         p0=None,
         pc_clipped=vi["trunk_clipped"],
         extra={name: vi[name] for name in OTHER_BLADDERS},
+        pc_demand_left=vi["trunk_demand_left"],
+        pc_demand_right=vi["trunk_demand_right"],
     )

@@ -100,6 +100,14 @@ def actual_enhanced(session: Session, models: pa.Table, config: RunConfig | Any)
         cfg.V,
         config.actual.trunk_offset_bar * BAR,
     )
+    # the same correction on the VI demand before its limits: what this scheme demanded
+    demand_left, demand_right = enhance(
+        vi["trunk_demand_left"],
+        vi["trunk_demand_right"],
+        models.column(column).to_numpy(),
+        cfg.V,
+        config.actual.trunk_offset_bar * BAR,
+    )
     return finish_scheme(
         models,
         config,
@@ -108,4 +116,6 @@ def actual_enhanced(session: Session, models: pa.Table, config: RunConfig | Any)
         p0=None,
         pc_clipped=vi["trunk_clipped"],
         extra={name: vi[name] for name in OTHER_BLADDERS},
+        pc_demand_left=demand_left,
+        pc_demand_right=demand_right,
     )

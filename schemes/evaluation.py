@@ -200,6 +200,8 @@ def finish_scheme(
     pc_clipped: np.ndarray | None = None,
     bladder_valid: np.ndarray | None = None,
     extra: Mapping[str, np.ndarray] | None = None,
+    pc_demand_left: np.ndarray | None = None,
+    pc_demand_right: np.ndarray | None = None,
 ) -> pa.Table:
     """Saturate a scheme's trunk commands, evaluate them and build its scheme table.
 
@@ -221,12 +223,17 @@ def finish_scheme(
         commanded inner pressures.
     extra : mapping, optional
         Further columns appended after the standard ones (other bladders, solve times).
+    pc_demand_left, pc_demand_right : arrays, optional
+        What the scheme demanded before any limit [Pa], when it limits its commands itself
+        before this call (the VI baseline); default ``pc_left``, ``pc_right``.
 
     Returns
     -------
     pa.Table
         ``t, pc_trunk_left, pc_trunk_right, p0, p0_delivered, y_total, y_perceived, pc_clipped,
-        bladder_valid`` then ``extra``.
+        bladder_valid``, then ``pc_cut_trunk_left``, ``pc_cut_trunk_right`` (demand minus the
+        delivered command [Pa]: positive where the ceiling cut it, negative where the floor
+        raised it; the headroom analysis of reports/headroom.py), then ``extra``.
     """
     bladder, _ = _params(config)
     t = models.column("t").to_numpy()
@@ -263,6 +270,14 @@ def finish_scheme(
         "y_perceived": ev["y_perceived"],
         "pc_clipped": clipped,
         "bladder_valid": valid,
+        "pc_cut_trunk_left": np.asarray(
+            pc_left if pc_demand_left is None else pc_demand_left, dtype=np.float64
+        )
+        - pcl,
+        "pc_cut_trunk_right": np.asarray(
+            pc_right if pc_demand_right is None else pc_demand_right, dtype=np.float64
+        )
+        - pcr,
     }
     for name, values in (extra or {}).items():
         if name in cols:

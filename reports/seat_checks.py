@@ -1,0 +1,162 @@
+"""The platform–seat conflict, headroom and chain-response analyses applied to a run.
+
+Glue between the run tables (models, ``schemes/<id>``) and the pure analyses of
+:mod:`reports.conflict`, :mod:`reports.headroom` and :mod:`reports.response`: which columns
+feed them, and the session figures that go into ``run.json`` (``summary.<scheme>`` and
+``response``). The per-turn columns are in :func:`reports.metrics.turn_metrics`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pyarrow as pa
+
+from reports.conflict import Conflict, conflict_intervals, platform_seat_conflict
+from reports.headroom import bladder_headroom
+from reports.response import chain_responses
+
+if TYPE_CHECKING:
+    from reports.metrics import MetricsConfig
+
+__all__ = [
+    "SIDES",
+    "headroom_summary",
+    "scheme_conflict",
+    "session_conflict_summary",
+    "session_responses",
+]
+
+SIDES = (
+    ("left", "pc_trunk_left", "pc_cut_trunk_left"),
+    ("right", "pc_trunk_right", "pc_cut_trunk_right"),
+)
+"""Trunk bladders: ``(side, delivered command column, cut column)`` (2 left, 5 right)."""
+
+
+def _f64(table: pa.Table, name: str) -> np.ndarray:
+    return np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=np.float64)
+
+
+def _dt(t: np.ndarray) -> float:
+    return float((t[-1] - t[0]) / (t.size - 1)) if t.size > 1 else math.nan
+
+
+def scheme_conflict(models: pa.Table, table: pa.Table, config: MetricsConfig) -> Conflict:
+    """Platform–seat conflict of one scheme over the whole session.
+
+    The seat is ``p0_delivered``, taken as ``y_total - cueing_p_lat`` (its definition on common
+    ground, so that a table without the column works too) and, perceived,
+    ``y_perceived - cueing_p_lat_perceived`` (W_hp of p0_delivered, W_hp being linear); the
+    platform is ``cueing_p_lat`` and ``cueing_p_lat_perceived``.
+    Thresholds: ``config.conflict_*`` (see :mod:`reports.conflict`).
+    """
+    t = _f64(models, "t")
+    platform = _f64(models, "cueing_p_lat")
+    platform_perc = _f64(models, "cueing_p_lat_perceived")
+    return platform_seat_conflict(
+        t,
+        _f64(table, "y_total") - platform,
+        platform,
+        _f64(table, "y_perceived") - platform_perc,
+        platform_perc,
+        threshold_pa=config.conflict_threshold_pa,
+        rate_pa_s=config.conflict_rate_pa_s,
+        rate_window_s=config.conflict_rate_window_s,
+        min_duration_s=config.conflict_min_duration_s,
+    )
+
+
+def session_conflict_summary(t: np.ndarray, conflict: Conflict) -> dict[str, Any]:
+    """Session totals of a conflict: ``conflict_s``, by kind, peak [Pa] and interval count."""
+    dt = _dt(t)
+    return {
+        "conflict_s": float(np.count_nonzero(conflict.mask)) * dt,
+        "conflict_opposite_s": float(np.count_nonzero(conflict.opposite)) * dt,
+        "conflict_diverging_s": float(np.count_nonzero(conflict.diverging)) * dt,
+        "conflict_peak_pa": float(conflict.strength.max()) if conflict.strength.size else 0.0,
+        "conflict_count": len(conflict_intervals(t, conflict.mask, conflict.strength)),
+    }
+
+
+def headroom_summary(
+    table: pa.Table, dt: float, ceiling_pa: float, config: MetricsConfig
+) -> dict[str, Any]:
+    """Session headroom of the trunk bladders, per side and combined (run.json ``summary``).
+
+    Flat keys (what a sweep ranks on): ``headroom_min_pa`` (smallest margin to the ceiling of
+    either bladder), ``floor_margin_min_pa``, ``at_ceiling_s`` (either at the ceiling),
+    ``cut_peak_pa``, ``cut_pa_s`` (both bladders); ``headroom`` holds each side's
+    :class:`reports.headroom.Headroom` figures.
+    """
+    per_side: dict[str, dict[str, float]] = {}
+    for side, pc_col, cut_col in SIDES:
+        cut = _f64(table, cut_col) if cut_col in table.column_names else None
+        per_side[side] = bladder_headroom(
+            _f64(table, pc_col), cut, dt, ceiling_pa, tolerance_pa=config.ceiling_tolerance_pa
+        ).as_dict()
+    pc_max = np.maximum(_f64(table, "pc_trunk_left"), _f64(table, "pc_trunk_right"))
+    return {
+        "headroom_min_pa": min(s["ceiling_margin_pa"] for s in per_side.values()),
+        "floor_margin_min_pa": min(s["floor_margin_pa"] for s in per_side.values()),
+        "at_ceiling_s": float(np.count_nonzero(pc_max >= ceiling_pa - config.ceiling_tolerance_pa))
+        * dt,
+        "cut_peak_pa": max(s["cut_peak_pa"] for s in per_side.values()),
+        "cut_pa_s": sum(s["cut_pa_s"] for s in per_side.values()),
+        "headroom": per_side,
+    }
+
+
+def session_responses(
+    models: pa.Table,
+    chassis_ay: np.ndarray,
+    schemes: dict[str, pa.Table],
+    config: MetricsConfig,
+    baseline: str = "platform_only",
+) -> dict[str, Any]:
+    """Chain responses of the reference, the passive seat and every scheme (run.json ``response``).
+
+    Chains: ``ay_to_perceived``: chassis a_y [m/s²] → perceived pressure [Pa] (the reference
+    ``chassis_p_lat_perceived``, the passive seat ``cueing_p_lat_perceived``, each scheme's
+    ``y_perceived``; gain in Pa/(m/s²)); ``reference_to_perceived``: the reference perceived
+    pressure → the one delivered (gain 1 and phase 0 would be a perfect seat).
+
+    Returns
+    -------
+    dict
+        ``settings`` and, per source (``reference``, ``platform_only``, scheme ids), its chains
+        as :meth:`reports.response.ChainResponse.to_json`.
+    """
+    t = _f64(models, "t")
+    signals: dict[str, np.ndarray] = {
+        "ay": np.asarray(chassis_ay, dtype=np.float64),
+        "reference": _f64(models, "chassis_p_lat_perceived"),
+        baseline: _f64(models, "cueing_p_lat_perceived"),
+    }
+    pairs: dict[str, tuple[str, str]] = {
+        "reference/ay_to_perceived": ("ay", "reference"),
+        f"{baseline}/ay_to_perceived": ("ay", baseline),
+        f"{baseline}/reference_to_perceived": ("reference", baseline),
+    }
+    for sid, table in schemes.items():
+        signals[sid] = _f64(table, "y_perceived")
+        pairs[f"{sid}/ay_to_perceived"] = ("ay", sid)
+        pairs[f"{sid}/reference_to_perceived"] = ("reference", sid)
+    found = chain_responses(
+        t,
+        signals,
+        pairs,
+        segment_s=config.response_segment_s,
+        coherence_min=config.response_coherence_min,
+        excitation_db=config.response_excitation_db,
+        max_hz=config.response_max_hz,
+        max_lag_s=config.max_lag_s,
+    )
+    out: dict[str, Any] = {}
+    for key, resp in found.items():
+        source, chain = key.split("/")
+        out.setdefault(source, {})[chain] = resp.to_json()
+        out["settings"] = dict(resp.settings)
+    return out
