@@ -988,6 +988,10 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
     body.append(
         f'<section id="turns"><h2>Per-turn comparison</h2>{_turn_table(metrics, metrics_cfg.rank_metric, schemes)}</section>'
     )
+    from reports.seat_checks_html import seat_checks_sections  # imports this module
+
+    seat_html, seat_data = seat_checks_sections(run, metrics, metrics_cfg)
+    body.append(seat_html)
     has_distance = bool(plots) and plots[0].get("xd") is not None
     body.append(
         '<section id="plots"><h2>Traces</h2>' + _trace_controls(has_distance) + _cursor_help()
@@ -1027,6 +1031,7 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
         "map": map_data,
         "t_range": [float(t[0]), float(t[-1])],
         "s_range": None if driven is None else [float(driven[0]), float(driven[-1])],
+        "seat_checks": seat_data,
     }
     return _page(title, str(source), "".join(body), data)
 

@@ -141,6 +141,11 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    # einsum's own loop: BLAS threads spin on a busy machine for these single dot products
+    return float(np.einsum("i,i->", a, b))
+
+
 def _parabola(rho: np.ndarray, j: int) -> float:
     if 0 < j < rho.size - 1:
         a, b, c = np.abs(rho[j - 1 : j + 2])
@@ -157,7 +162,7 @@ def _xcorr_latency(
     """Peak |ρ| lag: found on the decimated pair, refined on the full-rate one near it."""
     uc = ud - ud.mean()
     yc = yd - yd.mean()
-    norm = math.sqrt(float(uc @ uc) * float(yc @ yc))
+    norm = math.sqrt(_dot(uc, uc) * _dot(yc, yc))
     if norm == 0.0:
         return math.nan, math.nan
     max_lag = max(1, min(int(round(max_lag_s * fs_d)), ud.size - 1))
@@ -171,7 +176,7 @@ def _xcorr_latency(
     # a few direct dot products at the full rate around the coarse peak (the decimated grid
     # is 10 ms coarse and the parabola is biased on a one-sided impulse response)
     uf, yf = u, y  # mean-free already (chain_responses)
-    norm_f = math.sqrt(float(uf @ uf) * float(yf @ yf))
+    norm_f = math.sqrt(_dot(uf, uf) * _dot(yf, yf))
     q = int(round(fs / fs_d))
     centre = int(round(coarse * fs))
     lags = np.arange(centre - q // 2 - 2, centre + q // 2 + 3)
@@ -179,7 +184,7 @@ def _xcorr_latency(
     n = u.size
     rho_f = (
         np.array(
-            [float(uf[: n - k] @ yf[k:]) if k >= 0 else float(uf[-k:] @ yf[: n + k]) for k in lags]
+            [_dot(uf[: n - k], yf[k:]) if k >= 0 else _dot(uf[-k:], yf[: n + k]) for k in lags]
         )
         / norm_f
     )

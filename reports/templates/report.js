@@ -165,7 +165,7 @@
     const opts = {
       title: spec.title, width: plotWidth(el), height: spec.height || 280,
       cursor: { sync: { key: "asreplay-" + spec.group }, drag: { x: true, y: false } },
-      scales: { x: { time: false } },
+      scales: { x: spec.logx ? { time: false, distr: 3 } : { time: false } },
       series: series,
       axes: [{ label: xLabel(spec) }, { label: spec.ylabel, size: 64 }],
       hooks: hooks,
@@ -219,6 +219,54 @@
     ctx.fillStyle = "#1d2330"; ctx.beginPath();
     ctx.arc(X(m.x[0]), Y(m.y[0]), 5, 0, 2 * Math.PI); ctx.fill();
     ctx.fillText("start", X(m.x[0]), Y(m.y[0]) + 18);
+  }
+
+  // headroom over the track (green: full range left, red: none) with the conflict rings
+  function drawHeadroomMap(canvas, m, sid) {
+    const dpr = window.devicePixelRatio || 1;
+    const w = canvas.clientWidth || 800, h = canvas.clientHeight || 380;
+    canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr);
+    const ctx = canvas.getContext("2d");
+    ctx.scale(dpr, dpr);
+    ctx.clearRect(0, 0, w, h);
+    let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
+    for (let i = 0; i < m.x.length; i++) {
+      x0 = Math.min(x0, m.x[i]); x1 = Math.max(x1, m.x[i]);
+      y0 = Math.min(y0, m.y[i]); y1 = Math.max(y1, m.y[i]);
+    }
+    const pad = 24, s = Math.min((w - 2 * pad) / Math.max(x1 - x0, 1e-9), (h - 2 * pad) / Math.max(y1 - y0, 1e-9));
+    const ox = (w - s * (x1 - x0)) / 2, oy = (h - s * (y1 - y0)) / 2;
+    const X = v => ox + s * (v - x0), Y = v => h - (oy + s * (v - y0));
+    const d = m.schemes[sid];
+    if (!d) return;
+    ctx.lineWidth = 5; ctx.lineCap = "round";
+    for (let i = 1; i < m.x.length; i++) {
+      const frac = Math.max(0, Math.min(1, (d.headroom_kpa[i] === null ? 1 : d.headroom_kpa[i] / m.ceiling_kpa)));
+      ctx.strokeStyle = "hsl(" + Math.round(120 * frac) + ",75%,42%)";
+      ctx.beginPath(); ctx.moveTo(X(m.x[i - 1]), Y(m.y[i - 1])); ctx.lineTo(X(m.x[i]), Y(m.y[i])); ctx.stroke();
+    }
+    ctx.strokeStyle = "#111"; ctx.lineWidth = 2;
+    for (const c of d.conflicts) {
+      ctx.beginPath(); ctx.arc(X(c.x), Y(c.y), 5 + Math.min(12, 2 * c.peak_kpa), 0, 2 * Math.PI); ctx.stroke();
+    }
+    canvas.dataset.conflicts = String(d.conflicts.length);
+    canvas.dataset.scheme = sid;
+  }
+
+  function seatChecksSetup() {
+    const S = D.seat_checks;
+    if (!S) return;
+    for (const spec of S.plots || []) {
+      const el = document.getElementById(spec.id);
+      if (el) makePlot(spec, el);
+    }
+    const canvas = document.getElementById("headroom-map"), sel = document.getElementById("headroom-scheme");
+    if (canvas && sel && S.map) {
+      const draw = function () { drawHeadroomMap(canvas, S.map, sel.value); };
+      sel.addEventListener("change", draw);
+      window.addEventListener("resize", draw);
+      draw();
+    }
   }
 
   function zoomAll(group, min, max) {
@@ -318,6 +366,7 @@
     }
     const mapEl = document.getElementById("track-map");
     if (mapEl && D.map) drawMap(mapEl, D.map);
+    seatChecksSetup();
     wireTurnRows();
     compareSetup();
     window.addEventListener("resize", function () {

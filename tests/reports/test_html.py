@@ -26,6 +26,12 @@ from reports.metrics import BASELINE
 from reports.turns import session_turns
 
 CHROMIUM = find_chromium()
+BODE = [
+    f"bode-{c}-{k}"
+    for c in ("ay_to_perceived", "reference_to_perceived")
+    for k in ("gain", "phase")
+]
+BODE_AND_MAP = {*BODE, "headroom-map"}  # reports/seat_checks_html.py (tested in test_seat_report)
 # where to keep the screenshots for a human to look at (default: only in tmp_path)
 SHOTS = os.environ.get("ASREPLAY_SCREENSHOT_DIR")
 
@@ -86,7 +92,8 @@ def test_hour_long_session_report_stays_small(tmp_path: Path) -> None:
     # and the table numbers come from full-rate data: the turn table has every turn
     n_turns = session_turns(run.session).num_rows
     assert n_turns == 480
-    assert path.read_text().count('class="clickable"') == n_turns
+    # one clickable row per turn in the per-turn table and in the conflict/headroom table
+    assert path.read_text().count('class="clickable"') == 2 * n_turns
 
 
 @pytest.fixture(scope="module")
@@ -126,7 +133,7 @@ def test_session_report_in_chromium(browser: Browser, tmp_path: Path) -> None:
     browser.wait_for("window.asreplayReady === true")
     assert browser.errors == []
     canvases = {c["id"]: c for c in browser.eval(CANVAS_CHECK)}
-    expected = {"track-map", "plot-acc", "plot-total", "plot-perceived", "plot-pc"}
+    expected = {"track-map", "plot-acc", "plot-total", "plot-perceived", "plot-pc"} | BODE_AND_MAP
     assert set(canvases) == expected
     for c in canvases.values():
         assert c["width"] > 300 and c["height"] > 150, c
@@ -207,7 +214,8 @@ def test_session_without_turns_or_map_in_chromium(browser: Browser, tmp_path: Pa
     browser.wait_for("window.asreplayReady === true")
     assert browser.errors == []
     ids = sorted(c["id"] for c in browser.eval(CANVAS_CHECK))
-    assert ids == ["plot-acc", "plot-pc", "plot-perceived", "plot-total"]  # no map
+    # no map; the chain-response plots are there even without turns
+    assert ids == sorted(["plot-acc", "plot-pc", "plot-perceived", "plot-total", *BODE])
     assert browser.eval("document.querySelectorAll('#turn-table tbody tr').length") == 0
     assert "no chassis x/y position" in path.read_text()
 
