@@ -21,7 +21,9 @@ Entities (all scalar series logged with ``send_columns``; short legend names, un
     bladder ``n`` the scheme drives, ``/schemes/<id>/solve_time`` [ms] (MPC). The comparison:
     ``/compare/error/<id>`` = ``y_perceived − reference`` [kPa] for ``platform_only`` and each
     scheme (its legend name carries the score), ``/scores`` (the score table, markdown) and
-    ``/scores/<id>`` (``session_rms_kpa``, ``worst_turn``, ``worst_turn_rms_kpa``). Turns:
+    ``/scores/<id>`` (``session_rms_kpa``, ``worst_turn``, ``worst_turn_rms_kpa``).
+    Platform–seat conflicts: ``/events/conflict/<id>`` (text log, WARN at each start with its
+    kind and peak, INFO at its end; reports/conflict.py). Turns:
     ``/turns/log`` (text log of entry, apex, exit with the time, direction and turn id). 3D
     seats ``/seat/<id>/bladders/<n>``, ``/seat/<id>/labels``, ``/seat/trunk/<w>``; track map
     ``/track/error/<id>``, ``/track/legend``, ``/track/turns``, ``/track/car``; ``/about``, a
@@ -1061,6 +1063,76 @@ class _Emitter:
         )
         return sum(1 for e in events if e[3] == "entry")
 
+    # -- platform–seat conflicts (reports/conflict.py)
+    def conflicts(self) -> int:
+        clock = self.plan.clocks["session"]
+        t_s = self.plan.results.session.t
+        count = 0
+        for sid, events in _conflict_events(self.plan.results).items():
+            times = np.array([e[0] for e in events])
+            idx = np.clip(np.searchsorted(t_s, times), 0, t_s.size - 1)
+            indexes = [
+                rr.TimeColumn(
+                    TIME, duration=np.round(times * 1e9).astype("int64").astype("timedelta64[ns]")
+                )
+            ]
+            if clock.distance_mm is not None:
+                indexes.append(rr.TimeColumn(DISTANCE, sequence=clock.distance_mm[idx]))
+            self.send(
+                f"/events/conflict/{sid}",
+                indexes,
+                rr.TextLog.columns(
+                    text=[e[1] for e in events],
+                    level=["WARN" if k % 2 == 0 else "INFO" for k in range(len(events))],
+                ),
+                len(events),
+            )
+            count += len(events) // 2
+        return count
+
+
+def _conflict_events(results: RunResults) -> dict[str, list[tuple[float, str]]]:
+    """Per scheme, (time [s], text) at the start and end of each platform–seat conflict.
+
+    The intervals come from :func:`reports.seat_checks.scheme_conflict` with the run's
+    ``[metrics]`` thresholds (defaults when run.json has none); without the reports package
+    there are none.
+    """
+    try:
+        from replay.params import from_mapping
+        from reports.conflict import conflict_intervals
+        from reports.metrics import MetricsConfig
+        from reports.seat_checks import scheme_conflict
+    except ImportError:  # pragma: no cover - the reports package ships with asreplay
+        return {}
+    cfg = (results.run_info or {}).get("config") if isinstance(results.run_info, dict) else None
+    table = cfg.get("metrics") if isinstance(cfg, dict) else None
+    try:
+        config = from_mapping(MetricsConfig, table or {}, "run.json config [metrics]")
+    except ValueError:
+        config = MetricsConfig()
+    t = results.models.column("t").to_numpy()
+    out: dict[str, list[tuple[float, str]]] = {}
+    for sid, tbl in results.schemes.items():
+        if not {"y_total", "y_perceived"} <= set(tbl.column_names):
+            continue
+        c = scheme_conflict(results.models, tbl, config)
+        events: list[tuple[float, str]] = []
+        for a, b, peak in conflict_intervals(t, c.mask, c.strength):
+            i0, i1 = np.searchsorted(t, [a, b])
+            kinds = [k for k, m in (("opposite", c.opposite), ("diverging", c.diverging))
+                     if m[i0 : i1 + 1].any()]  # fmt: skip
+            events.append(
+                (
+                    a,
+                    f"{sid}: platform–seat conflict ({', '.join(kinds)}), peak {peak / 1e3:.2f} kPa",
+                )
+            )
+            events.append((b, f"{sid}: conflict ends after {b - a:.2f} s"))
+        if events:
+            out[sid] = events
+    return out
+
 
 def _direction_sign(value: Any) -> float:
     if isinstance(value, str):
@@ -1450,7 +1522,10 @@ def blueprint_views(plan: _Plan) -> dict[str, Any]:
     )
     tabs["About"] = rrb.Horizontal(
         rrb.TextDocumentView(name="About this recording", origin="/about"),
-        rrb.TextLogView(name="Turns: entry, apex, exit", origin="/turns/log"),
+        rrb.Vertical(
+            rrb.TextLogView(name="Turns: entry, apex, exit", origin="/turns/log"),
+            rrb.TextLogView(name="Platform–seat conflicts", origin="/events/conflict"),
+        ),
         column_shares=[3, 2],
         name="About",
     )
@@ -1621,6 +1696,7 @@ def _emit(rec: rr.RecordingStream, plan: _Plan) -> tuple[int, int]:
     track_top = em.track() if plan.has_track else None
     n_turns = em.turns()
     em.scores()
+    em.conflicts()
     em.static(
         "/about",
         rr.TextDocument(_about(plan, track_top, n_turns), media_type=rr.MediaType.MARKDOWN),

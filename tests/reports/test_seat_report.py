@@ -159,3 +159,38 @@ def test_metrics_config_default_thresholds_are_documented():
     ):
         assert f"`{key}`" in readme, key
         assert getattr(cfg, key) > 0
+
+
+def test_conflict_markers_in_the_rerun_recording(tmp_path: Path) -> None:
+    """The wrong corner's conflicts, read back from the .rrd with rerun.chunk.RrdReader."""
+    from rerun.chunk import RrdReader
+
+    from replay.rerun_log import write_recording
+
+    run = _wrong_platform_run()
+    run.turns = run_metrics(run)[0]
+    rows = [r for r in run.turns.to_pylist() if r["scheme"] == "model_feedforward"]
+    wrong = [r for r in rows if r["turn_id"] == "T02"]
+    info = write_recording(run, tmp_path / "seat.rrd")
+    texts: dict[str, list[str]] = {}
+    times: dict[str, list[int]] = {}
+    for chunk in RrdReader(info.path).stream():
+        if not chunk.entity_path.startswith("/events/conflict/") or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        sid = chunk.entity_path.rsplit("/", 1)[1]
+        for row in rb.column("TextLog:text").to_pylist():
+            texts.setdefault(sid, []).extend(row if isinstance(row, list) else [row])
+        times.setdefault(sid, []).extend(rb.column("time").cast(pa.int64()).to_pylist())
+    assert set(texts) == set(run.schemes)
+    order = np.argsort(times["model_feedforward"], kind="stable")
+    ff = [texts["model_feedforward"][i] for i in order]
+    # two conflicts (the corner on both laps): a start and an end each
+    assert len(ff) == 4 and "opposite" in ff[0]
+    assert ff[1].startswith("model_feedforward: conflict ends")
+    starts = np.array(sorted(times["model_feedforward"]))[::2] / 1e9
+    for start, turn in zip(starts, wrong, strict=True):
+        assert turn["t_entry"] - 0.01 <= start <= turn["t_exit"]
+    # the duration in the end marker matches the per-turn conflict_s (one interval per turn)
+    durations = [float(x.split("after ")[1].split(" s")[0]) for x in ff[1::2]]
+    np.testing.assert_allclose(durations, [r["conflict_s"] for r in wrong], atol=0.02)
