@@ -2,7 +2,7 @@
 
 Run on a quiet machine: the figures are wall-clock times on the cores this machine has.
 Usage: ``.venv/bin/python benchmarks/run_all.py [area ...]`` (areas: models, import, synth,
-mpc, run, rerun, reports, hardening, plausibility; default all).
+mpc, run, rerun, reports, hardening, plausibility, seat_checks; default all).
 """
 
 from __future__ import annotations
@@ -13,7 +13,18 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-AREAS = ("models", "import", "synth", "mpc", "run", "rerun", "reports", "hardening", "plausibility")
+AREAS = (
+    "models",
+    "import",
+    "synth",
+    "mpc",
+    "run",
+    "rerun",
+    "reports",
+    "hardening",
+    "plausibility",
+    "seat_checks",
+)
 
 
 def main(argv: list[str]) -> int:

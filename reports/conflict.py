@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from replay.errors import ModelInputError
@@ -75,32 +76,57 @@ def magnitude_rate(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
     if n < 2:
         return np.zeros(n)
     dt = float((t[-1] - t[0]) / (n - 1))
-    h = max(1, int(round(window_s / (2.0 * dt))))
-    idx = np.arange(n)
-    hi = np.minimum(idx + h, n - 1)
-    lo = np.maximum(idx - h, 0)
-    return (mag[hi] - mag[lo]) / (t[hi] - t[lo])
+    h = min(max(1, int(round(window_s / (2.0 * dt)))), n - 1)
+    out = np.empty(n)
+    # slices, not fancy indexing: this runs on every sample of an hour, per scheme
+    if n > 2 * h:
+        out[h : n - h] = (mag[2 * h :] - mag[: n - 2 * h]) / (t[2 * h :] - t[: n - 2 * h])
+    head = np.arange(min(h, n))
+    tail = np.arange(max(n - h, h), n)
+    for idx in (head, tail):
+        hi = np.minimum(idx + h, n - 1)
+        lo = np.maximum(idx - h, 0)
+        out[idx] = (mag[hi] - mag[lo]) / (t[hi] - t[lo])
+    return out
 
 
-def _pair(
+@numba.njit(cache=True, nogil=True)
+def _pair_kernel(
     t: np.ndarray,
     seat: np.ndarray,
     platform: np.ndarray,
     threshold_pa: float,
     rate_pa_s: float,
-    rate_window_s: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    both = (np.abs(seat) >= threshold_pa) & (np.abs(platform) >= threshold_pa)
-    opposite = both & (np.sign(seat) != np.sign(platform))
-    rs = magnitude_rate(t, seat, rate_window_s)
-    rp = magnitude_rate(t, platform, rate_window_s)
-    diverging = (
-        both
-        & ~opposite
-        & (((rs >= rate_pa_s) & (rp <= -rate_pa_s)) | ((rp >= rate_pa_s) & (rs <= -rate_pa_s)))
-    )
-    strength = np.where(opposite | diverging, np.minimum(np.abs(seat), np.abs(platform)), 0.0)
-    return opposite, diverging, strength
+    h: int,
+    opposite: np.ndarray,
+    diverging: np.ndarray,
+    strength: np.ndarray,
+) -> None:
+    # one pass over the session (an hour, per scheme and form): ORs into the outputs
+    n = t.size
+    for i in range(n):
+        s, p = seat[i], platform[i]
+        a_s, a_p = abs(s), abs(p)
+        if a_s < threshold_pa or a_p < threshold_pa:
+            continue
+        if (s > 0) != (p > 0):
+            opposite[i] = True
+            strength[i] = max(strength[i], min(a_s, a_p))
+            continue
+        hi = min(i + h, n - 1)
+        lo = max(i - h, 0)
+        span = t[hi] - t[lo]
+        rs = (abs(seat[hi]) - abs(seat[lo])) / span
+        rp = (abs(platform[hi]) - abs(platform[lo])) / span
+        if (rs >= rate_pa_s and rp <= -rate_pa_s) or (rp >= rate_pa_s and rs <= -rate_pa_s):
+            diverging[i] = True
+            strength[i] = max(strength[i], min(a_s, a_p))
+
+
+def _half_window(t: np.ndarray, window_s: float) -> int:
+    n = t.size
+    dt = float((t[-1] - t[0]) / (n - 1)) if n > 1 else 1.0
+    return min(max(1, int(round(window_s / (2.0 * dt)))), max(n - 1, 1))
 
 
 def _drop_short(mask: np.ndarray, min_samples: int) -> np.ndarray:
@@ -178,11 +204,13 @@ def platform_seat_conflict(
     opposite = np.zeros(t.shape, dtype=bool)
     diverging = np.zeros(t.shape, dtype=bool)
     strength = np.zeros(t.shape)
+    h = _half_window(t, rate_window_s)
     for s_key, p_key in pairs:
-        o, d, s = _pair(t, values[s_key], values[p_key], threshold_pa, rate_pa_s, rate_window_s)
-        opposite |= o
-        diverging |= d
-        strength = np.maximum(strength, s)
+        # rates as magnitude_rate; a sample of opposite signs is not also tested for trends
+        _pair_kernel(
+            t, values[s_key], values[p_key], float(threshold_pa), float(rate_pa_s), h,
+            opposite, diverging, strength,
+        )  # fmt: skip
     dt = float((t[-1] - t[0]) / (t.size - 1)) if t.size > 1 else 1.0
     mask = _drop_short(opposite | diverging, int(np.ceil(min_duration_s / dt - 1e-9)))
     return Conflict(

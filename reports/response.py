@@ -41,6 +41,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 from scipy import signal
 
@@ -146,6 +147,29 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.einsum("i,i->", a, b))
 
 
+@numba.njit(cache=True, nogil=True)
+def _lag_dots(u: np.ndarray, y: np.ndarray, k0: int, nk: int) -> np.ndarray:
+    """``sum_i u[i] y[i + k]`` for ``k = k0 .. k0 + nk - 1``, streaming the data once."""
+    n = u.size
+    out = np.zeros(nk)
+    # samples where every lag stays inside y: one pass, all lags together
+    lo = min(max(0, -k0), n)
+    hi = max(lo, min(n, n - (k0 + nk - 1)))
+    for i in range(lo, hi):
+        ui = u[i]
+        base = i + k0
+        for j in range(nk):
+            out[j] += ui * y[base + j]
+    # the ends, lag by lag
+    for j in range(nk):
+        k = k0 + j
+        for i in range(max(0, -k), min(lo, n, n - k)):
+            out[j] += u[i] * y[i + k]
+        for i in range(max(hi, 0, -k), min(n, n - k)):
+            out[j] += u[i] * y[i + k]
+    return out
+
+
 def _parabola(rho: np.ndarray, j: int) -> float:
     if 0 < j < rho.size - 1:
         a, b, c = np.abs(rho[j - 1 : j + 2])
@@ -157,9 +181,12 @@ def _parabola(rho: np.ndarray, j: int) -> float:
 
 def _xcorr_latency(
     u: np.ndarray, y: np.ndarray, fs: float, ud: np.ndarray, yd: np.ndarray, fs_d: float,
-    max_lag_s: float,
+    max_lag_s: float, norm_f: float,
 ) -> tuple[float, float]:  # fmt: skip
-    """Peak |ρ| lag: found on the decimated pair, refined on the full-rate one near it."""
+    """Peak |ρ| lag: found on the decimated pair, refined on the full-rate one near it.
+
+    ``norm_f``: ``sqrt(|u|² |y|²)`` of the full-rate (mean-free) pair, computed once per signal.
+    """
     uc = ud - ud.mean()
     yc = yd - yd.mean()
     norm = math.sqrt(_dot(uc, uc) * _dot(yc, yc))
@@ -176,20 +203,56 @@ def _xcorr_latency(
     # a few direct dot products at the full rate around the coarse peak (the decimated grid
     # is 10 ms coarse and the parabola is biased on a one-sided impulse response)
     uf, yf = u, y  # mean-free already (chain_responses)
-    norm_f = math.sqrt(_dot(uf, uf) * _dot(yf, yf))
     q = int(round(fs / fs_d))
     centre = int(round(coarse * fs))
     lags = np.arange(centre - q // 2 - 2, centre + q // 2 + 3)
     lags = lags[np.abs(lags) < u.size]
-    n = u.size
-    rho_f = (
-        np.array(
-            [_dot(uf[: n - k], yf[k:]) if k >= 0 else _dot(uf[-k:], yf[: n + k]) for k in lags]
-        )
-        / norm_f
-    )
+    rho_f = _lag_dots(uf, yf, int(lags[0]), int(lags.size)) / norm_f
     jf = int(np.argmax(np.abs(rho_f)))
     return (lags[jf] + _parabola(rho_f, jf)) / fs, float(rho_f[jf])
+
+
+class _Welch:
+    """Welch spectra exactly as ``scipy.signal.welch``/``csd`` compute them (Hann window,
+    ``nperseg // 2`` overlap, mean removed per segment, density scaling, one-sided), with each
+    signal's segment FFTs taken once and shared by every chain it is in (scipy would redo them
+    per call, segment by segment: most of the time of an hour-long run). The tests check the
+    figures against ``scipy.signal.welch`` and ``csd``."""
+
+    def __init__(self, fs: float, nperseg: int) -> None:
+        self.nperseg = nperseg
+        self.step = nperseg - nperseg // 2
+        self.window = signal.get_window("hann", nperseg)
+        self.scale = 1.0 / (fs * float(self.window @ self.window))
+        self.freq = np.fft.rfftfreq(nperseg, 1.0 / fs)
+        self._fft: dict[str, np.ndarray] = {}
+        self._auto: dict[str, np.ndarray] = {}
+
+    def _segments(self, name: str, x: np.ndarray) -> np.ndarray:
+        if name not in self._fft:
+            seg = np.lib.stride_tricks.sliding_window_view(x, self.nperseg)[:: self.step]
+            seg = (seg - seg.mean(axis=1, keepdims=True)) * self.window
+            self._fft[name] = np.fft.rfft(seg, axis=1)
+        return self._fft[name]
+
+    def _one_sided(self, p: np.ndarray) -> np.ndarray:
+        p = p * self.scale
+        if self.nperseg % 2:
+            p[1:] *= 2.0
+        else:
+            p[1:-1] *= 2.0
+        return p
+
+    def auto(self, name: str, x: np.ndarray) -> np.ndarray:
+        if name not in self._auto:
+            spec = self._segments(name, x)
+            self._auto[name] = self._one_sided(np.mean(spec.real**2 + spec.imag**2, axis=0))
+        return self._auto[name]
+
+    def cross(self, u_name: str, u: np.ndarray, y_name: str, y: np.ndarray) -> np.ndarray:
+        su = self._segments(u_name, u)
+        sy = self._segments(y_name, y)
+        return self._one_sided(np.mean(np.conj(su) * sy, axis=0))
 
 
 def _check(t: np.ndarray, name: str, x: Any) -> np.ndarray:
@@ -308,30 +371,26 @@ def chain_responses(
         "excitation_db": excitation_db,
         "max_hz": max_hz,
     }
-    kw: dict[str, Any] = {"fs": fs_d, "nperseg": nperseg, "window": "hann", "detrend": "constant"}
-    auto: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-
-    def psd(name: str) -> tuple[np.ndarray, np.ndarray]:
-        if name not in auto:
-            auto[name] = signal.welch(dec[name], **kw)
-        return auto[name]
+    welch = _Welch(fs_d, nperseg) if nperseg >= 16 else None
+    energy = {name: _dot(x, x) for name, x in full.items()}
 
     out: dict[str, ChainResponse] = {}
     for key, (u_name, y_name) in pairs.items():
         lat_x, rho = _xcorr_latency(
-            full[u_name], full[y_name], fs, dec[u_name], dec[y_name], fs_d, max_lag_s
-        )
-        if nperseg < 16:
+            full[u_name], full[y_name], fs, dec[u_name], dec[y_name], fs_d, max_lag_s,
+            math.sqrt(energy[u_name] * energy[y_name]),
+        )  # fmt: skip
+        if welch is None:
             empty = np.empty(0)
             out[key] = ChainResponse(
                 empty, empty, empty, empty, empty.astype(bool), empty.astype(bool),
                 math.nan, lat_x, rho, (math.nan, math.nan), (math.nan, math.nan), settings,
             )  # fmt: skip
             continue
-        f, puu = psd(u_name)
-        _, pyy = psd(y_name)
-        _, puy = signal.csd(dec[u_name], dec[y_name], **kw)  # conj(U)·Y: H = P_uy / P_uu
-        out[key] = _estimate(f, puu, pyy, puy, lat_x, rho, settings)
+        puu = welch.auto(u_name, dec[u_name])
+        pyy = welch.auto(y_name, dec[y_name])
+        puy = welch.cross(u_name, dec[u_name], y_name, dec[y_name])  # H = P_uy / P_uu
+        out[key] = _estimate(welch.freq, puu, pyy, puy, lat_x, rho, settings)
     return out
 
 

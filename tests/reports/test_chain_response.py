@@ -114,3 +114,33 @@ def test_bad_input_is_named():
         chain_response(t, u, np.ones(100))
     with pytest.raises(ModelInputError, match="y has shape"):
         chain_response(t, np.ones(100), np.ones(99))
+
+
+@pytest.mark.parametrize("nperseg", [64, 101, 1000])
+def test_shared_welch_spectra_equal_scipy(nperseg: int):
+    """The segment FFTs are shared between chains; the spectra are scipy's welch and csd."""
+    from reports.response import _Welch
+
+    rng = np.random.default_rng(nperseg)
+    u = rng.standard_normal(12_345) + 3.0  # a mean, removed per segment like scipy's detrend
+    y = np.convolve(u, [0.5, 0.3, 0.2], mode="same") + rng.standard_normal(u.size)
+    kw = {"fs": 100.0, "nperseg": nperseg, "window": "hann", "detrend": "constant"}
+    w = _Welch(100.0, nperseg)
+    f, puu = signal.welch(u, **kw)
+    _, pyy = signal.welch(y, **kw)
+    _, puy = signal.csd(u, y, **kw)
+    np.testing.assert_allclose(w.freq, f, rtol=1e-15)
+    np.testing.assert_allclose(w.auto("u", u), puu, rtol=1e-10)
+    np.testing.assert_allclose(w.auto("y", y), pyy, rtol=1e-10)
+    np.testing.assert_allclose(w.cross("u", u, "y", y), puy, rtol=1e-10, atol=1e-14)
+
+
+@pytest.mark.parametrize("k0, nk", [(-7, 15), (0, 1), (95, 12), (-130, 40)])
+def test_lag_dots_equal_numpy_correlate(k0: int, nk: int):
+    from reports.response import _lag_dots
+
+    rng = np.random.default_rng(nk)
+    u, y = rng.standard_normal(120), rng.standard_normal(120)
+    full = np.correlate(y, u, mode="full")  # index n-1 + k: sum_i u[i] y[i + k]
+    expected = [full[u.size - 1 + k] if abs(k) < u.size else 0.0 for k in range(k0, k0 + nk)]
+    np.testing.assert_allclose(_lag_dots(u, y, k0, nk), expected, rtol=1e-12, atol=1e-12)

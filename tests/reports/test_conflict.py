@@ -83,3 +83,16 @@ def test_magnitude_rate_is_a_centred_difference():
     x = -3000.0 * t  # |x| grows at 3000 Pa/s
     r = magnitude_rate(t, x, 0.1)
     np.testing.assert_allclose(r, 3000.0, rtol=1e-9)
+
+
+@pytest.mark.parametrize("n, window_s", [(1000, 0.1), (50, 0.1), (7, 0.1), (3000, 0.5)])
+def test_magnitude_rate_one_sided_at_the_ends(n: int, window_s: float):
+    rng = np.random.default_rng(n)
+    t = np.arange(n) * DT
+    x = rng.standard_normal(n)
+    h = min(max(1, round(window_s / (2 * DT))), n - 1)
+    expected = []
+    for i in range(n):  # the definition, sample by sample
+        hi, lo = min(i + h, n - 1), max(i - h, 0)
+        expected.append((abs(x[hi]) - abs(x[lo])) / (t[hi] - t[lo]))
+    np.testing.assert_allclose(magnitude_rate(t, x, window_s), expected, rtol=1e-12)
