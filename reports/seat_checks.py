@@ -127,7 +127,8 @@ def session_responses(
     -------
     dict
         ``settings`` and, per source (``reference``, ``platform_only``, scheme ids), its chains
-        as :meth:`reports.response.ChainResponse.to_json`.
+        as :meth:`reports.response.ChainResponse.to_json` (``{"skipped": reason}`` for a chain
+        whose signal is not finite everywhere).
     """
     t = _f64(models, "t")
     signals: dict[str, np.ndarray] = {
@@ -144,10 +145,18 @@ def session_responses(
         signals[sid] = _f64(table, "y_perceived")
         pairs[f"{sid}/ay_to_perceived"] = ("ay", sid)
         pairs[f"{sid}/reference_to_perceived"] = ("reference", sid)
+    # a signal with a NaN (a scheme's failure elsewhere) must not sink the whole run: its
+    # chains are reported as skipped, with the first bad sample
+    skipped: dict[str, str] = {}
+    for name, x in signals.items():
+        bad = np.flatnonzero(~np.isfinite(x))
+        if bad.size:
+            skipped[name] = f"{name} is not finite at sample {int(bad[0])} (t = {t[bad[0]]:.6g} s)"
+    kept = {k: v for k, v in pairs.items() if not (set(v) & set(skipped))}
     found = chain_responses(
         t,
         signals,
-        pairs,
+        kept,
         segment_s=config.response_segment_s,
         coherence_min=config.response_coherence_min,
         excitation_db=config.response_excitation_db,
@@ -155,8 +164,12 @@ def session_responses(
         max_lag_s=config.max_lag_s,
     )
     out: dict[str, Any] = {}
-    for key, resp in found.items():
+    for key, pair in pairs.items():
         source, chain = key.split("/")
-        out.setdefault(source, {})[chain] = resp.to_json()
-        out["settings"] = dict(resp.settings)
+        if key in found:
+            out.setdefault(source, {})[chain] = found[key].to_json()
+            out["settings"] = dict(found[key].settings)
+        else:
+            reason = "; ".join(skipped[n] for n in pair if n in skipped)
+            out.setdefault(source, {})[chain] = {"skipped": reason}
     return out

@@ -127,8 +127,8 @@ def _bode_plots(resp: dict[str, Any], sources: list[str]) -> list[dict[str, Any]
         ("reference_to_perceived", "reference perceived → delivered perceived", 1.0, "gain [1]"),
     )
     for chain, label, scale, gain_unit in chains:
-        present = [s for s in sources if chain in resp.get(s, {})]
-        if not present:
+        present = [s for s in sources if resp.get(s, {}).get(chain, {}).get("freq_hz")]
+        if not present:  # nothing estimated (a session shorter than five short segments)
             continue
         freq = resp[present[0]][chain]["freq_hz"]
         for kind, unit in (("gain", gain_unit), ("phase_deg", "phase [deg]")):
@@ -165,6 +165,8 @@ def _bode_plots(resp: dict[str, Any], sources: list[str]) -> list[dict[str, Any]
 
 def _latency_table(resp: dict[str, Any], sources: list[str]) -> str:
     def band(chain: dict[str, Any]) -> str:
+        if "skipped" in chain:
+            return f"not estimated: {chain['skipped']}"
         lo, hi = chain.get("band_hz", [None, None])
         if lo is None:
             return "nothing identified: too little excitation"

@@ -194,3 +194,24 @@ def test_conflict_markers_in_the_rerun_recording(tmp_path: Path) -> None:
     # the duration in the end marker matches the per-turn conflict_s (one interval per turn)
     durations = [float(x.split("after ")[1].split(" s")[0]) for x in ff[1::2]]
     np.testing.assert_allclose(durations, [r["conflict_s"] for r in wrong], atol=0.02)
+
+
+def test_a_nan_in_one_scheme_skips_its_chains_only():
+    from reports.seat_checks import session_responses
+
+    run = make_run()
+    table = run.schemes["actual"]
+    y = table.column("y_perceived").to_numpy().copy()
+    y[1234] = np.nan
+    run.schemes["actual"] = table.set_column(
+        table.schema.get_field_index("y_perceived"), "y_perceived", pa.array(y)
+    )
+    resp = session_responses(
+        run.models, run.session.column("chassis_ay"), run.schemes, MetricsConfig()
+    )
+    assert resp["actual"]["ay_to_perceived"] == {
+        "skipped": "actual is not finite at sample 1234 (t = 6.17 s)"
+    }
+    assert resp["model_mpc"]["ay_to_perceived"]["identified_bins"] > 0
+    html, _ = seat_checks_sections(run, run_metrics(run)[0], MetricsConfig())
+    assert "not estimated: actual is not finite at sample 1234" in html
