@@ -355,12 +355,31 @@ def chain_responses(
     if t.size < 2:
         raise ModelInputError(f"chain_response: {t.size} sample(s), need at least 2")
     used = list(dict.fromkeys(n for pair in pairs.values() for n in pair))
-    full = {name: _check(t, name, signals[name]) for name in used}
-    full = {name: x - x.mean() for name, x in full.items()}  # every estimate removes the mean
+    inputs = {u for u, _ in pairs.values()}
     fs = float((t.size - 1) / (t[-1] - t[0]))
     q = _decimation(fs, max(ANALYSIS_RATE_HZ, 4.0 * max_hz))
     fs_d = fs / q
-    dec = {name: _decimate(x, q) for name, x in full.items()}
+    # every estimate removes the mean; full-rate mean-free copies are kept only of the inputs
+    # (shared by many chains): an output's is made for its chains and dropped (an hour of
+    # seven schemes would otherwise hold another 300 MB)
+    means: dict[str, float] = {}
+    energy: dict[str, float] = {}
+    dec: dict[str, np.ndarray] = {}
+    kept: dict[str, np.ndarray] = {}
+    for name in used:
+        x = _check(t, name, signals[name])
+        means[name] = float(x.mean())
+        x_c = x - means[name]
+        energy[name] = _dot(x_c, x_c)
+        dec[name] = _decimate(x_c, q)
+        if name in inputs:
+            kept[name] = x_c
+
+    def centred(name: str) -> np.ndarray:
+        if name in kept:
+            return kept[name]
+        return np.asarray(signals[name], dtype=np.float64) - means[name]
+
     n_d = min(x.size for x in dec.values())
     # at least _MIN_SEGMENTS half-overlapping segments
     nperseg = min(int(round(segment_s * fs_d)), int(2 * n_d // (_MIN_SEGMENTS + 1)))
@@ -372,12 +391,11 @@ def chain_responses(
         "max_hz": max_hz,
     }
     welch = _Welch(fs_d, nperseg) if nperseg >= 16 else None
-    energy = {name: _dot(x, x) for name, x in full.items()}
 
     out: dict[str, ChainResponse] = {}
     for key, (u_name, y_name) in pairs.items():
         lat_x, rho = _xcorr_latency(
-            full[u_name], full[y_name], fs, dec[u_name], dec[y_name], fs_d, max_lag_s,
+            centred(u_name), centred(y_name), fs, dec[u_name], dec[y_name], fs_d, max_lag_s,
             math.sqrt(energy[u_name] * energy[y_name]),
         )  # fmt: skip
         if welch is None:
