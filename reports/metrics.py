@@ -365,9 +365,10 @@ def _window_metrics(
         for key in ("onset_delay_s", "pc_peak_pa", "ceiling_s", "valve_tv_pa"):
             out[key] = math.nan
     if conflict is not None:
-        mask, strength = conflict
-        out["conflict_s"] = float(np.count_nonzero(mask[sl])) * dt
-        out["conflict_peak_pa"] = float(strength[sl].max()) if n else 0.0
+        where, strength = conflict  # the conflicting samples only (sparse)
+        a, b = np.searchsorted(where, [i0, i1])
+        out["conflict_s"] = float(b - a) * dt
+        out["conflict_peak_pa"] = float(strength[a:b].max()) if b > a else 0.0
     else:  # the passive seat adds nothing to conflict with
         out["conflict_s"] = 0.0
         out["conflict_peak_pa"] = 0.0
@@ -540,9 +541,11 @@ def _conflict_arrays(
     models: pa.Table, table: pa.Table, config: MetricsConfig
 ) -> tuple[np.ndarray, np.ndarray]:
     # on the whole session (the models' clock), so a conflict crossing a turn boundary is
-    # judged as one
+    # judged as one; kept sparse (indices and strengths of the conflicting samples): every
+    # scheme's full-length mask at once would cost an hour-long run 200 MB
     c = scheme_conflict(models, table, config)
-    return c.mask, c.strength
+    where = np.flatnonzero(c.mask)
+    return where, c.strength[where]
 
 
 def _bool_column(table: pa.Table, name: str, t_ref: np.ndarray) -> np.ndarray:

@@ -231,8 +231,8 @@ def finish_scheme(
     -------
     pa.Table
         ``t, pc_trunk_left, pc_trunk_right, p0, p0_delivered, y_total, y_perceived, pc_clipped,
-        bladder_valid``, then ``pc_cut_trunk_left``, ``pc_cut_trunk_right`` (demand minus the
-        delivered command [Pa]: positive where the ceiling cut it, negative where the floor
+        bladder_valid``, then ``pc_cut_trunk_left``, ``pc_cut_trunk_right`` (float32: demand
+        minus the delivered command [Pa]: positive where the ceiling cut it, negative where the floor
         raised it; the headroom analysis of reports/headroom.py), then ``extra``.
     """
     bladder, _ = _params(config)
@@ -270,14 +270,16 @@ def finish_scheme(
         "y_perceived": ev["y_perceived"],
         "pc_clipped": clipped,
         "bladder_valid": valid,
-        "pc_cut_trunk_left": np.asarray(
-            pc_left if pc_demand_left is None else pc_demand_left, dtype=np.float64
-        )
-        - pcl,
-        "pc_cut_trunk_right": np.asarray(
-            pc_right if pc_demand_right is None else pc_demand_right, dtype=np.float64
-        )
-        - pcr,
+        # float32 (0.01 Pa resolution at the ceiling's 1.5e5 Pa): mostly zeros, and two
+        # float64 columns per scheme would add 400 MB to an hour-long run
+        "pc_cut_trunk_left": (
+            np.asarray(pc_left if pc_demand_left is None else pc_demand_left, dtype=np.float64)
+            - pcl
+        ).astype(np.float32),
+        "pc_cut_trunk_right": (
+            np.asarray(pc_right if pc_demand_right is None else pc_demand_right, dtype=np.float64)
+            - pcr
+        ).astype(np.float32),
     }
     for name, values in (extra or {}).items():
         if name in cols:
