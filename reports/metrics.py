@@ -474,7 +474,7 @@ def turn_metrics(
                     "solve": _solve_column(table, t) if "solve_time_s" in cols else None,
                     "conflict": _conflict_arrays(models, table, config),
                     "pc_cut": {
-                        side: _column(table, cut_col, where, t) if cut_col in cols else None
+                        side: _cut_column(table, cut_col, t) if cut_col in cols else None
                         for side, _, cut_col in SIDES
                     },
                 },
@@ -535,6 +535,16 @@ def metrics_schema() -> pa.Schema:
         **{k: u for k, (u, _) in COLUMNS.items()},
     }
     return pa.schema(fields, metadata={b"asreplay.units": json.dumps(units).encode()})
+
+
+def _cut_column(table: pa.Table, name: str, t_ref: np.ndarray) -> np.ndarray:
+    # kept in its stored float32 (each window converts its own slice): float64 copies of both
+    # sides of every scheme would cost an hour-long run 400 MB
+    values = table.column(name).to_numpy(zero_copy_only=False)
+    t = table.column("t").to_numpy()
+    if t.shape == t_ref.shape and np.array_equal(t, t_ref):
+        return values
+    return np.interp(t_ref, t, values)
 
 
 def _conflict_arrays(
