@@ -988,10 +988,6 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
     body.append(
         f'<section id="turns"><h2>Per-turn comparison</h2>{_turn_table(metrics, metrics_cfg.rank_metric, schemes)}</section>'
     )
-    from reports.seat_checks_html import seat_checks_sections  # imports this module
-
-    seat_html, seat_data = seat_checks_sections(run, metrics, metrics_cfg)
-    body.append(seat_html)
     has_distance = bool(plots) and plots[0].get("xd") is not None
     body.append(
         '<section id="plots"><h2>Traces</h2>' + _trace_controls(has_distance) + _cursor_help()
@@ -1002,6 +998,11 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
         body.append(f'<div class="plot" id="{p["id"]}"></div>')
     body.append('</div><div id="cursor-readout"></div></div>')
     body.append("</section>")
+    # conflicts, headroom, chain response (after the traces, which stay near the top)
+    from reports.seat_checks_html import seat_checks_sections  # imports this module
+
+    seat_html, seat_data = seat_checks_sections(run, metrics, metrics_cfg)
+    body.append(seat_html)
     body.append(
         '<section id="details"><h2>All metrics</h2><details><summary>every metric, every turn and scheme '
         f"({metrics.num_rows} rows)</summary>{_detail_table(metrics)}</details>"

@@ -186,8 +186,8 @@ def _latency_table(resp: dict[str, Any], sources: list[str]) -> str:
                 )
             )
     return H._table(
-        ["source", "chain", "identified band", "latency, phase slope [ms]",
-         "latency, cross-correlation [ms]", "ρ at that lag"],
+        ["source", "chain", "identified band", "latency from the phase slope [ms]",
+         "latency from the cross correlation [ms]", "ρ at that lag"],
         rows,
         left=3,
     )  # fmt: skip

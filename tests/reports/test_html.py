@@ -149,7 +149,10 @@ def test_session_report_in_chromium(browser: Browser, tmp_path: Path) -> None:
     # clicking the third turn zooms every time plot onto it
     third = session_turns(run.session).to_pylist()[2]
     browser.eval("document.querySelectorAll('#turn-table tbody tr')[2].click()")
-    lo, hi = browser.eval("[asreplayPlots[1].scales.x.min, asreplayPlots[3].scales.x.max]")
+    lo, hi = browser.eval(
+        "(() => { const p = asreplayPlots.filter(u => u.asreplayGroup === 'time');"
+        " return [p[1].scales.x.min, p[3].scales.x.max]; })()"
+    )
     assert lo < third["t_entry"] < third["t_exit"] < hi < third["t_exit"] + 2.0
     browser.eval("document.getElementById('reset-zoom').click()")
     shot = browser.screenshot(tmp_path / "session.png")
@@ -291,7 +294,11 @@ def test_session_report_headers_distance_switch_and_cursors(
     # a turn row zooms on the turn's distance span now
     third = session_turns(run.session).to_pylist()[2]
     browser.eval("document.querySelectorAll('#turn-table tbody tr')[2].click()")
-    lo, hi = browser.eval("[asreplayPlots[1].scales.x.min, asreplayPlots[1].scales.x.max]")
+    # the time plots (a switch rebuilds them after the chain-response plots in asreplayPlots)
+    lo, hi = browser.eval(
+        "(() => { const p = asreplayPlots.filter(u => u.asreplayGroup === 'time');"
+        " return [p[1].scales.x.min, p[1].scales.x.max]; })()"
+    )
     assert lo < 40 * third["t_entry"] < 40 * third["t_exit"] < hi
     browser.eval("document.querySelector('input[name=xmode][value=t]').click()")
     assert (
