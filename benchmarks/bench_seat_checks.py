@@ -31,7 +31,7 @@ from scipy import signal
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from reports.metrics import MetricsConfig  # noqa: E402
+from reports.metrics_config import MetricsConfig  # noqa: E402
 from reports.seat_checks import (  # noqa: E402
     headroom_summary,
     scheme_conflict,

@@ -41,6 +41,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 def _version(value: bool) -> None:
     if not value:
         return
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.pipeline import versions
 
     v = versions()
@@ -199,6 +200,7 @@ def handle_errors(fn: F) -> F:
 def _schemes(value: str | None) -> list[str] | None:
     if value is None:
         return None
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from schemes.registry import SCHEME_IDS, resolve_scheme_ids
 
     ids = [s.strip() for s in value.split(",") if s.strip()]
@@ -224,6 +226,7 @@ def _config(
     run.json)."""
     import dataclasses
 
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.config import RunConfig, load_config
 
     cfg = load_config(path) if path else None
@@ -241,6 +244,7 @@ def _config(
 
 
 def _ui(quiet: bool) -> Any:
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.ui import TerminalUI
 
     return TerminalUI(quiet=quiet)
@@ -299,6 +303,7 @@ def replay_cmd(
 
         asreplay session.mcap --save-rrd session.rrd --schemes actual,model_mpc
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.commands import replay_session
 
     if not (open_rerun or save_rrd or serve):
@@ -307,6 +312,7 @@ def replay_cmd(
     ids = _schemes(schemes)
     if seat_scheme is not None:
         # checked before a run that may take minutes (a run folder's schemes are checked later)
+        # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
         from schemes.registry import resolve_scheme_ids
 
         resolve_scheme_ids([seat_scheme])
@@ -351,6 +357,7 @@ def demo_cmd(
 
         asreplay demo --out demo-output
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.commands import demo
 
     demo(Path(out), track=track, seed=seed, config=_config(config), ui=_ui(quiet))
@@ -376,6 +383,7 @@ def run_cmd(
 
         asreplay run session.mcap --out results/ --schemes actual,model_feedforward
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.pipeline import run_session
 
     ui = _ui(quiet)
@@ -416,6 +424,7 @@ def synth_cmd(
 
         asreplay synth --track lap --seed 1 -o lap.mcap
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from importers.synth import write_demo_session
 
     path = write_demo_session(output, track=track, seed=seed, duration_s=duration)
@@ -447,6 +456,7 @@ def import_cmd(
 
         asreplay import run42.mf4 --mapping vi-grade --out run42.parquet
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.commands import import_to_parquet
 
     if time_source not in ("log_time", "header"):
@@ -482,6 +492,7 @@ def inspect_cmd(
 
         asreplay inspect canedge.mf4 --dbc vehicle.dbc
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from importers import inspect_session
 
     typer.echo(inspect_session(session, mapping=mapping, dbc=dbc).render())
@@ -506,6 +517,7 @@ def config_cmd(
 
         asreplay config --defaults > my.toml
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.config import default_config_toml, load_config
 
     if check is not None:
@@ -535,6 +547,7 @@ def report_cmd(
 
         asreplay report results/ -o report.html
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.commands import session_report
 
     path = session_report(source, output, config=_config(config), ui=_ui(quiet))
@@ -579,6 +592,7 @@ def compare_cmd(
 
         asreplay compare results/ --laps 1,2 -o laps.html
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from replay.commands import compare_report
 
     lap_ids: list[int] = []
@@ -629,6 +643,7 @@ def nightly_cmd(
 
         asreplay nightly /data/sessions -o /data/nightly
     """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
     from reports.nightly import run_nightly
 
     outcome = run_nightly(

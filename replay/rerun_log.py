@@ -79,7 +79,10 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
+from importers.plausibility import plausibility_warnings
 from importers.schema import WORLDS
+from replay.atomic import atomic_file
+from replay.decimate import bucket_extremes
 from replay.errors import ConfigError, InputError, OutputError
 from replay.palette import (
     BLADDER_GROUP_COLORS,
@@ -90,7 +93,10 @@ from replay.palette import (
     scheme_color,
     shade,
 )
-from replay.results import RunResults, atomic_file
+from replay.results import RunResults
+from reports.conflict import conflict_intervals
+from reports.metrics import rms
+from reports.seat_checks import scheme_conflict
 
 __all__ = [
     "DISTANCE",
@@ -254,31 +260,10 @@ def minmax_indices(values: np.ndarray, bucket: int) -> np.ndarray:
         Sorted, unique sample indices (at most 2 per stretch).
     """
     v = np.asarray(values, dtype=np.float64)
-    n = v.size
     if bucket <= 1:
         return np.flatnonzero(np.isfinite(v)).astype(np.int64)
-    all_finite = bool(np.isfinite(v).all())
-    m = n // bucket
-    parts = [_block_extremes(v[: m * bucket].reshape(m, bucket), 0, bucket, all_finite)]
-    if m * bucket < n:  # the last, shorter stretch
-        parts.append(_block_extremes(v[m * bucket :].reshape(1, -1), m * bucket, bucket, False))
-    return np.concatenate(parts)
-
-
-def _block_extremes(blocks: np.ndarray, offset: int, bucket: int, all_finite: bool) -> np.ndarray:
-    """Sorted unique indices of each row's first minimum and first maximum (NaN ignored)."""
-    if blocks.size == 0:
-        return np.empty(0, dtype=np.int64)
-    if all_finite:  # the common case: no masked copies of a long series
-        lo, hi = blocks.argmin(axis=1), blocks.argmax(axis=1)
-        any_ok = np.ones(blocks.shape[0], dtype=bool)
-    else:
-        ok = np.isfinite(blocks)
-        any_ok = ok.any(axis=1)
-        lo = np.where(ok, blocks, np.inf).argmin(axis=1)
-        hi = np.where(ok, blocks, -np.inf).argmax(axis=1)
-    base = offset + np.arange(blocks.shape[0], dtype=np.int64) * bucket
-    both = np.stack([base + np.minimum(lo, hi), base + np.maximum(lo, hi)], axis=1)[any_ok]
+    first, second, finite = bucket_extremes(v, bucket)
+    both = np.stack([first, second], axis=1)[finite]
     keep = np.ones(both.shape, dtype=bool)
     keep[:, 1] = both[:, 1] != both[:, 0]  # a flat stretch gives one sample, not a duplicate
     return both[keep].astype(np.int64)
@@ -613,8 +598,7 @@ def _scheme_series(results: RunResults) -> list[_Series]:
 
 
 def _session_rms(err: np.ndarray) -> float:
-    finite = err[np.isfinite(err)]
-    return float(np.sqrt(np.mean(finite * finite))) if finite.size else math.nan
+    return rms(err[np.isfinite(err)])  # the one RMS; NaN (no sample) for an empty error
 
 
 def _scores(results: RunResults) -> dict[str, Score]:
@@ -1095,22 +1079,9 @@ def _conflict_events(results: RunResults) -> dict[str, list[tuple[float, str]]]:
     """Per scheme, (time [s], text) at the start and end of each platform–seat conflict.
 
     The intervals come from :func:`reports.seat_checks.scheme_conflict` with the run's
-    ``[metrics]`` thresholds (defaults when run.json has none); without the reports package
-    there are none.
+    ``[metrics]`` thresholds (the defaults when run.json has none).
     """
-    try:
-        from replay.params import from_mapping
-        from reports.conflict import conflict_intervals
-        from reports.metrics import MetricsConfig
-        from reports.seat_checks import scheme_conflict
-    except ImportError:  # pragma: no cover - the reports package ships with asreplay
-        return {}
-    cfg = (results.run_info or {}).get("config") if isinstance(results.run_info, dict) else None
-    table = cfg.get("metrics") if isinstance(cfg, dict) else None
-    try:
-        config = from_mapping(MetricsConfig, table or {}, "run.json config [metrics]")
-    except ValueError:
-        config = MetricsConfig()
+    config = results.config.metrics
     t = results.models.column("t").to_numpy()
     out: dict[str, list[tuple[float, str]]] = {}
     for sid, tbl in results.schemes.items():
@@ -1596,8 +1567,6 @@ def build_blueprint(
 
 def _plausibility_lines(meta: dict[str, Any]) -> list[str]:
     """The plausibility gate's warnings (relaxed or borderline checks) for the About page."""
-    from importers.plausibility import plausibility_warnings
-
     texts = plausibility_warnings(meta)
     if not texts:
         return []

@@ -23,8 +23,6 @@ import contextlib
 import fnmatch
 import json
 import math
-import os
-import re
 import shutil
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -36,43 +34,64 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from importers.schema import Session
-from replay.errors import AsreplayError, InputError, OutputError
+from replay.atomic import (
+    atomic_file,
+    publish_mode,
+    sweep_stale_partials,
+    tmp_prefix,
+    write_table,
+)
+from replay.config import RunConfig, config_from_mapping
+from replay.errors import ConfigError, InputError, OutputError
+
+__all__ = [
+    "MARKER",
+    "RUN_JSON",
+    "RunResults",
+    "atomic_dir",
+    "atomic_file",
+    "check_replaceable",
+    "is_run_dir",
+    "load_run",
+    "read_run_json",
+    "sweep_stale_partials",
+    "write_run",
+    "write_table",
+]
 
 RUN_JSON = "run.json"
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _publish_mode(path: Path, directory: bool) -> None:
-    """mkstemp/mkdtemp create private (0600/0700) files; give the result the usual mode."""
-    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
-
-
 @dataclass
 class RunResults:
-    """Everything a run produced, in memory."""
+    """Everything a run produced, in memory.
+
+    Attributes
+    ----------
+    session : Session
+        The canonical session.
+    models : pa.Table
+        The world models.
+    schemes : dict
+        Scheme id -> scheme table, in run order.
+    turns : pa.Table or None
+        The per-turn metrics (``turns.parquet``).
+    run_info : dict
+        run.json: versions, provenance (input, session), timings, summary, notes.
+    config : RunConfig
+        The configuration the run used, typed (``load_run`` parses run.json's once).
+    config_note : str or None
+        Set when run.json's configuration was missing or unreadable (an older or foreign
+        folder): ``config`` is then the defaults, and the reports say so.
+    """
 
     session: Session
     models: pa.Table
     schemes: dict[str, pa.Table]
     turns: pa.Table | None = None
     run_info: dict[str, Any] = field(default_factory=dict)
-
-
-def write_table(table: pa.Table, path: Path) -> None:
-    """Parquet with settings fixed for byte-identical output run to run."""
-    pq.write_table(
-        table,
-        path,
-        compression="zstd",
-        use_dictionary=False,
-        write_statistics=True,
-        store_schema=True,
-    )
+    config: RunConfig = field(default_factory=RunConfig)
+    config_note: str | None = None
 
 
 # a run folder is marked as asreplay's own: this file lists every file the run wrote, so that a
@@ -86,50 +105,6 @@ _LEGACY_OWNED = (
     RUN_JSON,
     "schemes/*.parquet",
 )
-_PARTIAL = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[^.]+\.(?:partial|old)$")
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # exists but belongs to someone else
-        return True
-    return pid != 0
-
-
-def sweep_stale_partials(target: Path) -> list[Path]:
-    """Remove the temporary siblings of ``target`` left by killed runs (SIGKILL, power loss).
-
-    A temporary name carries its writer's process id (``.<name>.<pid>.<random>.partial``);
-    only those whose process is gone are removed, so a concurrent run is never disturbed.
-
-    Returns
-    -------
-    list of Path
-        What was removed.
-    """
-    target = Path(target)
-    parent = target.parent if str(target.parent) else Path(".")
-    removed: list[Path] = []
-    try:
-        entries = list(parent.iterdir())
-    except OSError:
-        return removed
-    for p in entries:
-        m = _PARTIAL.match(p.name)
-        if not m or m.group("name") != target.name or _pid_alive(int(m.group("pid"))):
-            continue
-        try:
-            if p.is_dir() and not p.is_symlink():
-                shutil.rmtree(p)
-            else:
-                p.unlink()
-        except OSError:
-            continue  # not ours to fight over; the next run tries again
-        removed.append(p)
-    return removed
 
 
 def _relative_files(folder: Path) -> list[str]:
@@ -162,6 +137,15 @@ def check_replaceable(target: Path, inputs: Sequence[Path | str] = (), what: str
     ``target`` may be absent, an empty folder, or a run folder holding only files a run wrote
     (its marker lists them; a run folder from before the marker may hold only the files a run
     writes). A folder holding anything else, or holding one of ``inputs``, is refused.
+
+    Parameters
+    ----------
+    target : Path
+        The run folder to be written.
+    inputs : sequence of paths
+        The run's inputs, which must not lie inside ``target``.
+    what : str
+        The option naming ``target`` in the messages.
 
     Raises
     ------
@@ -206,10 +190,6 @@ def check_replaceable(target: Path, inputs: Sequence[Path | str] = (), what: str
         )
 
 
-def _tmp_prefix(target: Path) -> str:
-    return f".{target.name}.{os.getpid()}."
-
-
 @contextlib.contextmanager
 def atomic_dir(
     target: Path, overwrite: bool = True, inputs: Sequence[Path | str] = ()
@@ -218,23 +198,32 @@ def atomic_dir(
 
     The folder replaced must pass :func:`check_replaceable` (checked again at the swap);
     temporaries of killed earlier runs are swept first.
+
+    Parameters
+    ----------
+    target : Path
+        The run folder to create or replace.
+    overwrite : bool
+        Replace an existing ``target`` (else an :class:`OutputError` at the end).
+    inputs : sequence of paths
+        The run's inputs (see :func:`check_replaceable`).
     """
     target = Path(target)
     parent = target.parent if str(target.parent) else Path(".")
     try:
         parent.mkdir(parents=True, exist_ok=True)
         sweep_stale_partials(target)
-        tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(target), suffix=".partial", dir=parent))
+        tmp = Path(tempfile.mkdtemp(prefix=tmp_prefix(target), suffix=".partial", dir=parent))
     except OSError as exc:
         raise OutputError(f"cannot write to {parent}: {exc.strerror or exc}") from exc
     try:
         yield tmp
-        _publish_mode(tmp, directory=True)
+        publish_mode(tmp, directory=True)
         if target.exists():
             if not overwrite:
                 raise OutputError(f"{target} exists (use --overwrite)")
             check_replaceable(target, inputs)
-            old = Path(tempfile.mkdtemp(prefix=_tmp_prefix(target), suffix=".old", dir=parent))
+            old = Path(tempfile.mkdtemp(prefix=tmp_prefix(target), suffix=".old", dir=parent))
             old.rmdir()
             target.rename(old)
             tmp.rename(target)
@@ -243,34 +232,6 @@ def atomic_dir(
             tmp.rename(target)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
-@contextlib.contextmanager
-def atomic_file(target: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``target``; on success it is renamed onto ``target``."""
-    target = Path(target)
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        sweep_stale_partials(target)
-        fd, name = tempfile.mkstemp(
-            prefix=_tmp_prefix(target), suffix=".partial", dir=target.parent
-        )
-        os.close(fd)
-    except OSError as exc:
-        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from exc
-    tmp = Path(name)
-    try:
-        yield tmp
-        _publish_mode(tmp, directory=False)
-        os.replace(tmp, target)
-    except OSError as exc:  # a full disk, a quota, a vanished folder: exit 4, not a traceback
-        tmp.unlink(missing_ok=True)
-        if isinstance(exc, AsreplayError):
-            raise
-        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
         raise
 
 
@@ -291,6 +252,20 @@ def write_run(results: RunResults, out_dir: Path, inputs: Sequence[Path | str] =
 
     An existing ``out_dir`` is replaced only when :func:`check_replaceable` allows it (it holds
     only files a run wrote, and none of ``inputs``); the new folder's marker lists its files.
+
+    Parameters
+    ----------
+    results : RunResults
+        The run (``run_info`` becomes run.json, strict JSON).
+    out_dir : Path
+        The run folder.
+    inputs : sequence of paths
+        The run's input files, which the folder must not hold.
+
+    Raises
+    ------
+    OutputError
+        The folder cannot be written, or replacing it would lose files asreplay did not write.
     """
     check_replaceable(Path(out_dir), inputs)
     try:
@@ -323,12 +298,30 @@ def write_run(results: RunResults, out_dir: Path, inputs: Sequence[Path | str] =
 
 
 def is_run_dir(path: Path) -> bool:
+    """Whether ``path`` is a run folder (it has run.json and models.parquet).
+
+    Parameters
+    ----------
+    path : Path
+        Any path.
+    """
     path = Path(path)
     return path.is_dir() and (path / RUN_JSON).is_file() and (path / "models.parquet").is_file()
 
 
 def load_run(run_dir: Path) -> RunResults:
-    """Read a run folder back."""
+    """Read a run folder back, its configuration typed (:attr:`RunResults.config`).
+
+    Parameters
+    ----------
+    run_dir : Path
+        A folder :func:`write_run` wrote (older run folders included).
+
+    Raises
+    ------
+    InputError
+        ``run_dir`` is not a run folder, or one of its files is damaged.
+    """
     run_dir = Path(run_dir)
     if not is_run_dir(run_dir):
         raise InputError(
@@ -340,7 +333,27 @@ def load_run(run_dir: Path) -> RunResults:
     turns_path = run_dir / "turns.parquet"
     turns = _read_part(turns_path) if turns_path.exists() else None
     info = read_run_json(run_dir)
-    return RunResults(session=session, models=models, schemes=schemes, turns=turns, run_info=info)
+    config, note = _read_config(info)
+    return RunResults(
+        session=session,
+        models=models,
+        schemes=schemes,
+        turns=turns,
+        run_info=info,
+        config=config,
+        config_note=note,
+    )
+
+
+def _read_config(info: Any) -> tuple[RunConfig, str | None]:
+    """run.json's configuration, typed; the defaults and a note when it cannot be read."""
+    data = info.get("config") if isinstance(info, dict) else None
+    if not isinstance(data, dict):
+        return RunConfig(), "run.json holds no configuration; defaults shown"
+    try:
+        return config_from_mapping(data, "run.json"), None
+    except ConfigError as exc:  # an older or foreign run.json: show it raw, keep going
+        return RunConfig(), f"configuration of run.json not readable ({exc})"
 
 
 def _read_part(path: Path) -> pa.Table:
@@ -353,7 +366,13 @@ def _read_part(path: Path) -> pa.Table:
 
 
 def read_run_json(run_dir: Path) -> dict[str, Any]:
-    """``run.json`` of a run folder as a dict; an unreadable or damaged one is an InputError."""
+    """``run.json`` of a run folder as a dict; an unreadable or damaged one is an InputError.
+
+    Parameters
+    ----------
+    run_dir : Path
+        The run folder.
+    """
     path = Path(run_dir) / RUN_JSON
     try:
         info = json.loads(path.read_text())

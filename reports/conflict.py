@@ -26,7 +26,7 @@ a second; shorter disagreements are not felt as such). The strength of a conflic
 against each other (opposite), or the smaller of the two contradicting cues (diverging).
 
 Pure functions on NumPy arrays; the thresholds are ``[metrics]`` keys (see
-:class:`reports.metrics.MetricsConfig`).
+:class:`reports.metrics_config.MetricsConfig`).
 """
 
 from __future__ import annotations

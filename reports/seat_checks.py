@@ -9,17 +9,15 @@ feed them, and the session figures that go into ``run.json`` (``summary.<scheme>
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 
 from reports.conflict import Conflict, conflict_intervals, platform_seat_conflict
 from reports.headroom import bladder_headroom
+from reports.metrics_config import MetricsConfig
 from reports.response import chain_responses
-
-if TYPE_CHECKING:
-    from reports.metrics import MetricsConfig
 
 __all__ = [
     "SIDES",

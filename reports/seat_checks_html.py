@@ -13,11 +13,12 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from replay.palette import REFERENCE_COLOR, hex_color
 from replay.results import RunResults
-from reports import html as H
+from reports import html_blocks as H
 from reports.conflict import conflict_intervals
 from reports.headroom import headroom_margin
-from reports.metrics import BASELINE, MetricsConfig
+from reports.metrics_config import BASELINE, MetricsConfig
 from reports.seat_checks import scheme_conflict, session_responses
 
 __all__ = ["seat_checks_sections"]
@@ -26,9 +27,7 @@ _REFERENCE = "reference"
 
 
 def _ceiling_pa(run: RunResults) -> float:
-    from reports.metrics import _ceiling_pa as ceiling
-
-    return ceiling(run.run_info)
+    return float(run.config.bladder.ceiling_pa)
 
 
 def _responses(run: RunResults, config: MetricsConfig) -> dict[str, Any]:
@@ -136,7 +135,7 @@ def _bode_plots(resp: dict[str, Any], sources: list[str]) -> list[dict[str, Any]
             for s in present:
                 values = resp[s][chain][kind]
                 k = scale if kind == "gain" else 1.0
-                color = H.hex_color(H.REFERENCE_COLOR) if s == _REFERENCE else H._color_of(s)
+                color = hex_color(REFERENCE_COLOR) if s == _REFERENCE else H._color_of(s)
                 series.append(
                     {
                         "label": s,
@@ -177,7 +176,7 @@ def _latency_table(resp: dict[str, Any], sources: list[str]) -> str:
         for chain_name, chain in resp.get(s, {}).items():
             rows.append(
                 (
-                    f"{H._swatch(H.hex_color(H.REFERENCE_COLOR) if s == _REFERENCE else H._color_of(s))}{H._esc(s)}",
+                    f"{H._swatch(hex_color(REFERENCE_COLOR) if s == _REFERENCE else H._color_of(s))}{H._esc(s)}",
                     H._esc(chain_name.replace("_", " ")),
                     H._esc(band(chain)),
                     H._fmt(chain.get("latency_phase_s"), 1e3, 0),

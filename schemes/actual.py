@@ -1,7 +1,7 @@
 """The VI-grade baseline haptic control of the Active Seat ("actual control", thesis 2.2).
 
 The thesis gives only its shape (chassis accelerations -> low-pass -> saturation -> gain map ->
-inner pressure per bladder; the platform is ignored). MODEL.md fixes the rest from a public
+inner pressure per bladder; the platform is ignored). docs/MODEL.md fixes the rest from a public
 offline model of the same seat (VI-grade, 2018):
 
 - inputs are the driver's accelerations in g, ``a_drv = -a/g`` per axis of the chassis world;
@@ -28,30 +28,30 @@ The default configuration is the ``vi-offline-2018`` preset without its 0.1 s de
 from __future__ import annotations
 
 import math
-import threading
-import weakref
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
 from scipy.signal import lfilter
 
 from importers.schema import Session
 from replay.errors import ConfigError
 from replay.params import Validated, param
-from schemes.evaluation import finish_scheme
-
-if TYPE_CHECKING:
-    from replay.config import RunConfig
+from schemes.models.parameters import BladderParameters
+from schemes.spec import SchemeInputs, SchemeOutput, SchemeSpec, SharedStage
 
 __all__ = [
+    "ACTUAL",
     "PRESETS",
+    "VI_BASELINE",
     "ActualConfig",
-    "actual",
+    "VIBaseline",
     "actual_preset",
     "butterworth1",
+    "run_actual",
     "vi_baseline",
+    "vi_outputs",
+    "vi_rate_notes",
 ]
 
 BAR = 1.0e5  # Pa per bar
@@ -59,7 +59,7 @@ BAR = 1.0e5  # Pa per bar
 
 @dataclass(frozen=True)
 class ActualConfig(Validated):
-    """Parameters of the VI baseline (MODEL.md "The five control outputs", 1)."""
+    """Parameters of the VI baseline (docs/MODEL.md "The five control outputs", 1)."""
 
     preset: str = param(
         "default",
@@ -83,20 +83,20 @@ class ActualConfig(Validated):
     g: float = param(9.81, "m/s^2", "the g the driver's accelerations are expressed in", gt=0)
     accel_limit_g: float = param(5.0, "g", "saturation of the filtered accelerations", gt=0)
     global_gain: float = param(1.4, "bar", "global gain, multiplies every pair's gain", ge=0)
-    trunk_gain: float = param(1.27, "", "trunk pair (bladders 2/5) gain", ge=0)
-    trunk_exponent: float = param(0.8, "", "trunk pair power-law exponent n", gt=0)
+    trunk_gain: float = param(1.27, "1", "trunk pair (bladders 2/5) gain", ge=0)
+    trunk_exponent: float = param(0.8, "1", "trunk pair power-law exponent n", gt=0)
     trunk_offset_bar: float = param(0.0, "bar", "trunk pair offset", ge=0)
-    leg_gain: float = param(0.3, "", "leg pair (bladders 1/6) gain", ge=0)
-    leg_exponent: float = param(1.1, "", "leg pair power-law exponent n", gt=0)
+    leg_gain: float = param(0.3, "1", "leg pair (bladders 1/6) gain", ge=0)
+    leg_exponent: float = param(1.1, "1", "leg pair power-law exponent n", gt=0)
     leg_offset_bar: float = param(0.0, "bar", "leg pair offset", ge=0)
-    back_gain: float = param(0.7, "", "back pair (bladders 3/4) gain on f_x", ge=0)
-    back_exponent: float = param(1.1, "", "back pair power-law exponent n", gt=0)
+    back_gain: float = param(0.7, "1", "back pair (bladders 3/4) gain on f_x", ge=0)
+    back_exponent: float = param(1.1, "1", "back pair power-law exponent n", gt=0)
     back_offset_bar: float = param(0.2, "bar", "back pair offset", ge=0)
-    back_asym: float = param(0.1, "", "back pair left/right asymmetry from atan(f_y/|f_x|)", ge=0)
-    seat_gain: float = param(0.0, "", "seat-pan pair (bladders 7/8) gain on f_z", ge=0)
-    seat_exponent: float = param(1.1, "", "seat-pan pair power-law exponent n", gt=0)
+    back_asym: float = param(0.1, "1", "back pair left/right asymmetry from atan(f_y/|f_x|)", ge=0)
+    seat_gain: float = param(0.0, "1", "seat-pan pair (bladders 7/8) gain on f_z", ge=0)
+    seat_exponent: float = param(1.1, "1", "seat-pan pair power-law exponent n", gt=0)
     seat_offset_bar: float = param(0.0, "bar", "seat-pan pair offset", ge=0)
-    seat_asym: float = param(0.1, "", "seat-pan pair left/right asymmetry", ge=0)
+    seat_asym: float = param(0.1, "1", "seat-pan pair left/right asymmetry", ge=0)
     pc_min_bar: float = param(0.0, "bar", "lower saturation of every output", ge=0)
     pc_max_bar: float = param(1.5, "bar", "upper saturation of every output", gt=0)
 
@@ -124,7 +124,18 @@ PRESETS: dict[str, ActualConfig] = {
 
 
 def actual_preset(name: str) -> ActualConfig:
-    """The :class:`ActualConfig` of a named preset (``default`` or ``vi-offline-2018``)."""
+    """The :class:`ActualConfig` of a named preset (``default`` or ``vi-offline-2018``).
+
+    Parameters
+    ----------
+    name : str
+        The preset's name.
+
+    Raises
+    ------
+    ConfigError
+        For another name (the presets listed).
+    """
     try:
         return PRESETS[name]
     except KeyError:
@@ -212,7 +223,7 @@ def vi_baseline(
 
     References
     ----------
-    Thesis 2.2 (shape); MODEL.md "The five control outputs", 1 (the VI-grade 2018 offline model).
+    Thesis 2.2 (shape); docs/MODEL.md "The five control outputs", 1 (the VI-grade 2018 offline model).
     """
     t = np.asarray(t, dtype=np.float64)
     rate = (len(t) - 1) / (t[-1] - t[0])
@@ -282,41 +293,48 @@ OTHER_BLADDERS = (
 )
 
 
-_cache: dict[str, Any] = {}
-_cache_lock = threading.RLock()  # re-entrant: the finalizer may run inside a locked call
+@dataclass(frozen=True)
+class VIBaseline:
+    """The VI baseline of a session: the shared stage ``actual`` and ``actual_enhanced`` read.
+
+    Attributes
+    ----------
+    pressures : mapping
+        Inner pressure of every bladder [Pa] by column name (``pc_trunk_left`` ... as in
+        :func:`vi_baseline`), the six other bladders clipped to the bladder ceiling; read-only.
+    trunk_clipped : bool array
+        The unsaturated trunk pair asked for more than ``pc_max_bar``.
+    trunk_demand_left, trunk_demand_right : array
+        The trunk pair [Pa] before the ``[pc_min_bar, pc_max_bar]`` saturation: what the
+        baseline demanded (the scheme table's ``pc_cut_trunk_*`` is measured from it); read-only.
+    trunk_offset_pa : float
+        Offset of the trunk pair [Pa] (the lower saturation of ``actual_enhanced``).
+    """
+
+    pressures: Mapping[str, np.ndarray]
+    trunk_clipped: np.ndarray
+    trunk_offset_pa: float
+    trunk_demand_left: np.ndarray
+    trunk_demand_right: np.ndarray
 
 
-def _forget(key: int) -> None:
-    with _cache_lock:
-        if _cache.get("key") == key:
-            _cache.clear()
-
-
-def vi_outputs(
-    session: Session, config: ActualConfig, ceiling_pa: float | None = None
-) -> dict[str, np.ndarray]:
+def vi_outputs(session: Session, config: ActualConfig, bladder: BladderParameters) -> VIBaseline:
     """:func:`vi_baseline` on the session's chassis accelerations, other bladders at the ceiling.
 
-    The result of the last session is kept (read-only arrays) while that session lives, so
-    ``actual`` and ``actual_enhanced`` share the six other bladders' columns instead of
-    computing and storing them twice.
+    Parameters
+    ----------
+    session : Session
+        The canonical session (``chassis_ax``, ``chassis_ay``, ``chassis_az`` are used).
+    config : ActualConfig
+        The ``[actual]`` table.
+    bladder : BladderParameters
+        Its ``ceiling_pa`` [Pa] clips the six bladders that have no evaluation.
+
+    Returns
+    -------
+    VIBaseline
+        Read-only arrays: computed once per run and shared by two schemes, maybe on two threads.
     """
-    with _cache_lock:  # actual and actual_enhanced may run on two threads: compute once
-        return _vi_outputs_locked(session, config, ceiling_pa)
-
-
-def _vi_outputs_locked(
-    session: Session, config: ActualConfig, ceiling_pa: float | None
-) -> dict[str, np.ndarray]:
-    key = id(session.table)
-    ref = _cache.get("table")
-    if (
-        _cache.get("key") == key
-        and ref is not None
-        and ref() is session.table
-        and _cache.get("config") == (config, ceiling_pa)
-    ):
-        return dict(_cache["out"])
     out = vi_baseline(
         session.t,
         session.column("chassis_ax"),
@@ -324,44 +342,99 @@ def _vi_outputs_locked(
         session.column("chassis_az"),
         config,
     )
-    if ceiling_pa is not None and ceiling_pa < config.pc_max_bar * BAR:
+    ceiling_pa = bladder.ceiling_pa
+    if ceiling_pa < config.pc_max_bar * BAR:
         for name in OTHER_BLADDERS:
             out[name] = np.minimum(out[name], ceiling_pa)
     for arr in out.values():
         arr.flags.writeable = False
-    _cache.clear()
-    _cache.update(key=key, table=weakref.ref(session.table), config=(config, ceiling_pa), out=out)
-    weakref.finalize(session.table, _forget, key)
-    return dict(out)
+    clipped = out.pop("trunk_clipped")
+    demand_left = out.pop("trunk_demand_left")
+    demand_right = out.pop("trunk_demand_right")
+    return VIBaseline(
+        pressures=out,
+        trunk_clipped=clipped,
+        trunk_offset_pa=config.trunk_offset_bar * BAR,
+        trunk_demand_left=demand_left,
+        trunk_demand_right=demand_right,
+    )
 
 
-def actual(session: Session, models: pa.Table, config: RunConfig | Any) -> pa.Table:
-    """Scheme ``actual``: the VI baseline on all eight bladders, evaluated on common ground.
+def vi_rate_notes(rate_hz: float, config: ActualConfig) -> list[str]:
+    """What the VI baseline's filters do when the session is not at 1 kHz (for run.json).
+
+    Its coefficients are designed at ``filter_design_rate_hz`` and applied at every sample (as
+    the 2018 model ran them every 1 ms), so the physical cut-offs scale with the session rate.
 
     Parameters
     ----------
-    session : Session
-        The canonical session (chassis accelerations are used; the platform is ignored).
-    models : pa.Table
-        The models table (for the evaluation).
-    config : RunConfig
-        ``config.actual`` (:class:`ActualConfig`), ``config.bladder`` (ceiling), ``config.filters``.
+    rate_hz : float
+        The session's sample rate [Hz].
+    config : ActualConfig
+        The ``[actual]`` table.
 
     Returns
     -------
-    pa.Table
-        The scheme table, ``p0`` NaN (the baseline has no contact pressure), plus the six other
-        bladders [Pa] clipped to the bladder ceiling.
+    list of str
+        One note, or none at 1 kHz or with ``filter_design_rate_hz = 0``.
     """
-    vi = vi_outputs(session, config.actual, config.bladder.ceiling_pa)
-    return finish_scheme(
-        models,
-        config,
-        pc_left=vi["pc_trunk_left"],
-        pc_right=vi["pc_trunk_right"],
-        p0=None,
-        pc_clipped=vi["trunk_clipped"],
-        extra={name: vi[name] for name in OTHER_BLADDERS},
-        pc_demand_left=vi["trunk_demand_left"],
-        pc_demand_right=vi["trunk_demand_right"],
+    rate = float(rate_hz)
+    if config.filter_design_rate_hz <= 0 or abs(rate - 1000.0) <= 1e-6 * rate:
+        return []
+    scale = rate / config.filter_design_rate_hz
+    return [
+        f"the VI baseline's low-pass filters are designed at {config.filter_design_rate_hz:g} Hz "
+        f"and run at every sample: at this session's {rate:g} Hz they act as "
+        f"{config.cutoff_lat_hz * scale:.3g}/{config.cutoff_lon_hz * scale:.3g}/"
+        f"{config.cutoff_vert_hz * scale:.3g} Hz (lateral/longitudinal/vertical), not the 2018 "
+        "model's 3.5/20/25 Hz at 1 kHz; set [session] rate_hz = 1000 to reproduce it, or "
+        "[actual] filter_design_rate_hz = 0 to design at the session rate"
+    ]
+
+
+VI_BASELINE = SharedStage(
+    name="vi_baseline",
+    table="actual",
+    params=ActualConfig,
+    compute=vi_outputs,
+    notes=vi_rate_notes,
+)
+"""The VI baseline as a shared stage: computed once, read by ``actual`` and ``actual_enhanced``."""
+
+
+def run_actual(inputs: SchemeInputs, params: ActualConfig) -> SchemeOutput:
+    """Scheme ``actual``: the VI baseline on all eight bladders.
+
+    Parameters
+    ----------
+    inputs : SchemeInputs
+        ``inputs.shared["vi_baseline"]`` (:class:`VIBaseline`) is used; the platform is ignored.
+    params : ActualConfig
+        The ``[actual]`` table (already applied by the shared stage).
+
+    Returns
+    -------
+    SchemeOutput
+        ``p0`` None (the baseline has no contact pressure), the six other bladders [Pa] as
+        extra columns, the trunk pair's demand before the VI saturation.
+    """
+    vi: VIBaseline = inputs.shared[VI_BASELINE.name]
+    return SchemeOutput(
+        pc_left=vi.pressures["pc_trunk_left"],
+        pc_right=vi.pressures["pc_trunk_right"],
+        pc_clipped=vi.trunk_clipped,
+        extra={name: vi.pressures[name] for name in OTHER_BLADDERS},
+        pc_demand_left=vi.trunk_demand_left,
+        pc_demand_right=vi.trunk_demand_right,
     )
+
+
+ACTUAL = SchemeSpec(
+    id="actual",
+    params=ActualConfig,
+    run=run_actual,
+    doc="VI baseline (2.2)",
+    stages=(VI_BASELINE,),
+    preset=actual_preset,
+)
+"""Declaration of the scheme ``actual``."""

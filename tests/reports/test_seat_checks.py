@@ -17,6 +17,7 @@ from reports.headroom import bladder_headroom
 from reports.metrics import MetricsConfig, turn_metrics
 from reports.seat_checks import headroom_summary, scheme_conflict
 from reports.turns import session_turns
+from schemes.actual import ActualConfig, vi_baseline
 from schemes.evaluation import finish_scheme, inner_pressures
 from schemes.models.parameters import BladderParameters
 
@@ -63,7 +64,13 @@ def wrong_tilt_run() -> RunResults:
     p0 = 0.5 * models.column("cueing_p_lat").to_numpy()
     pcl, pcr, valid = inner_pressures(p0, models.column("cueing_d").to_numpy(), config.bladder)
     run.schemes["follows_platform"] = finish_scheme(
-        models, config, pc_left=pcl, pc_right=pcr, p0=p0, bladder_valid=valid
+        models,
+        bladder=config.bladder,
+        filters=config.filters,
+        pc_left=pcl,
+        pc_right=pcr,
+        p0=p0,
+        bladder_valid=valid,
     )
     run.turns = turn_metrics(run, session_turns(run.session, config.turns), config.metrics)
     return run
@@ -147,7 +154,13 @@ def _ceiling_run() -> RunResults:
     )
     config = RunConfig()
     assert config.bladder.ceiling_pa == CEILING == BladderParameters().ceiling_pa
-    scheme = finish_scheme(models, config, pc_left=demand_left, pc_right=demand_right)
+    scheme = finish_scheme(
+        models,
+        bladder=config.bladder,
+        filters=config.filters,
+        pc_left=demand_left,
+        pc_right=demand_right,
+    )
     session = make_session(
         {
             "t": t,
@@ -230,3 +243,33 @@ def test_floor_cut_counts_as_cut():
     assert h.floor_margin_pa == 0.0 and h.cut_peak_pa == 2000.0 and h.cut_pa_s == 1250.0
     assert h.ceiling_margin_pa == CEILING - 5000.0 and h.at_ceiling_s == 0.0
     assert math.isnan(bladder_headroom(pc, None, 0.5, CEILING).cut_pa_s)
+
+
+def test_the_vi_stage_carries_the_demand_its_saturation_cut():
+    # a = 30 m/s^2 laterally asks the VI trunk pair for far more than 1.5 bar on one side and
+    # less than 0 on the other: the shared VI stage keeps that demand, and the tables of
+    # actual and actual_enhanced measure their cut from it, not from the saturated commands
+    t = np.arange(4000) / RATE
+    z = np.zeros_like(t)
+    cols = {
+        "t": t,
+        **{
+            f"{w}_{c}": z
+            for w in ("chassis", "cueing")
+            for c in ("ax", "ay", "az", "roll", "pitch")
+        },
+    }
+    cols["chassis_ay"] = 30.0 * np.sin(np.pi * t / 4)
+    run = run_results(make_session(cols), RunConfig(), ["actual", "actual_enhanced"], threads=1)
+    vi = vi_baseline(t, z, cols["chassis_ay"], z, ActualConfig())
+    actual = run.schemes["actual"]
+    for side in ("left", "right"):
+        expected = vi[f"trunk_demand_{side}"] - actual.column(f"pc_trunk_{side}").to_numpy()
+        cut = actual.column(f"pc_cut_trunk_{side}").to_numpy()
+        np.testing.assert_allclose(cut, expected.astype(np.float32), rtol=0, atol=0.02)
+    assert actual.column("pc_cut_trunk_right").to_numpy().max() > 2e5  # above the ceiling
+    assert actual.column("pc_cut_trunk_left").to_numpy().min() < -4e5  # below the floor
+    # actual_enhanced: 4.6 on the demand, whose floor is the offset, so only the ceiling cuts
+    enhanced = run.schemes["actual_enhanced"].column("pc_cut_trunk_right").to_numpy()
+    assert enhanced.max() > 2e5
+    assert run.run_info["summary"]["actual"]["cut_pa_s"] > 0
