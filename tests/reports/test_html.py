@@ -312,6 +312,12 @@ def test_session_report_headers_distance_switch_and_cursors(
     payload = json.loads(browser.eval("document.getElementById('asreplay-data').textContent"))
     spec = payload["plots"][1]  # physical pressure
     x = np.asarray(spec["x"])
+    # the turn row's click scrolls smoothly to the plots: read their position once it has ended
+    browser.eval(
+        "new Promise(done => { let y = NaN; const still = () => {"
+        " if (window.scrollY === y) done(true); else { y = window.scrollY; setTimeout(still, 150); }"
+        " }; still(); })"
+    )
     box = browser.eval(
         "(() => { const u = asreplayPlots.filter(u => u.asreplayGroup === 'time')[1];"
         " const r = u.over.getBoundingClientRect();"
