@@ -2,7 +2,7 @@
 
 Run on a quiet machine: the figures are wall-clock times on the cores this machine has.
 Usage: ``.venv/bin/python benchmarks/run_all.py [area ...]`` (areas: models, import, synth,
-mpc, run, rerun, reports, hardening, plausibility, sweep; default all).
+mpc, run, rerun, reports, hardening, plausibility, sweep, seat_checks; default all).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ AREAS = (
     "hardening",
     "plausibility",
     "sweep",
+    "seat_checks",
 )
 
 

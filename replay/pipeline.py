@@ -44,6 +44,12 @@ from replay.results import (
 )
 from reports.analysis import baseline_rms, scheme_summary, summary_rows
 from reports.metrics import turn_metrics
+from reports.seat_checks import (
+    headroom_summary,
+    scheme_conflict,
+    session_conflict_summary,
+    session_responses,
+)
 from reports.turns import session_turns
 from schemes.registry import resolve_scheme_ids
 from schemes.spec import SchemeInputs, SharedStage, run_spec
@@ -124,6 +130,38 @@ def _turns_and_metrics(results: RunResults, config: RunConfig, timer: _Timer) ->
     results.run_info["turn_count"] = int(turns.num_rows)
     with timer.stage("metrics", "metrics"):
         return turn_metrics(results, turns, config.metrics)
+
+
+def _seat_check_figures(results: RunResults, config: RunConfig, timer: _Timer) -> None:
+    """Session conflict and headroom per scheme (``summary``) and chain responses (``response``).
+
+    Flat numbers in ``summary.<scheme>`` (``conflict_s``, ``headroom_min_pa``, ``cut_pa_s``,
+    ``latency_phase_s``...) are what a sweep can rank on like any other figure.
+    """
+    models = results.models
+    t = models.column("t").to_numpy()
+    dt = float((t[-1] - t[0]) / (len(t) - 1)) if len(t) > 1 else 0.0
+    summary = results.run_info["summary"]
+    summary["platform_only"].update(
+        {"conflict_s": 0.0, "conflict_peak_pa": 0.0, "conflict_count": 0}
+    )
+    with timer.stage("seat_checks", "conflict, headroom"):
+        for sid, table in results.schemes.items():
+            summary[sid].update(
+                session_conflict_summary(t, scheme_conflict(models, table, config.metrics))
+            )
+            summary[sid].update(
+                headroom_summary(table, dt, config.bladder.ceiling_pa, config.metrics)
+            )
+    with timer.stage("response", "chain response"):
+        response = session_responses(
+            models, results.session.column("chassis_ay"), results.schemes, config.metrics
+        )
+    results.run_info["response"] = response
+    for sid in ("platform_only", *results.schemes):
+        chain = response.get(sid, {}).get("ay_to_perceived", {})
+        summary[sid]["latency_phase_s"] = chain.get("latency_phase_s")
+        summary[sid]["latency_xcorr_s"] = chain.get("latency_xcorr_s")
 
 
 def scheme_inputs(
@@ -347,6 +385,7 @@ def run_results(
         "platform_only": {"rms_error_pa": baseline_rms(models)},
         **{sid: scheme_summary(models, tab) for sid, tab in tables.items()},
     }
+    _seat_check_figures(results, config, timer)
     for sid, table in tables.items():
         spec = config.scheme_spec(sid)
         if spec.solve_budget_s is None or "solve_time_s" not in table.column_names:

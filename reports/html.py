@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
-import html
 import json
 import math
-import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -36,7 +34,17 @@ from reports.analysis import (
 from reports.analysis import nanmean as _nanmean
 from reports.analysis import turn_list as _turn_list
 from reports.analysis import value_map as _value_map
+from reports.html_blocks import (
+    MAX_POINTS,
+    _color_of,
+    _esc,
+    _fmt,
+    _js_list,
+    _swatch,
+    _table,
+)
 from reports.metrics import BASELINE, COLUMNS, MetricsConfig, turn_metrics
+from reports.seat_checks_html import seat_checks_sections
 from reports.turns import TURN_COLUMNS, TurnConfig, session_turns
 
 REPORT_COLUMNS: dict[str, tuple[str, ...]] = {
@@ -72,9 +80,6 @@ except ImportError:  # pragma: no cover - the palette ships with asreplay
 
     REFERENCE_COLOR = (230, 75, 53)
     WORLD_COLORS = {"chassis": (230, 75, 53), "cueing": (120, 150, 255)}
-
-MAX_POINTS = 4000
-"""Largest number of points of one displayed trace."""
 
 ALIGNED_POINTS = 300
 """Points of one turn's trace in the comparison's aligned-turn plot."""
@@ -145,16 +150,6 @@ def minmax_downsample(
     return t_out, out
 
 
-def _js_list(a: np.ndarray, digits: int) -> list[float | None]:
-    """Rounded values for JSON; NaN and inf become null (a gap in the plot)."""
-    a = np.round(np.asarray(a, dtype=np.float64), digits)
-    out: list[float | None] = a.tolist()
-    bad = np.flatnonzero(~np.isfinite(a))
-    for i in bad:
-        out[int(i)] = None
-    return out
-
-
 def _configs(run: RunResults) -> tuple[Any, TurnConfig, MetricsConfig, str | None]:
     """(RunConfig or None, TurnConfig, MetricsConfig, a note when the config could not be read).
 
@@ -175,72 +170,6 @@ def run_metrics(run: RunResults) -> tuple[pa.Table, MetricsConfig]:
 
 # ---------------------------------------------------------------------------------------------
 # HTML building blocks
-
-
-def _esc(v: Any) -> str:
-    return html.escape(str(v), quote=True)
-
-
-def _fmt(v: Any, scale: float = 1.0, digits: int = 2) -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        if not math.isfinite(v):
-            return "–"
-        return f"{v * scale:.{digits}f}"
-    return _esc(v)
-
-
-def _swatch(color: str) -> str:
-    return f'<span class="swatch" style="background:{color}"></span>'
-
-
-def _color_of(sid: str) -> str:
-    if sid == BASELINE:
-        return hex_color(WORLD_COLORS["cueing"])
-    return hex_color(scheme_color(sid))
-
-
-_UNDERSCORE_IN_TEXT = re.compile(r"_(?![^<]*>)")
-
-
-def _breakable(header: str) -> str:
-    """A header that wraps between words and after underscores, never inside a word.
-
-    ``model_feedforward_straight`` may break as ``model_ / feedforward_ / straight``; the
-    underscores inside tags and attributes are left alone.
-    """
-    return _UNDERSCORE_IN_TEXT.sub("_<wbr>", header)
-
-
-def _table(
-    headers: Sequence[str],
-    rows: Sequence[Sequence[str]],
-    cls: str = "",
-    left: int = 1,
-    row_attrs: Sequence[str] | None = None,
-) -> str:
-    out = [f'<table class="rt {cls}">' if cls else '<table class="rt">', "<thead><tr>"]
-    out += [
-        f'<th class="l">{_breakable(h)}</th>' if i < left else f"<th>{_breakable(h)}</th>"
-        for i, h in enumerate(headers)
-    ]
-    out.append("</tr></thead><tbody>")
-    for k, row in enumerate(rows):
-        attrs = row_attrs[k] if row_attrs else ""
-        out.append(f"<tr{attrs}>")
-        for i, cell in enumerate(row):
-            if cell.startswith("<td"):
-                out.append(cell)
-            else:
-                out.append(f'<td class="l">{cell}</td>' if i < left else f"<td>{cell}</td>")
-        out.append("</tr>")
-    out.append("</tbody></table>")
-    return "".join(out)
 
 
 def _kv(items: Sequence[tuple[str, Any]]) -> str:
@@ -802,6 +731,9 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
         body.append(f'<div class="plot" id="{p["id"]}"></div>')
     body.append('</div><div id="cursor-readout"></div></div>')
     body.append("</section>")
+    # conflicts, headroom, chain response (after the traces, which stay near the top)
+    seat_html, seat_data = seat_checks_sections(run, metrics, metrics_cfg)
+    body.append(seat_html)
     body.append(
         '<section id="details"><h2>All metrics</h2><details><summary>every metric, every turn and scheme '
         f"({metrics.num_rows} rows)</summary>{_detail_table(metrics)}</details>"
@@ -831,6 +763,7 @@ def session_report_html(run: RunResults, title: str | None = None) -> str:
         "map": map_data,
         "t_range": [float(t[0]), float(t[-1])],
         "s_range": None if driven is None else [float(driven[0]), float(driven[-1])],
+        "seat_checks": seat_data,
     }
     return _page(title, str(source), "".join(body), data)
 

@@ -14,7 +14,9 @@ from scipy import signal
 
 from replay.errors import InputError, MissingChannelError
 from replay.results import RunResults
+from reports.headroom import bladder_headroom
 from reports.metrics_config import BASELINE, COLUMNS, MetricsConfig
+from reports.seat_checks import SIDES, scheme_conflict
 from reports.turns import TURN_COLUMNS, TURN_SCHEMA
 
 _TURN_KEYS = tuple(TURN_COLUMNS)  # turns.parquet carries every column of detect_turns
@@ -115,6 +117,8 @@ def _window_metrics(
     clipped: np.ndarray | None,
     valid: np.ndarray | None,
     solve: np.ndarray | None,
+    conflict: tuple[np.ndarray, np.ndarray] | None,
+    pc_cut: dict[str, np.ndarray | None] | None,
     loaded_left: bool,
     dt: float,
     ceiling: float,
@@ -160,6 +164,32 @@ def _window_metrics(
     else:
         for key in ("onset_delay_s", "pc_peak_pa", "ceiling_s", "valve_tv_pa"):
             out[key] = math.nan
+    if conflict is not None:
+        where, strength = conflict  # the conflicting samples only (sparse)
+        a, b = np.searchsorted(where, [i0, i1])
+        out["conflict_s"] = float(b - a) * dt
+        out["conflict_peak_pa"] = float(strength[a:b].max()) if b > a else 0.0
+    else:  # the passive seat adds nothing to conflict with
+        out["conflict_s"] = 0.0
+        out["conflict_peak_pa"] = 0.0
+    for which, pc_side in (("left", pc_left), ("right", pc_right)):
+        if pc_side is None:  # the passive seat has no bladder
+            for key in _headroom_keys(which):
+                out[key] = math.nan
+            continue
+        cut = (pc_cut or {}).get(which)
+        h = bladder_headroom(
+            pc_side[sl],
+            None if cut is None else cut[sl],
+            dt,
+            ceiling,
+            tolerance_pa=config.ceiling_tolerance_pa,
+        )
+        out[f"at_ceiling_{which}_s"] = h.at_ceiling_s
+        out[f"headroom_{which}_pa"] = h.ceiling_margin_pa
+        out[f"floor_margin_{which}_pa"] = h.floor_margin_pa
+        out[f"cut_peak_{which}_pa"] = h.cut_peak_pa
+        out[f"cut_{which}_pa_s"] = h.cut_pa_s
     out["clipped_s"] = (
         float(np.count_nonzero(clipped[sl])) * dt if clipped is not None else math.nan
     )
@@ -172,6 +202,16 @@ def _window_metrics(
         out["solve_p99_s"] = math.nan
         out["missed_deadlines"] = None
     return out
+
+
+def _headroom_keys(side: str) -> tuple[str, ...]:
+    return (
+        f"at_ceiling_{side}_s",
+        f"headroom_{side}_pa",
+        f"floor_margin_{side}_pa",
+        f"cut_peak_{side}_pa",
+        f"cut_{side}_pa_s",
+    )
 
 
 def turn_metrics(
@@ -206,7 +246,7 @@ def turn_metrics(
     chassis_perc = _column(models, "chassis_p_lat_perceived", "models", t)
     ceiling = results.config.bladder.ceiling_pa
 
-    sources: list[tuple[str, dict[str, np.ndarray | None]]] = [
+    sources: list[tuple[str, dict[str, Any]]] = [
         (
             BASELINE,
             {
@@ -233,6 +273,11 @@ def turn_metrics(
                     if "bladder_valid" in cols
                     else None,
                     "solve": _solve_column(table, t) if "solve_time_s" in cols else None,
+                    "conflict": _conflict_arrays(models, table, config),
+                    "pc_cut": {
+                        side: _cut_column(table, cut_col, t) if cut_col in cols else None
+                        for side, _, cut_col in SIDES
+                    },
                 },
             )
         )
@@ -251,7 +296,7 @@ def turn_metrics(
         )
         windows.append((turn, i0, i1, loaded_left))
 
-    def source_metrics(src: dict[str, np.ndarray | None]) -> list[dict[str, Any]]:
+    def source_metrics(src: dict[str, Any]) -> list[dict[str, Any]]:
         return [
             _window_metrics(
                 t=t,
@@ -259,13 +304,15 @@ def turn_metrics(
                 i1=i1,
                 chassis=chassis,
                 chassis_perceived=chassis_perc,
-                y_total=src["y_total"],  # type: ignore[arg-type]
-                y_perceived=src["y_perceived"],  # type: ignore[arg-type]
+                y_total=src["y_total"],
+                y_perceived=src["y_perceived"],
                 pc_left=src.get("pc_left"),
                 pc_right=src.get("pc_right"),
                 clipped=src.get("clipped"),
                 valid=src.get("valid"),
                 solve=src.get("solve"),
+                conflict=src.get("conflict"),
+                pc_cut=src.get("pc_cut"),
                 loaded_left=loaded_left,
                 dt=dt,
                 ceiling=ceiling,
@@ -301,6 +348,27 @@ def metrics_schema() -> pa.Schema:
         **{k: u for k, (u, _) in COLUMNS.items()},
     }
     return pa.schema(fields, metadata={b"asreplay.units": json.dumps(units).encode()})
+
+
+def _cut_column(table: pa.Table, name: str, t_ref: np.ndarray) -> np.ndarray:
+    # kept in its stored float32 (each window converts its own slice): float64 copies of both
+    # sides of every scheme would cost an hour-long run 400 MB
+    values = table.column(name).to_numpy(zero_copy_only=False)
+    t = table.column("t").to_numpy()
+    if t.shape == t_ref.shape and np.array_equal(t, t_ref):
+        return values
+    return np.interp(t_ref, t, values)
+
+
+def _conflict_arrays(
+    models: pa.Table, table: pa.Table, config: MetricsConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    # on the whole session (the models' clock), so a conflict crossing a turn boundary is
+    # judged as one; kept sparse (indices and strengths of the conflicting samples): every
+    # scheme's full-length mask at once would cost an hour-long run 200 MB
+    c = scheme_conflict(models, table, config)
+    where = np.flatnonzero(c.mask)
+    return where, c.strength[where]
 
 
 def _bool_column(table: pa.Table, name: str, t_ref: np.ndarray) -> np.ndarray:

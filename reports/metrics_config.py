@@ -56,6 +56,59 @@ class MetricsConfig(Validated):
         "metric (lower is better) that picks the best scheme per turn and ranks the session",
         choices=RANK_METRICS,
     )
+    conflict_threshold_pa: float = param(
+        1000.0,
+        "Pa",
+        "platform-seat conflict: both the seat's p0_delivered and the platform's p'_cu at least "
+        "this large in magnitude (smaller is no cue, like cue_threshold_pa)",
+        ge=0,
+    )
+    conflict_rate_pa_s: float = param(
+        2000.0,
+        "Pa/s",
+        "platform-seat conflict: one magnitude rising and the other washing out at least this "
+        "fast (a cue_threshold_pa change within half a second)",
+        gt=0,
+    )
+    conflict_rate_window_s: float = param(
+        0.5,
+        "s",
+        "platform-seat conflict: window of the centred difference giving the rates (a trend "
+        "shorter than this, e.g. the trunk breaking away from friction, is not a washout)",
+        gt=0,
+    )
+    conflict_min_duration_s: float = param(
+        0.1,
+        "s",
+        "platform-seat conflict: shorter conflicts are dropped (tactile and vestibular onsets "
+        "take about this long)",
+        ge=0,
+    )
+    response_segment_s: float = param(
+        10.0,
+        "s",
+        "chain response: Welch segment (frequency resolution 1/segment; shortened to average at "
+        "least five segments)",
+        gt=0,
+    )
+    response_coherence_min: float = param(
+        0.6,
+        "1",
+        "chain response: a frequency is identified where the coherence reaches this (the "
+        "flight-test system-identification level: gain error below about 20 %)",
+        gt=0,
+        le=1,
+    )
+    response_excitation_db: float = param(
+        30.0,
+        "dB",
+        "chain response: and where the input PSD is within this of its peak (coherence alone "
+        "reports noise where nothing is excited)",
+        gt=0,
+    )
+    response_max_hz: float = param(
+        10.0, "Hz", "chain response: highest frequency reported (the haptic low-pass)", gt=0
+    )
     regression_margin: float = param(
         0.10,
         "1",
@@ -135,6 +188,35 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "clipped_s": ("s", "time the scheme asked for more than the ceiling (pc_clipped)"),
     "invalid_s": ("s", "time the bladder model was outside its valid range (not bladder_valid)"),
     "valve_tv_pa": ("Pa", "valve activity: total variation sum |Δpc| of both trunk bladders"),
+    "conflict_s": (
+        "s",
+        "platform-seat conflict: time the seat's p0_delivered and the platform's p'_cu (or their "
+        "perceived forms) push opposite ways, or one rises while the other washes out, both "
+        "above conflict_threshold_pa (reports/README.md)",
+    ),
+    "conflict_peak_pa": (
+        "Pa",
+        "largest min(|seat|, |platform|) while in conflict: the pressure spent against each other",
+    ),
+    "at_ceiling_left_s": ("s", "left trunk bladder (2) within ceiling_tolerance_pa of the ceiling"),
+    "at_ceiling_right_s": (
+        "s",
+        "right trunk bladder (5) within ceiling_tolerance_pa of the ceiling",
+    ),
+    "headroom_left_pa": ("Pa", "smallest margin of the left trunk pc to the ceiling"),
+    "headroom_right_pa": ("Pa", "smallest margin of the right trunk pc to the ceiling"),
+    "floor_margin_left_pa": (
+        "Pa",
+        "smallest margin of the left trunk pc above the valve floor (0)",
+    ),
+    "floor_margin_right_pa": (
+        "Pa",
+        "smallest margin of the right trunk pc above the valve floor (0)",
+    ),
+    "cut_peak_left_pa": ("Pa", "largest part of the left trunk demand the valve limits cut"),
+    "cut_peak_right_pa": ("Pa", "largest part of the right trunk demand the valve limits cut"),
+    "cut_left_pa_s": ("Pa·s", "left trunk demand cut by the valve limits, integrated over time"),
+    "cut_right_pa_s": ("Pa·s", "right trunk demand cut by the valve limits, integrated over time"),
     "solve_p99_s": ("s", "model_mpc: 99th percentile of the QP solve times in the turn"),
     "missed_deadlines": ("1", "model_mpc: QP solves longer than deadline_s in the turn"),
 }

@@ -218,7 +218,8 @@ def vi_baseline(
         ``pc_leg_left`` (1), ``pc_trunk_left`` (2), ``pc_back_left`` (3), ``pc_back_right``
         (4), ``pc_trunk_right`` (5), ``pc_leg_right`` (6), ``pc_seat_left`` (7),
         ``pc_seat_right`` (8) [Pa], each saturated to [pc_min_bar, pc_max_bar]; and
-        ``trunk_clipped`` (bool): the unsaturated trunk pair asked for more than pc_max_bar.
+        ``trunk_clipped`` (bool): the unsaturated trunk pair asked for more than pc_max_bar;
+        ``trunk_demand_left``, ``trunk_demand_right`` [Pa]: the trunk pair before saturation.
 
     References
     ----------
@@ -273,6 +274,9 @@ def vi_baseline(
         raw[f"pc_{pair}_right"] = base - skew
 
     out = {name: np.clip(v, config.pc_min_bar, config.pc_max_bar) * BAR for name, v in raw.items()}
+    # the trunk pair's demand before the limits (the headroom analysis reports the cut)
+    out["trunk_demand_left"] = raw["pc_trunk_left"] * BAR
+    out["trunk_demand_right"] = raw["pc_trunk_right"] * BAR
     out["trunk_clipped"] = (raw["pc_trunk_left"] > config.pc_max_bar) | (
         raw["pc_trunk_right"] > config.pc_max_bar
     )
@@ -300,6 +304,9 @@ class VIBaseline:
         :func:`vi_baseline`), the six other bladders clipped to the bladder ceiling; read-only.
     trunk_clipped : bool array
         The unsaturated trunk pair asked for more than ``pc_max_bar``.
+    trunk_demand_left, trunk_demand_right : array
+        The trunk pair [Pa] before the ``[pc_min_bar, pc_max_bar]`` saturation: what the
+        baseline demanded (the scheme table's ``pc_cut_trunk_*`` is measured from it); read-only.
     trunk_offset_pa : float
         Offset of the trunk pair [Pa] (the lower saturation of ``actual_enhanced``).
     """
@@ -307,6 +314,8 @@ class VIBaseline:
     pressures: Mapping[str, np.ndarray]
     trunk_clipped: np.ndarray
     trunk_offset_pa: float
+    trunk_demand_left: np.ndarray
+    trunk_demand_right: np.ndarray
 
 
 def vi_outputs(session: Session, config: ActualConfig, bladder: BladderParameters) -> VIBaseline:
@@ -340,8 +349,14 @@ def vi_outputs(session: Session, config: ActualConfig, bladder: BladderParameter
     for arr in out.values():
         arr.flags.writeable = False
     clipped = out.pop("trunk_clipped")
+    demand_left = out.pop("trunk_demand_left")
+    demand_right = out.pop("trunk_demand_right")
     return VIBaseline(
-        pressures=out, trunk_clipped=clipped, trunk_offset_pa=config.trunk_offset_bar * BAR
+        pressures=out,
+        trunk_clipped=clipped,
+        trunk_offset_pa=config.trunk_offset_bar * BAR,
+        trunk_demand_left=demand_left,
+        trunk_demand_right=demand_right,
     )
 
 
@@ -401,7 +416,7 @@ def run_actual(inputs: SchemeInputs, params: ActualConfig) -> SchemeOutput:
     -------
     SchemeOutput
         ``p0`` None (the baseline has no contact pressure), the six other bladders [Pa] as
-        extra columns.
+        extra columns, the trunk pair's demand before the VI saturation.
     """
     vi: VIBaseline = inputs.shared[VI_BASELINE.name]
     return SchemeOutput(
@@ -409,6 +424,8 @@ def run_actual(inputs: SchemeInputs, params: ActualConfig) -> SchemeOutput:
         pc_right=vi.pressures["pc_trunk_right"],
         pc_clipped=vi.trunk_clipped,
         extra={name: vi.pressures[name] for name in OTHER_BLADDERS},
+        pc_demand_left=vi.trunk_demand_left,
+        pc_demand_right=vi.trunk_demand_right,
     )
 
 

@@ -82,7 +82,8 @@ def run_actual_enhanced(inputs: SchemeInputs, params: ActualEnhancedConfig) -> S
     Returns
     -------
     SchemeOutput
-        ``p0`` None, the other six bladders as in ``actual``.
+        ``p0`` None, the other six bladders as in ``actual``; the demand is (4.6) applied to
+        the VI demand before its saturation.
     """
     vi: VIBaseline = inputs.shared[VI_BASELINE.name]
     column = "cueing_p_star_filtered" if params.pressure_model == "filtered" else "cueing_p_star"
@@ -93,11 +94,21 @@ def run_actual_enhanced(inputs: SchemeInputs, params: ActualEnhancedConfig) -> S
         params.V,
         vi.trunk_offset_pa,
     )
+    # the same correction on the VI demand before its limits: what this scheme demanded
+    demand_left, demand_right = enhance(
+        vi.trunk_demand_left,
+        vi.trunk_demand_right,
+        inputs.models.column(column).to_numpy(),
+        params.V,
+        vi.trunk_offset_pa,
+    )
     return SchemeOutput(
         pc_left=left,
         pc_right=right,
         pc_clipped=vi.trunk_clipped,
         extra={name: vi.pressures[name] for name in OTHER_BLADDERS},
+        pc_demand_left=demand_left,
+        pc_demand_right=demand_right,
     )
 
 

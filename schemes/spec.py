@@ -113,6 +113,11 @@ class SchemeOutput:
         Validity of the scheme's own bladder inverse, AND-ed with dR < max_delta_r.
     extra : mapping
         Further columns of the scheme table (other bladders [Pa], solve times [s]).
+    pc_demand_left, pc_demand_right : array, optional
+        What the scheme demanded of bladders 2 and 5 before any limit [Pa], when ``pc_left``,
+        ``pc_right`` are already limited by the scheme itself (the VI baseline's own
+        saturation); None: ``pc_left``, ``pc_right``. The table's ``pc_cut_trunk_*`` is this
+        demand minus the delivered command (the headroom analysis, reports/headroom.py).
     metadata : mapping
         Arrow schema metadata of the scheme table (bytes keys and values).
     """
@@ -124,6 +129,8 @@ class SchemeOutput:
     bladder_valid: np.ndarray | None = None
     extra: Mapping[str, np.ndarray] = field(default_factory=dict)
     metadata: Mapping[bytes, bytes] = field(default_factory=dict)
+    pc_demand_left: np.ndarray | None = None
+    pc_demand_right: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -215,6 +222,8 @@ def run_spec(spec: SchemeSpec, inputs: SchemeInputs, params: Any) -> pa.Table:
         pc_clipped=out.pc_clipped,
         bladder_valid=out.bladder_valid,
         extra=out.extra,
+        pc_demand_left=out.pc_demand_left,
+        pc_demand_right=out.pc_demand_right,
     )
     if out.metadata:
         table = table.replace_schema_metadata({**(table.schema.metadata or {}), **out.metadata})

@@ -26,6 +26,12 @@ from reports.metrics import BASELINE
 from reports.turns import session_turns
 
 CHROMIUM = find_chromium()
+BODE = [
+    f"bode-{c}-{k}"
+    for c in ("ay_to_perceived", "reference_to_perceived")
+    for k in ("gain", "phase")
+]
+BODE_AND_MAP = {*BODE, "headroom-map"}  # reports/seat_checks_html.py (tested in test_seat_report)
 # where to keep the screenshots for a human to look at (default: only in tmp_path)
 SHOTS = os.environ.get("ASREPLAY_SCREENSHOT_DIR")
 
@@ -86,7 +92,8 @@ def test_hour_long_session_report_stays_small(tmp_path: Path) -> None:
     # and the table numbers come from full-rate data: the turn table has every turn
     n_turns = session_turns(run.session).num_rows
     assert n_turns == 480
-    assert path.read_text().count('class="clickable"') == n_turns
+    # one clickable row per turn in the per-turn table and in the conflict/headroom table
+    assert path.read_text().count('class="clickable"') == 2 * n_turns
 
 
 @pytest.fixture(scope="module")
@@ -126,7 +133,7 @@ def test_session_report_in_chromium(browser: Browser, tmp_path: Path) -> None:
     browser.wait_for("window.asreplayReady === true")
     assert browser.errors == []
     canvases = {c["id"]: c for c in browser.eval(CANVAS_CHECK)}
-    expected = {"track-map", "plot-acc", "plot-total", "plot-perceived", "plot-pc"}
+    expected = {"track-map", "plot-acc", "plot-total", "plot-perceived", "plot-pc"} | BODE_AND_MAP
     assert set(canvases) == expected
     for c in canvases.values():
         assert c["width"] > 300 and c["height"] > 150, c
@@ -142,7 +149,10 @@ def test_session_report_in_chromium(browser: Browser, tmp_path: Path) -> None:
     # clicking the third turn zooms every time plot onto it
     third = session_turns(run.session).to_pylist()[2]
     browser.eval("document.querySelectorAll('#turn-table tbody tr')[2].click()")
-    lo, hi = browser.eval("[asreplayPlots[1].scales.x.min, asreplayPlots[3].scales.x.max]")
+    lo, hi = browser.eval(
+        "(() => { const p = asreplayPlots.filter(u => u.asreplayGroup === 'time');"
+        " return [p[1].scales.x.min, p[3].scales.x.max]; })()"
+    )
     assert lo < third["t_entry"] < third["t_exit"] < hi < third["t_exit"] + 2.0
     browser.eval("document.getElementById('reset-zoom').click()")
     shot = browser.screenshot(tmp_path / "session.png")
@@ -207,7 +217,8 @@ def test_session_without_turns_or_map_in_chromium(browser: Browser, tmp_path: Pa
     browser.wait_for("window.asreplayReady === true")
     assert browser.errors == []
     ids = sorted(c["id"] for c in browser.eval(CANVAS_CHECK))
-    assert ids == ["plot-acc", "plot-pc", "plot-perceived", "plot-total"]  # no map
+    # no map; the chain-response plots are there even without turns
+    assert ids == sorted(["plot-acc", "plot-pc", "plot-perceived", "plot-total", *BODE])
     assert browser.eval("document.querySelectorAll('#turn-table tbody tr').length") == 0
     assert "no chassis x/y position" in path.read_text()
 
@@ -283,7 +294,11 @@ def test_session_report_headers_distance_switch_and_cursors(
     # a turn row zooms on the turn's distance span now
     third = session_turns(run.session).to_pylist()[2]
     browser.eval("document.querySelectorAll('#turn-table tbody tr')[2].click()")
-    lo, hi = browser.eval("[asreplayPlots[1].scales.x.min, asreplayPlots[1].scales.x.max]")
+    # the time plots (a switch rebuilds them after the chain-response plots in asreplayPlots)
+    lo, hi = browser.eval(
+        "(() => { const p = asreplayPlots.filter(u => u.asreplayGroup === 'time');"
+        " return [p[1].scales.x.min, p[1].scales.x.max]; })()"
+    )
     assert lo < 40 * third["t_entry"] < 40 * third["t_exit"] < hi
     browser.eval("document.querySelector('input[name=xmode][value=t]').click()")
     assert (
@@ -297,6 +312,12 @@ def test_session_report_headers_distance_switch_and_cursors(
     payload = json.loads(browser.eval("document.getElementById('asreplay-data').textContent"))
     spec = payload["plots"][1]  # physical pressure
     x = np.asarray(spec["x"])
+    # the turn row's click scrolls smoothly to the plots: read their position once it has ended
+    browser.eval(
+        "new Promise(done => { let y = NaN; const still = () => {"
+        " if (window.scrollY === y) done(true); else { y = window.scrollY; setTimeout(still, 150); }"
+        " }; still(); })"
+    )
     box = browser.eval(
         "(() => { const u = asreplayPlots.filter(u => u.asreplayGroup === 'time')[1];"
         " const r = u.over.getBoundingClientRect();"
