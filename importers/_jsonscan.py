@@ -16,6 +16,8 @@ couple of ulp of the correctly rounded value, far below any sensor's resolution.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -122,6 +124,96 @@ def scan_records(buf: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, int]:
             n_other += 1
         pos = end
     return count, offs[:n_other], ops[:n_other], OK
+
+
+@njit(cache=True, nogil=True)
+def index_chunk(
+    buf: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, np.ndarray, Any, Any]:
+    """One pass over the records of a decompressed chunk: :func:`scan_records`,
+    :func:`message_offsets` and the per-channel tally fused (run in a worker thread).
+
+    Returns ``(message_offsets, other_offsets, other_opcodes, status, channel_ids, counts,
+    lowest_log_time, highest_log_time)``: the byte offsets of the Message records before any
+    bad framing, the Schema/Channel records as :func:`scan_records` gives them, ``status``
+    (``OK`` or ``BAD_FRAMING``), the distinct channel ids of the messages in order of first
+    appearance with their message counts, and the lowest and highest log time of the messages
+    (unsigned 64-bit; 0 and 0 when there are none).
+    """
+    n = buf.size
+    pos = 0
+    count = 0
+    msg = np.empty(max(16, n // 64), dtype=np.int64)  # grown below when messages are tiny
+    offs = np.empty(64, dtype=np.int64)
+    ops = np.empty(64, dtype=np.uint8)
+    n_other = 0
+    slot_of = np.full(65536, -1, dtype=np.int32)  # channel id -> index in ids
+    ids = np.empty(64, dtype=np.int64)
+    counts = np.zeros(64, dtype=np.int64)
+    n_ids = 0
+    lo = np.uint64(0xFFFFFFFFFFFFFFFF)
+    hi = np.uint64(0)
+    status = OK
+    while pos < n:
+        if pos + 9 > n:
+            status = BAD_FRAMING
+            break
+        op = buf[pos]
+        length = _u64(buf, pos + 1)
+        end = pos + 9 + length
+        if length < 0 or end > n:
+            status = BAD_FRAMING
+            break
+        if op == 5:
+            if length < 22:
+                status = BAD_FRAMING
+                break
+            if count == msg.size:
+                msg2 = np.empty(msg.size * 2, dtype=np.int64)
+                msg2[:count] = msg[:count]
+                msg = msg2
+            msg[count] = pos
+            count += 1
+            cid = _u16(buf, pos + 9)
+            k = slot_of[cid]
+            if k < 0:
+                if n_ids == ids.size:
+                    ids2 = np.empty(ids.size * 2, dtype=np.int64)
+                    counts2 = np.zeros(ids.size * 2, dtype=np.int64)
+                    ids2[:n_ids] = ids[:n_ids]
+                    counts2[:n_ids] = counts[:n_ids]
+                    ids, counts = ids2, counts2
+                k = n_ids
+                slot_of[cid] = k
+                ids[k] = cid
+                n_ids += 1
+            counts[k] += 1
+            t = np.uint64(_u64(buf, pos + 15))
+            lo = min(lo, t)
+            hi = max(hi, t)
+        elif op == 3 or op == 4:
+            if n_other == offs.size:
+                offs2 = np.empty(offs.size * 2, dtype=np.int64)
+                ops2 = np.empty(offs.size * 2, dtype=np.uint8)
+                offs2[:n_other] = offs[:n_other]
+                ops2[:n_other] = ops[:n_other]
+                offs, ops = offs2, ops2
+            offs[n_other] = pos
+            ops[n_other] = op
+            n_other += 1
+        pos = end
+    if count == 0:
+        lo = np.uint64(0)
+    return (
+        msg[:count].copy(),
+        offs[:n_other],
+        ops[:n_other],
+        status,
+        ids[:n_ids].copy(),
+        counts[:n_ids].copy(),
+        lo,
+        hi,
+    )
 
 
 @njit(cache=True)

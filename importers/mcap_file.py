@@ -21,14 +21,13 @@ import math
 import re
 import struct
 import warnings
-import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+import deflate
 import numpy as np
-from numba import njit
 
 from importers import _jsonscan as js
 from importers.base import ChannelInfo, RawChannel, Reader
@@ -155,32 +154,6 @@ def flatten(obj: Any, prefix: str = "", out: dict[str, Any] | None = None) -> di
         for i in range(len(obj)):
             flatten(obj[i], f"{prefix}[{i}]", out)
     return out
-
-
-@njit(cache=True, nogil=True)
-def _tally(
-    buf: np.ndarray, offsets: np.ndarray, counts: np.ndarray, known: np.ndarray
-) -> tuple[Any, Any, Any]:
-    """Count the Message records at ``offsets`` per channel id into ``counts``.
-
-    Returns the lowest and highest log time and the first channel id that ``known`` does not
-    hold (-1: none). Record layout: opcode u8, length u64, channel u16, sequence u32, log time u64.
-    """
-    lo = np.uint64(0xFFFFFFFFFFFFFFFF)
-    hi = np.uint64(0)
-    unknown = np.int64(-1)
-    for m in range(offsets.size):
-        o = offsets[m]
-        cid = np.int64(buf[o + 9]) | (np.int64(buf[o + 10]) << 8)
-        counts[cid] += 1
-        if unknown < 0 and not known[cid]:
-            unknown = cid
-        t = np.uint64(0)
-        for b in range(8):
-            t |= np.uint64(buf[o + 15 + b]) << np.uint64(8 * b)
-        lo = min(lo, t)
-        hi = max(hi, t)
-    return lo, hi, unknown
 
 
 def _ros1_decoder(path: Path, topic: str, schema: _Schema) -> Any:
@@ -345,7 +318,8 @@ class McapReader(Reader):
                 raise ValueError(f"unsupported compression {comp!r}")
             if len(raw) != usize:
                 raise ValueError(f"decompressed to {len(raw)} bytes, expected {usize}")
-            if crc and zlib.crc32(raw) != crc:
+            # libdeflate's CRC-32 (the same checksum as zlib's, several times faster)
+            if crc and deflate.crc32(raw) != crc:
                 raise ValueError("CRC mismatch of the decompressed records")
         except Exception as exc:  # any decoder error means this chunk is unreadable
             self._damaged(f"chunk at byte {pos} is corrupt ({type(exc).__name__}: {exc})")
@@ -377,20 +351,20 @@ class McapReader(Reader):
 
     # -- iteration over message batches ---------------------------------------------------
     def _stage1(self, op: int, body: bytes, pos: int) -> tuple[np.ndarray, Any] | None:
-        """Decompress a chunk and find its records (runs in a worker thread)."""
+        """Decompress a chunk, find its records and tally its messages (a worker thread)."""
         if op == OP_CHUNK:
             buf = self._chunk_data(body, pos)
             if buf is None:
                 return None
         else:  # a message record outside any chunk
             buf = np.frombuffer(struct.pack("<BQ", op, len(body)) + body, dtype=np.uint8)
-        return buf, js.scan_records(buf)
+        return buf, js.index_chunk(buf)
 
     def _stage2(
         self, buf: np.ndarray, pos: int, scan: Any, slots: dict[int, int], want_json: bool
     ) -> Any:
         """In file order: note the chunk's schemas/channels, then queue the decoding."""
-        count, offs, ops, status = scan
+        offsets, offs, ops, status, ids, counts, lo, hi = scan
         if offs.size:
             raw = buf.tobytes()
             for off, opc in zip(offs.tolist(), ops.tolist(), strict=True):
@@ -400,8 +374,7 @@ class McapReader(Reader):
         if status != js.OK:
             # the messages before the bad record are intact
             self._damaged(f"chunk at byte {pos} has corrupt record framing")
-        offsets = js.message_offsets(buf, count)
-        self._tally_chunk(buf, offsets, pos)
+        self._tally_chunk(ids, counts, int(lo), int(hi), pos)
         arr = self._arrays
         json_slots = arr[1] if want_json else np.zeros_like(arr[1])
         return offsets, (buf, offsets, arr[0], json_slots, arr[2], arr[3])
@@ -491,16 +464,17 @@ class McapReader(Reader):
         self._chunks_read: set[int] = set()
         self._undefined: dict[int, int] = {}  # channel id without a Channel record -> chunk
 
-    def _tally_chunk(self, buf: np.ndarray, offsets: np.ndarray, pos: int) -> None:
-        """Count the messages of a chunk per channel id and their log-time span."""
-        if not offsets.size:
+    def _tally_chunk(self, ids: np.ndarray, counts: np.ndarray, lo: int, hi: int, pos: int) -> None:
+        """Add a chunk's messages per channel id (``ids``, ``counts``, from
+        :func:`importers._jsonscan.index_chunk`) and their log-time span ``lo..hi`` [ns]."""
+        if not ids.size:
             return
-        lo_u, hi_u, unknown = _tally(buf, offsets, self._count_by_id, self._known_ids)
-        lo, hi = int(lo_u), int(hi_u)
+        self._count_by_id[ids] += counts
         span = self._read_span
         self._read_span = [min(span[0], lo), max(span[1], hi)] if span else [lo, hi]
-        if unknown >= 0:
-            self._undefined.setdefault(int(unknown), pos)
+        unknown = ids[~self._known_ids[ids]]
+        if unknown.size:
+            self._undefined.setdefault(int(unknown[0]), pos)
 
     def _check_read(self) -> None:
         """After a full pass: every message has a channel, and the summary agrees.
