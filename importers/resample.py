@@ -19,10 +19,12 @@ channel's nominal interval (a 10 Hz channel is not "gappy" at 0.1 s). Gaps are r
 from __future__ import annotations
 
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from importers.limits import gib, memory_budget_bytes
 from replay.errors import ConfigError, SessionError
@@ -58,14 +60,32 @@ class Resampled:
     gaps: list[dict[str, Any]] = field(default_factory=list)
 
 
-def check_track(track: Track, where: str) -> None:
-    """Time finite and strictly increasing, values finite; errors name the first bad sample."""
+def check_track(track: Track, where: str, clock_checked: bool = False) -> None:
+    """Time finite and strictly increasing, values finite; errors name the first bad sample.
+
+    ``clock_checked``: the track's time vector is one already checked for another track (the
+    fields of one topic share it), so only the values are checked.
+    """
     t, v = track.t, track.values
     label = f"{where}: channel {track.name} ({track.origin})"
     if t.size != v.size:
         raise SessionError(f"{label}: {t.size} timestamps but {v.size} values")
     if t.size < 2:
         raise SessionError(f"{label}: {t.size} sample(s); at least 2 are needed")
+    if not clock_checked:
+        _check_clock(t, label)
+    if bool(np.isfinite(v).all()):
+        return
+    bad = np.flatnonzero(~np.isfinite(v))
+    i = int(bad[0])
+    raise SessionError(
+        f"{label}: value {float(v[i])!r} at sample {i} (t = {t[i]:.6f} s); "
+        f"{bad.size} non-finite sample(s) in all"
+    )
+
+
+def _check_clock(t: np.ndarray, label: str) -> None:
+    """Time finite and strictly increasing [s]; errors name the first bad sample."""
     bad_t = np.flatnonzero(~np.isfinite(t))
     if bad_t.size:
         i = int(bad_t[0])
@@ -86,13 +106,6 @@ def check_track(track: Track, where: str) -> None:
             f"{label}: duplicate timestamp at sample {i} (t[{i - 1}] = t[{i}] = {t[i]:.9f} s); "
             f'{dup.size} duplicate(s) (a mapping\'s [time] repair = "drop" drops them)'
         )
-    bad = np.flatnonzero(~np.isfinite(v))
-    if bad.size:
-        i = int(bad[0])
-        raise SessionError(
-            f"{label}: value {float(v[i])!r} at sample {i} (t = {t[i]:.6f} s); "
-            f"{bad.size} non-finite sample(s) in all"
-        )
 
 
 def nominal_interval(t: np.ndarray) -> float:
@@ -101,9 +114,14 @@ def nominal_interval(t: np.ndarray) -> float:
     return float(np.median(np.diff(t[::step]))) / step if step > 1 else float(np.median(np.diff(t)))
 
 
-def find_gaps(track: Track, max_gap_s: float) -> list[dict[str, Any]]:
+def find_gaps(
+    track: Track, max_gap_s: float, interval_s: float | None = None
+) -> list[dict[str, Any]]:
+    """Gaps of a track: steps longer than ``max_gap_s`` and 1.5 x its nominal interval [s]
+    (``interval_s``, computed from the track when not given)."""
     dt = np.diff(track.t)
-    limit = max(max_gap_s, GAP_FACTOR * nominal_interval(track.t))
+    nominal = nominal_interval(track.t) if interval_s is None else interval_s
+    limit = max(max_gap_s, GAP_FACTOR * nominal)
     idx = np.flatnonzero(dt > limit)
     return [
         {
@@ -116,6 +134,52 @@ def find_gaps(track: Track, max_gap_s: float) -> list[dict[str, Any]]:
         }
         for i in idx
     ]
+
+
+@njit(cache=True, nogil=True)
+def _grid_index(t: np.ndarray, start: float, rate_hz: float, n: int) -> np.ndarray:
+    """For each instant ``start + k / rate_hz`` (k < n) of the uniform clock, the last sample
+    ``j`` with ``t[j] <= instant`` (``t`` strictly increasing, ``t[0] <= start``; past the end,
+    the last sample). One forward sweep: the clock is sorted."""
+    m = t.size
+    out = np.empty(n, dtype=np.int64)
+    j = 0
+    for k in range(n):
+        x = start + k / rate_hz
+        while j + 1 < m and t[j + 1] <= x:
+            j += 1
+        out[k] = j
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _interp_uniform(
+    t: np.ndarray, v: np.ndarray, start: float, rate_hz: float, index: np.ndarray
+) -> np.ndarray:
+    """``numpy.interp(start + arange(n) / rate_hz, t, v)`` bit for bit, with the sample index of
+    every instant given (:func:`_grid_index`, shared by the channels of one clock).
+
+    The same arithmetic as numpy's ``arr_interp``: the last sample at or past the end, the
+    sample itself on an exact hit, else ``slope * (x - t[j]) + v[j]`` with ``slope = (v[j+1] -
+    v[j]) / (t[j+1] - t[j])`` (and numpy's retry from the right when that is NaN).
+    """
+    n = index.size
+    last = t.size - 1
+    out = np.empty(n, dtype=np.float64)
+    for k in range(n):
+        x = start + k / rate_hz
+        j = index[k]
+        if j >= last or t[j] == x:
+            out[k] = v[j]
+            continue
+        slope = (v[j + 1] - v[j]) / (t[j + 1] - t[j])
+        r = slope * (x - t[j]) + v[j]
+        if np.isnan(r):
+            r = slope * (x - t[j + 1]) + v[j + 1]
+            if np.isnan(r) and v[j] == v[j + 1]:
+                r = v[j]
+        out[k] = r
+    return out
 
 
 def _check_memory(n: float, n_tracks: int, rate_hz: float, span_s: float, where: str) -> None:
@@ -149,9 +213,15 @@ def resample(
     if not tracks:
         raise SessionError(f"{where}: no channels to resample")
     gaps: list[dict[str, Any]] = []
+    # the fields of one topic share their time vector: its checks, nominal interval and
+    # sample index on the new clock are computed once
+    interval: dict[int, float] = {}
     for tr in tracks:
-        check_track(tr, where)
-        gaps += find_gaps(tr, max_gap_s)
+        shared = id(tr.t) in interval
+        check_track(tr, where, clock_checked=shared)
+        if not shared:
+            interval[id(tr.t)] = nominal_interval(tr.t)
+        gaps += find_gaps(tr, max_gap_s, interval[id(tr.t)])
     if gaps and not allow_gaps:
         g = gaps[0]
         raise SessionError(
@@ -175,38 +245,36 @@ def resample(
     _check_memory(n_float, len(tracks), rate_hz, stop - start, where)
     n = int(n_float)
     rel = np.arange(n, dtype=np.float64) / rate_hz
-    grid = start + rel
-    columns: dict[str, np.ndarray] = {}
     per_channel: dict[str, Any] = {}
-    for tr in tracks:
-        dt = nominal_interval(tr.t)
-        src_rate = 1.0 / dt
-        action: str
-        if tr.integer:
-            idx = np.searchsorted(tr.t, grid, side="right") - 1
-            columns[tr.name] = tr.values[np.clip(idx, 0, tr.t.size - 1)]
-            action = "previous sample"
-        else:
-            values = tr.values
-            if src_rate > DOWNSAMPLE_MARGIN * rate_hz:
-                from scipy import signal  # imported here: importers loads without scipy
-
-                sos = signal.butter(
-                    ANTI_ALIAS_ORDER, ANTI_ALIAS_FRACTION * rate_hz, fs=src_rate, output="sos"
-                )
-                values = signal.sosfiltfilt(sos, values)
-                action = "anti-alias low-pass, linear interpolation (downsampled)"
-            elif src_rate < rate_hz / DOWNSAMPLE_MARGIN:
-                action = "linear interpolation (upsampled)"
+    actions: dict[str, str] = {}
+    # two threads: the numba kernels, sosfiltfilt and searchsorted release the GIL
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        clocks = {id(tr.t): np.ascontiguousarray(tr.t, dtype=np.float64) for tr in tracks}
+        index = {key: pool.submit(_grid_index, t, start, rate_hz, n) for key, t in clocks.items()}
+        at = {key: fut.result() for key, fut in index.items()}
+        futures = {}
+        for tr in tracks:
+            src_rate = 1.0 / interval[id(tr.t)]
+            if tr.integer:
+                futures[tr.name] = pool.submit(_previous_sample, tr, start, rel)
+                actions[tr.name] = "previous sample"
             else:
-                action = "linear interpolation (same rate)"
-            columns[tr.name] = np.interp(grid, tr.t, values)
-        per_channel[tr.name] = {
-            "source": tr.origin,
-            "source_rate_hz": round(src_rate, 6),
-            "samples": int(tr.t.size),
-            "action": action,
-        }
+                if src_rate > DOWNSAMPLE_MARGIN * rate_hz:
+                    actions[tr.name] = "anti-alias low-pass, linear interpolation (downsampled)"
+                elif src_rate < rate_hz / DOWNSAMPLE_MARGIN:
+                    actions[tr.name] = "linear interpolation (upsampled)"
+                else:
+                    actions[tr.name] = "linear interpolation (same rate)"
+                futures[tr.name] = pool.submit(
+                    _interpolate, tr, clocks[id(tr.t)], src_rate, rate_hz, start, at[id(tr.t)]
+                )
+            per_channel[tr.name] = {
+                "source": tr.origin,
+                "source_rate_hz": round(src_rate, 6),
+                "samples": int(tr.t.size),
+                "action": actions[tr.name],
+            }
+        columns = {name: fut.result() for name, fut in futures.items()}
     info = {
         "rate_hz": rate_hz,
         "method": METHOD,
@@ -217,3 +285,26 @@ def resample(
         "samples": n,
     }
     return Resampled(t=rel, columns=columns, info=info, gaps=gaps)
+
+
+def _previous_sample(tr: Track, start: float, rel: np.ndarray) -> np.ndarray:
+    """An integer channel on the clock: the last sample at or before each instant."""
+    idx = np.searchsorted(tr.t, start + rel, side="right") - 1
+    return tr.values[np.clip(idx, 0, tr.t.size - 1)]
+
+
+def _interpolate(
+    tr: Track, t: np.ndarray, src_rate: float, rate_hz: float, start: float, index: np.ndarray
+) -> np.ndarray:
+    """A channel on the clock: anti-alias filtered first when downsampled, then linearly
+    interpolated (``t``: its times as float64 [s]; ``index``: the clock's
+    :func:`_grid_index`)."""
+    values = tr.values
+    if src_rate > DOWNSAMPLE_MARGIN * rate_hz:
+        from scipy import signal  # imported here: importers loads without scipy
+
+        sos = signal.butter(
+            ANTI_ALIAS_ORDER, ANTI_ALIAS_FRACTION * rate_hz, fs=src_rate, output="sos"
+        )
+        values = signal.sosfiltfilt(sos, values)
+    return _interp_uniform(t, np.ascontiguousarray(values, dtype=np.float64), start, rate_hz, index)
