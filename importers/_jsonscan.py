@@ -216,6 +216,42 @@ def index_chunk(
     )
 
 
+_ASCII_ZEROS = np.uint64(0x3030303030303030)
+_HIGH_NIBBLES = np.uint64(0xF0F0F0F0F0F0F0F0)
+_PLUS_SIX = np.uint64(0x0606060606060606)
+_ALL_THREES = np.uint64(0x3333333333333333)
+_BYTE_PAIRS = np.uint64(0x000000FF000000FF)
+_MUL_100_1E6 = np.uint64(100 + (1000000 << 32))
+_MUL_1_1E4 = np.uint64(1 + (10000 << 32))
+
+
+@njit(cache=True, inline="always")
+def _word(a: np.ndarray, p: int) -> np.uint64:
+    """The 8 bytes ``a[p:p+8]`` as a little-endian word (the caller checks the bounds)."""
+    q = np.uint64(p)  # unsigned: no negative-index wraparound, so the loads merge into one
+    w = np.uint64(0)
+    for k in range(8):
+        w |= np.uint64(a[q + np.uint64(k)]) << np.uint64(8 * k)
+    return w
+
+
+@njit(cache=True, inline="always")
+def _eight_digits(buf: np.ndarray, i: int, end: int) -> int:
+    """The value of the eight ASCII digits at ``buf[i:i+8]``, or -1 if they are not eight
+    digits (SWAR: all eight converted in three multiplications)."""
+    if i + 8 > end:
+        return -1
+    w = _word(buf, i)
+    if (w & _HIGH_NIBBLES) | (((w + _PLUS_SIX) & _HIGH_NIBBLES) >> np.uint64(4)) != _ALL_THREES:
+        return -1
+    w -= _ASCII_ZEROS
+    w = w * np.uint64(10) + (w >> np.uint64(8))
+    w = (
+        (w & _BYTE_PAIRS) * _MUL_100_1E6 + ((w >> np.uint64(16)) & _BYTE_PAIRS) * _MUL_1_1E4
+    ) >> np.uint64(32)
+    return np.int64(w & np.uint64(0xFFFFFFFF))
+
+
 @njit(cache=True)
 def _parse_number(buf: np.ndarray, i: int, end: int) -> tuple[float, int]:
     """Parse a JSON number at ``buf[i]``; return (value, index after it); index -1 if malformed.
@@ -231,6 +267,15 @@ def _parse_number(buf: np.ndarray, i: int, end: int) -> tuple[float, int]:
     exp10 = 0
     start = i
     while i < end:
+        # eight digits at once while all eight are significant and kept (the same mantissa
+        # as one at a time: mant * 10**8 + the eight)
+        if mant != 0 and nd <= 10:
+            e8 = _eight_digits(buf, i, end)
+            if e8 >= 0:
+                mant = mant * 100000000 + e8
+                nd += 8
+                i += 8
+                continue
         d = int(buf[i]) - 48
         if d < 0 or d > 9:
             break
@@ -245,6 +290,14 @@ def _parse_number(buf: np.ndarray, i: int, end: int) -> tuple[float, int]:
         i += 1
         fstart = i
         while i < end:
+            if mant != 0 and nd <= 10:
+                e8 = _eight_digits(buf, i, end)
+                if e8 >= 0:
+                    mant = mant * 100000000 + e8
+                    nd += 8
+                    exp10 -= 8
+                    i += 8
+                    continue
             d = int(buf[i]) - 48
             if d < 0 or d > 9:
                 break
@@ -568,6 +621,21 @@ def _parse_json(
 
 
 @njit(cache=True, inline="always")
+def _same_bytes(a: np.ndarray, p: int, b: np.ndarray, q: int, n: int) -> bool:
+    """``a[p:p+n] == b[q:q+n]``, eight bytes at a time (both ranges in bounds)."""
+    j = 0
+    while j + 8 <= n:
+        if _word(a, p + j) != _word(b, q + j):
+            return False
+        j += 8
+    while j < n:
+        if a[p + j] != b[q + j]:
+            return False
+        j += 1
+    return True
+
+
+@njit(cache=True, inline="always")
 def _match_template(
     buf: np.ndarray,
     i: int,
@@ -591,22 +659,17 @@ def _match_template(
     """
     pos_t = 0
     p = i
+    base = s * TEMPLATE_BYTES  # the slot's template in the flat ``tmpl``
     for q in range(nnum):
         lit = tnum[s, q, 0] - pos_t
-        if p + lit > end:
+        if p + lit > end or not _same_bytes(buf, p, tmpl, base + pos_t, lit):
             return False
-        for j in range(lit):
-            if buf[p + j] != tmpl[s, pos_t + j]:
-                return False
         p += lit
         k = tnum[s, q, 2]
         if k <= -2:  # a wanted true/false/null: same text as the template, known value
             a, z = tnum[s, q, 0], tnum[s, q, 1]
-            if p + (z - a) > end:
+            if p + (z - a) > end or not _same_bytes(buf, p, tmpl, base + a, z - a):
                 return False
-            for j in range(z - a):
-                if buf[p + j] != tmpl[s, a + j]:
-                    return False
             values[-k - 2, m] = np.nan  # true/false/null: no number (see _parse_json)
             p += z - a
             pos_t = z
@@ -625,12 +688,7 @@ def _match_template(
         p = p2
         pos_t = tnum[s, q, 1]
     lit = tlen - pos_t
-    if p + lit != end:
-        return False
-    for j in range(lit):  # noqa: SIM110 - a plain loop: numba compiles it, not a generator
-        if buf[p + j] != tmpl[s, pos_t + j]:
-            return False
-    return True
+    return p + lit == end and _same_bytes(buf, p, tmpl, base + pos_t, lit)
 
 
 @njit(cache=True, nogil=True)
@@ -695,7 +753,7 @@ def decode_messages(
         for k in range(n_wanted[s_]):
             bloom[s_, wanted[s_, k] >> np.uint64(56)] = True
     # templates: per slot, the last fully parsed message (see _match_template)
-    tmpl = np.empty((n_slots, TEMPLATE_BYTES), dtype=np.uint8)
+    tmpl = np.empty(n_slots * TEMPLATE_BYTES, dtype=np.uint8)  # slot s at s * TEMPLATE_BYTES
     tlen = np.full(n_slots, -1, dtype=np.int64)  # -1: no template yet
     tnum = np.empty((n_slots, TEMPLATE_NUMBERS, 3), dtype=np.int64)
     nnum = np.zeros(n_slots, dtype=np.int64)
@@ -736,7 +794,7 @@ def decode_messages(
         elif got <= TEMPLATE_NUMBERS and end - first <= TEMPLATE_BYTES:
             # this message becomes the slot's template
             n = end - first
-            tmpl[s, :n] = buf[first:end]
+            tmpl[s * TEMPLATE_BYTES : s * TEMPLATE_BYTES + n] = buf[first:end]
             tlen[s] = n
             for q in range(got):
                 tnum[s, q, 0] = rec[q, 0] - first

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import struct
 
 import numpy as np
@@ -136,3 +137,59 @@ def test_template_fast_path_matches_json_loads(doc: dict, seed: int) -> None:
         exp = np.array([np.nan if leaves.get(p) is None else float(leaves[p]) for p in paths])
         # 2 ulp as above; absent paths are NaN
         np.testing.assert_allclose(row, exp, rtol=4.5e-16, atol=0, equal_nan=True)
+
+
+def _documented_value(sign: str, int_digits: str, frac_digits: str, exp: int) -> float:
+    """The kernel's documented rule in plain Python: the first 18 significant digits form an
+    integer mantissa (later ones dropped), then one float64 multiplication or division by
+    10**k (two divisions past 10**308)."""
+    digits = int_digits + frac_digits
+    sig = digits.lstrip("0")
+    kept = sig[:18]
+    mant = int(kept) if kept else 0
+    exp10 = (len(sig) - len(kept)) - len(frac_digits) + exp
+    v = float(mant)
+    if mant == 0:
+        v = 0.0
+    elif exp10 >= 0:
+        v = math.inf if exp10 > 308 else v * 10.0**exp10
+    elif -exp10 <= 308:
+        v = v / 10.0 ** (-exp10)
+    elif -exp10 <= 616:
+        v = v / 10.0**308 / 10.0 ** (-exp10 - 308)
+    else:
+        v = 0.0
+    return -v if sign == "-" else v
+
+
+DIGITS = st.text(alphabet="0123456789", max_size=30)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from(["", "-"]), DIGITS, DIGITS, st.integers(-420, 420), st.booleans()
+        ),
+        min_size=1,
+        max_size=12,
+    )
+)
+def test_long_digit_runs_follow_the_documented_rule(numbers: list) -> None:
+    """Digit runs of every length (eight at a time in the kernel) give exactly the value of
+    the documented 18-digit rule, in the full parser and on the template path."""
+    texts, expected = [], []
+    for sign, ip, fp, exp, with_exp in numbers:
+        ip = ip or "0"
+        text = sign + ip + (f".{fp}" if fp else "") + (f"e{exp}" if with_exp else "")
+        texts.append(text)
+        expected.append(_documented_value(sign, ip, fp, exp if with_exp else 0))
+    # one message per number, all of one shape: the first is parsed in full, the rest on the
+    # template path
+    payloads = [b'{"a": {"x": ' + t.encode() + b', "n": 7}}' for t in texts]
+    values, bad = decode(payloads, ["a.x"])
+    assert not bad.any()
+    got = values[:, 0]
+    assert got.tobytes() == np.array(expected).tobytes(), list(
+        zip(texts, got, expected, strict=True)
+    )
