@@ -1,17 +1,25 @@
-"""Benchmark: importing a one-hour, 1 kHz JSON MCAP session.
+"""Benchmark: importing a JSON MCAP session end to end (issue #12: 30 min, >= 2 M msg/s).
 
 Writes (in a temporary folder) an MCAP in the demo layout of docs/ARCHITECTURE.md:
-``/vehicle/state`` 500 Hz, ``/platform/state`` 1 kHz, ``/seat/command`` 100 Hz (5.76 M messages
-for an hour; payloads as ``json.dumps`` writes them, full float64 precision; zstd chunks of
-1 MiB as the ``mcap`` Writer makes them). Then, each in a fresh subprocess:
+``/vehicle/state`` 500 Hz, ``/platform/state`` 1 kHz, ``/seat/command`` 100 Hz (2.88 M messages
+for 30 minutes; payloads as ``json.dumps`` writes them, full float64 precision; zstd chunks of
+1 MiB as the ``mcap`` Writer makes them), and the demo session (``asreplay demo``'s MCAP). Then,
+each in a fresh subprocess:
 
 * the columnar decoder (``importers.mcap_file``): messages/s over the whole file;
 * the straightforward reference: ``mcap.reader.make_reader(...).iter_messages()`` +
   ``json.loads`` on the first 300 k messages (extrapolated messages/s);
-* ``importers.load_session`` (decode + units + resampling to 1 kHz + validation): wall time and
-  peak RSS above the interpreter's baseline, against the size of the canonical table.
+* ``importers.load_session`` end to end (decode, units, resampling to 1 kHz, validation, the
+  plausibility gate, the summary cross-checks): wall and CPU time, peak RSS above the
+  interpreter's baseline, and a SHA-256 of the canonical table (every column's bytes) and of
+  its metadata;
+* with ``--old DIR`` (a checkout of the previous code, e.g. ``git worktree add /tmp/old main``)
+  the same ``load_session`` from that tree, alternating with this one (``--repeat`` times each,
+  the best wall time kept), and the demo session through both: the tables and the metadata
+  must be identical bit for bit (exit 1 if not).
 
-Run: ``.venv/bin/python benchmarks/bench_import.py [--minutes 60]``; writes benchmarks/import.md.
+Run: ``.venv/bin/python benchmarks/bench_import.py [--minutes 30] [--old DIR]``; writes
+benchmarks/import.md. ``--session FILE`` reuses an MCAP written earlier by this script.
 """
 
 from __future__ import annotations
@@ -30,9 +38,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-FLOOR_MSG_S = 1e6
+FLOOR_MSG_S = 1e6  # columnar decode (issue #3)
+FLOOR_END_TO_END_MSG_S = 2e6  # load_session from file to canonical table (issue #12)
 FLOOR_MEM_X = 3.0
-ISSUE_REFERENCE_MSG_S = 130e3  # the pure-Python mcap reader, as measured in issue #3
 
 
 def write_session(path: Path, minutes: float) -> tuple[int, float]:
@@ -171,7 +179,7 @@ print(json.dumps({{"seconds": dt, "cpu": cpu, "messages": n}}))
 """
 
 LOAD = r"""
-import sys, time, json, gc
+import sys, time, json, gc, hashlib
 sys.path.insert(0, {root!r})
 def rss(key):
     for line in open("/proc/self/status"):
@@ -180,7 +188,8 @@ def rss(key):
 import importers, importers.mcap_file, importers._jsonscan, scipy.signal, pyarrow
 from tests.importers.writers import write_demo_mcap
 # warm the numba cache and imports on a tiny file so the baseline includes them
-import tempfile, pathlib
+import tempfile, pathlib, warnings
+warnings.simplefilter("ignore")
 with tempfile.TemporaryDirectory() as d:
     importers.load_session(write_demo_mcap(pathlib.Path(d) / "w.mcap", 1.0))
 gc.collect()
@@ -191,43 +200,131 @@ t0, c0 = time.perf_counter(), time.process_time()
 s = importers.load_session({path!r})
 dt, cpu = time.perf_counter() - t0, time.process_time() - c0
 peak = rss("VmHWM")
+# the canonical table bit for bit: every column's name, type and values
+h = hashlib.sha256()
+for name in s.table.column_names:
+    col = s.table.column(name)
+    h.update(name.encode() + str(col.type).encode())
+    h.update(col.to_numpy(zero_copy_only=False).tobytes())
+meta = hashlib.sha256(json.dumps(s.metadata, sort_keys=True, default=str).encode()).hexdigest()
 print(json.dumps({{"seconds": dt, "cpu": cpu, "rows": s.table.num_rows, "columns": s.table.num_columns,
-                  "table_bytes": s.table.nbytes, "base_rss": base, "peak_rss": peak}}))
+                  "table_bytes": s.table.nbytes, "base_rss": base, "peak_rss": peak,
+                  "table_sha256": h.hexdigest(), "metadata_sha256": meta}}))
+"""
+
+DEMO = r"""
+import sys
+sys.path.insert(0, {root!r})
+from importers.synth import write_demo_session
+write_demo_session({path!r})
 """
 
 
 def run(code: str) -> dict:
+    out = run_plain(code)
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def run_plain(code: str) -> str:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     if out.returncode:
         raise SystemExit(out.stderr)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return out.stdout
+
+
+def _load_side_by_side(
+    root: Path, old: Path | None, path: Path, repeat: int
+) -> tuple[dict, dict | None, list[tuple[float, float]]]:
+    """``load_session`` from this tree and (``old``) the previous one, alternating; the best
+    wall time of each, and the load average after every run."""
+    new_runs, old_runs, loads = [], [], []
+    for _ in range(repeat):
+        for tree, runs in ((root, new_runs), (old, old_runs)):
+            if tree is None:
+                continue
+            runs.append(run(LOAD.format(root=str(tree), path=str(path))))
+            la = os.getloadavg()
+            loads.append((la[0], la[1]))
+    best_new = min(new_runs, key=lambda r: r["seconds"])
+    best_old = min(old_runs, key=lambda r: r["seconds"]) if old_runs else None
+    for runs in (new_runs, old_runs):
+        if len({(r["table_sha256"], r["metadata_sha256"]) for r in runs}) > 1:
+            raise SystemExit(f"{path}: load_session gave different tables run to run")
+    return best_new, best_old, loads
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--minutes", type=float, default=60.0, help="session length [min]")
+    ap.add_argument("--minutes", type=float, default=30.0, help="session length [min]")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "import.md")
+    ap.add_argument("--old", type=Path, default=None, help="checkout of the previous code")
+    ap.add_argument("--repeat", type=int, default=3, help="load_session runs per tree")
+    ap.add_argument("--session", type=Path, default=None, help="reuse this MCAP")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="asreplay-bench-") as tmp:
-        path = Path(tmp) / "session.mcap"
-        n, wsec = write_session(path, args.minutes)
+        path = args.session or Path(tmp) / "session.mcap"
+        if args.session is None:
+            n, wsec = write_session(path, args.minutes)
+            print(f"wrote {n:,} messages, {path.stat().st_size / 1e6:.0f} MB in {wsec:.0f} s")
         size = path.stat().st_size
-        print(f"wrote {n:,} messages, {size / 1e6:.0f} MB in {wsec:.0f} s")
+        demo = Path(tmp) / "demo.mcap"
+        run_plain(DEMO.format(root=str(ROOT), path=str(demo)))
         dec = run(DECODE.format(root=str(ROOT), path=str(path)))
+        n = dec["messages"]
         ref = run(REFERENCE.format(path=str(path), limit=300_000))
-        load = run(LOAD.format(root=str(ROOT), path=str(path)))
+        load, old, loads = _load_side_by_side(ROOT, args.old, path, args.repeat)
+        demo_new = run(LOAD.format(root=str(ROOT), path=str(demo)))
+        demo_old = run(LOAD.format(root=str(args.old), path=str(demo))) if args.old else None
     dec_rate = dec["messages"] / dec["seconds"]
     dec_cpu_rate = dec["messages"] / dec["cpu"]
     ref_rate = ref["messages"] / ref["seconds"]
     ref_cpu_rate = ref["messages"] / ref["cpu"]
     load_avg = os.getloadavg()
     mem_x = (load["peak_rss"] - load["base_rss"]) / load["table_bytes"]
-    # the issue measured the reference at ~130 k msg/s; the ratio says how fast this machine
-    # (and its sharing) ran the same pure-Python loop here
-    speed = ISSUE_REFERENCE_MSG_S / ref_rate
+    e2e = n / load["seconds"]
+    minutes = load["rows"] / 1000.0 / 60.0
     rows = [
-        ("messages in the file", f"{n:,}", ""),
+        ("messages in the file", f"{n:,} ({minutes:.0f} min)", ""),
         ("file size", f"{size / 1e6:.0f} MB (zstd chunks)", ""),
+        (
+            "load_session end to end, wall clock",
+            f"{e2e / 1e6:.2f} M msg/s ({load['seconds']:.2f} s)",
+            f"floor {FLOOR_END_TO_END_MSG_S / 1e6:.0f} M msg/s: "
+            f"{'PASS' if e2e >= FLOOR_END_TO_END_MSG_S else 'FAIL'} at this load",
+        ),
+        (
+            "load_session end to end per CPU-second (all threads)",
+            f"{n / load['cpu'] / 1e6:.2f} M msg/s",
+            f"{load['cpu']:.2f} CPU-s for {load['seconds']:.2f} s wall",
+        ),
+    ]
+    if old is not None:
+        rows += [
+            (
+                "previous code (--old), same file, alternating runs",
+                f"{n / old['seconds'] / 1e6:.2f} M msg/s ({old['seconds']:.2f} s)",
+                f"{old['cpu']:.2f} CPU-s; this code {old['seconds'] / load['seconds']:.2f}x "
+                f"faster (wall), {old['cpu'] / load['cpu']:.2f}x less CPU",
+            ),
+            (
+                "canonical table and metadata, this code vs previous",
+                "identical"
+                if (load["table_sha256"], load["metadata_sha256"])
+                == (old["table_sha256"], old["metadata_sha256"])
+                else "DIFFERENT",
+                f"SHA-256 of every column's bytes {load['table_sha256'][:16]}...",
+            ),
+            (
+                "demo session (asreplay demo), this code vs previous",
+                "identical"
+                if demo_old is not None
+                and (demo_new["table_sha256"], demo_new["metadata_sha256"])
+                == (demo_old["table_sha256"], demo_old["metadata_sha256"])
+                else "DIFFERENT",
+                f"{demo_new['rows']:,} rows, table SHA-256 {demo_new['table_sha256'][:16]}...",
+            ),
+        ]
+    rows += [
         (
             "columnar decode (importers.mcap_file), wall clock",
             f"{dec_rate / 1e6:.2f} M msg/s",
@@ -236,23 +333,12 @@ def main() -> None:
         (
             "columnar decode per CPU-second (all threads)",
             f"{dec_cpu_rate / 1e6:.2f} M msg/s",
-            f"{dec['cpu']:.1f} CPU-s for {dec['seconds']:.1f} s wall",
+            f"{dec['cpu']:.2f} CPU-s for {dec['seconds']:.2f} s wall",
         ),
         (
             "reference: mcap iter_messages + json.loads",
             f"{ref_rate / 1e6:.3f} M msg/s",
             f"per CPU-s {ref_cpu_rate / 1e6:.3f} M; columnar {dec_rate / ref_rate:.1f}x faster (wall)",
-        ),
-        (
-            "columnar decode scaled to the issue's machine",
-            f"{dec_rate * speed / 1e6:.2f} M msg/s",
-            f"reference here {ref_rate / 1e3:.0f} k msg/s vs {ISSUE_REFERENCE_MSG_S / 1e3:.0f} k in the "
-            f"issue: x{speed:.2f} (an estimate, not a measurement)",
-        ),
-        (
-            "load_session wall time (decode + resample + validate)",
-            f"{load['seconds']:.1f} s",
-            f"{n / load['seconds'] / 1e6:.2f} M msg/s end to end; {load['cpu']:.1f} CPU-s",
         ),
         (
             "canonical table",
@@ -277,27 +363,34 @@ def main() -> None:
                     break
     except OSError:
         pass
+    load_range = f"{min(a for a, _ in loads):.1f}-{max(a for a, _ in loads):.1f}" if loads else "?"
     md = [
         "# Import benchmark",
         "",
-        f"`benchmarks/bench_import.py --minutes {args.minutes:g}`, "
+        f"`benchmarks/bench_import.py --minutes {args.minutes:g}"
+        + (" --old <previous code>" if args.old else "")
+        + f" --repeat {args.repeat}`, "
         f"{dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}, {cpu}, {os.cpu_count()} cores "
-        "(shared with other jobs while measured: load average "
-        f"{load_avg[0]:.1f} / {load_avg[1]:.1f} / {load_avg[2]:.1f} at the end), Python "
-        f"{platform.python_version()}.",
+        "(shared with other jobs while measured: 1-minute load average "
+        f"{load_range} after the load_session runs, {load_avg[0]:.1f} / {load_avg[1]:.1f} / "
+        f"{load_avg[2]:.1f} at the end), Python {platform.python_version()}.",
         "",
         "Session: demo layout (vehicle 500 Hz, platform 1 kHz, seat 100 Hz; JSON as `json.dumps` "
-        "writes it), resampled to 1 kHz.",
+        "writes it), resampled to 1 kHz. End to end is `importers.load_session` from the file "
+        "to the canonical Arrow table: decompression, CRC, decoding, units, resampling, the "
+        "plausibility gate (#9) and the cross-checks against the summary section (#15); the "
+        "best wall time of the runs.",
         "",
         "| measure | value | note |",
         "|---|---|---|",
         *[f"| {a} | {b} | {c} |" for a, b, c in rows],
         "",
-        "Two worker threads decompress and decode chunks (zstandard and the numba kernels "
-        "release the GIL); on a machine whose cores are busy with other jobs they run about as "
-        "fast as one, which is why wall-clock and per-CPU-second rates are both given. The "
-        "JSON payloads here are `json.dumps` output (17 significant digits); the demo writer's "
-        "`%.9g` numbers decode faster.",
+        "Two worker threads decompress, check and decode chunks (zstandard, libdeflate's CRC-32 "
+        "and the numba kernels release the GIL) while the main thread reads the file and keeps "
+        "the records in order; the resampler runs its compiled kernels on two threads. On a "
+        "machine whose cores are busy with other jobs the threads run about as fast as one, "
+        "which is why the CPU time is given beside the wall time: at the load above, the wall "
+        "time says little about an idle machine.",
         "",
         "Peak memory is the process's RSS high-water mark (`/proc/self/status` VmHWM, reset "
         "before the call) minus its RSS after imports and a warm-up import; it includes the "
@@ -306,6 +399,15 @@ def main() -> None:
     ]
     args.out.write_text("\n".join(md))
     print(f"wrote {args.out}")
+    same = old is None or (
+        (load["table_sha256"], load["metadata_sha256"])
+        == (old["table_sha256"], old["metadata_sha256"])
+        and demo_old is not None
+        and (demo_new["table_sha256"], demo_new["metadata_sha256"])
+        == (demo_old["table_sha256"], demo_old["metadata_sha256"])
+    )
+    if not same:
+        raise SystemExit("the canonical tables differ from the previous code's")
 
 
 if __name__ == "__main__":
