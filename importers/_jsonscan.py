@@ -236,20 +236,20 @@ def _word(a: np.ndarray, p: int) -> np.uint64:
 
 
 @njit(cache=True, inline="always")
-def _eight_digits(buf: np.ndarray, i: int, end: int) -> int:
+def _eight_digits(buf: np.ndarray, i: int, end: int) -> np.int64:
     """The value of the eight ASCII digits at ``buf[i:i+8]``, or -1 if they are not eight
     digits (SWAR: all eight converted in three multiplications)."""
     if i + 8 > end:
-        return -1
+        return np.int64(-1)
     w = _word(buf, i)
     if (w & _HIGH_NIBBLES) | (((w + _PLUS_SIX) & _HIGH_NIBBLES) >> np.uint64(4)) != _ALL_THREES:
-        return -1
+        return np.int64(-1)
     w -= _ASCII_ZEROS
     w = w * np.uint64(10) + (w >> np.uint64(8))
     w = (
         (w & _BYTE_PAIRS) * _MUL_100_1E6 + ((w >> np.uint64(16)) & _BYTE_PAIRS) * _MUL_1_1E4
     ) >> np.uint64(32)
-    return np.int64(w & np.uint64(0xFFFFFFFF))
+    return np.int64(w & np.uint64(0xFFFFFFFF))  # signed: int64 + uint64 would be a float
 
 
 @njit(cache=True)
@@ -272,7 +272,7 @@ def _parse_number(buf: np.ndarray, i: int, end: int) -> tuple[float, int]:
         if mant != 0 and nd <= 10:
             e8 = _eight_digits(buf, i, end)
             if e8 >= 0:
-                mant = mant * 100000000 + e8
+                mant = mant * 100000000 + int(e8)
                 nd += 8
                 i += 8
                 continue
@@ -293,7 +293,7 @@ def _parse_number(buf: np.ndarray, i: int, end: int) -> tuple[float, int]:
             if mant != 0 and nd <= 10:
                 e8 = _eight_digits(buf, i, end)
                 if e8 >= 0:
-                    mant = mant * 100000000 + e8
+                    mant = mant * 100000000 + int(e8)
                     nd += 8
                     exp10 -= 8
                     i += 8

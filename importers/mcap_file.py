@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+import mmap
 import re
 import struct
 import warnings
@@ -79,11 +80,43 @@ class _Topic:
     values: list[np.ndarray] = field(default_factory=list)
     rows: list[list[float]] = field(default_factory=list)
     row_times: list[int] = field(default_factory=list)
+    # JSON topics: arrays sized from the message counts the file declares, filled in place
+    # (one copy per value); messages beyond the declared count go to ``times``/``values``
+    out_t: np.ndarray | None = None
+    out_v: np.ndarray | None = None
+    filled: int = 0
+    overflow: bool = False
+
+    def add(self, lt: np.ndarray, vals: np.ndarray) -> None:
+        """Append a batch of a JSON topic: log times (n,) and values (fields, n)."""
+        n = lt.size
+        if self.out_t is not None and not self.overflow and self.filled + n <= self.out_t.size:
+            assert self.out_v is not None
+            self.out_t[self.filled : self.filled + n] = lt
+            self.out_v[:, self.filled : self.filled + n] = vals
+            self.filled += n
+            return
+        self.overflow = True  # from here on in lists, which keeps the order
+        self.times.append(lt.copy())
+        self.values.append(vals.copy())
+
+    def collected(self) -> tuple[np.ndarray, np.ndarray]:
+        """Log times (n,) and values (fields, n) of a JSON topic, in file order."""
+        parts_t, parts_v = list(self.times), list(self.values)
+        if self.out_t is not None and self.out_v is not None:
+            parts_t.insert(0, self.out_t[: self.filled])
+            parts_v.insert(0, self.out_v[:, : self.filled])
+        self.times, self.values, self.out_t, self.out_v = [], [], None, None
+        if not parts_t:
+            return np.zeros(0, np.int64), np.zeros((len(self.paths), 0))
+        if len(parts_t) == 1:
+            return parts_t[0], parts_v[0]
+        return np.concatenate(parts_t), np.concatenate(parts_v, axis=1)
 
 
-def _string(body: bytes, pos: int) -> tuple[str, int]:
+def _string(body: bytes | memoryview, pos: int) -> tuple[str, int]:
     (n,) = struct.unpack_from("<I", body, pos)
-    return body[pos + 4 : pos + 4 + n].decode("utf-8", errors="replace"), pos + 4 + n
+    return bytes(body[pos + 4 : pos + 4 + n]).decode("utf-8", errors="replace"), pos + 4 + n
 
 
 def _parse_schema(body: bytes) -> _Schema:
@@ -211,7 +244,11 @@ class McapReader(Reader):
             warnings.warn(f"recovering: {text}", stacklevel=4)
 
     # -- record stream --------------------------------------------------------------------
-    def _records(self, fh: BinaryIO) -> Iterator[tuple[int, bytes, int]]:
+    def _records(
+        self, fh: BinaryIO, mapped: memoryview | None = None
+    ) -> Iterator[tuple[int, Any, int]]:
+        """The file's records in order: ``(opcode, body, byte offset)``; with ``mapped`` (the
+        whole file memory-mapped) a Chunk's body is a view of the mapping, not a copy."""
         head = fh.read(8)
         if head != MAGIC:
             raise SessionError(
@@ -243,7 +280,11 @@ class McapReader(Reader):
                 fh.seek(length, 1)  # recovering: skip it and read on
                 pos += 9 + length
                 continue
-            if op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_FOOTER):
+            body: bytes | memoryview
+            if op == OP_CHUNK and mapped is not None:
+                body = mapped[pos + 9 : pos + 9 + length]
+                fh.seek(length, 1)
+            elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_FOOTER):
                 body = fh.read(length)
             else:  # attachments, indexes, metadata...: skipped without reading them
                 fh.seek(length, 1)
@@ -412,6 +453,12 @@ class McapReader(Reader):
         dec_q: deque[Any] = deque()
         with ThreadPoolExecutor(max_workers=2) as pool, open(self.path, "rb") as fh:
             self._reset_tally()
+            # chunks are read through a read-only mapping of the file: the workers decompress
+            # straight from the page cache (no copy in the main thread); the mapping closes
+            # when the last view of it is gone
+            mapped = None
+            if self._size > 0:
+                mapped = memoryview(mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ))
 
             def advance() -> None:
                 fut, pos = raw_q.popleft()
@@ -428,7 +475,7 @@ class McapReader(Reader):
                 return self._finish(buf, offsets, pos, fut.result())
 
             try:
-                for op, body, pos in self._records(fh):
+                for op, body, pos in self._records(fh, mapped):
                     if op in (OP_SCHEMA, OP_CHANNEL):
                         self._note_record(op, body, pos)
                         self._refresh(slots)
@@ -873,6 +920,13 @@ class McapReader(Reader):
                 _Topic(topic, ch.message_encoding, paths, json=ch.message_encoding == "json")
             )
         self._setup(topics)
+        for tp in topics:
+            declared = sum(
+                self._counts.get(c.id, 0) for c in self._channels.values() if c.topic == tp.name
+            )
+            if tp.json and declared:
+                tp.out_t = np.empty(declared, dtype=np.int64)
+                tp.out_v = np.empty((len(tp.paths), declared))
         slots: dict[int, int] = {}
         self._refresh(slots)
         n_bad_before = len(self.damage)
@@ -888,8 +942,7 @@ class McapReader(Reader):
                 if hi == lo:
                     continue
                 if tp.json:
-                    tp.times.append(lt[lo:hi])
-                    tp.values.append(vals[: len(tp.paths), lo:hi].copy())
+                    tp.add(lt[lo:hi], vals[: len(tp.paths), lo:hi])
                 else:
                     self._decode_python(tp, buf, np.arange(lo, hi), lt, doff, dlen)
         self._check_read()
@@ -897,12 +950,8 @@ class McapReader(Reader):
         t_ref: int | None = None
         for tp in topics:
             if tp.json:
-                t_ns = np.concatenate(tp.times) if tp.times else np.zeros(0, np.int64)
                 # (fields, messages): each field's samples contiguous
-                vals = (
-                    np.concatenate(tp.values, axis=1) if tp.values else np.zeros((len(tp.paths), 0))
-                )
-                tp.times, tp.values = [], []
+                t_ns, vals = tp.collected()
             else:
                 t_ns = np.asarray(tp.row_times, dtype=np.int64)
                 vals = np.asarray(tp.rows, dtype=np.float64).reshape(-1, len(tp.paths)).T.copy()
@@ -924,7 +973,8 @@ class McapReader(Reader):
                 )
             if t_ref is None and t_ns.size:
                 t_ref = int(t_ns[0])
-            t = (t_ns - (t_ref or 0)).astype(np.float64) * 1e-9
+            t = (t_ns - (t_ref or 0)).astype(np.float64)
+            t *= 1e-9  # in place: the same product, one temporary fewer
             wanted = set(names)
             for k, p in enumerate(tp.paths):
                 name = f"{tp.name}.{p}"
