@@ -401,6 +401,24 @@ class McapReader(Reader):
             buf = np.frombuffer(struct.pack("<BQ", op, len(body)) + body, dtype=np.uint8)
         return buf, js.index_chunk(buf)
 
+    def _stage1_decode(
+        self, op: int, body: bytes, pos: int, arrays: tuple[np.ndarray, ...], want_json: bool
+    ) -> tuple[np.ndarray, Any, tuple[np.ndarray, ...], Any] | None:
+        """:meth:`_stage1`, then the decoding with the channel slots known when the chunk was
+        queued, while the chunk is still in this core's cache. Used only if no Schema or
+        Channel record changed the slots meanwhile (:meth:`_batches` checks), else decoded
+        again; a chunk that holds such records itself is left to the second stage."""
+        got = self._stage1(op, body, pos)
+        if got is None:
+            return None
+        buf, scan = got
+        offsets, others = scan[0], scan[1]
+        decoded = None
+        if offsets.size and not others.size:
+            json_slots = arrays[1] if want_json else np.zeros_like(arrays[1])
+            decoded = js.decode_messages(buf, offsets, arrays[0], json_slots, arrays[2], arrays[3])
+        return buf, scan, arrays, decoded
+
     def _stage2(
         self, buf: np.ndarray, pos: int, scan: Any, slots: dict[int, int], want_json: bool
     ) -> Any:
@@ -446,7 +464,7 @@ class McapReader(Reader):
         chunks are in flight: memory stays bounded for any file size.
         """
         from collections import deque
-        from concurrent.futures import ThreadPoolExecutor
+        from concurrent.futures import Future, ThreadPoolExecutor
 
         window = 4
         raw_q: deque[Any] = deque()
@@ -465,9 +483,16 @@ class McapReader(Reader):
                 got = fut.result()
                 if got is None:
                     return
-                buf, scan = got
+                buf, scan, used, decoded = got
                 offsets, args = self._stage2(buf, pos, scan, slots, want_json)
-                if offsets.size:
+                if not offsets.size:
+                    return
+                if decoded is not None and used is self._arrays:
+                    # decoded in the first stage with the slots that still hold
+                    done: Future[Any] = Future()
+                    done.set_result(decoded)
+                    dec_q.append((done, buf, offsets, pos))
+                else:
                     dec_q.append((pool.submit(js.decode_messages, *args), buf, offsets, pos))
 
             def ready() -> Any:
@@ -482,7 +507,14 @@ class McapReader(Reader):
                     elif op in (OP_CHUNK, OP_MESSAGE):
                         if op == OP_CHUNK:
                             self._chunks_read.add(pos)
-                        raw_q.append((pool.submit(self._stage1, op, body, pos), pos))
+                        raw_q.append(
+                            (
+                                pool.submit(
+                                    self._stage1_decode, op, body, pos, self._arrays, want_json
+                                ),
+                                pos,
+                            )
+                        )
                     else:
                         continue  # indexes, statistics, attachments, metadata, the summary
                     while len(raw_q) > window:
