@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 import numpy as np
+from numba import njit
 
 from importers import units as U
 from importers.schema import Session
@@ -207,12 +208,92 @@ def _sustained_max(t: np.ndarray, x: np.ndarray) -> tuple[float, int]:
     """max |moving mean of x over SUSTAINED_S| and its sample index (uniform clock)."""
     if x.size == 0:
         return 0.0, 0
+    w = _window(t, x.size)
+    value, i = _moving_mean_max(np.ascontiguousarray(x, dtype=np.float64), w)
+    return float(value), int(i) + w // 2
+
+
+def _window(t: np.ndarray, n: int) -> int:
+    """Samples in SUSTAINED_S on the clock ``t`` (at least 1, at most ``n``)."""
     dt = float((t[-1] - t[0]) / (t.size - 1)) if t.size > 1 else 1.0
-    w = max(1, min(x.size, int(round(SUSTAINED_S / dt))))
-    c = np.concatenate(([0.0], np.cumsum(x, dtype=np.float64)))
-    mean = np.abs((c[w:] - c[:-w]) / w)
-    i = int(np.argmax(mean))
-    return float(mean[i]), i + w // 2
+    return max(1, min(n, int(round(SUSTAINED_S / dt))))
+
+
+@njit(cache=True, nogil=True)
+def _moving_mean_max(x: np.ndarray, w: int) -> tuple[float, int]:
+    """``m = abs((c[w:] - c[:-w]) / w)`` with ``c = [0, cumsum(x)]``: ``(max(m), argmax(m))``,
+    bit for bit as numpy computes them, in one pass and without the temporaries: the two
+    prefix sums are the same sequential sums numpy's cumsum forms."""
+    n = x.size
+    hi = 0.0  # c[k + w]
+    for k in range(w):
+        hi = x[k] if k == 0 else hi + x[k]
+    lo = 0.0  # c[k]
+    best = np.abs((hi - lo) / w)
+    arg = 0
+    for k in range(1, n - w + 1):
+        hi += x[k + w - 1]
+        lo = x[0] if k == 1 else lo + x[k - 1]
+        m = np.abs((hi - lo) / w)
+        if m > best or (np.isnan(m) and not np.isnan(best)):
+            best, arg = m, k
+    return best, arg
+
+
+@njit(cache=True, nogil=True)
+def _gradient_at(f: np.ndarray, t: np.ndarray, k: int, uniform: bool) -> float:
+    """``numpy.gradient(f, t)[k]`` (edge_order 1): the same expressions in the same order."""
+    n = f.size
+    if k == 0:
+        return (f[1] - f[0]) / (t[1] - t[0])
+    if k == n - 1:
+        d = (t[n - 1] - t[n - 2]) if not uniform else (t[1] - t[0])
+        return (f[n - 1] - f[n - 2]) / d
+    if uniform:
+        return (f[k + 1] - f[k - 1]) / (2.0 * (t[1] - t[0]))
+    dx1 = t[k] - t[k - 1]
+    dx2 = t[k + 1] - t[k]
+    a = -(dx2) / (dx1 * (dx1 + dx2))
+    b = (dx2 - dx1) / (dx1 * dx2)
+    c = dx1 / (dx2 * (dx1 + dx2))
+    return a * f[k - 1] + b * f[k] + c * f[k + 1]
+
+
+@njit(cache=True, nogil=True)
+def _rate_moving_mean_max(f: np.ndarray, t: np.ndarray, w: int) -> tuple[float, int]:
+    """:func:`_moving_mean_max` of ``numpy.gradient(f, t)``, the gradient formed on the fly
+    (numpy's uniform formula when every step of ``t`` is equal, else its non-uniform one)."""
+    n = f.size
+    d0 = t[1] - t[0]
+    uniform = True
+    for k in range(1, n - 1):
+        if t[k + 1] - t[k] != d0:
+            uniform = False
+            break
+    hi = 0.0
+    for k in range(w):
+        g = _gradient_at(f, t, k, uniform)
+        hi = g if k == 0 else hi + g
+    lo = 0.0
+    best = np.abs((hi - lo) / w)
+    arg = 0
+    for k in range(1, n - w + 1):
+        hi += _gradient_at(f, t, k + w - 1, uniform)
+        g = _gradient_at(f, t, k - 1, uniform)
+        lo = g if k == 1 else lo + g
+        m = np.abs((hi - lo) / w)
+        if m > best or (np.isnan(m) and not np.isnan(best)):
+            best, arg = m, k
+    return best, arg
+
+
+def _sustained_rate_max(t: np.ndarray, x: np.ndarray) -> tuple[float, int]:
+    """:func:`_sustained_max` of ``numpy.gradient(x, t)`` [unit of x per s] (x.size > 2)."""
+    w = _window(t, x.size)
+    value, i = _rate_moving_mean_max(
+        np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(t, dtype=np.float64), w
+    )
+    return float(value), int(i) + w // 2
 
 
 def _level(value: float, limits: tuple[float, float]) -> Literal["refuse", "warn"] | None:
@@ -287,8 +368,7 @@ def _ranges(session: Session, out: list[Finding]) -> None:
                     )
                 )
             if x.size > 2:
-                rate = np.gradient(x, t)
-                v, i = _sustained_max(t, rate)
+                v, i = _sustained_rate_max(t, x)
                 lvl = _level(v, ROLL_RATE_LIMIT)
                 if lvl:
                     out.append(
