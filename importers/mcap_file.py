@@ -5,7 +5,11 @@ chunks decompressed here (zstd, lz4 or none, CRC checked), so that damage is fou
 and, with ``recover=True``, everything readable before or around it is kept.
 
 JSON topics take the columnar path (:mod:`importers._jsonscan`): a numba kernel walks the
-chunk's records and the JSON text and fills float64 columns, a few 10^6 messages/s. Protobuf
+chunk's records and the JSON text and fills float64 columns, a few 10^6 messages/s. Chunks are
+read through a read-only memory mapping of the file; two worker threads each decompress a
+chunk, check its CRC-32 (libdeflate), index and tally its records in one pass and decode it
+while it is still in that core's cache; the main thread keeps the records in file order
+(Schema and Channel records first) and fills each topic's columns in place. Protobuf
 (``mcap-protobuf-support``) and ROS 2 CDR (``mcap-ros2-support``) messages are decoded one by
 one by those packages' decoders (about 10^5 messages/s), as is anything else the decoders know.
 

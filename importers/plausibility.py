@@ -240,7 +240,7 @@ def _moving_mean_max(x: np.ndarray, w: int) -> tuple[float, int]:
     return best, arg
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _gradient_at(f: np.ndarray, t: np.ndarray, k: int, uniform: bool) -> float:
     """``numpy.gradient(f, t)[k]`` (edge_order 1): the same expressions in the same order."""
     n = f.size
@@ -270,16 +270,22 @@ def _rate_moving_mean_max(f: np.ndarray, t: np.ndarray, w: int) -> tuple[float, 
         if t[k + 1] - t[k] != d0:
             uniform = False
             break
+    ring = np.empty(w)  # the last w gradient values: each is formed once
     hi = 0.0
     for k in range(w):
         g = _gradient_at(f, t, k, uniform)
+        ring[k] = g
         hi = g if k == 0 else hi + g
     lo = 0.0
     best = np.abs((hi - lo) / w)
     arg = 0
+    slot = 0  # (k - 1) mod w: the gradient at k - 1; its slot then takes the one at k + w - 1
     for k in range(1, n - w + 1):
-        hi += _gradient_at(f, t, k + w - 1, uniform)
-        g = _gradient_at(f, t, k - 1, uniform)
+        g_new = _gradient_at(f, t, k + w - 1, uniform)
+        hi += g_new
+        g = ring[slot]
+        ring[slot] = g_new
+        slot = slot + 1 if slot + 1 < w else 0
         lo = g if k == 1 else lo + g
         m = np.abs((hi - lo) / w)
         if m > best or (np.isnan(m) and not np.isnan(best)):

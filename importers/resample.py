@@ -11,6 +11,10 @@ increasing time), then
   ``t = t0 + k / rate_hz``, over the time span all channels share; integer channels (``lap``)
   take the last sample at or before each instant instead.
 
+The interpolation runs compiled (one forward sweep per source clock finds every instant's
+sample, shared by the fields of a topic; then one pass per channel, on two threads) and gives
+``numpy.interp``'s values bit for bit: the same expressions in the same order (tested).
+
 A gap is an interval between two samples longer than both ``max_gap_s`` and 1.5 x the
 channel's nominal interval (a 10 Hz channel is not "gappy" at 0.1 s). Gaps are refused unless
 ``allow_gaps``; allowed gaps are bridged by the same interpolation and listed in the metadata.
