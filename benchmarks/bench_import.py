@@ -41,6 +41,7 @@ sys.path.insert(0, str(ROOT))
 FLOOR_MSG_S = 1e6  # columnar decode (issue #3)
 FLOOR_END_TO_END_MSG_S = 2e6  # load_session from file to canonical table (issue #12)
 FLOOR_MEM_X = 3.0
+NOTES = "## Notes"
 
 
 def write_session(path: Path, minutes: float) -> tuple[int, float]:
@@ -397,7 +398,11 @@ def main() -> None:
         "decoded raw channels, the resampled columns and the Arrow table.",
         "",
     ]
-    args.out.write_text("\n".join(md))
+    # hand-written notes (a profile, how the figures came about) below NOTES are kept
+    notes = ""
+    if args.out.is_file() and NOTES in args.out.read_text():
+        notes = args.out.read_text()[args.out.read_text().index(NOTES) :]
+    args.out.write_text("\n".join(md) + ("\n" + notes if notes else ""))
     print(f"wrote {args.out}")
     same = old is None or (
         (load["table_sha256"], load["metadata_sha256"])
