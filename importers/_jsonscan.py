@@ -133,12 +133,20 @@ def index_chunk(
     """One pass over the records of a decompressed chunk: :func:`scan_records`,
     :func:`message_offsets` and the per-channel tally fused (run in a worker thread).
 
-    Returns ``(message_offsets, other_offsets, other_opcodes, status, channel_ids, counts,
-    lowest_log_time, highest_log_time)``: the byte offsets of the Message records before any
-    bad framing, the Schema/Channel records as :func:`scan_records` gives them, ``status``
-    (``OK`` or ``BAD_FRAMING``), the distinct channel ids of the messages in order of first
-    appearance with their message counts, and the lowest and highest log time of the messages
-    (unsigned 64-bit; 0 and 0 when there are none).
+    Parameters
+    ----------
+    buf
+        The chunk's decompressed records (uint8), MCAP record framing.
+
+    Returns
+    -------
+    tuple
+        ``(message_offsets, other_offsets, other_opcodes, status, channel_ids, counts,
+        lowest_log_time, highest_log_time)``: the byte offsets of the Message records before
+        any bad framing, the Schema/Channel records as :func:`scan_records` gives them,
+        ``status`` (``OK`` or ``BAD_FRAMING``), the distinct channel ids of the messages in
+        order of first appearance with their message counts, and the lowest and highest log
+        time of the messages [ns] (unsigned 64-bit; 0 and 0 when there are none).
     """
     n = buf.size
     pos = 0
