@@ -59,7 +59,7 @@ from replay.sweep import (
     run_tasks,
     turn_tables,
 )
-from reports.html import _esc
+from reports.html_blocks import escape
 from reports.sweep_html import write_sweep_report
 from schemes.registry import resolve_scheme_ids
 
@@ -530,7 +530,7 @@ def _holdout_html(
             f"<tr><td class='l'>held-out sessions</td><td>{f(hold_base)}</td><td>{f(hold_best)}</td></tr>"
         )
     return (
-        f"<h3 id='holdout'>{_esc(objective)}: tuning against held-out sessions</h3>"
+        f"<h3 id='holdout'>{escape(objective)}: tuning against held-out sessions</h3>"
         "<table class='rt' id='holdout-table'><thead><tr><th class='l'></th><th>base</th>"
         f"<th>best</th></tr></thead><tbody>{''.join(rows)}</tbody></table>"
         "<p class='note'>A best point much better on the tuning sessions than on the held-out "

@@ -48,7 +48,7 @@ from replay.isolation import TaskOutcome, run_isolated, time_limit_s
 from replay.pipeline import run_results
 from replay.progress import Progress, ensure
 from replay.results import write_run
-from reports import html as H
+from reports import html_blocks as H
 from reports.analysis import rank_schemes
 from reports.html import run_metrics, write_session_report
 from reports.metrics import COLUMNS, MetricsConfig, metrics_schema

@@ -49,13 +49,13 @@ def _turn_rows(metrics: pa.Table, schemes: list[str]) -> str:
     for r in metrics.select(cols).to_pylist():
         by_turn.setdefault(r["occurrence"], {"turn": r, "cells": {}})["cells"][r["scheme"]] = r
     headers = ["turn", "entry [s]"] + [
-        f"{H._swatch(H._color_of(s))}{H._esc(s)}<br>conflict [s] · headroom [kPa] · cut [kPa·s]"
+        f"{H.swatch(H.color_of(s))}{H.escape(s)}<br>conflict [s] · headroom [kPa] · cut [kPa·s]"
         for s in schemes
     ]
     rows, attrs = [], []
     for occ in sorted(by_turn):
         tr = by_turn[occ]["turn"]
-        cells = [H._esc(tr["turn_id"]), H._fmt(tr["t_entry"])]
+        cells = [H.escape(tr["turn_id"]), H.fmt(tr["t_entry"])]
         for s in schemes:
             r = by_turn[occ]["cells"].get(s)
             if r is None:
@@ -67,16 +67,14 @@ def _turn_rows(metrics: pa.Table, schemes: list[str]) -> str:
             )
             cuts = [v for v in (r["cut_left_pa_s"], r["cut_right_pa_s"]) if _finite(v)]
             cut = float(sum(cuts)) if cuts else math.nan  # NaN: the table records no demand
-            text = (
-                f"{H._fmt(r['conflict_s'])} · {H._fmt(headroom, 1e-3, 1)} · {H._fmt(cut, 1e-3, 1)}"
-            )
+            text = f"{H.fmt(r['conflict_s'])} · {H.fmt(headroom, 1e-3, 1)} · {H.fmt(cut, 1e-3, 1)}"
             cls = ' class="worse"' if (r["conflict_s"] or 0) > 0 or headroom == 0 else ""
             cells.append(f'<td{cls} data-conflict-s="{r["conflict_s"]}">{text}</td>')
         rows.append(cells)
         attrs.append(
             f' class="clickable" data-t0="{tr["t_entry"]:.4f}" data-t1="{tr["t_exit"]:.4f}"'
         )
-    return f'<div class="scroll" id="seat-turn-table">{H._table(headers, rows, left=2, row_attrs=attrs)}</div>'
+    return f'<div class="scroll" id="seat-turn-table">{H.table(headers, rows, left=2, row_attrs=attrs)}</div>'
 
 
 def _finite(v: Any) -> bool:
@@ -93,8 +91,8 @@ def _map(run: RunResults, config: MetricsConfig, ceiling: float) -> dict[str, An
     step = max(1, x.size // H.MAX_POINTS)
     n = (x.size // step) * step
     out: dict[str, Any] = {
-        "x": H._js_list(x[:n:step], 2),
-        "y": H._js_list(y[:n:step], 2),
+        "x": H.js_list(x[:n:step], 2),
+        "y": H.js_list(y[:n:step], 2),
         "ceiling_kpa": ceiling / 1e3,
         "schemes": {},
     }
@@ -115,7 +113,7 @@ def _map(run: RunResults, config: MetricsConfig, ceiling: float) -> dict[str, An
                 {"x": round(float(x[i]), 2), "y": round(float(y[i]), 2), "t0": a, "t1": b,
                  "peak_kpa": round(peak / 1e3, 3)}
             )  # fmt: skip
-        out["schemes"][sid] = {"headroom_kpa": H._js_list(worst, 2), "conflicts": markers}
+        out["schemes"][sid] = {"headroom_kpa": H.js_list(worst, 2), "conflicts": markers}
     return out
 
 
@@ -135,7 +133,7 @@ def _bode_plots(resp: dict[str, Any], sources: list[str]) -> list[dict[str, Any]
             for s in present:
                 values = resp[s][chain][kind]
                 k = scale if kind == "gain" else 1.0
-                color = hex_color(REFERENCE_COLOR) if s == _REFERENCE else H._color_of(s)
+                color = hex_color(REFERENCE_COLOR) if s == _REFERENCE else H.color_of(s)
                 series.append(
                     {
                         "label": s,
@@ -176,15 +174,15 @@ def _latency_table(resp: dict[str, Any], sources: list[str]) -> str:
         for chain_name, chain in resp.get(s, {}).items():
             rows.append(
                 (
-                    f"{H._swatch(hex_color(REFERENCE_COLOR) if s == _REFERENCE else H._color_of(s))}{H._esc(s)}",
-                    H._esc(chain_name.replace("_", " ")),
-                    H._esc(band(chain)),
-                    H._fmt(chain.get("latency_phase_s"), 1e3, 0),
-                    H._fmt(chain.get("latency_xcorr_s"), 1e3, 0),
-                    H._fmt(chain.get("xcorr_peak"), 1.0, 2),
+                    f"{H.swatch(hex_color(REFERENCE_COLOR) if s == _REFERENCE else H.color_of(s))}{H.escape(s)}",
+                    H.escape(chain_name.replace("_", " ")),
+                    H.escape(band(chain)),
+                    H.fmt(chain.get("latency_phase_s"), 1e3, 0),
+                    H.fmt(chain.get("latency_xcorr_s"), 1e3, 0),
+                    H.fmt(chain.get("xcorr_peak"), 1.0, 2),
                 )
             )
-    return H._table(
+    return H.table(
         ["source", "chain", "identified band", "latency from the phase slope [ms]",
          "latency from the cross correlation [ms]", "ρ at that lag"],
         rows,
@@ -220,7 +218,7 @@ def seat_checks_sections(
         _turn_rows(metrics, schemes),
     ]
     if m is not None:
-        options = "".join(f'<option value="{H._esc(s)}">{H._esc(s)}</option>' for s in schemes)
+        options = "".join(f'<option value="{H.escape(s)}">{H.escape(s)}</option>' for s in schemes)
         parts.append(
             '<div class="controls"><label>scheme <select id="headroom-scheme">'
             f"{options}</select></label></div>"
@@ -236,7 +234,7 @@ def seat_checks_sections(
     parts.append(
         '<section id="response"><h2>Chain response identified from the log</h2>'
         '<p class="note">Welch cross-spectra ('
-        f"{H._fmt(settings.get('segment_s'), 1.0, 1)} s segments) of chassis a_y → perceived "
+        f"{H.fmt(settings.get('segment_s'), 1.0, 1)} s segments) of chassis a_y → perceived "
         "pressure and of the reference perceived pressure → the delivered one; a frequency is "
         f"shown only where the input is excited (PSD within {settings.get('excitation_db', '–')} dB "
         f"of its peak) and the coherence reaches {settings.get('coherence_min', '–')}. Gaps "

@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow as pa
 
 from replay.atomic import write_text
-from reports.html import _color_of, _esc, _fmt, _page, _table
+from reports import html_blocks as H
 
 __all__ = ["sweep_report_html", "write_sweep_report"]
 
@@ -60,7 +60,7 @@ def _param_plots(
                         and _finite(r[metric]) is not None
                     ]
                     y.append(round(float(np.mean(vals)) * scale, 6) if vals else None)
-                series.append({"label": sid, "color": _color_of(sid), "y": y, "points": True})
+                series.append({"label": sid, "color": H.color_of(sid), "y": y, "points": True})
             plots.append(
                 {
                     "id": f"param-{i}-{metric}",
@@ -91,7 +91,7 @@ def _pareto_plot(pareto: pa.Table, schemes: Sequence[str]) -> dict[str, Any] | N
         if not by_x:
             continue
         y = [round(by_x[x], 6) if x in by_x else None for x in xs]
-        series.append({"label": sid, "color": _color_of(sid), "y": y, "points": True})
+        series.append({"label": sid, "color": H.color_of(sid), "y": y, "points": True})
     return {
         "id": "pareto-plot",
         "title": "Pareto front: perceived error against air use (non-dominated points)",
@@ -109,7 +109,9 @@ def _changes(params: Sequence[str], best: Mapping[str, Any], base: Mapping[str, 
     for p in params:
         b, v = base.get(p), best.get(p)
         mark = "" if v == b else " ←"
-        out.append(f"<code>{_esc(p)}</code> = {_esc(_short(v))} (base {_esc(_short(b))}){mark}")
+        out.append(
+            f"<code>{H.escape(p)}</code> = {H.escape(_short(v))} (base {H.escape(_short(b))}){mark}"
+        )
     return "<br>".join(out)
 
 
@@ -150,14 +152,14 @@ def _turn_changes(
         cls = "best" if delta < 0 else ""
         rows.append(
             [
-                _esc(k[0]),
-                _esc(k[1]),
-                _fmt(b, 1e-3),
-                _fmt(v, 1e-3),
-                f'<td class="{cls}">{_fmt(delta, 1e-3)}</td>',
+                H.escape(k[0]),
+                H.escape(k[1]),
+                H.fmt(b, 1e-3),
+                H.fmt(v, 1e-3),
+                f'<td class="{cls}">{H.fmt(delta, 1e-3)}</td>',
             ]
         )
-    return _table(
+    return H.table(
         ["session", "turn", "base [kPa]", "best [kPa]", "change [kPa]"],
         rows,
         cls="turn-changes",
@@ -192,11 +194,11 @@ def sweep_report_html(
     body = [
         "<section><h2>What was swept</h2>",
         f"<p>{n_points} point(s) × {len(sessions)} session(s) × {len(schemes)} scheme(s); "
-        f"parameters: {', '.join(f'<code>{_esc(p)}</code>' for p in params)}. Metrics are "
+        f"parameters: {', '.join(f'<code>{H.escape(p)}</code>' for p in params)}. Metrics are "
         "aggregated over the sessions: RMS errors averaged, times and air use summed.</p>",
-        f'<p class="note">sessions: {", ".join(_esc(Path(s).name) for s in sessions)}</p>',
+        f'<p class="note">sessions: {", ".join(H.escape(Path(s).name) for s in sessions)}</p>',
         (
-            f'<p class="note" id="failed">{len(errors)} row(s) failed: {_esc(errors[0])}</p>'
+            f'<p class="note" id="failed">{len(errors)} row(s) failed: {H.escape(errors[0])}</p>'
             if errors
             else ""
         ),
@@ -211,17 +213,17 @@ def sweep_report_html(
             continue
         rows.append(
             [
-                _esc(sid),
+                H.escape(sid),
                 str(b["point"]),
                 _changes(params, b, base or {}),
-                _fmt(base["rms_error_pa"] if base else None, 1e-3),
-                _fmt(b["rms_error_pa"], 1e-3),
-                _fmt(b["time_saturated_s"]),
-                _fmt(b["valve_tv_pa"], 1e-5),
+                H.fmt(base["rms_error_pa"] if base else None, 1e-3),
+                H.fmt(b["rms_error_pa"], 1e-3),
+                H.fmt(b["time_saturated_s"]),
+                H.fmt(b["valve_tv_pa"], 1e-5),
             ]
         )
     body.append(
-        _table(
+        H.table(
             [
                 "scheme",
                 "point",
@@ -238,7 +240,7 @@ def sweep_report_html(
     )
     for sid, b in best.items():
         body.append(
-            f"<h3>{_esc(sid)}: point {b['point']} against the base, turn by turn</h3>"
+            f"<h3>{H.escape(sid)}: point {b['point']} against the base, turn by turn</h3>"
             + _turn_changes(sid, int(b["point"]), tasks, turns)
         )
     body.append("</section>")
@@ -263,16 +265,16 @@ def sweep_report_html(
     prow = [
         [
             str(r["point"]),
-            _esc(r["scheme"]),
-            "<br>".join(f"{_esc(p)} = {_esc(_short(r[p]))}" for p in params),
-            _fmt(r["rms_error_pa"], 1e-3),
-            _fmt(r["time_saturated_s"]),
-            _fmt(r["valve_tv_pa"], 1e-5),
+            H.escape(r["scheme"]),
+            "<br>".join(f"{H.escape(p)} = {H.escape(_short(r[p]))}" for p in params),
+            H.fmt(r["rms_error_pa"], 1e-3),
+            H.fmt(r["time_saturated_s"]),
+            H.fmt(r["valve_tv_pa"], 1e-5),
         ]
         for r in pareto.to_pylist()
     ]
     body.append(
-        _table(
+        H.table(
             ["point", "scheme", "parameters", "RMS [kPa]", "ceiling [s]", "air use [bar]"],
             prow,
             cls="pareto-table",
@@ -280,7 +282,7 @@ def sweep_report_html(
         )
     )
     body.append("</section>")
-    return _page(title, f"{n_points} points", "".join(body), {"plots": plots})
+    return H.page(title, f"{n_points} points", "".join(body), {"plots": plots})
 
 
 def write_sweep_report(path: str | Path, **kwargs: Any) -> Path:

@@ -84,6 +84,7 @@ LAYERS: tuple[tuple[str, str], ...] = (
     ("replay.config", "config"),
     ("reports.html", "presentation"),
     ("reports.html_blocks", "presentation"),
+    ("reports.report_view", "presentation"),
     ("reports.seat_checks_html", "presentation"),
     ("replay.cli", "application"),
     ("replay.commands", "application"),
