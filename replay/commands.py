@@ -11,6 +11,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
+import pyarrow.parquet as pq
+
 from importers import load_session, write_session_parquet
 from importers.load import is_session_source
 from importers.schema import Session
@@ -19,7 +22,7 @@ from replay.errors import ConfigError, InputError, OutputError
 from replay.pipeline import demo_session_path, ensure_results, run_demo
 from replay.progress import ensure
 from replay.results import RunResults, is_run_dir, load_run
-from reports.html import REPORT_COLUMNS, select_lap, write_compare_report, write_session_report
+from reports.html import report_columns, select_lap, write_compare_report, write_session_report
 
 
 def _inputs_of(results: RunResults) -> list[str]:
@@ -194,12 +197,25 @@ def demo(
     return results
 
 
+def _stored_metrics(source: Path) -> bool:
+    """A run folder whose turns.parquet holds the per-turn metrics (the report reads them)."""
+    path = Path(source) / "turns.parquet"
+    if not (is_run_dir(Path(source)) and path.is_file()):
+        return False
+    try:
+        return "scheme" in pq.read_schema(path).names
+    except (OSError, pa.ArrowException, ValueError):
+        return False  # damaged: load_run says so, naming the file
+
+
 def session_report(
     source: Path, output: Path, *, config: RunConfig | None = None, ui: Any = None
 ) -> Path:
     """``asreplay report``: the HTML report of a run folder or a session log."""
     refuse_overwriting_inputs(output, [source], "--output")
-    results = results_for(source, config=config, ui=ui, columns=REPORT_COLUMNS)
+    results = results_for(
+        source, config=config, ui=ui, columns=report_columns(_stored_metrics(source))
+    )
     refuse_overwriting_inputs(output, _inputs_of(results), "--output")
     with ensure(ui).stage("write HTML report", total=1) as bar:
         path = write_session_report(results, output)
@@ -237,7 +253,8 @@ def compare_report(
         if (accept or time_source) and not is_run_dir(Path(sources[0])):
             cfg = with_accept(cfg, accept, time_source)
         refuse_overwriting_inputs(output, list(sources), "--output")
-        run = results_for(Path(sources[0]), config=cfg, ui=ui)
+        columns = report_columns(_stored_metrics(Path(sources[0])))
+        run = results_for(Path(sources[0]), config=cfg, ui=ui, columns=columns)
         refuse_overwriting_inputs(output, _inputs_of(run), "--output")
         lap_runs = [select_lap(run, k) for k in laps]
         with ensure(ui).stage("write comparison report", total=1) as bar:
@@ -262,7 +279,8 @@ def compare_report(
         cfg = load_config(cfg_path) if cfg_path is not None else None
         if (accept or time_source) and not is_run_dir(Path(source)):
             cfg = with_accept(cfg, accept, time_source)
-        runs.append(results_for(Path(source), config=cfg, ui=ui, columns=REPORT_COLUMNS))
+        columns = report_columns(_stored_metrics(Path(source)))
+        runs.append(results_for(Path(source), config=cfg, ui=ui, columns=columns))
         name = Path(source).name.removesuffix(".asreplay")
         labels.append(f"{name} [{cfg_path.name}]" if cfg_path is not None else name)
     if len(set(labels)) < len(labels):

@@ -387,9 +387,10 @@ def load_run(run_dir: Path, columns: Mapping[str, Sequence[str]] | None = None) 
     run_dir : Path
         A folder :func:`write_run` wrote (older run folders included).
     columns : mapping, optional
-        ``{"models": [...], "schemes": [...]}``: the only columns of the models and scheme
-        tables a reader uses (``t`` is always kept); the others are neither read nor rebuilt.
-        The session is always read whole. Default: everything.
+        ``{"session": [...], "models": [...], "schemes": [...]}``: the only columns of the
+        session, models and scheme tables a reader uses (``t`` is always kept); the others are
+        neither read nor rebuilt. A table not named is read whole (the session must keep
+        the channels :func:`importers.schema.validate` requires). Default: everything.
 
     Raises
     ------
@@ -411,7 +412,8 @@ def load_run(run_dir: Path, columns: Mapping[str, Sequence[str]] | None = None) 
     if columns is not None:
         models_cols = columns.get("models")
         scheme_cols = columns.get("schemes")
-        wanted = {"session": None}
+        session_cols = columns.get("session")
+        wanted = {"session": None if session_cols is None else ["t", *session_cols]}
         wanted["models"] = None if models_cols is None else ["t", *models_cols]
         for sid in scheme_ids:
             wanted[f"schemes/{sid}"] = None if scheme_cols is None else ["t", *scheme_cols]

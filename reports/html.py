@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from functools import cache
 from pathlib import Path
 
+from importers.schema import REQUIRED
 from replay.atomic import write_text
 from replay.results import RunResults
 from reports.analysis import rank_schemes
@@ -44,6 +45,7 @@ from reports.report_view import (
 __all__ = [
     "ALIGNED_POINTS",
     "MAX_POINTS",
+    "METRIC_INPUT_COLUMNS",
     "REPORT_COLUMNS",
     "align_turns",
     "compare_report_html",
@@ -53,6 +55,7 @@ __all__ = [
     "render_compare",
     "render_session",
     "render_table",
+    "report_columns",
     "run_metrics",
     "select_lap",
     "session_caveats",
@@ -62,6 +65,16 @@ __all__ = [
 ]
 
 REPORT_COLUMNS: dict[str, tuple[str, ...]] = {
+    # the channels a session must have (importers.schema.REQUIRED) and the ones the report
+    # draws; the recorded pressures and the yaw rate are not read
+    "session": (
+        *REQUIRED,
+        "chassis_speed",
+        "chassis_x",
+        "chassis_y",
+        "chassis_distance",
+        "lap",
+    ),
     "models": (
         "chassis_p_lat",
         "chassis_p_lat_perceived",
@@ -73,14 +86,38 @@ REPORT_COLUMNS: dict[str, tuple[str, ...]] = {
         "y_perceived",
         "pc_trunk_left",
         "pc_trunk_right",
-        # what reports.metrics reads when a run folder has no turns.parquet
-        "pc_clipped",
-        "bladder_valid",
-        "solve_time_s",
     ),
 }
-"""The columns of the models and scheme tables the session and compare reports read (with
-``t``): ``replay.results.load_run(dir, REPORT_COLUMNS)`` reads and rebuilds nothing else."""
+"""The columns of the session, models and scheme tables the session and compare reports read
+(with ``t``) when the run folder holds its per-turn metrics: ``replay.results.load_run(dir,
+REPORT_COLUMNS)`` reads and rebuilds nothing else."""
+
+METRIC_INPUT_COLUMNS: dict[str, tuple[str, ...]] = {
+    "schemes": ("pc_clipped", "bladder_valid", "solve_time_s"),
+}
+"""What :func:`reports.metrics.turn_metrics` reads besides :data:`REPORT_COLUMNS`: needed only
+for a run folder without per-turn metrics (they are then computed)."""
+
+
+def report_columns(stored_metrics: bool) -> dict[str, tuple[str, ...]]:
+    """The columns the reports read of a run folder (see :func:`replay.results.load_run`).
+
+    Parameters
+    ----------
+    stored_metrics : bool
+        The folder's ``turns.parquet`` holds the per-turn metrics (written by ``asreplay run``
+        with the run's own configuration, which is the one the report shows): they are read,
+        not recomputed, and the columns they were computed from are not needed.
+
+    Examples
+    --------
+    >>> "pc_clipped" in report_columns(False)["schemes"], "pc_clipped" in report_columns(True)["schemes"]
+    (True, False)
+    """
+    if stored_metrics:
+        return dict(REPORT_COLUMNS)
+    return {k: (*v, *METRIC_INPUT_COLUMNS.get(k, ())) for k, v in REPORT_COLUMNS.items()}
+
 
 _TEMPLATES = Path(__file__).parent / "templates"
 
@@ -96,7 +133,9 @@ def _body_template(name: str) -> string.Template:
 # render functions of the repeated parts
 
 
-def _cell(c: Cell) -> str:
+def _cell(c: Cell | str) -> str:
+    if isinstance(c, str):
+        return escape(c)
     inner = (swatch(c.swatch) if c.swatch else "") + (
         f"<code>{escape(c.text)}</code>" if c.code else escape(c.text)
     )

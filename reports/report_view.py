@@ -109,7 +109,8 @@ class TableView:
     Attributes
     ----------
     headers : list of Header
-    rows : list of list of Cell
+    rows : list of list of Cell or str
+        The cells; a plain ``str`` is a cell of plain text (the long tables use them).
     left : int
         How many leading columns are labels (left-aligned).
     cls : str
@@ -119,7 +120,7 @@ class TableView:
     """
 
     headers: list[Header]
-    rows: list[list[Cell]]
+    rows: list[list[Cell | str]]
     left: int = 1
     cls: str = ""
     spans: list[tuple[float, float]] | None = None
@@ -133,11 +134,11 @@ class TableView:
             A header's text.
         """
         k = [h.text for h in self.headers].index(name)
-        return [row[k].text for row in self.rows]
+        return [c if isinstance(c, str) else c.text for c in (row[k] for row in self.rows)]
 
 
-def _cells(*values: Any) -> list[Cell]:
-    return [v if isinstance(v, Cell) else Cell(str(v)) for v in values]
+def _cells(*values: Any) -> list[Cell | str]:
+    return [v if isinstance(v, Cell) else str(v) for v in values]
 
 
 @dataclass
@@ -529,13 +530,68 @@ def _columns_legend() -> TableView:
 # session report
 
 
-def _col(run: RunResults, table: pa.Table, name: str) -> np.ndarray:
-    values = np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=np.float64)
-    t_ref = run.models.column("t").to_numpy()
-    t = table.column("t").to_numpy()
-    if t.size == t_ref.size:
-        return values
-    return np.interp(t_ref, t, values)
+class _Arrays:
+    """The full-rate arrays of one run the report reads, each converted once.
+
+    Every report part reads the same hour-long columns (the traces, the errors, each aligned
+    turn of a comparison); converting an Arrow column to float64 copies it, so each is
+    converted once here and shared. All on the models' clock.
+    """
+
+    def __init__(self, run: RunResults) -> None:
+        self.run = run
+        self.t = np.asarray(run.models.column("t").to_numpy(), dtype=np.float64)
+        self._cache: dict[tuple[str, str], np.ndarray] = {}
+        self._driven: tuple[np.ndarray | None] | None = None
+        session_t = run.session.t
+        self._same_clock = session_t.size == self.t.size and bool(np.array_equal(session_t, self.t))
+        self.session_t = self.t if self._same_clock else session_t
+
+    def _memo(self, key: tuple[str, str], make: Any) -> np.ndarray:
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]
+
+    def session(self, name: str) -> np.ndarray:
+        """A session channel on the session's clock (float64)."""
+        return self._memo(
+            ("session", name),
+            lambda: np.asarray(self.run.session.column(name), dtype=np.float64),
+        )
+
+    def session_on_t(self, name: str) -> np.ndarray:
+        """A session channel on the models' clock (interpolated when the clocks differ)."""
+        if self._same_clock:
+            return self.session(name)
+        return self._memo(
+            ("session@t", name), lambda: np.interp(self.t, self.session_t, self.session(name))
+        )
+
+    def models(self, name: str) -> np.ndarray:
+        """A models column (float64)."""
+        return self._memo(
+            ("models", name),
+            lambda: np.asarray(
+                self.run.models.column(name).to_numpy(zero_copy_only=False), dtype=np.float64
+            ),
+        )
+
+    def scheme(self, sid: str, name: str) -> np.ndarray:
+        """A scheme's column on the models' clock (float64)."""
+
+        def make() -> np.ndarray:
+            table = self.run.schemes[sid]
+            values = np.asarray(table.column(name).to_numpy(zero_copy_only=False), np.float64)
+            t = table.column("t").to_numpy()
+            return values if t.size == self.t.size else np.interp(self.t, t, values)
+
+        return self._memo((f"schemes/{sid}", name), make)
+
+    def driven(self) -> np.ndarray | None:
+        """:func:`distance_driven` on the models' clock, computed once."""
+        if self._driven is None:
+            self._driven = (distance_driven(self.run, self.t),)
+        return self._driven[0]
 
 
 def distance_driven(run: RunResults, t: np.ndarray) -> np.ndarray | None:
@@ -572,53 +628,34 @@ def distance_driven(run: RunResults, t: np.ndarray) -> np.ndarray | None:
     return np.interp(t, s.t, driven)
 
 
-def _time_plots(run: RunResults, prefix: str = "", title_suffix: str = "") -> list[dict[str, Any]]:
-    models = run.models
-    t = models.column("t").to_numpy()
-    driven = distance_driven(run, t)
+def _time_plots(arrays: _Arrays, prefix: str = "", title_suffix: str = "") -> list[dict[str, Any]]:
+    run = arrays.run
+    t = arrays.t
+    driven = arrays.driven()
     ref = hex_color(REFERENCE_COLOR)
     cue = hex_color(WORLD_COLORS["cueing"])
     specs: list[tuple[str, str, str, float, list[tuple[str, str, np.ndarray, float, Any]]]] = []
-    sess_t = run.session.t
     acc = [
-        ("chassis a_y", ref, np.interp(t, sess_t, run.session.column("chassis_ay")), 1.6, None),
-        (
-            "cueing a_y (platform)",
-            cue,
-            np.interp(t, sess_t, run.session.column("cueing_ay")),
-            1.4,
-            None,
-        ),
+        ("chassis a_y", ref, arrays.session_on_t("chassis_ay"), 1.6, None),
+        ("cueing a_y (platform)", cue, arrays.session_on_t("cueing_ay"), 1.4, None),
     ]
     specs.append(("acc", "Lateral acceleration", "m/s²", 1.0, acc))
     total = [
-        ("chassis p_lat (reference)", ref, models.column("chassis_p_lat").to_numpy(), 2.2, None),
-        (f"{BASELINE} (passive seat)", cue, models.column("cueing_p_lat").to_numpy(), 1.4, [4, 3]),
+        ("chassis p_lat (reference)", ref, arrays.models("chassis_p_lat"), 2.2, None),
+        (f"{BASELINE} (passive seat)", cue, arrays.models("cueing_p_lat"), 1.4, [4, 3]),
     ]
     perceived = [
-        (
-            "chassis perceived (reference)",
-            ref,
-            models.column("chassis_p_lat_perceived").to_numpy(),
-            2.2,
-            None,
-        ),
-        (
-            f"{BASELINE} (passive seat)",
-            cue,
-            models.column("cueing_p_lat_perceived").to_numpy(),
-            1.4,
-            [4, 3],
-        ),
+        ("chassis perceived (reference)", ref, arrays.models("chassis_p_lat_perceived"), 2.2, None),
+        (f"{BASELINE} (passive seat)", cue, arrays.models("cueing_p_lat_perceived"), 1.4, [4, 3]),
     ]
     pc_series: list[tuple[str, str, np.ndarray, float, Any]] = []
-    for sid, table in run.schemes.items():
+    for sid in run.schemes:
         color = color_of(sid)
-        total.append((sid, color, _col(run, table, "y_total"), 1.4, None))
-        perceived.append((sid, color, _col(run, table, "y_perceived"), 1.4, None))
-        pc_series.append((f"{sid} left (2)", color, _col(run, table, "pc_trunk_left"), 1.4, None))
+        total.append((sid, color, arrays.scheme(sid, "y_total"), 1.4, None))
+        perceived.append((sid, color, arrays.scheme(sid, "y_perceived"), 1.4, None))
+        pc_series.append((f"{sid} left (2)", color, arrays.scheme(sid, "pc_trunk_left"), 1.4, None))
         pc_series.append(
-            (f"{sid} right (5)", color, _col(run, table, "pc_trunk_right"), 1.4, [5, 3])
+            (f"{sid} right (5)", color, arrays.scheme(sid, "pc_trunk_right"), 1.4, [5, 3])
         )
     specs.append(
         (
@@ -650,7 +687,10 @@ def _time_plots(run: RunResults, prefix: str = "", title_suffix: str = "") -> li
         )
     out = []
     for key, title, unit, scale, series in specs:
-        t_ds, ys = minmax_downsample(t, [s[2] * scale for s in series])
+        # the envelope of the unscaled trace, then scaled: the same points as scaling all of
+        # it first (a positive factor keeps every minimum and maximum) without hour-long copies
+        t_ds, ys = minmax_downsample(t, [s[2] for s in series])
+        ys = [y * scale for y in ys] if scale != 1.0 else ys
         out.append(
             {
                 "id": f"{prefix}plot-{key}",
@@ -762,14 +802,13 @@ def _detail_table(metrics: pa.Table) -> TableView:
         Header(c + (f" [{units[c]}]" if units.get(c) and units[c] != "1" else "")) for c in cols
     ]
     digits = [4 if c.endswith("_s") and c != "duration_s" else 2 for c in cols]
-    rows = []
-    for row in metrics.select(cols).to_pylist():
-        rows.append(
-            [
-                Cell(row[c] if isinstance(row[c], str) else format_value(row[c], digits=d))
-                for c, d in zip(cols, digits, strict=True)
-            ]
-        )
+    rows: list[list[Cell | str]] = [
+        [
+            v if isinstance(v, str) else format_value(v, digits=d)
+            for v, d in zip(row, digits, strict=True)
+        ]
+        for row in zip(*(metrics.column(c).to_pylist() for c in cols), strict=True)
+    ]
     return TableView(headers, rows, left=4)
 
 
@@ -806,19 +845,24 @@ def session_view(run: RunResults, title: str | None = None) -> SessionView:
     turns = turn_list(metrics) if metrics.num_rows else []
     schemes = [BASELINE, *run.schemes]
     ranking = rank_schemes(run, metrics, metrics_cfg)
-    plots = _time_plots(run)
-    t = run.models.column("t").to_numpy()
+    arrays = _Arrays(run)
+    plots = _time_plots(arrays)
+    t = arrays.t
     meta = run.session.metadata or {}
     source = str((run.run_info.get("input") or {}).get("path") or meta.get("source") or "session")
     title = title or f"asreplay session report — {Path(source).name}"
     best = ranking[0] if ranking and ranking[0]["rank"] == 1 else None
     map_data = _map_data(run, turns)
     seat_html, seat_data = seat_checks_sections(run, metrics, metrics_cfg)
-    driven = distance_driven(run, t)
-
-    def at(time_s: float) -> float | None:
-        return None if driven is None else round(float(np.interp(time_s, t, driven)), 2)
-
+    driven = arrays.driven()
+    # the distance driven at every turn's entry, apex and exit in one interpolation (a
+    # scalar np.interp per turn scans the hour-long arrays each time)
+    times = np.array([[tr["t_entry"], tr["t_apex"], tr["t_exit"]] for tr in turns], dtype=float)
+    s_at: list[list[float | None]] = (
+        [[round(float(v), 2) for v in row] for row in np.interp(times, t, driven)]
+        if driven is not None and turns
+        else [[None, None, None] for _ in turns]
+    )
     data = {
         "plots": plots,
         "turns": [
@@ -827,12 +871,12 @@ def session_view(run: RunResults, title: str | None = None) -> SessionView:
                 "t0": tr["t_entry"],
                 "t1": tr["t_exit"],
                 "ta": tr["t_apex"],
-                "s0": at(tr["t_entry"]),
-                "s1": at(tr["t_exit"]),
-                "sa": at(tr["t_apex"]),
+                "s0": s_entry,
+                "s1": s_exit,
+                "sa": s_apex,
                 "dir": tr["direction"],
             }
-            for tr in turns
+            for tr, (s_entry, s_apex, s_exit) in zip(turns, s_at, strict=True)
         ],
         "map": map_data,
         "t_range": [float(t[0]), float(t[-1])],
@@ -990,18 +1034,17 @@ def align_turns(
 
 
 def _lap_distance_window(
-    run: RunResults, tr: dict[str, Any], margin_s: float = 5.0
+    arrays: _Arrays, tr: dict[str, Any], margin_s: float = 5.0
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """(sample indices, lap distance [m]) of one turn occurrence and ``margin_s`` around it.
 
     The stretch is cut where the lap distance restarts (a new lap), keeping the apex's side,
     so that the distance only grows over it. None without a usable lap distance.
     """
-    s = run.session
-    if not s.has("chassis_distance"):
+    if not arrays.run.session.has("chassis_distance"):
         return None
-    t = run.models.column("t").to_numpy()
-    d = np.interp(t, s.t, np.asarray(s.column("chassis_distance"), dtype=np.float64))
+    t = arrays.t
+    d = arrays.session_on_t("chassis_distance")
     i0, i1 = np.searchsorted(t, [tr["t_entry"] - margin_s, tr["t_exit"] + margin_s])
     ia = int(np.clip(np.searchsorted(t, tr["t_apex"]), i0, max(i1 - 1, i0)))
     idx = np.arange(i0, i1)
@@ -1016,16 +1059,16 @@ def _lap_distance_window(
 
 
 def _segment(
-    run: RunResults, tr: dict[str, Any], grid: np.ndarray, by: str = "time"
+    arrays: _Arrays, tr: dict[str, Any], grid: np.ndarray, by: str = "time"
 ) -> dict[str, Any]:
     """One run's reference and scheme traces of a turn on ``grid`` [kPa].
 
     ``by="time"``: ``grid`` is the time from the turn's entry [s]; ``by="distance"``: the lap
     distance [m], so that the same corner lines up in runs driven at different speeds.
     """
-    t = run.models.column("t").to_numpy()
+    t = arrays.t
     if by == "distance":
-        window = _lap_distance_window(run, tr)
+        window = _lap_distance_window(arrays, tr)
 
         def on_grid(y: np.ndarray) -> np.ndarray:
             if window is None:
@@ -1037,20 +1080,15 @@ def _segment(
         def on_grid(y: np.ndarray) -> np.ndarray:
             return np.interp(tr["t_entry"] + grid, t, y, left=np.nan, right=np.nan)
 
-    ref_p = on_grid(run.models.column("chassis_p_lat_perceived").to_numpy())
-    ref_t = on_grid(run.models.column("chassis_p_lat").to_numpy())
+    ref_p = on_grid(arrays.models("chassis_p_lat_perceived"))
+    ref_t = on_grid(arrays.models("chassis_p_lat"))
     out: dict[str, Any] = {
         "ref": {"perceived": js_list(ref_p * 1e-3, 3), "total": js_list(ref_t * 1e-3, 3)},
         "schemes": {},
     }
-    sources = {
-        BASELINE: (
-            run.models.column("cueing_p_lat_perceived").to_numpy(),
-            run.models.column("cueing_p_lat").to_numpy(),
-        )
-    }
-    for sid, table in run.schemes.items():
-        sources[sid] = (_col(run, table, "y_perceived"), _col(run, table, "y_total"))
+    sources = {BASELINE: (arrays.models("cueing_p_lat_perceived"), arrays.models("cueing_p_lat"))}
+    for sid in arrays.run.schemes:
+        sources[sid] = (arrays.scheme(sid, "y_perceived"), arrays.scheme(sid, "y_total"))
     for sid, (yp, yt) in sources.items():
         out["schemes"][sid] = {
             "perceived": js_list(on_grid(yp) * 1e-3, 3),
@@ -1102,6 +1140,7 @@ def compare_view(
                 schemes.append(s)
     common = [s for s in schemes if all(s == BASELINE or s in r.schemes for r in runs)]
     letters = _letters(len(runs))
+    arrays = [_Arrays(r) for r in runs]
 
     def mean_of(agg: dict[str, Any] | None, sid: str, col: str = metric) -> float:
         if agg is None or sid not in agg["values"]:
@@ -1110,7 +1149,7 @@ def compare_view(
 
     # overall: per scheme, the mean over aligned turns present in every run
     full_rows = [row for row in aligned if all(k is not None for k in row)]
-    overall_rows = []
+    overall_rows: list[list[Cell | str]] = []
     overall_first: list[tuple[str, float]] = []
     wholes = [session_errors(r) for r in runs]
     for sid in common:
@@ -1119,13 +1158,14 @@ def compare_view(
             for j in range(len(runs))
         ]
         overall_first.append((sid, vals[0]))
-        cells = [Cell(sid, swatch=color_of(sid))] + [Cell(format_value(v, 1e-3)) for v in vals]
+        cells: list[Cell | str] = [Cell(sid, swatch=color_of(sid))]
+        cells += [format_value(v, 1e-3) for v in vals]
         for j in range(1, len(runs)):
             d = vals[j] - vals[0]
             pct = 100 * d / vals[0] if math.isfinite(vals[0]) and vals[0] else math.nan
             text = f"{format_value(d, 1e-3)} ({format_value(pct, digits=0)} %)"
             cells.append(Cell(text, cls=_tie_class(d)))
-        cells += [Cell(format_value(w.get(sid, math.nan), 1e-3)) for w in wholes]
+        cells += [format_value(w.get(sid, math.nan), 1e-3) for w in wholes]
         overall_rows.append(cells)
     overall_headers = (
         ["scheme"]
@@ -1144,7 +1184,7 @@ def compare_view(
     turn_headers = [Header("turn")] + [Header(f"id {x}") for x in letters]
     turn_headers += [Header("dir"), Header("apex [m]"), Header("laps")]
     turn_headers += [Header(sid, swatch=color_of(sid)) for sid in common]
-    turn_rows = []
+    turn_rows: list[list[Cell | str]] = []
     turn_options: list[tuple[str, str]] = []
     grid_data: dict[str, Any] = {}
     for n, row in enumerate(aligned):
@@ -1171,7 +1211,7 @@ def compare_view(
         pad = 0.5
         grid = np.linspace(-pad, max(durations) + pad, ALIGNED_POINTS)
         per_run = [
-            _segment(runs[j], p["first"], grid) if p is not None else None
+            _segment(arrays[j], p["first"], grid) if p is not None else None
             for j, p in enumerate(present)
         ]
         # the same corner by lap distance: from the earliest entry to the latest exit of all
@@ -1187,7 +1227,7 @@ def compare_view(
             margin_m = 20.0
             grid_s = np.linspace(min(s_in) - margin_m, max(s_out) + margin_m, ALIGNED_POINTS)
             per_run_d = [
-                _segment(runs[j], p["first"], grid_s, by="distance") if p is not None else None
+                _segment(arrays[j], p["first"], grid_s, by="distance") if p is not None else None
                 for j, p in enumerate(present)
             ]
         label = f"{key}: " + " / ".join(k or "–" for k in row) + f" ({first['direction']})"
@@ -1223,13 +1263,13 @@ def compare_view(
     # configuration differences between the runs
     cfgs = [_configs(r)[0] for r in runs]
     config_known = all(c is not None for c in cfgs)
-    diff_rows = []
+    diff_rows: list[list[Cell | str]] = []
     if config_known:
         flat = [non_defaults(c) for c in cfgs]
         for k in sorted(set().union(*flat)):
             vals = [f.get(k, _field_meta(cfgs[0], k)[2]) for f in flat]
             if len({json.dumps(v, default=str) for v in vals}) > 1:
-                diff_rows.append([Cell(k, code=True)] + _cells(*vals))
+                diff_rows.append([Cell(k, code=True), *_cells(*vals)])
     same_session = (
         len(
             {
@@ -1244,10 +1284,10 @@ def compare_view(
 
     plots: list[dict[str, Any]] = []
     plot_ids: list[list[str]] = []
-    for j, (r, lab) in enumerate(zip(runs, labels, strict=True)):
+    for j, lab in enumerate(labels):
         p = [
             q
-            for q in _time_plots(r, prefix=f"r{j}-", title_suffix=f" — {lab}")
+            for q in _time_plots(arrays[j], prefix=f"r{j}-", title_suffix=f" — {lab}")
             if q["id"].endswith("plot-perceived")
         ]
         for q in p:
