@@ -448,7 +448,14 @@ def _import_items(meta: dict[str, Any]) -> list[tuple[str, str]]:
     return items
 
 
-def _run_description(run: RunResults, label: str | None = None) -> RunDescription:
+def _duration(t: np.ndarray) -> float:
+    """As :attr:`importers.schema.Session.duration_s`, of a clock already read [s]."""
+    return float(t[-1] - t[0]) if len(t) else 0.0
+
+
+def _run_description(
+    run: RunResults, session_t: np.ndarray, label: str | None = None
+) -> RunDescription:
     info = run.run_info
     cfg, _, _, note = _configs(run)
     meta = run.session.metadata or {}
@@ -476,13 +483,11 @@ def _run_description(run: RunResults, label: str | None = None) -> RunDescriptio
         )
     if cfg is not None:
         items.append(("actual control preset", str(getattr(cfg.actual, "preset", "default"))))
-    t = run.session.t
-    items.append(
-        (
-            "samples / rate / duration",
-            f"{t.size} / {run.session.rate_hz:.1f} Hz / {run.session.duration_s:.2f} s",
-        )
-    )
+    t = session_t
+    # as Session.rate_hz and Session.duration_s, on the clock read once
+    rate_hz = float((len(t) - 1) / (t[-1] - t[0])) if len(t) > 1 else math.nan
+    duration_s = _duration(t)
+    items.append(("samples / rate / duration", f"{t.size} / {rate_hz:.1f} Hz / {duration_s:.2f} s"))
     items.append(("schemes", ", ".join(run.schemes) or "(none)"))
     if info.get("config_hash"):
         items.append(("configuration hash", str(info["config_hash"])))
@@ -559,6 +564,10 @@ class _Arrays:
             lambda: np.asarray(self.run.session.column(name), dtype=np.float64),
         )
 
+    def session_raw(self, name: str) -> np.ndarray:
+        """A session channel as stored (``lap`` stays integer)."""
+        return self._memo(("session-raw", name), lambda: self.run.session.column(name))
+
     def session_on_t(self, name: str) -> np.ndarray:
         """A session channel on the models' clock (interpolated when the clocks differ)."""
         if self._same_clock:
@@ -590,7 +599,7 @@ class _Arrays:
     def driven(self) -> np.ndarray | None:
         """:func:`distance_driven` on the models' clock, computed once."""
         if self._driven is None:
-            self._driven = (distance_driven(self.run, self.t),)
+            self._driven = (_distance_driven(self, self.t),)
         return self._driven[0]
 
 
@@ -608,9 +617,14 @@ def distance_driven(run: RunResults, t: np.ndarray) -> np.ndarray | None:
     t : array
         Times [s] to give the distance at.
     """
-    s = run.session
+    return _distance_driven(_Arrays(run), t)
+
+
+def _distance_driven(arrays: _Arrays, t: np.ndarray) -> np.ndarray | None:
+    s = arrays.run.session
+    session_t = arrays.session_t
     if s.has("chassis_distance"):
-        d = np.asarray(s.column("chassis_distance"), dtype=np.float64)
+        d = arrays.session("chassis_distance")
         if not np.all(np.isfinite(d)):
             return None
         step = np.diff(d)
@@ -619,13 +633,13 @@ def distance_driven(run: RunResults, t: np.ndarray) -> np.ndarray | None:
         step[resets] = np.where(resets > 0, step[np.maximum(resets - 1, 0)], 0.0)
         driven = np.concatenate(([0.0], np.cumsum(step)))
     elif s.has("chassis_speed"):
-        v = np.asarray(s.column("chassis_speed"), dtype=np.float64)
+        v = arrays.session("chassis_speed")
         if not np.all(np.isfinite(v)):
             return None
-        driven = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(s.t))))
+        driven = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(session_t))))
     else:
         return None
-    return np.interp(t, s.t, driven)
+    return np.interp(t, session_t, driven)
 
 
 def _time_plots(arrays: _Arrays, prefix: str = "", title_suffix: str = "") -> list[dict[str, Any]]:
@@ -716,11 +730,11 @@ def _time_plots(arrays: _Arrays, prefix: str = "", title_suffix: str = "") -> li
     return out
 
 
-def _map_data(run: RunResults, turns: list[dict[str, Any]]) -> dict[str, Any] | None:
-    s = run.session
+def _map_data(arrays: _Arrays, turns: list[dict[str, Any]]) -> dict[str, Any] | None:
+    s = arrays.run.session
     if not (s.has("chassis_x") and s.has("chassis_y")):
         return None
-    t, x, y = s.t, s.column("chassis_x"), s.column("chassis_y")
+    t, x, y = arrays.session_t, arrays.session_raw("chassis_x"), arrays.session_raw("chassis_y")
     step = max(1, x.size // MAX_POINTS)
     m: dict[str, Any] = {"x": js_list(x[::step], 2), "y": js_list(y[::step], 2), "turns": []}
     seen: set[str] = set()
@@ -744,22 +758,34 @@ def _map_data(run: RunResults, turns: list[dict[str, Any]]) -> dict[str, Any] | 
     return m
 
 
-def _laps_table(run: RunResults, turns: list[dict[str, Any]]) -> TableView | None:
-    s = run.session
+def _laps_table(arrays: _Arrays, turns: list[dict[str, Any]]) -> TableView | None:
+    s = arrays.run.session
     if not s.has("lap"):
         return None
-    t, lap = s.t, s.column("lap")
+    t, lap = arrays.session_t, arrays.session_raw("lap")
+    # the samples grouped by lap in one stable sort (a lap may come back after another)
+    order = np.argsort(lap, kind="stable")
+    values, starts = np.unique(lap[order], return_index=True)
+    ends = np.append(starts[1:], order.size) - 1
+    first, last = order[starts], order[ends]
+    dist = None
+    if s.has("chassis_distance"):
+        d = arrays.session_raw("chassis_distance")[order]
+        dist = np.maximum.reduceat(d, starts) - np.minimum.reduceat(d, starts)
+    turns_per_lap: dict[int, int] = {}
+    for tr in turns:
+        turns_per_lap[tr["lap"]] = turns_per_lap.get(tr["lap"], 0) + 1
     rows = []
-    for value in np.unique(lap):
-        idx = np.flatnonzero(lap == value)
-        t0, t1 = t[idx[0]], t[idx[-1]]
-        n_turns = sum(1 for tr in turns if tr["lap"] == int(value))
-        dist = ""
-        if s.has("chassis_distance"):
-            d = s.column("chassis_distance")[idx]
-            dist = f"{d.max() - d.min():.0f}"
+    for k, value in enumerate(values):
+        t0, t1 = t[first[k]], t[last[k]]
         rows.append(
-            _cells(int(value), format_value(float(t0)), format_value(float(t1 - t0)), dist, n_turns)
+            _cells(
+                int(value),
+                format_value(float(t0)),
+                format_value(float(t1 - t0)),
+                "" if dist is None else f"{dist[k]:.0f}",
+                turns_per_lap.get(int(value), 0),
+            )
         )
     headers = ["lap", "start [s]", "duration [s]", "distance [m]", "turns"]
     return TableView([Header(h) for h in headers], rows)
@@ -852,7 +878,7 @@ def session_view(run: RunResults, title: str | None = None) -> SessionView:
     source = str((run.run_info.get("input") or {}).get("path") or meta.get("source") or "session")
     title = title or f"asreplay session report — {Path(source).name}"
     best = ranking[0] if ranking and ranking[0]["rank"] == 1 else None
-    map_data = _map_data(run, turns)
+    map_data = _map_data(arrays, turns)
     seat_html, seat_data = seat_checks_sections(run, metrics, metrics_cfg)
     driven = arrays.driven()
     # the distance driven at every turn's entry, apex and exit in one interpolation (a
@@ -883,7 +909,7 @@ def session_view(run: RunResults, title: str | None = None) -> SessionView:
         "s_range": None if driven is None else [float(driven[0]), float(driven[-1])],
         "seat_checks": seat_data,
     }
-    laps = _laps_table(run, turns)
+    laps = _laps_table(arrays, turns)
     return SessionView(
         title=title,
         source=source,
@@ -893,12 +919,12 @@ def session_view(run: RunResults, title: str | None = None) -> SessionView:
         corner_count=len({tr["turn_id"] for tr in turns}),
         rank_metric=metrics_cfg.rank_metric,
         ranking=_ranking_table(ranking),
-        run=_run_description(run),
+        run=_run_description(run, arrays.session_t),
         has_map=map_data is not None,
         laps=laps,
         laps_note=None
         if laps is not None
-        else f"No lap column; {len(turns)} turn(s) over {run.session.duration_s:.1f} s.",
+        else f"No lap column; {len(turns)} turn(s) over {_duration(arrays.session_t):.1f} s.",
         turns=_turn_table(metrics, metrics_cfg.rank_metric, schemes),
         has_distance=bool(plots) and plots[0].get("xd") is not None,
         plot_ids=[p["id"] for p in plots],
@@ -1328,7 +1354,9 @@ def compare_view(
         differences=TableView([Header(h) for h in ("parameter", *labels)], diff_rows)
         if diff_rows
         else None,
-        runs=[_run_description(r, lab) for r, lab in zip(runs, labels, strict=True)],
+        runs=[
+            _run_description(a.run, a.session_t, lab) for a, lab in zip(arrays, labels, strict=True)
+        ],
         plot_ids=plot_ids,
         columns=_columns_legend(),
         data=data,
