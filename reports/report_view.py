@@ -810,8 +810,8 @@ def _turn_table(metrics: pa.Table, metric: str, schemes: list[str]) -> TableView
         )
         for s in schemes:
             text = format_value(values.get((occ, s), math.nan), 1e-3)
-            cells.append(Cell(text, cls="best") if best.get(occ) == s else Cell(text))
-        cells.append(Cell(str(best.get(occ, "–"))))
+            cells.append(Cell(text, cls="best") if best.get(occ) == s else text)
+        cells.append(str(best.get(occ, "–")))
         rows.append(cells)
         spans.append((float(tr["t_entry"]), float(tr["t_exit"])))
     return TableView(headers, rows, left=3, spans=spans)
