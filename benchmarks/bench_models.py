@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT / "tests" / "models"))
 
 from models_reference import trunk_radau  # noqa: E402
 
-from schemes.models.bladder import bladder_forward, bladder_inverse  # noqa: E402
+from schemes.models.adapters import BladderModel, HapticModel, TrunkModel  # noqa: E402
 from schemes.models.filters import (  # noqa: E402
     VESTIBULAR_DEN,
     VESTIBULAR_NUM,
@@ -45,9 +45,7 @@ from schemes.models.filters import (  # noqa: E402
     valve_lag,
     vestibular_filter,
 )
-from schemes.models.haptic import haptic_pressure_filtered  # noqa: E402
 from schemes.models.parameters import BladderParameters, TrunkParameters  # noqa: E402
-from schemes.models.trunk import simulate_trunk  # noqa: E402
 
 RATE = 1000.0
 
@@ -97,13 +95,13 @@ def bench_trunk(rows: list[tuple[str, ...]], notes: list[str], cpu_best: dict[st
     # compile (or load the numba cache) outside the timings
     tw, ayw, axw, rw = drive(1.0)
     for variant in ("extended", "original"):
-        simulate_trunk(tw, ayw, axw, rw, params, variant)
+        TrunkModel(params).simulate(tw, ayw, axw, rw, variant)
     t, ay, ax, roll = drive(3600.0)
     ts, ays, axs, rs = t[:2000], ay[:2000], ax[:2000], roll[:2000]
     for variant in ("extended", "original"):
-        r1, e1 = timed(simulate_trunk, t, ay, ax, roll, params, variant)
+        r1, e1 = timed(TrunkModel(params).simulate, t, ay, ax, roll, variant)
         c1 = timed.cpu  # type: ignore[attr-defined]
-        r2, e2 = timed(simulate_trunk, t, ay, ax, roll, params, variant)
+        r2, e2 = timed(TrunkModel(params).simulate, t, ay, ax, roll, variant)
         c2 = timed.cpu  # type: ignore[attr-defined]
         same = all(a.tobytes() == b.tobytes() for a, b in zip(r1, r2, strict=True))
         cpu_best[variant] = min(c1, c2)
@@ -132,7 +130,7 @@ def bench_trunk(rows: list[tuple[str, ...]], notes: list[str], cpu_best: dict[st
         )
         if other != digest:
             notes.append(f"trunk {variant}: a fresh process gives a different result!")
-        ours = simulate_trunk(ts, ays, axs, rs, params, variant)
+        ours = TrunkModel(params).simulate(ts, ays, axs, rs, variant)
         for rtol in (1e-9, 1e-6):
             (d, v, z, p), e = timed(trunk_radau, ts, ays, axs, rs, params, variant, rtol=rtol)
             err = np.abs(ours.p_lat - p).max() / np.abs(p).max()
@@ -152,9 +150,9 @@ def bench_bladder(rows: list[tuple[str, ...]]) -> None:
     n = 3_600_000
     p0 = rng.uniform(0.0, 1.2e5, n)
     eps = np.where(rng.random(n) < 0.5, 0.0, rng.uniform(0.0, 0.02, n))
-    bladder_inverse(p0[:10], eps[:10], prm)
-    inv, e = timed(bladder_inverse, p0, eps, prm)
-    rt = np.abs(bladder_forward(inv.delta_r, eps, prm) / np.where(p0 > 0, p0, 1.0) - 1.0)
+    BladderModel(prm).inverse(p0[:10], eps[:10])
+    inv, e = timed(BladderModel(prm).inverse, p0, eps)
+    rt = np.abs(BladderModel(prm).forward(inv.delta_r, eps) / np.where(p0 > 0, p0, 1.0) - 1.0)
     rows.append(
         (
             "bladder_inverse (compiled Newton), 3.6 M samples",
@@ -201,7 +199,7 @@ def bench_filters(rows: list[tuple[str, ...]]) -> None:
          ([20.99, 0.0], [20.99, 1.0])),
         ("valve_lag (3.19)", lambda tt, uu: valve_lag(tt, uu, 0.1), ([1.0], [0.1, 1.0])),
         ("haptic_pressure_filtered (4.5)",
-         lambda tt, uu: haptic_pressure_filtered(tt, uu, np.zeros_like(uu)),
+         lambda tt, uu: HapticModel().pressure_filtered(tt, uu, np.zeros_like(uu)),
          tuple(scipy.signal.butter(2, 2 * np.pi * 10.0, analog=True))),
     ]  # fmt: skip
     for name, fn, (num, den) in cases:
@@ -231,7 +229,7 @@ def main() -> int:
     args = ap.parse_args()
     if args.digest:  # the fresh-process half of the determinism check
         t, ay, ax, roll = drive(3600.0)
-        res = simulate_trunk(t, ay, ax, roll, TrunkParameters(), args.digest)
+        res = TrunkModel(TrunkParameters()).simulate(t, ay, ax, roll, args.digest)
         print(hashlib.sha256(b"".join(a.tobytes() for a in res)).hexdigest())
         return 0
     info = machine()

@@ -11,12 +11,14 @@ swap, which knows which files a run owns, is ``replay.results.atomic_dir``.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import re
 import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -27,6 +29,7 @@ __all__ = [
     "ROW_GROUP_ROWS",
     "atomic_file",
     "publish_mode",
+    "strict_json",
     "sweep_stale_partials",
     "tmp_prefix",
     "write_table",
@@ -219,3 +222,34 @@ def write_text(path: str | Path, text: str) -> Path:
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
     return path
+
+
+def strict_json(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN: "not applicable") replaced by ``None``.
+
+    ``NaN`` in JSON is Python's extension, refused by ``JSON.parse`` and most other parsers:
+    run.json and a sweep's point files go through this before ``json.dumps(allow_nan=False)``.
+
+    Parameters
+    ----------
+    obj : object
+        A JSON-like value: dicts, lists and tuples are walked (tuples become lists), floats
+        checked, anything else returned as it is.
+
+    Returns
+    -------
+    object
+        The same structure with ``None`` for every NaN or infinity.
+
+    Examples
+    --------
+    >>> strict_json({"rms": float("nan"), "n": [1.0, float("inf")], "id": "actual"})
+    {'rms': None, 'n': [1.0, None], 'id': 'actual'}
+    """
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json(v) for v in obj]
+    return obj

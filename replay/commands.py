@@ -24,9 +24,9 @@ from reports.html import REPORT_COLUMNS, select_lap, write_compare_report, write
 
 def _inputs_of(results: RunResults) -> list[str]:
     """The session log a run was made from (as given, and as the importer resolved it)."""
-    inp = results.run_info.get("input")
+    inp = results.provenance.input
     meta = results.session.metadata or {}
-    paths = [inp.get("path") if isinstance(inp, dict) else inp, meta.get("source")]
+    paths = [inp.path if inp is not None else None, meta.get("source")]
     return [str(p) for p in paths if p]
 
 

@@ -18,6 +18,8 @@ import json
 import math
 import os
 import platform
+import shlex
+import sys
 import time
 from collections.abc import Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -56,9 +58,11 @@ from schemes.spec import SchemeInputs, SharedStage, run_spec
 from schemes.world_models import compute_models
 
 __all__ = [
+    "command_line",
     "compute_shared",
     "ensure_results",
     "file_sha256",
+    "import_session",
     "run_demo",
     "run_results",
     "run_scheme",
@@ -88,6 +92,18 @@ def versions() -> dict[str, str]:
         except importlib.metadata.PackageNotFoundError:
             out[key] = "not installed"
     return out
+
+
+def command_line() -> str:
+    """The command line of this process, as a shell would take it back (run.json ``command``).
+
+    Returns
+    -------
+    str
+        The program's base name and its arguments, quoted where needed
+        (``asreplay run lap.mcap --out runs/lap``).
+    """
+    return shlex.join([Path(sys.argv[0]).name if sys.argv else "python", *sys.argv[1:]])
 
 
 def _release_memory() -> None:
@@ -402,12 +418,40 @@ def run_results(
     }
     results.run_info["peak_rss_mb"] = timer.peak_rss_mb
     results.run_info["notes"] = notes
+    results.refresh_typed()
     for note in notes:
         ensure(progress).notice(note)
     return results
 
 
-def _import(session_path: Path, config: RunConfig, mapping: str | None) -> Session:
+def import_session(session_path: Path, config: RunConfig, mapping: str | None) -> Session:
+    """Import one session file with the ``[session]`` table of ``config``.
+
+    The one place that turns a run configuration into :func:`importers.load.load_session`'s
+    arguments, shared by ``run_session`` and the sweep's workers.
+
+    Parameters
+    ----------
+    session_path : Path
+        The log file (any format an importer reads).
+    config : RunConfig
+        Its ``session`` table gives the resampling rate, time source, gap and recovery
+        policies, accepted plausibility findings and the DBC file.
+    mapping : str or None
+        A mapping preset or TOML file; ``None`` uses ``[session].mapping`` (or the reader's
+        default).
+
+    Returns
+    -------
+    Session
+        The session on one uniform clock, in SI units.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read or fails the plausibility checks (the message names the file,
+        channel and sample).
+    """
     s = config.session
     return load_session(
         session_path,
@@ -469,7 +513,7 @@ def run_session(
     prog = ensure(progress)
     t0 = time.perf_counter()
     with prog.stage("import", total=1) as bar:
-        session = _import(session_path, config, mapping)
+        session = import_session(session_path, config, mapping)
         bar.advance(1)
     # the importer hashes the input beside its decoding
     sha = str(session.metadata["sha256"])
@@ -484,6 +528,7 @@ def run_session(
         "mapping": mapping or config.session.mapping or None,
     }
     results.run_info["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    results.run_info["command"] = command_line()
     timings = results.run_info["timings_s"]
     timings["import"] = round(t_import, 6)
     results.run_info["peak_rss_mb"] = {
@@ -496,6 +541,7 @@ def run_session(
         write_run(results, Path(out_dir), inputs=[session_path])
         bar.advance(1)
     results.run_info["timings_s"]["write"] = round(time.perf_counter() - t0, 6)
+    results.refresh_typed()
     return results
 
 

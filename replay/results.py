@@ -27,9 +27,9 @@ of killed runs are swept (:func:`sweep_stale_partials`).
 from __future__ import annotations
 
 import contextlib
+import datetime as _dt
 import fnmatch
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -46,6 +46,7 @@ from importers.schema import Session
 from replay.atomic import (
     atomic_file,
     publish_mode,
+    strict_json,
     sweep_stale_partials,
     tmp_prefix,
     write_table,
@@ -57,7 +58,10 @@ from replay.storage import LAYOUT_VERSION, encode_run, read_stored_run
 __all__ = [
     "MARKER",
     "RUN_JSON",
+    "InputFile",
+    "Provenance",
     "RunResults",
+    "Timings",
     "atomic_dir",
     "atomic_file",
     "check_replaceable",
@@ -65,12 +69,178 @@ __all__ = [
     "load_run",
     "read_run_json",
     "run_layout",
+    "strict_json",
     "sweep_stale_partials",
     "write_run",
     "write_table",
 ]
 
 RUN_JSON = "run.json"
+
+
+@dataclass(frozen=True)
+class InputFile:
+    """The session log a run was made from (run.json ``input``).
+
+    Attributes
+    ----------
+    path : str
+        The path as given to the command.
+    sha256 : str or None
+        SHA-256 of the file's bytes (hex), hashed by the importer while decoding it.
+    size_bytes : int or None
+        Its size [bytes].
+    mapping : str or None
+        The mapping preset or file used (None: the reader's default).
+    """
+
+    path: str
+    sha256: str | None = None
+    size_bytes: int | None = None
+    mapping: str | None = None
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Where a run came from: software versions, input file, command and date.
+
+    Parsed once from run.json by :func:`load_run` (:meth:`from_run_info`); a key an older
+    run.json lacks is ``None`` (or empty), never guessed.
+
+    Attributes
+    ----------
+    versions : dict
+        Package -> version of Python, asreplay and the numerical packages of the run.
+    input : InputFile or None
+        The session log (None for a run made in memory, e.g. the demo before writing).
+    command : str or None
+        The command line that made the run (run folders before it was recorded: None).
+    created_utc : datetime or None
+        When the run was made (UTC, to the second).
+    config_hash : str or None
+        The hash of the configuration (``replay.config.config_hash``), which ``--reuse``
+        compares.
+    track_key : str or None
+        The track a nightly run matched the session to.
+    """
+
+    versions: dict[str, str] = field(default_factory=dict)
+    input: InputFile | None = None
+    command: str | None = None
+    created_utc: _dt.datetime | None = None
+    config_hash: str | None = None
+    track_key: str | None = None
+
+    @classmethod
+    def from_run_info(cls, info: Mapping[str, Any]) -> Provenance:
+        """Read the provenance keys of a run.json mapping (older layouts included).
+
+        Parameters
+        ----------
+        info : mapping
+            run.json as a dict; an early run.json stored ``input`` as a bare path string.
+
+        Returns
+        -------
+        Provenance
+            Missing or malformed keys as None.
+
+        Examples
+        --------
+        >>> p = Provenance.from_run_info({"input": "lap.mcap", "created_utc": "2026-01-02T03:04:05+00:00"})
+        >>> p.input.path, p.created_utc.year, p.command
+        ('lap.mcap', 2026, None)
+        """
+        raw_input = info.get("input")
+        inp: InputFile | None = None
+        if isinstance(raw_input, str) and raw_input:
+            inp = InputFile(path=raw_input)
+        elif isinstance(raw_input, Mapping) and raw_input.get("path"):
+            size = raw_input.get("size_bytes")
+            inp = InputFile(
+                path=str(raw_input["path"]),
+                sha256=_str_or_none(raw_input.get("sha256")),
+                size_bytes=int(size) if isinstance(size, (int, float)) else None,
+                mapping=_str_or_none(raw_input.get("mapping")),
+            )
+        created: _dt.datetime | None = None
+        raw_created = info.get("created_utc")
+        if isinstance(raw_created, str):
+            with contextlib.suppress(ValueError):
+                created = _dt.datetime.fromisoformat(raw_created)
+        versions = info.get("versions")
+        return cls(
+            versions=(
+                {str(k): str(v) for k, v in versions.items()}
+                if isinstance(versions, Mapping)
+                else {}
+            ),
+            input=inp,
+            command=_str_or_none(info.get("command")),
+            created_utc=created,
+            config_hash=_str_or_none(info.get("config_hash")),
+            track_key=_str_or_none(info.get("track_key")),
+        )
+
+
+@dataclass(frozen=True)
+class Timings:
+    """How long each stage of a run took and how much memory it held (run.json
+    ``timings_s`` and ``peak_rss_mb``).
+
+    Attributes
+    ----------
+    stages_s : dict
+        Stage name -> wall time [s] (``import``, ``models``, one per scheme or scheme group,
+        ``turns``, ``write``...; run.json stores them sorted by name); ``total`` excluded.
+    total_s : float or None
+        Wall time of the run from the models to the metrics [s] (import and write excluded).
+    peak_rss_mb : dict
+        Stage name -> the process's peak resident memory after that stage [MiB].
+    """
+
+    stages_s: dict[str, float] = field(default_factory=dict)
+    total_s: float | None = None
+    peak_rss_mb: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def from_run_info(cls, info: Mapping[str, Any]) -> Timings:
+        """Read ``timings_s`` and ``peak_rss_mb`` of a run.json mapping.
+
+        Parameters
+        ----------
+        info : mapping
+            run.json as a dict; entries that are not numbers are left out.
+
+        Returns
+        -------
+        Timings
+            Empty when the run.json has neither key.
+
+        Examples
+        --------
+        >>> t = Timings.from_run_info({"timings_s": {"models": 1.5, "total": 2.0}})
+        >>> t.stages_s, t.total_s, t.peak_rss_mb
+        ({'models': 1.5}, 2.0, {})
+        """
+        raw = info.get("timings_s")
+        stages = _numbers(raw)
+        total = stages.pop("total", None)
+        return cls(stages_s=stages, total_s=total, peak_rss_mb=_numbers(info.get("peak_rss_mb")))
+
+
+def _str_or_none(value: Any) -> str | None:
+    return str(value) if isinstance(value, str) and value else None
+
+
+def _numbers(raw: Any) -> dict[str, float]:
+    if not isinstance(raw, Mapping):
+        return {}
+    return {
+        str(k): float(v)
+        for k, v in raw.items()
+        if isinstance(v, (int, float)) and not isinstance(v, bool)
+    }
 
 
 @dataclass
@@ -88,12 +258,18 @@ class RunResults:
     turns : pa.Table or None
         The per-turn metrics (``turns.parquet``).
     run_info : dict
-        run.json: versions, provenance (input, session), timings, summary, notes.
+        run.json as written: the configuration, session facts, summary, response, notes and
+        everything :attr:`provenance` and :attr:`timings` hold, untyped.
     config : RunConfig
         The configuration the run used, typed (``load_run`` parses run.json's once).
     config_note : str or None
         Set when run.json's configuration was missing or unreadable (an older or foreign
         folder): ``config`` is then the defaults, and the reports say so.
+    provenance : Provenance
+        Versions, input file and its SHA-256, command and date, typed (``load_run`` parses
+        run.json's once; the pipeline sets it when it has filled ``run_info``).
+    timings : Timings
+        Wall time [s] and peak memory [MiB] per stage, typed, likewise.
     """
 
     session: Session
@@ -103,6 +279,16 @@ class RunResults:
     run_info: dict[str, Any] = field(default_factory=dict)
     config: RunConfig = field(default_factory=RunConfig)
     config_note: str | None = None
+    provenance: Provenance = field(default_factory=Provenance)
+    timings: Timings = field(default_factory=Timings)
+
+    def refresh_typed(self) -> None:
+        """Parse :attr:`provenance` and :attr:`timings` again from :attr:`run_info`.
+
+        For the writers of ``run_info`` (the pipeline, nightly) once they have filled it.
+        """
+        self.provenance = Provenance.from_run_info(self.run_info)
+        self.timings = Timings.from_run_info(self.run_info)
 
 
 # a run folder is marked as asreplay's own: this file lists every file the run wrote, so that a
@@ -246,18 +432,6 @@ def atomic_dir(
         raise
 
 
-def _strict_json(obj: Any) -> Any:
-    """``obj`` with every non-finite float (NaN: "not applicable") as None, so run.json is
-    JSON every parser reads (``NaN`` is Python's extension, refused by JSON.parse)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _strict_json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_strict_json(v) for v in obj]
-    return obj
-
-
 def write_run(results: RunResults, out_dir: Path, inputs: Sequence[Path | str] = ()) -> Path:
     """Write ``results`` as a run folder at ``out_dir``, atomically.
 
@@ -306,7 +480,7 @@ def write_run(results: RunResults, out_dir: Path, inputs: Sequence[Path | str] =
                 pool.shutdown(wait=True, cancel_futures=True)
             (tmp / RUN_JSON).write_text(
                 json.dumps(
-                    _strict_json(info),
+                    strict_json(info),
                     indent=2,
                     sort_keys=True,
                     default=str,
@@ -429,6 +603,8 @@ def load_run(run_dir: Path, columns: Mapping[str, Sequence[str]] | None = None) 
         run_info=info,
         config=config,
         config_note=note,
+        provenance=Provenance.from_run_info(info),
+        timings=Timings.from_run_info(info),
     )
 
 

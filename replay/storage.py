@@ -60,10 +60,9 @@ from replay.atomic import ROW_GROUP_ROWS, write_table
 from replay.errors import InputError
 from replay.params import from_mapping
 from schemes.models._validate import check_time, uniform_step
+from schemes.models.adapters import HapticModel, TrunkModel
 from schemes.models.filters import specific_force_y, tactile_highpass, vestibular_filter
-from schemes.models.haptic import haptic_pressure, haptic_pressure_filtered
 from schemes.models.parameters import HapticParameters, TrunkParameters
-from schemes.models.trunk import contact_pressure
 
 __all__ = [
     "DERIVED_KEY",
@@ -159,13 +158,15 @@ class _Steps:
 
 def _haptic_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     ay, roll = (resolve(ref) for ref in inputs)
-    return np.asarray(haptic_pressure(ay, roll, _trunk(params["trunk"])), dtype=np.float64)
+    return np.asarray(HapticModel(_trunk(params["trunk"])).pressure(ay, roll), dtype=np.float64)
 
 
 def _haptic_filtered(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     t, ay, roll = (resolve(ref) for ref in inputs)
     return np.asarray(
-        haptic_pressure_filtered(t, ay, roll, _trunk(params["trunk"]), _haptic(params["haptic"])),
+        HapticModel(_trunk(params["trunk"]), _haptic(params["haptic"])).pressure_filtered(
+            t, ay, roll
+        ),
         dtype=np.float64,
     )
 
@@ -173,7 +174,8 @@ def _haptic_filtered(resolve: Resolve, inputs: list[str], params: Mapping[str, A
 def _trunk_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     d, v = (resolve(ref) for ref in inputs)
     return np.asarray(
-        contact_pressure(d, v, _trunk(params["trunk"]), str(params["variant"])), dtype=np.float64
+        TrunkModel(_trunk(params["trunk"])).contact_pressure(d, v, str(params["variant"])),
+        dtype=np.float64,
     )
 
 

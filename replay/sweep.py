@@ -51,9 +51,9 @@ from replay.cluster import open_client
 from replay.config import RunConfig, config_hash, config_to_dict
 from replay.errors import ClusterError, ConfigError, InputError, OutputError
 from replay.param_space import Axis, apply_point, grid_points, load_grid, sample_points
-from replay.pipeline import _import, run_results
+from replay.pipeline import import_session, run_results
 from replay.progress import Progress, ensure
-from replay.results import _strict_json, atomic_file, write_table
+from replay.results import atomic_file, strict_json, write_table
 from reports.sweep_html import write_sweep_report
 from schemes.registry import resolve_scheme_ids
 
@@ -256,7 +256,7 @@ def import_sessions(
             p = Path(p)
             if not p.is_file():
                 raise InputError(f"{p}: no such session log")
-            session = _import(p, config, mapping)
+            session = import_session(p, config, mapping)
             sha = str(session.metadata["sha256"])
             refs.append(SessionRef(str(p), sha))
             sessions.setdefault(sha, session)
@@ -665,7 +665,7 @@ def _write_json(data: Any, path: Path) -> None:
 
     with atomic_file(path) as tmp:
         tmp.write_text(
-            json.dumps(_strict_json(data), indent=2, sort_keys=True, default=str, allow_nan=False)
+            json.dumps(strict_json(data), indent=2, sort_keys=True, default=str, allow_nan=False)
             + "\n"
         )
 

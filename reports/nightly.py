@@ -327,6 +327,7 @@ def _run_one(
         results.run_info["track_key"] = track
         results.run_info["input"] = {"path": str(p), "sha256": sha, "mapping": s.mapping or None}
         results.run_info["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        results.refresh_typed()
         runs = Path(out_dir) / "runs"
         write_run(results, runs / name, inputs=[p])
         report = write_session_report(results, Path(out_dir) / "sessions" / f"{name}.html")

@@ -26,8 +26,7 @@ import pyarrow as pa
 
 from replay.errors import ModelInputError
 from schemes.models._validate import check_time, uniform_step
-from schemes.models.bladder import bladder_inverse, contact_from_inner
-from schemes.models.filters import tactile_highpass, valve_lag
+from schemes.models.adapters import BladderModel, FilterModel
 from schemes.models.parameters import BladderParameters, FilterParameters
 
 __all__ = [
@@ -122,8 +121,9 @@ def inner_pressures(
         eps_l = eps_r = np.zeros_like(p0)
     else:
         eps_l, eps_r = compenetration(cueing_d)
-    left = bladder_inverse(np.maximum(p0, 0.0), eps_l, bladder)
-    right = bladder_inverse(np.maximum(-p0, 0.0), eps_r, bladder)
+    model = BladderModel(bladder)
+    left = model.inverse(np.maximum(p0, 0.0), eps_l)
+    right = model.inverse(np.maximum(-p0, 0.0), eps_r)
     valid = np.asarray(left.valid, dtype=bool) & np.asarray(right.valid, dtype=bool)
     return np.asarray(left.pc, dtype=np.float64), np.asarray(right.pc, dtype=np.float64), valid
 
@@ -176,18 +176,19 @@ def evaluate(
             raise ModelInputError(
                 f"evaluate: {name} has shape {np.shape(arr)}, expected {t.shape} like t"
             )
-    disc = filters.discretization
+    filter_model = FilterModel(filters)
+    bladder_model = BladderModel(bladder)
     step = uniform_step(check_time(t))  # one clock for the three filters: checked once
     pc_l = np.asarray(pc_left, dtype=np.float64)
     pc_r = np.asarray(pc_right, dtype=np.float64)
-    lag_l = valve_lag(t, pc_l, filters.tau_lp, method=disc, step=step)
-    lag_r = valve_lag(t, pc_r, filters.tau_lp, method=disc, step=step)
+    lag_l = filter_model.valve(t, pc_l, step=step)
+    lag_r = filter_model.valve(t, pc_r, step=step)
     eps_l, eps_r = compenetration(cueing_d)
-    p0_l = np.asarray(contact_from_inner(lag_l, eps_l, bladder), dtype=np.float64)
-    p0_r = np.asarray(contact_from_inner(lag_r, eps_r, bladder), dtype=np.float64)
+    p0_l = np.asarray(bladder_model.contact_from_inner(lag_l, eps_l), dtype=np.float64)
+    p0_r = np.asarray(bladder_model.contact_from_inner(lag_r, eps_r), dtype=np.float64)
     p0_delivered = p0_l - p0_r
     y_total = np.asarray(cueing_p_lat, dtype=np.float64) + p0_delivered
-    y_perceived = tactile_highpass(t, y_total, filters.tau_hp, method=disc, step=step)
+    y_perceived = filter_model.tactile(t, y_total, step=step)
     return {
         "p0_delivered": p0_delivered,
         "y_total": y_total,

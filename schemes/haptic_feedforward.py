@@ -10,10 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from replay.params import Validated, param
 from schemes.evaluation import inner_pressures
+from schemes.models.adapters import PolicyModel
 from schemes.models.policies import POLICIES
 from schemes.spec import SchemeInputs, SchemeOutput, SchemeSpec
 
@@ -59,7 +58,7 @@ def run_haptic_feedforward(inputs: SchemeInputs, params: HapticFeedforwardConfig
     p_ch = models.column(f"chassis_{col}").to_numpy()
     p_cu = models.column(f"cueing_{col}").to_numpy()
     f_vest = models.column("chassis_f_vest").to_numpy()
-    p0 = np.asarray(POLICIES[params.policy](p_ch, p_cu, f_vest), dtype=np.float64)
+    p0 = PolicyModel(params.policy).apply(p_ch, p_cu, f_vest)
     pc_l, pc_r, valid = inner_pressures(p0, None, inputs.bladder)  # eps = 0 (4.2.2)
     return SchemeOutput(pc_left=pc_l, pc_right=pc_r, p0=p0, bladder_valid=valid)
 

@@ -20,6 +20,7 @@ import pyarrow as pa
 
 from replay.params import Validated, param
 from schemes.evaluation import inner_pressures
+from schemes.models.adapters import PolicyModel
 from schemes.models.policies import POLICIES
 from schemes.spec import SchemeInputs, SchemeOutput, SchemeSpec
 
@@ -94,7 +95,7 @@ def feedforward_p0(models: pa.Table, policy: str, pressure_model: str = "extende
     p_ch = models.column(f"chassis_{suffix}").to_numpy()
     p_cu = models.column(f"cueing_{suffix}").to_numpy()
     f_vest = models.column("chassis_f_vest").to_numpy()
-    return np.asarray(POLICIES[policy](p_ch, p_cu, f_vest), dtype=np.float64)
+    return PolicyModel(policy).apply(p_ch, p_cu, f_vest)
 
 
 def _feedforward(

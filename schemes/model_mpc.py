@@ -60,7 +60,7 @@ from replay.errors import ConfigError, ModelInputError
 from replay.params import Validated, param
 from schemes.evaluation import inner_pressures
 from schemes.models._validate import as_float_array, check_same_length, check_time
-from schemes.models.bladder import bladder_forward
+from schemes.models.adapters import BladderModel
 from schemes.models.filters import tactile_highpass
 from schemes.models.parameters import BladderParameters, FilterParameters
 from schemes.qp import CondensedQP, DaqpSolver, OsqpSolver, QpBounds, condense, mpc_model
@@ -547,7 +547,7 @@ def bladder_p0_limit(bladder: BladderParameters | None = None) -> float:
     """
     b = bladder or BladderParameters()
     dr = (b.ceiling_pa - b.offset_pa) / b.K_bl
-    return float(np.asarray(bladder_forward(dr, 0.0, b)))
+    return float(np.asarray(BladderModel(b).forward(dr, 0.0)))
 
 
 def mpc_bounds(mpc: MpcConfig, bladder: BladderParameters | None = None) -> QpBounds:

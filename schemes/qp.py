@@ -150,13 +150,14 @@ def condense(
     Parameters
     ----------
     A, B : numpy.ndarray
-        From :func:`mpc_model`.
+        From :func:`mpc_model`: the one-step transition [1] of the state ``[p0, p0_hat, s]``
+        [Pa] and its response to one increment [1].
     horizon : int
         N, number of steps.
     weight_error : float
         w_e on the perceived error squared [1/Pa^2 scaled, as MATMPC: 100].
     weight_p0 : float
-        w_p on p0 squared (0.1).
+        w_p on p0 squared [1/Pa^2 scaled like w_e; 0.1].
     weight_rate : float
         w_r on (dp0/dt)^2 [s^2 relative to the others].
     sample_time : float
@@ -207,7 +208,22 @@ def condense(
 
 
 def unconstrained_plan(qp: CondensedQP, x0: np.ndarray, rho: np.ndarray) -> np.ndarray:
-    """Minimizer of the condensed QP without bounds, ``-K x0 + L rho`` [Pa per step]."""
+    """Minimizer of the condensed QP without bounds, ``-K x0 + L rho`` [Pa per step].
+
+    Parameters
+    ----------
+    qp : CondensedQP
+        From :func:`condense` (its gains ``K`` and ``L``).
+    x0 : numpy.ndarray, shape (3,)
+        The state ``[p0, p0_hat, s]`` at the start of the horizon [Pa].
+    rho : numpy.ndarray, shape (N,)
+        The reference (perceived pressure to track) over the horizon [Pa].
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+        The increments of p0 [Pa per step].
+    """
     return np.asarray(-qp.K @ x0 + qp.L @ rho)
 
 

@@ -23,10 +23,8 @@ import numpy as np
 import pyarrow as pa
 
 from importers.schema import WORLDS, Session
-from schemes.models.filters import specific_force_y, tactile_highpass, vestibular_filter
-from schemes.models.haptic import haptic_pressure, haptic_pressure_filtered
+from schemes.models.adapters import FilterModel, HapticModel, TrunkModel
 from schemes.models.parameters import FilterParameters, HapticParameters, TrunkParameters
-from schemes.models.trunk import simulate_trunk
 
 __all__ = ["MODEL_COLUMNS", "WorldModelParameters", "compute_models", "world_models"]
 
@@ -74,26 +72,24 @@ def world_models(
     """
     if trunk_results is None:
         trunk_results = (
-            simulate_trunk(t, ay, ax, roll, params=trunk, variant="extended"),
-            simulate_trunk(t, ay, ax, roll, params=trunk, variant="original"),
+            TrunkModel(trunk).simulate(t, ay, ax, roll, variant="extended"),
+            TrunkModel(trunk).simulate(t, ay, ax, roll, variant="original"),
         )
     ext, orig = trunk_results
-    method = filters.discretization
-    f_y = specific_force_y(ay, roll, trunk.g)
+    haptic_model = HapticModel(trunk, haptic)
+    filter_model = FilterModel(filters)
     p_lat = np.asarray(ext.p_lat, dtype=np.float64)
     return {
         "d": np.asarray(ext.d, dtype=np.float64),
         "v": np.asarray(ext.v, dtype=np.float64),
         "p_lat": p_lat,
         "p_lat_original": np.asarray(orig.p_lat, dtype=np.float64),
-        "p_star": np.asarray(haptic_pressure(ay, roll, trunk), dtype=np.float64),
+        "p_star": np.asarray(haptic_model.pressure(ay, roll), dtype=np.float64),
         "p_star_filtered": np.asarray(
-            haptic_pressure_filtered(t, ay, roll, trunk, haptic), dtype=np.float64
+            haptic_model.pressure_filtered(t, ay, roll), dtype=np.float64
         ),
-        "f_vest": np.asarray(vestibular_filter(t, f_y, method=method), dtype=np.float64),
-        "p_lat_perceived": np.asarray(
-            tactile_highpass(t, p_lat, filters.tau_hp, method=method), dtype=np.float64
-        ),
+        "f_vest": np.asarray(filter_model.vestibular(t, ay, roll, trunk.g), dtype=np.float64),
+        "p_lat_perceived": np.asarray(filter_model.tactile(t, p_lat), dtype=np.float64),
     }
 
 
@@ -145,7 +141,7 @@ def compute_models(
     def run(job: tuple[str, str]) -> Any:
         w, variant = job
         ay, ax, roll = inputs[w]
-        return simulate_trunk(t, ay, ax, roll, params=trunk, variant=variant)
+        return TrunkModel(trunk).simulate(t, ay, ax, roll, variant=variant)
 
     if n_threads > 1:
         with ThreadPoolExecutor(max_workers=n_threads) as pool:

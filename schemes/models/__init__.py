@@ -6,8 +6,18 @@
 - :mod:`schemes.models.filters`: vestibular (3.13), tactile (3.17) and valve (3.19) filters.
 - :mod:`schemes.models.bladder`: bladder forward (2.32) and inverse (2.34-2.35) models.
 - :mod:`schemes.models.policies`: Straight, Consistency, Split&Splice (3.12-3.15).
+- :mod:`schemes.models.adapters`: one adapter per family (``TrunkModel``, ``HapticModel``,
+  ``BladderModel``, ``FilterModel``, ``PolicyModel``) mapping a parameter set onto the named
+  physical parameters the model functions take.
 """
 
+from schemes.models.adapters import (
+    BladderModel,
+    FilterModel,
+    HapticModel,
+    PolicyModel,
+    TrunkModel,
+)
 from schemes.models.bladder import (
     BladderInverse,
     bladder_forward,
@@ -35,9 +45,14 @@ from schemes.models.trunk import TrunkResult, contact_pressure, simulate_trunk
 __all__ = [
     "POLICIES",
     "BladderInverse",
+    "BladderModel",
     "BladderParameters",
+    "FilterModel",
     "FilterParameters",
+    "HapticModel",
     "HapticParameters",
+    "PolicyModel",
+    "TrunkModel",
     "TrunkParameters",
     "TrunkResult",
     "bladder_forward",

@@ -27,7 +27,6 @@ import numpy as np
 
 from replay.errors import ModelInputError
 from schemes.models._validate import FloatArray, as_float_array
-from schemes.models.parameters import BladderParameters
 
 __all__ = ["BladderInverse", "bladder_forward", "bladder_inverse", "contact_from_inner"]
 
@@ -66,10 +65,10 @@ def _broadcast(a: FloatArray, b: FloatArray, na: str, nb: str) -> tuple[FloatArr
     return x, y
 
 
-def bladder_forward(
-    delta_r: Any, eps: Any = 0.0, params: BladderParameters | None = None
-) -> FloatArray:
+def bladder_forward(delta_r: Any, eps: Any = 0.0, *, G_bl: float, r0: float) -> FloatArray:
     """Contact pressure of a bladder from its radial growth (2.32).
+
+    ``p0 = (2 G_bl dR / pi) sqrt((dR + eps) / (dR + r0))``.
 
     Parameters
     ----------
@@ -78,16 +77,18 @@ def bladder_forward(
     eps : array_like, default 0
         Compenetration of the trunk into the bladder [m], >= 0 (``max(d, 0)`` for the left
         bladder, ``max(-d, 0)`` for the right one, 2.28-2.29).
-    params : BladderParameters, optional
+    G_bl : float
+        Contact stiffness of the bladder [Pa/m].
+    r0 : float
+        Rest radius of the bladder [m].
 
     Returns
     -------
     numpy.ndarray
         Contact pressure p0 [Pa].
     """
-    p = params or BladderParameters()
     dr, e = _broadcast(_nonneg("delta_r", delta_r), _nonneg("eps", eps), "delta_r", "eps")
-    return (2.0 * p.G_bl * dr / np.pi) * np.sqrt((dr + e) / (dr + p.r0))
+    return (2.0 * G_bl * dr / np.pi) * np.sqrt((dr + e) / (dr + r0))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -125,7 +126,14 @@ def _positive_root(q: FloatArray, eps: FloatArray, r0: float) -> FloatArray:  # 
 
 
 def bladder_inverse(
-    p0: Any, eps: Any = 0.0, params: BladderParameters | None = None
+    p0: Any,
+    eps: Any = 0.0,
+    *,
+    G_bl: float,
+    r0: float,
+    K_bl: float,
+    offset_pa: float,
+    max_delta_r: float,
 ) -> BladderInverse:
     """Radial growth and inner pressure that give the contact pressure ``p0`` (2.34-2.35).
 
@@ -135,7 +143,16 @@ def bladder_inverse(
         Desired contact pressure [Pa], >= 0 (a negative value is an error: a bladder only pushes).
     eps : array_like, default 0
         Compenetration [m], >= 0; broadcast against ``p0``.
-    params : BladderParameters, optional
+    G_bl : float
+        Contact stiffness of the bladder [Pa/m] (2.32).
+    r0 : float
+        Rest radius of the bladder [m].
+    K_bl : float
+        Inner pressure per unit radial growth [Pa/m] (2.35).
+    offset_pa : float
+        Inner pressure offset [Pa] (0.2 bar).
+    max_delta_r : float
+        Validity limit of the model on dR [m].
 
     Returns
     -------
@@ -149,25 +166,24 @@ def bladder_inverse(
     monotonically (the cubic is convex for dR > 0) to machine precision; it agrees with
     :func:`numpy.roots` and round-trips through :func:`bladder_forward` to ~1e-15 relative.
     """
-    p = params or BladderParameters()
     pr, e = _broadcast(_nonneg("p0", p0), _nonneg("eps", eps), "p0", "eps")
     shape = pr.shape
     pr = pr.ravel()
     e = np.ascontiguousarray(e).ravel()
     # divide 2.34 by 4 G^2: x^3 + eps x^2 - q x - q r0 = 0, q = (pi p0 / (2 G))^2
-    q = (np.pi * pr / (2.0 * p.G_bl)) ** 2
+    q = (np.pi * pr / (2.0 * G_bl)) ** 2
     dr = np.zeros(pr.shape)
     pos = pr > _P0_ZERO
     if pos.any():
         dr[pos] = _positive_root(
-            np.ascontiguousarray(q[pos]), np.ascontiguousarray(e[pos]), float(p.r0)
+            np.ascontiguousarray(q[pos]), np.ascontiguousarray(e[pos]), float(r0)
         )
     out: FloatArray = dr.reshape(shape)
-    return BladderInverse(out, p.offset_pa + p.K_bl * out, out < p.max_delta_r)
+    return BladderInverse(out, offset_pa + K_bl * out, out < max_delta_r)
 
 
 def contact_from_inner(
-    pc: Any, eps: Any = 0.0, params: BladderParameters | None = None
+    pc: Any, eps: Any = 0.0, *, G_bl: float, r0: float, K_bl: float, offset_pa: float
 ) -> FloatArray:
     """Contact pressure delivered by a bladder at inner pressure ``pc`` (2.35 then 2.32).
 
@@ -180,13 +196,19 @@ def contact_from_inner(
         Inner pressure [Pa] (finite; values below the offset give dR = 0).
     eps : array_like, default 0
         Compenetration [m], >= 0.
-    params : BladderParameters, optional
+    G_bl : float
+        Contact stiffness of the bladder [Pa/m] (2.32).
+    r0 : float
+        Rest radius of the bladder [m].
+    K_bl : float
+        Inner pressure per unit radial growth [Pa/m] (2.35).
+    offset_pa : float
+        Inner pressure offset [Pa].
 
     Returns
     -------
     numpy.ndarray
         Contact pressure p0 [Pa].
     """
-    p = params or BladderParameters()
     arr = as_float_array("pc", pc, ndim1=False)
-    return bladder_forward(np.maximum(arr - p.offset_pa, 0.0) / p.K_bl, eps, p)
+    return bladder_forward(np.maximum(arr - offset_pa, 0.0) / K_bl, eps, G_bl=G_bl, r0=r0)

@@ -80,7 +80,8 @@ def discretize(
     Parameters
     ----------
     num, den : sequence of float
-        Coefficients in descending powers of s; ``den`` of degree >= that of ``num``.
+        Coefficients in descending powers of s [s^k for the coefficient of s^k, the ratio
+        taking the unit of output over input]; ``den`` of degree >= that of ``num``.
     dt : float
         Sample time [s], > 0.
     method : {"foh", "zoh", "bilinear"}
@@ -172,7 +173,8 @@ def lti_filter(
     u : array_like
         Input samples, same length as ``t``.
     num, den : sequence of float
-        Transfer function coefficients, descending powers of s.
+        Transfer function coefficients, descending powers of s [s^k for the coefficient of
+        s^k].
     method : {"foh", "zoh", "bilinear"}
         See :func:`discretize`.
     initial : {"rest", "steady"}
@@ -221,7 +223,7 @@ def lti_filter(
     )
 
 
-def specific_force_y(ay: Any, roll: Any, g: float = 9.81) -> FloatArray:
+def specific_force_y(ay: Any, roll: Any, g: float) -> FloatArray:
     """Driver's lateral specific force ``f_y = a_y,drv - g sin(phi) = -a_y - g sin(phi)`` (3.13).
 
     Parameters
@@ -280,7 +282,7 @@ def _tau(name: str, tau: float) -> float:
 def tactile_highpass(
     t: Any,
     p: Any,
-    tau_hp: float = 20.99,
+    tau_hp: float,
     *,
     method: str = "foh",
     initial: str = "rest",
@@ -296,8 +298,10 @@ def tactile_highpass(
         Pressure [Pa].
     tau_hp : float
         Adaptation time constant [s].
-    method, initial, step
+    method, initial : str
         See :func:`lti_filter`.
+    step : float, optional
+        The checked sample time of ``t`` [s] (see :func:`lti_filter`).
 
     Returns
     -------
@@ -313,7 +317,7 @@ def tactile_highpass(
 def valve_lag(
     t: Any,
     p: Any,
-    tau_lp: float = 0.1,
+    tau_lp: float,
     *,
     method: str = "foh",
     initial: str = "rest",
@@ -329,8 +333,10 @@ def valve_lag(
         Commanded pressure [Pa].
     tau_lp : float
         Lag time constant [s].
-    method, initial, step
+    method, initial : str
         See :func:`lti_filter`.
+    step : float, optional
+        The checked sample time of ``t`` [s] (see :func:`lti_filter`).
 
     Returns
     -------

@@ -23,12 +23,11 @@ import scipy.signal
 
 from schemes.models._validate import FloatArray, as_float_array, check_same_length, check_time
 from schemes.models.filters import lti_filter
-from schemes.models.parameters import HapticParameters, TrunkParameters
 
 __all__ = ["butterworth_lowpass", "haptic_pressure", "haptic_pressure_filtered"]
 
 
-def haptic_pressure(ay: Any, roll: Any, trunk_params: TrunkParameters | None = None) -> FloatArray:
+def haptic_pressure(ay: Any, roll: Any, *, m: float, g: float, A: float) -> FloatArray:
     """Unfiltered haptic lateral pressure ``p*_lat = (m a_y,drv - m g phi) / A`` (4.4).
 
     Parameters
@@ -37,19 +36,22 @@ def haptic_pressure(ay: Any, roll: Any, trunk_params: TrunkParameters | None = N
         Lateral seat acceleration of the world [m/s^2]; ``a_y,drv = -ay``.
     roll : array_like
         Roll angle of the world [rad].
-    trunk_params : TrunkParameters, optional
-        Uses ``m``, ``g`` and ``A``.
+    m : float
+        Inertial trunk mass [kg] (the trunk's ``m``).
+    g : float
+        Gravitational acceleration [m/s^2].
+    A : float
+        Contact area of the trunk on the side bladder [m^2].
 
     Returns
     -------
     numpy.ndarray
         p*_lat [Pa], positive = pressing the left side.
     """
-    p = trunk_params or TrunkParameters()
     a = as_float_array("ay", ay)
     r = as_float_array("roll", roll)
     check_same_length("ay", a.size, roll=r)
-    return (p.m * -a - p.m * p.g * r) / p.A
+    return (m * -a - m * g * r) / A
 
 
 def butterworth_lowpass(
@@ -62,7 +64,7 @@ def butterworth_lowpass(
     t : array_like
         Uniform sample times [s].
     x : array_like
-        Signal.
+        Signal [any unit; the output has the same].
     cutoff_hz : float
         -3 dB cut-off [Hz].
     order : int
@@ -83,8 +85,12 @@ def haptic_pressure_filtered(
     t: Any,
     ay: Any,
     roll: Any,
-    trunk_params: TrunkParameters | None = None,
-    haptic_params: HapticParameters | None = None,
+    *,
+    m: float,
+    g: float,
+    A: float,
+    cutoff_hz: float,
+    order: int,
 ) -> FloatArray:
     """Haptic lateral pressure with ``a_y,drv`` low-pass filtered (4.5).
 
@@ -96,9 +102,17 @@ def haptic_pressure_filtered(
         Lateral seat acceleration of the world [m/s^2].
     roll : array_like
         Roll angle [rad] (not filtered).
-    trunk_params : TrunkParameters, optional
-    haptic_params : HapticParameters, optional
-        Butterworth ``order`` and ``cutoff_hz``.
+    m : float
+        Inertial trunk mass [kg].
+    g : float
+        Gravitational acceleration [m/s^2].
+    A : float
+        Contact area of the trunk on the side bladder [m^2].
+    cutoff_hz : float
+        -3 dB cut-off of the Butterworth low-pass on ``a_y,drv`` [Hz] (10 Hz: the thesis's
+        62.8 rad/s).
+    order : int
+        Order of the Butterworth low-pass.
 
     Returns
     -------
@@ -111,11 +125,9 @@ def haptic_pressure_filtered(
     the step of ``t`` and starts from rest, like the trunk model; a session that starts in a
     turn shows the filter's step response over the first ~0.1 s.
     """
-    p = trunk_params or TrunkParameters()
-    h = haptic_params or HapticParameters()
     tt = check_time(t)
     a = as_float_array("ay", ay)
     r = as_float_array("roll", roll)
     check_same_length("t", tt.size, ay=a, roll=r)
-    a_drv_f = butterworth_lowpass(tt, -a, h.cutoff_hz, h.order, name="ay")
-    return (p.m * a_drv_f - p.m * p.g * r) / p.A
+    a_drv_f = butterworth_lowpass(tt, -a, cutoff_hz, order, name="ay")
+    return (m * a_drv_f - m * g * r) / A

@@ -49,7 +49,6 @@ import numpy as np
 
 from replay.errors import ConfigError, ModelInputError
 from schemes.models._validate import FloatArray, as_float_array, check_same_length, check_time
-from schemes.models.parameters import TrunkParameters
 
 __all__ = [
     "VARIANTS",
@@ -76,18 +75,53 @@ class TrunkResult(NamedTuple):
     """Lateral contact pressure [Pa], positive = pressing the left side (2.17 / 3.9)."""
 
 
-def external_force(ay: FloatArray, roll: FloatArray, params: TrunkParameters) -> FloatArray:
-    """Inertial plus tilt force on the trunk ``m a_y,drv - m g sin(phi)`` [N] (2.1, 2.13)."""
-    return params.m * -ay - params.m * params.g * np.sin(roll)
+def external_force(ay: FloatArray, roll: FloatArray, *, m: float, g: float) -> FloatArray:
+    """Inertial plus tilt force on the trunk ``m a_y,drv - m g sin(phi)`` (2.1, 2.13).
+
+    Parameters
+    ----------
+    ay : numpy.ndarray
+        Lateral seat acceleration of the world [m/s^2]; ``a_y,drv = -ay``.
+    roll : numpy.ndarray
+        Roll angle of the world [rad], positive = left side up.
+    m : float
+        Inertial trunk mass [kg] (2.16).
+    g : float
+        Gravitational acceleration [m/s^2].
+
+    Returns
+    -------
+    numpy.ndarray
+        The external lateral force [N].
+    """
+    return m * -ay - m * g * np.sin(roll)
 
 
-def friction_scale(ax: FloatArray, params: TrunkParameters) -> FloatArray:
+def friction_scale(ax: FloatArray, *, m: float, M: float, alpha: float, g: float) -> FloatArray:
     """Friction scale ``g_N(N) = atan(N)/pi + 0.55``, ``N = m a_x cos(alpha) + M g sin(alpha)``.
 
     Equations 2.9-2.10; ``N`` [N] is the normal force of the trunk on the backrest and may be
     negative (the trunk detaches under braking), where ``g_N`` tends to 0.05.
+
+    Parameters
+    ----------
+    ax : numpy.ndarray
+        Longitudinal seat acceleration of the world [m/s^2].
+    m : float
+        Inertial trunk mass [kg].
+    M : float
+        Gravitational trunk mass [kg] (2.9).
+    alpha : float
+        Backrest inclination from the vertical [rad].
+    g : float
+        Gravitational acceleration [m/s^2].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``g_N`` [1], between 0.05 and 1.05.
     """
-    n = params.m * ax * math.cos(params.alpha) + params.M * params.g * math.sin(params.alpha)
+    n = m * ax * math.cos(alpha) + M * g * math.sin(alpha)
     return np.arctan(n) / math.pi + 0.55
 
 
@@ -206,28 +240,55 @@ def _run(
     return 0, 0
 
 
-def _pack(params: TrunkParameters) -> FloatArray:
-    p = params
-    return np.array(
-        [
-            p.m, p.M, p.h, p.k2, p.k0, p.c2, p.c0, p.sigma0, p.sigma1, p.v_s,
-            p.K_fric * p.F_s, p.K_fric * p.F_d, p.K_grav, p.g, p.A, 1.0 / p.m, 1.0 / p.v_s,
-        ],
-        dtype=np.float64,
-    )  # fmt: skip
-
-
 def contact_pressure(
-    d: FloatArray, v: FloatArray, params: TrunkParameters, variant: str = "extended"
+    d: FloatArray,
+    v: FloatArray,
+    *,
+    k2: float,
+    c2: float,
+    M: float,
+    h: float,
+    K_grav: float,
+    g: float,
+    A: float,
+    variant: str = "extended",
 ) -> FloatArray:
-    """Lateral contact pressure ``((K - k0) d + (C - c0) v) / A [+ F_grav / A]`` (2.17 / 3.9) [Pa]."""
-    p = params
+    """Lateral contact pressure ``((K - k0) d + (C - c0) v) / A [+ F_grav / A]`` (2.17 / 3.9).
+
+    Parameters
+    ----------
+    d : numpy.ndarray
+        Lateral trunk displacement [m].
+    v : numpy.ndarray
+        Lateral trunk velocity [m/s].
+    k2 : float
+        Cubic stiffness coefficient [N/m^3] (2.4).
+    c2 : float
+        Quadratic damping coefficient [N*s/m^3] (2.5; hysteretic in the extended model, 3.3).
+    M : float
+        Gravitational trunk mass [kg] (3.4-3.8).
+    h : float
+        Height of the trunk centre of mass above the pivot [m] (3.5).
+    K_grav : float
+        Gain of the gravity tilt angle beta [1] (3.6).
+    g : float
+        Gravitational acceleration [m/s^2].
+    A : float
+        Contact area of the trunk on the side bladder [m^2].
+    variant : {"extended", "original"}
+        3.9 (hysteresis damping and gravity force) or 2.17.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``p_lat`` [Pa], positive = pressing the left side.
+    """
     d2 = d * d
     if variant == "extended":
-        ch = np.where(d * v > 0.0, p.c2 * d2, 0.0)
-        fgrav = p.M * p.g * 0.5 * np.sin(2.0 * p.K_grav * np.arcsin(d / p.h))
-        return (p.k2 * d2 * d + ch * v + fgrav) / p.A
-    return (p.k2 * d2 * d + p.c2 * d2 * v) / p.A
+        ch = np.where(d * v > 0.0, c2 * d2, 0.0)
+        fgrav = M * g * 0.5 * np.sin(2.0 * K_grav * np.arcsin(d / h))
+        return (k2 * d2 * d + ch * v + fgrav) / A
+    return (k2 * d2 * d + c2 * d2 * v) / A
 
 
 def simulate_trunk(
@@ -235,12 +296,31 @@ def simulate_trunk(
     ay: Any,
     ax: Any,
     roll: Any,
-    params: TrunkParameters | None = None,
-    variant: str = "extended",
     *,
+    M: float,
+    m: float,
+    h: float,
+    A: float,
+    alpha: float,
+    sigma0: float,
+    sigma1: float,
+    v_s: float,
+    F_s: float,
+    F_d: float,
+    K_grav: float,
+    K_fric: float,
+    k2: float,
+    k0: float,
+    c2: float,
+    c0: float,
+    g: float,
+    variant: str = "extended",
     max_step: float = 1e-3,
 ) -> TrunkResult:
     """Simulate the lateral trunk model on one world's inputs, from rest.
+
+    The physical parameters are named one by one (Appendix A); a parameter set is mapped onto
+    them by :class:`schemes.models.adapters.TrunkModel`.
 
     Parameters
     ----------
@@ -252,8 +332,40 @@ def simulate_trunk(
         Longitudinal seat acceleration of the world [m/s^2] (sets the backrest normal force, 2.9).
     roll : array_like
         Roll angle of the world [rad], positive = left side up (2.13).
-    params : TrunkParameters, optional
-        Appendix A defaults.
+    M : float
+        Gravitational trunk mass [kg] (2.9, 3.4-3.8).
+    m : float
+        Inertial trunk mass [kg] (2.16).
+    h : float
+        Height of the trunk centre of mass above the pivot [m]; ``|d| < h`` (3.5).
+    A : float
+        Contact area of the trunk on the side bladder [m^2] (2.17).
+    alpha : float
+        Backrest inclination from the vertical [rad] (2.9).
+    sigma0 : float
+        LuGre bristle stiffness [N/m].
+    sigma1 : float
+        LuGre bristle damping [N*s/m].
+    v_s : float
+        Stribeck velocity [m/s].
+    F_s : float
+        Static friction force before scaling [N] (2.11).
+    F_d : float
+        Dynamic (Coulomb) friction force before scaling [N] (2.12).
+    K_grav : float
+        Gain of the gravity tilt angle beta [1] (3.6).
+    K_fric : float
+        Gain of the friction forces [1] (2.11-2.12).
+    k2 : float
+        Cubic stiffness coefficient [N/m^3], ``K = k2 d^2 + k0`` (2.4).
+    k0 : float
+        Linear stiffness [N/m] (2.4).
+    c2 : float
+        Quadratic damping coefficient [N*s/m^3], ``C = c2 d^2 + c0`` (2.5, 3.3).
+    c0 : float
+        Linear damping [N*s/m] (2.5).
+    g : float
+        Gravitational acceleration [m/s^2].
     variant : {"extended", "original"}
         ``extended`` (3.10: hysteresis damping 3.3 and gravity 3.4-3.8, pressure 3.9) or
         ``original`` (2.16, pressure 2.17).
@@ -273,7 +385,6 @@ def simulate_trunk(
     ConfigError
         Unknown ``variant`` or a bad ``max_step``.
     """
-    prm = params or TrunkParameters()
     if variant not in VARIANTS:
         raise ConfigError(f"variant = {variant!r} is not one of {', '.join(map(repr, VARIANTS))}")
     if not (isinstance(max_step, (int, float)) and math.isfinite(max_step) and max_step > 0):
@@ -283,8 +394,8 @@ def simulate_trunk(
     a_x = as_float_array("ax", ax)
     phi = as_float_array("roll", roll)
     check_same_length("t", tt.size, ay=a_y, ax=a_x, roll=phi)
-    fext = np.ascontiguousarray(external_force(a_y, phi, prm))
-    gn = np.ascontiguousarray(friction_scale(a_x, prm))
+    fext = np.ascontiguousarray(external_force(a_y, phi, m=m, g=g))
+    gn = np.ascontiguousarray(friction_scale(a_x, m=m, M=M, alpha=alpha, g=g))
     n = tt.size
     d = np.empty(n)
     v = np.empty(n)
@@ -294,7 +405,29 @@ def simulate_trunk(
         np.ascontiguousarray(tt),
         fext,
         gn,
-        _pack(prm),
+        # the kernel's parameter vector (indices fixed by _stage, _pressure and _run)
+        np.array(
+            [
+                m,
+                M,
+                h,
+                k2,
+                k0,
+                c2,
+                c0,
+                sigma0,
+                sigma1,
+                v_s,
+                K_fric * F_s,
+                K_fric * F_d,
+                K_grav,
+                g,
+                A,
+                1.0 / m,
+                1.0 / v_s,
+            ],
+            dtype=np.float64,
+        ),  # fmt: skip
         variant == "extended",
         float(max_step),
         d,
@@ -304,7 +437,7 @@ def simulate_trunk(
     )
     if status == 1:
         raise ModelInputError(
-            f"the trunk displacement reached |d| >= h = {prm.h} m between t[{idx - 1}] and "
+            f"the trunk displacement reached |d| >= h = {h} m between t[{idx - 1}] and "
             f"t[{idx}] = {tt[idx]!r} s (first bad index {idx}): the inputs ay/roll around that "
             "sample are far beyond what a seated driver can take"
         )

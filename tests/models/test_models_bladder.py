@@ -10,10 +10,25 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from replay.errors import ConfigError, ModelInputError
-from schemes.models.bladder import bladder_forward, bladder_inverse, contact_from_inner
+from schemes.models.adapters import BladderModel
 from schemes.models.parameters import BladderParameters
 
 P = BladderParameters()
+
+
+def bladder_forward(delta_r, eps=0.0, params=None):
+    """2.32 through its adapter."""
+    return BladderModel(params or P).forward(delta_r, eps)
+
+
+def bladder_inverse(p0, eps=0.0, params=None):
+    """2.34-2.35 through its adapter."""
+    return BladderModel(params or P).inverse(p0, eps)
+
+
+def contact_from_inner(pc, eps=0.0, params=None):
+    """2.35 then 2.32 through its adapter."""
+    return BladderModel(params or P).contact_from_inner(pc, eps)
 
 
 def _roots_reference(p0: float, eps: float, p: BladderParameters) -> float:

@@ -117,10 +117,10 @@ def test_steady_initial_state():
     t = np.arange(0.0, 1.0, 1e-3)
     u = np.full_like(t, 3.0)
     # a held input from the start: the lag stays at the input, the high-pass at 0
-    assert np.abs(valve_lag(t, u, initial="steady") - 3.0).max() < 1e-12
-    assert np.abs(tactile_highpass(t, u, initial="steady")).max() < 1e-12
+    assert np.abs(valve_lag(t, u, 0.1, initial="steady") - 3.0).max() < 1e-12
+    assert np.abs(tactile_highpass(t, u, 20.99, initial="steady")).max() < 1e-12
     # from rest, the first output sample is the lsim value (0 for a strictly proper filter)
-    assert abs(valve_lag(t, u)[0]) < 1e-15
+    assert abs(valve_lag(t, u, 0.1)[0]) < 1e-15
 
 
 def test_specific_force_sign():
@@ -135,9 +135,9 @@ def test_generic_filter_and_errors():
     with pytest.raises(ModelInputError, match=r"uniformly sampled.*index 501"):
         tt = t.copy()
         tt[501:] += 0.5e-3
-        valve_lag(tt, np.zeros_like(tt))
+        valve_lag(tt, np.zeros_like(tt), 0.1)
     with pytest.raises(ModelInputError, match=r"p has a non-finite sample.*index 7"):
-        valve_lag(t, np.where(np.arange(t.size) == 7, np.nan, 0.0))
+        valve_lag(t, np.where(np.arange(t.size) == 7, np.nan, 0.0), 0.1)
     with pytest.raises(ModelInputError, match="f_y has 999 samples but t has 1000"):
         vestibular_filter(t, np.zeros(999))
     with pytest.raises(ConfigError, match="tau_lp"):
@@ -148,4 +148,4 @@ def test_generic_filter_and_errors():
     assert np.array_equal(lti_filter(t, t, [2.0], [1.0]), 2.0 * t)
     # float jitter in k * dt is accepted
     t_jit = np.arange(1000) / 1000.0 + 1e5
-    assert valve_lag(t_jit, np.ones(1000)).shape == (1000,)
+    assert valve_lag(t_jit, np.ones(1000), 0.1).shape == (1000,)

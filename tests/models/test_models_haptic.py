@@ -9,10 +9,20 @@ import pytest
 import scipy.signal
 
 from replay.errors import ModelInputError
-from schemes.models.haptic import haptic_pressure, haptic_pressure_filtered
+from schemes.models.adapters import HapticModel
 from schemes.models.parameters import HapticParameters, TrunkParameters
 
 P = TrunkParameters()
+
+
+def haptic_pressure(ay, roll, trunk=None):
+    """4.4 through its adapter."""
+    return HapticModel(trunk or P).pressure(ay, roll)
+
+
+def haptic_pressure_filtered(t, ay, roll, trunk=None, haptic=None):
+    """4.5 through its adapter."""
+    return HapticModel(trunk or P, haptic or HapticParameters()).pressure_filtered(t, ay, roll)
 
 
 def test_unfiltered_closed_form():

@@ -10,13 +10,13 @@ from models_reference import trunk_pressure
 
 from replay.errors import ConfigError
 from replay.params import describe, from_mapping, to_mapping
+from schemes.models.adapters import TrunkModel
 from schemes.models.parameters import (
     BladderParameters,
     FilterParameters,
     HapticParameters,
     TrunkParameters,
 )
-from schemes.models.trunk import contact_pressure, simulate_trunk
 
 
 def test_appendix_a_defaults():
@@ -65,11 +65,11 @@ def test_vectorized_pressure_equals_the_kernel():
     t = np.arange(0.0, 2.0, 1e-3)
     ay = 6.0 * np.sin(2 * np.pi * 0.9 * t)
     for variant in ("extended", "original"):
-        r = simulate_trunk(t, ay, np.zeros_like(t), np.zeros_like(t), variant=variant)
+        r = TrunkModel().simulate(t, ay, np.zeros_like(t), np.zeros_like(t), variant=variant)
         ref = trunk_pressure(r.d, r.v, TrunkParameters(), variant)
         assert np.abs(ref).max() > 1e4  # a real excitation: ~5e4 Pa peak at 0.6 g
         # same value by two formulas: round-off (measured 4e-12 Pa on ~5e4 Pa); 1e-12 relative
         # leaves margin, while K_grav off by 10 % already moves p_lat by 10 Pa
         np.testing.assert_allclose(r.p_lat, ref, rtol=1e-12, atol=1e-9)
-        vec = contact_pressure(r.d, r.v, TrunkParameters(), variant)
+        vec = TrunkModel(TrunkParameters()).contact_pressure(r.d, r.v, variant)
         np.testing.assert_allclose(vec, ref, rtol=1e-12, atol=1e-9)

@@ -15,10 +15,15 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from replay.errors import ConfigError, ModelInputError
+from schemes.models.adapters import TrunkModel
 from schemes.models.parameters import TrunkParameters
-from schemes.models.trunk import simulate_trunk
 
 P = TrunkParameters()
+
+
+def simulate(t, ay, ax, roll, params=None, variant="extended", **kw):
+    """The trunk model through its adapter: ``params`` mapped onto the named parameters."""
+    return TrunkModel(params or P).simulate(t, ay, ax, roll, variant, **kw)
 
 
 def _manoeuvre(name: str):
@@ -70,7 +75,7 @@ def test_against_radau(name, variant):
         # the manoeuvre must really detach the trunk: normal force 2.9 negative
         normal = P.m * ax * math.cos(P.alpha) + P.M * P.g * math.sin(P.alpha)
         assert normal.min() < -400.0
-    res = simulate_trunk(t, ay, ax, roll, P, variant)
+    res = simulate(t, ay, ax, roll, P, variant)
     d, v, z, p = trunk_radau(t, ay, ax, roll, P, variant)
     peak = np.abs(p).max()
     assert peak > 100.0  # a real excitation, not a trivially small one
@@ -88,7 +93,7 @@ def test_sanity_one_g():
     t = np.arange(0.0, 20.0, 1e-3)
     ay = np.full_like(t, 9.81)
     zero = np.zeros_like(t)
-    res = simulate_trunk(t, ay, zero, zero)
+    res = simulate(t, ay, zero, zero)
     assert res.d[-1] == pytest.approx(-0.060, abs=1e-3)
     assert res.p_lat[-1] == pytest.approx(-41e3, abs=1e3)
     # independent check: static equilibrium of 3.10 without friction, found by brentq; the
@@ -110,7 +115,7 @@ def test_no_friction_no_gravity_is_a_spring_damper(variant):
     """K_fric = K_grav = 0: 2.16 is the plain nonlinear spring-damper (3.10: with 3.3 damping)."""
     p = dataclasses.replace(P, K_fric=0.0, K_grav=0.0)
     t, ay, ax, roll = _manoeuvre("sine")
-    res = simulate_trunk(t, ay, ax, roll, p, variant)
+    res = simulate(t, ay, ax, roll, p, variant)
     fext, _ = trunk_inputs(ay, ax, roll, p)
 
     def rhs(tt, y):
@@ -129,21 +134,21 @@ def test_no_friction_no_gravity_is_a_spring_damper(variant):
 
 def test_deterministic_bit_for_bit():
     t, ay, ax, roll = _manoeuvre("random")
-    a = simulate_trunk(t, ay, ax, roll)
-    b = simulate_trunk(t.copy(), ay.copy(), ax.copy(), roll.copy())
+    a = simulate(t, ay, ax, roll)
+    b = simulate(t.copy(), ay.copy(), ax.copy(), roll.copy())
     for x, y in zip(a, b, strict=True):
         assert x.tobytes() == y.tobytes()
 
 
 def test_variants_differ_by_gravity_and_hysteresis():
     t, ay, ax, roll = _manoeuvre("sine")
-    e = simulate_trunk(t, ay, ax, roll, variant="extended")
-    o = simulate_trunk(t, ay, ax, roll, variant="original")
+    e = simulate(t, ay, ax, roll, variant="extended")
+    o = simulate(t, ay, ax, roll, variant="original")
     assert np.abs(e.p_lat - o.p_lat).max() > 100.0
 
 
 def test_single_sample_is_rest():
-    r = simulate_trunk([0.0], [9.81], [0.0], [0.0])
+    r = simulate([0.0], [9.81], [0.0], [0.0])
     assert r.d.tolist() == [0.0] and r.p_lat.tolist() == [0.0]
 
 
@@ -153,17 +158,17 @@ def test_bad_inputs_name_argument_and_index():
     bad = z.copy()
     bad[4] = np.nan
     with pytest.raises(ModelInputError, match=r"ay .*index 4"):
-        simulate_trunk(t, bad, z, z)
+        simulate(t, bad, z, z)
     with pytest.raises(ModelInputError, match=r"roll .*index 4"):
-        simulate_trunk(t, z, z, np.where(np.arange(10) == 4, np.inf, 0.0))
+        simulate(t, z, z, np.where(np.arange(10) == 4, np.inf, 0.0))
     t2 = t.copy()
     t2[6] = t2[5]
     with pytest.raises(ModelInputError, match=r"t is not strictly increasing.*index 6"):
-        simulate_trunk(t2, z, z, z)
+        simulate(t2, z, z, z)
     with pytest.raises(ModelInputError, match=r"ax has 9 samples but t has 10"):
-        simulate_trunk(t, z, z[:9], z)
+        simulate(t, z, z[:9], z)
     with pytest.raises(ConfigError, match="variant"):
-        simulate_trunk(t, z, z, z, variant="both")
+        simulate(t, z, z, z, variant="both")
     with pytest.raises(ConfigError, match=r"M = -1.0 is out of range"):
         TrunkParameters(M=-1.0)
     with pytest.raises(ConfigError, match=r"h = 0.0 is out of range"):
@@ -177,7 +182,7 @@ def test_displacement_beyond_h_is_an_error():
     ay = np.where(t > 1.0, 9.81, 0.0)
     z = np.zeros_like(t)
     with pytest.raises(ModelInputError, match=r"\|d\| >= h = 0.05 m.*first bad index (\d+)") as ei:
-        simulate_trunk(t, ay, z, z, p)
+        simulate(t, ay, z, z, p)
     idx = int(str(ei.value).split("first bad index ")[1].split(")")[0])
     assert 1000 < idx < 2000
 
@@ -197,7 +202,7 @@ def test_property_mirror_symmetry(amp, freq, brake, roll, variant):
     ay = amp * np.sin(2 * np.pi * freq * t) + 0.3 * amp
     ax = np.full_like(t, brake)
     ph = roll * np.cos(2 * np.pi * freq * t)
-    a = simulate_trunk(t, ay, ax, ph, variant=variant)
-    b = simulate_trunk(t, -ay, ax, -ph, variant=variant)
+    a = simulate(t, ay, ax, ph, variant=variant)
+    b = simulate(t, -ay, ax, -ph, variant=variant)
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, -y)

@@ -25,7 +25,7 @@ from importers.schema import make_session
 from replay.config import RunConfig
 from replay.pipeline import run_scheme
 from schemes.actual import ActualConfig, vi_baseline
-from schemes.models.trunk import simulate_trunk
+from schemes.models.adapters import TrunkModel
 from schemes.registry import SCHEME_IDS
 from schemes.world_models import compute_models
 
@@ -86,8 +86,8 @@ def test_models_table_each_world_from_its_own_inputs():
         np.testing.assert_allclose(col["p_lat"], p_lat, rtol=0, atol=tol)
         np.testing.assert_allclose(col["d"], d, rtol=0, atol=1e-4 * np.abs(d).max())
         # the check discriminates: the other world's a_x (friction scale) or roll is far off
-        wrong_ax = simulate_trunk(t, ay, session.column(f"{other}_ax"), roll, p).p_lat
-        wrong_roll = simulate_trunk(t, ay, ax, session.column(f"{other}_roll"), p).p_lat
+        wrong_ax = TrunkModel(p).simulate(t, ay, session.column(f"{other}_ax"), roll).p_lat
+        wrong_roll = TrunkModel(p).simulate(t, ay, ax, session.column(f"{other}_roll")).p_lat
         assert np.abs(wrong_ax - p_lat).max() > 10 * tol
         assert np.abs(wrong_roll - p_lat).max() > 10 * tol
         # f_y = a_y,drv - g sin(phi) through 3.13; lsim and the default FOH are both exact for

@@ -232,7 +232,9 @@ def test_models_perceived_columns_give_the_same_reference():
     plain = model_mpc(models, MpcConfig())
     for w in ("chassis", "cueing"):
         p = models[f"{w}_p_lat"].to_numpy()
-        models = models.append_column(f"{w}_p_lat_perceived", pa.array(tactile_highpass(t, p)))
+        models = models.append_column(
+            f"{w}_p_lat_perceived", pa.array(tactile_highpass(t, p, FilterParameters().tau_hp))
+        )
     fast = model_mpc(models, MpcConfig())
     # W_hp is linear: W_hp p_ch - W_hp p_cu = W_hp (p_ch - p_cu) up to round-off
     p0 = plain["p0"].to_numpy()
