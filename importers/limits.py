@@ -36,7 +36,18 @@ def chunk_budget_bytes() -> int:
 
 
 def gib(n_bytes: float) -> str:
-    """``n_bytes`` as a short human figure (``"224 GiB"``, ``"3.1 MiB"``)."""
+    """``n_bytes`` as a short human figure (``"224 GiB"``, ``"3.1 MiB"``).
+
+    Parameters
+    ----------
+    n_bytes : float
+        A size [bytes].
+
+    Returns
+    -------
+    str
+        Three significant digits in the largest binary unit the size reaches (bytes below 1 KiB).
+    """
     for unit, size in (("GiB", 1 << 30), ("MiB", 1 << 20), ("KiB", 1 << 10)):
         if n_bytes >= size:
             return f"{n_bytes / size:.3g} {unit}"

@@ -38,6 +38,25 @@ def file_sha256(path: Path | str, block: int = 1 << 20, stop: threading.Event | 
     """SHA-256 of a file, hex, read in 1 MiB blocks (bounded memory for any size).
 
     ``stop`` (set by another thread) abandons the work early; the result is then meaningless.
+
+    Parameters
+    ----------
+    path : Path or str
+        A file, or a ROS 2 bag folder (its files' relative names and contents, in name order).
+    block : int
+        Read size [bytes].
+    stop : threading.Event, optional
+        Set by another thread to abandon the work early; the result is then meaningless.
+
+    Returns
+    -------
+    str
+        The hex digest.
+
+    Raises
+    ------
+    SessionError
+        The file cannot be read.
     """
     h = hashlib.sha256()
     path = Path(path)

@@ -34,7 +34,20 @@ def plain(obj: Any) -> Any:
 
 def ros1_decoder(schema_name: str, msgdef: bytes) -> Callable[[bytes], Any]:
     """A decoder of ROS 1 serialized messages (MCAP ``ros1`` encoding) from the schema's
-    ``ros1msg`` text (the concatenated definition of ``gendeps --cat``)."""
+    ``ros1msg`` text (the concatenated definition of ``gendeps --cat``).
+
+    Parameters
+    ----------
+    schema_name : str
+        The message type, ``package/Name`` (``sensor_msgs/Imu``).
+    msgdef : bytes
+        The MCAP schema's data: the type's definition followed by those it uses.
+
+    Returns
+    -------
+    callable
+        ``decode(raw) -> message`` for one serialized message.
+    """
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.EMPTY)

@@ -103,6 +103,17 @@ def open_client(
 
 
 def worker_count(client: Any) -> int:
-    """Worker threads the client's scheduler has right now (at least 1)."""
+    """Worker threads the client's scheduler has right now (at least 1).
+
+    Parameters
+    ----------
+    client : distributed.Client
+        A client of a running scheduler.
+
+    Returns
+    -------
+    int
+        Total threads of its workers, at least 1 (none have joined yet: 1).
+    """
     info = client.scheduler_info()
     return max(1, sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values()))

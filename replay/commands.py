@@ -33,6 +33,15 @@ def _inputs_of(results: RunResults) -> list[str]:
 def refuse_overwriting_inputs(output: Path, inputs: Sequence[Any], what: str) -> None:
     """An output must never replace a session log (often the only copy of a recording).
 
+    Parameters
+    ----------
+    output : Path
+        The file or folder about to be written.
+    inputs : sequence of paths
+        The session logs the command reads (None entries ignored).
+    what : str
+        The option naming ``output`` in the message (``--out``, ``--save-rrd``).
+
     Raises
     ------
     OutputError
@@ -69,6 +78,18 @@ def default_run_dir(session_path: Path, config: RunConfig | None = None) -> Path
 
     ``<stem>.asreplay`` for the default configuration, ``<stem>.<hash8>.asreplay`` otherwise, so
     runs under different configurations do not overwrite each other.
+
+    Parameters
+    ----------
+    session_path : Path
+        The session log.
+    config : RunConfig, optional
+        The run's configuration (None: the defaults).
+
+    Returns
+    -------
+    Path
+        A folder name in the current directory.
     """
     stem = Path(session_path).name.split(".")[0] or "session"
     if config is None or config_hash(config) == config_hash(RunConfig()):
@@ -89,6 +110,28 @@ def results_for(
     """The results of ``source``: a run folder is read back; a session log is run (or reused).
 
     ``columns`` (see :func:`replay.results.load_run`) limits what is read of a run folder.
+
+    Parameters
+    ----------
+    source : Path
+        A run folder or a session log.
+    out_dir : Path, optional
+        The run folder for a session log (default: :func:`default_run_dir`).
+    config : RunConfig, optional
+        Configuration of a session log's run (a run folder keeps its own).
+    schemes : sequence of str, optional
+        Scheme ids of a session log's run (default: all).
+    mapping : str, optional
+        Channel mapping of a session log (preset or TOML file).
+    ui : TerminalUI, optional
+        Progress bars and notices (:class:`replay.ui.TerminalUI`); None shows nothing.
+    columns : mapping, optional
+        ``{"models": [...], "schemes": [...]}``: the only columns read of a run folder.
+
+    Returns
+    -------
+    RunResults
+        The run.
     """
     source = Path(source)
     if is_run_dir(source):
@@ -197,7 +240,24 @@ def demo(
 def session_report(
     source: Path, output: Path, *, config: RunConfig | None = None, ui: Any = None
 ) -> Path:
-    """``asreplay report``: the HTML report of a run folder or a session log."""
+    """``asreplay report``: the HTML report of a run folder or a session log.
+
+    Parameters
+    ----------
+    source : Path
+        A run folder or a session log (run or reused first).
+    output : Path
+        The HTML file to write (atomically).
+    config : RunConfig, optional
+        Configuration of a session log's run.
+    ui : TerminalUI, optional
+        Progress bars and notices (:class:`replay.ui.TerminalUI`); None shows nothing.
+
+    Returns
+    -------
+    Path
+        ``output``.
+    """
     refuse_overwriting_inputs(output, [source], "--output")
     results = results_for(source, config=config, ui=ui, columns=REPORT_COLUMNS)
     refuse_overwriting_inputs(output, _inputs_of(results), "--output")
@@ -224,6 +284,28 @@ def compare_report(
     plausibility checks on the session logs imported (run folders were checked when run);
     ``time_source`` sets their ``[session] time_source``. ``laps`` (two or more, with one
     source): compare those laps of the one session instead.
+
+    Parameters
+    ----------
+    sources : sequence of Path
+        Run folders or session logs, two or more (or one with ``laps``).
+    output : Path
+        The HTML file to write (atomically).
+    configs : sequence of Path
+        Configuration files: none, one for every session log, or one per source.
+    accept : sequence of str
+        Plausibility checks to relax for the session logs imported.
+    time_source : str, optional
+        ``[session] time_source`` of the session logs imported (``log_time``, ``header``).
+    laps : sequence of int
+        Lap numbers of the one source to compare with each other.
+    ui : TerminalUI, optional
+        Progress bars and notices (:class:`replay.ui.TerminalUI`); None shows nothing.
+
+    Returns
+    -------
+    Path
+        ``output``.
     """
     if laps:
         if len(sources) != 1 or len(laps) < 2:
@@ -288,7 +370,34 @@ def import_to_parquet(
     dbc: Path | None = None,
 ) -> Path:
     """``asreplay import``: a log to the canonical Parquet table (atomic), after the
-    plausibility gate (a refused session writes nothing)."""
+    plausibility gate (a refused session writes nothing).
+
+    Parameters
+    ----------
+    session : Path
+        A session log in any format an importer reads.
+    out : Path
+        The Parquet file to write (atomically; never one of the inputs).
+    mapping : str, optional
+        Channel mapping (preset name or TOML file; default: the reader's).
+    rate_hz : float
+        Rate of the common clock the channels are resampled onto [Hz].
+    time_source : str
+        MCAP only: ``log_time`` (record time) or ``header`` (the message's header stamp).
+    recover : bool
+        Keep what is readable of a damaged file (warns; the metadata says how much).
+    allow_gaps : bool
+        Bridge gaps longer than 50 ms by interpolation instead of refusing the session.
+    accept : sequence of str
+        Plausibility checks relaxed by name (:data:`importers.plausibility.CHECKS`).
+    dbc : Path, optional
+        A CAN database (.dbc) decoding an MDF file's raw CAN frames into signals.
+
+    Returns
+    -------
+    Path
+        ``out``.
+    """
     refuse_overwriting_inputs(out, [session], "--out")
     loaded: Session = load_session(
         session,
@@ -308,7 +417,22 @@ def with_accept(
     config: RunConfig | None, accept: Sequence[str], time_source: str | None = None
 ) -> RunConfig:
     """``config`` (None: defaults) with plausibility checks ``accept`` relaxed in ``[session]``
-    (and its ``time_source`` set when given)."""
+    (and its ``time_source`` set when given).
+
+    Parameters
+    ----------
+    config : RunConfig or None
+        The configuration (None: the defaults).
+    accept : sequence of str
+        Plausibility checks to add to ``[session] accept``.
+    time_source : str, optional
+        Replaces ``[session] time_source`` when given.
+
+    Returns
+    -------
+    RunConfig
+        A new configuration with the checks added (duplicates dropped).
+    """
     import dataclasses
 
     base = config if config is not None else RunConfig()

@@ -14,7 +14,18 @@ class AsreplayError(Exception):
 
 
 def one_line(text: str) -> str:
-    """``text`` on one line: the lines of a library's message embedded in ours joined by "; "."""
+    """``text`` on one line: the lines of a library's message embedded in ours joined by "; ".
+
+    Parameters
+    ----------
+    text : str
+        A message, possibly over several lines.
+
+    Returns
+    -------
+    str
+        Its non-empty lines, stripped, joined by ``"; "``.
+    """
     return "; ".join(part.strip() for part in str(text).splitlines() if part.strip())
 
 

@@ -62,7 +62,21 @@ class TaskOutcome:
 
 
 def describe_exit(exit_code: int | None) -> tuple[str, str | None]:
-    """A child's exit as words, and the signal's name when a signal ended it."""
+    """A child's exit as words, and the signal's name when a signal ended it.
+
+    Parameters
+    ----------
+    exit_code : int or None
+        ``multiprocessing.Process.exitcode``: negative for a signal, None while running.
+
+    Returns
+    -------
+    words : str
+        ``"its process was killed by SIGSEGV"`` or ``"its process exited with code 3
+        without a result"``.
+    signal_name : str or None
+        ``"SIGSEGV"`` when a signal ended the child.
+    """
     if exit_code is not None and exit_code < 0:
         try:
             name = signal.Signals(-exit_code).name
@@ -143,15 +157,15 @@ def run_isolated(
 
     Parameters
     ----------
-    fn
+    fn : callable
         A module-level function (it is pickled by reference).
-    tasks
+    tasks : sequence of tuple
         The argument tuples, one per task.
-    workers
+    workers : int
         Child processes running at once (at least 1).
-    on_done
+    on_done : callable, optional
         Called in this process as each task finishes, with its index and outcome.
-    timeouts
+    timeouts : sequence of float or None, optional
         Per task, the wall time [s] after which its process is killed (None: no limit); a
         damaged file can make a reader loop forever (a cyclic block list).
 
@@ -231,7 +245,22 @@ def run_isolated(
 def call_isolated(
     fn: Callable[..., Any], *args: Any, timeout_s: float | None = None
 ) -> TaskOutcome:
-    """``fn(*args)`` in a child process (see :func:`run_isolated`)."""
+    """``fn(*args)`` in a child process (see :func:`run_isolated`).
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function (pickled by reference).
+    *args
+        Its arguments (pickled).
+    timeout_s : float, optional
+        Wall time [s] after which the child is killed (None: no limit).
+
+    Returns
+    -------
+    TaskOutcome
+        The result, or the exception, signal or timeout that ended the child.
+    """
     return run_isolated(fn, [args], workers=1, timeouts=[timeout_s])[0]
 
 
@@ -239,6 +268,20 @@ def time_limit_s(size_bytes: int, base_s: float, per_mb_s: float) -> float:
     """A task's wall-time limit for an input of ``size_bytes``: ``base_s + per_mb_s`` per MB.
 
     ``ASREPLAY_TIME_LIMIT_BASE_S`` overrides ``base_s`` (a slow machine; the fuzz tests).
+
+    Parameters
+    ----------
+    size_bytes : int
+        Size of the input file [bytes].
+    base_s : float
+        Fixed allowance [s] (start-up, imports).
+    per_mb_s : float
+        Allowance per megabyte of input [s/MB].
+
+    Returns
+    -------
+    float
+        The limit [s] (``ASREPLAY_TIME_LIMIT_BASE_S`` replaces ``base_s`` when set).
     """
     env = os.environ.get("ASREPLAY_TIME_LIMIT_BASE_S")
     if env:

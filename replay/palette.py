@@ -50,7 +50,18 @@ FALLBACK_COLOR: RGB = (128, 128, 128)
 
 
 def scheme_color(scheme_id: str) -> RGB:
-    """The colour of ``scheme_id`` (a fixed fallback grey for unknown ids)."""
+    """The colour of ``scheme_id`` (a fixed fallback grey for unknown ids).
+
+    Parameters
+    ----------
+    scheme_id : str
+        A scheme id (``actual``, ``model_mpc``...).
+
+    Returns
+    -------
+    RGB
+        ``(r, g, b)``, 0-255.
+    """
     return SCHEME_COLORS.get(scheme_id, FALLBACK_COLOR)
 
 
@@ -59,6 +70,19 @@ def shade(rgb: RGB, factor: float) -> RGB:
 
     Used to tell apart the quantities of one scheme (p0, delivered, total, perceived) while
     keeping the scheme's hue.
+
+    Parameters
+    ----------
+    rgb : RGB
+        ``(r, g, b)``, 0-255.
+    factor : float
+        Brightness factor [1]: 0.7 scales each channel by 0.7; 1.3 moves 30 % of the way to
+        white (2 and above: white).
+
+    Returns
+    -------
+    RGB
+        The shaded colour, 0-255.
     """
     if factor <= 1.0:
         return (round(rgb[0] * factor), round(rgb[1] * factor), round(rgb[2] * factor))
@@ -71,5 +95,16 @@ def shade(rgb: RGB, factor: float) -> RGB:
 
 
 def hex_color(rgb: RGB) -> str:
-    """``#rrggbb`` for HTML/CSS."""
+    """``#rrggbb`` for HTML/CSS.
+
+    Parameters
+    ----------
+    rgb : RGB
+        ``(r, g, b)``, 0-255.
+
+    Returns
+    -------
+    str
+        ``#rrggbb``, lower case.
+    """
     return "#{:02x}{:02x}{:02x}".format(*rgb)

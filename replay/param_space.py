@@ -138,6 +138,18 @@ def parameter_space(base: RunConfig | None = None) -> dict[str, ParamSpec]:
     """Every leaf parameter of the configuration, ``{"table.key": ParamSpec}`` in file order.
 
     ``default`` of each spec is its value in ``base`` (default: the built-in defaults).
+
+    Parameters
+    ----------
+    base : RunConfig, optional
+        The configuration whose values become the specs' defaults (default: the built-in
+        defaults).
+
+    Returns
+    -------
+    dict
+        ``"table.key"`` -> :class:`ParamSpec` (kind, default, unit, doc, bounds, choices);
+        ``[session]`` is listed too, though no point may vary it (:data:`FIXED_TABLES`).
     """
     out: dict[str, ParamSpec] = {}
     _walk(base if base is not None else RunConfig(), "", out)
@@ -172,6 +184,20 @@ def spec_of(name: str, space: Mapping[str, ParamSpec], source: str) -> ParamSpec
 
 def apply_point(base: RunConfig, point: Mapping[str, Any], source: str = "<point>") -> RunConfig:
     """``base`` with the ``{"table.key": value}`` of ``point`` set, validated as a config file.
+
+    Parameters
+    ----------
+    base : RunConfig
+        The configuration the point changes.
+    point : mapping
+        ``"table.key"`` -> value [the parameter's declared unit].
+    source : str
+        What the point came from, for messages (a grid file, ``--params``).
+
+    Returns
+    -------
+    RunConfig
+        ``base`` with the point's values, validated.
 
     Raises
     ------
@@ -267,6 +293,21 @@ def _leaves(
 def parse_grid(data: Mapping[str, Any], base: RunConfig, source: str = "<grid>") -> list[Axis]:
     """The axes of a parsed grid file, every value checked against its declaration.
 
+    Parameters
+    ----------
+    data : mapping
+        The parsed TOML of a grid file: ``[table]`` -> key -> a value, a list of values or a
+        range table (``min``, ``max``, ``steps``, ``log``).
+    base : RunConfig
+        The configuration whose declarations check the values.
+    source : str
+        The grid file's name, for messages.
+
+    Returns
+    -------
+    list of Axis
+        One axis per swept parameter, in file order.
+
     Raises
     ------
     ConfigError
@@ -300,7 +341,25 @@ def parse_grid(data: Mapping[str, Any], base: RunConfig, source: str = "<grid>")
 
 
 def load_grid(path: str | Path, base: RunConfig) -> list[Axis]:
-    """Read ``GRID.toml`` (see the module docstring) into checked axes."""
+    """Read ``GRID.toml`` (see the module docstring) into checked axes.
+
+    Parameters
+    ----------
+    path : str or Path
+        The grid file (TOML).
+    base : RunConfig
+        The configuration whose declarations check the values.
+
+    Returns
+    -------
+    list of Axis
+        As :func:`parse_grid`.
+
+    Raises
+    ------
+    ConfigError
+        The file cannot be read or parsed, or a value is refused (naming ``[table].key``).
+    """
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -315,6 +374,18 @@ def load_grid(path: str | Path, base: RunConfig) -> list[Axis]:
 
 def grid_points(axes: Sequence[Axis], source: str = "<grid>") -> list[dict[str, Any]]:
     """The product of the axes' values, the last axis varying fastest.
+
+    Parameters
+    ----------
+    axes : sequence of Axis
+        From :func:`load_grid`.
+    source : str
+        The grid file's name, for messages.
+
+    Returns
+    -------
+    list of dict
+        ``"table.key"`` -> value, one dict per grid point.
 
     Raises
     ------
@@ -339,6 +410,20 @@ def sample_points(axes: Sequence[Axis], n: int, seed: int = 0) -> list[dict[str,
     A range is sampled continuously (log-uniformly with ``log = true``; rounded for an integer
     parameter); a list is sampled by index, each value about equally often; a single value is
     fixed.
+
+    Parameters
+    ----------
+    axes : sequence of Axis
+        From :func:`load_grid`.
+    n : int
+        Number of points, >= 1.
+    seed : int
+        Seed of the Latin hypercube.
+
+    Returns
+    -------
+    list of dict
+        ``"table.key"`` -> value, ``n`` dicts.
     """
     from scipy.stats import qmc
 

@@ -43,7 +43,29 @@ def param(
     le: float | None = None,
     choices: tuple[Any, ...] | None = None,
 ) -> Any:
-    """Declare a parameter field with its unit, a one-line doc and its valid range."""
+    """Declare a parameter field with its unit, a one-line doc and its valid range.
+
+    Parameters
+    ----------
+    default : object
+        The field's default value, or a nested parameter class (each instance then gets a
+        fresh default instance of it).
+    unit : str
+        The unit of the value (``"Pa"``, ``"s"``, ``"1"`` for a dimensionless number, ``""``
+        for text and flags); shown in TOML comments and reports.
+    doc : str
+        One line saying what the parameter is (and its thesis equation).
+    gt, ge, lt, le : float, optional
+        Exclusive / inclusive lower and upper bounds of the value [the field's unit];
+        ``ConfigError`` outside them.
+    choices : tuple, optional
+        The only values allowed.
+
+    Returns
+    -------
+    dataclasses.Field
+        A frozen-dataclass field carrying ``unit``, ``doc`` and the bounds in its metadata.
+    """
     meta = {"unit": unit, "doc": doc, "gt": gt, "ge": ge, "lt": lt, "le": le, "choices": choices}
     if isinstance(default, type) and dataclasses.is_dataclass(default):
         # a nested parameter table: pass the class, get a fresh default instance
@@ -148,6 +170,28 @@ def from_mapping(
 
     Unknown keys are refused with a close match suggested; every error names
     ``[where].key``.
+
+    Parameters
+    ----------
+    cls : type
+        A ``Validated`` parameter dataclass.
+    data : mapping
+        The TOML table: key -> value; nested tables for nested parameter classes.
+    where : str
+        The table's name for messages (``"trunk"``, ``"model_mpc.weights"``).
+    base : instance of cls, optional
+        Values the table overrides (default: the class defaults).
+
+    Returns
+    -------
+    instance of cls
+        Validated (types, bounds and choices).
+
+    Raises
+    ------
+    ConfigError
+        An unknown key (with the closest known one), a value of the wrong type or out of
+        range, naming ``[where].key``.
     """
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     hints = typing.get_type_hints(cls)
@@ -174,7 +218,18 @@ def from_mapping(
 
 
 def to_mapping(obj: Any) -> dict[str, Any]:
-    """Plain dict of a parameter dataclass (nested), TOML-ready (None values dropped)."""
+    """Plain dict of a parameter dataclass (nested), TOML-ready (None values dropped).
+
+    Parameters
+    ----------
+    obj : Validated
+        A parameter dataclass instance.
+
+    Returns
+    -------
+    dict
+        Field -> value, nested tables as dicts, tuples as lists; None values left out.
+    """
     out: dict[str, Any] = {}
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
@@ -190,7 +245,18 @@ def to_mapping(obj: Any) -> dict[str, Any]:
 
 
 def describe(obj: Any) -> dict[str, tuple[str, str]]:
-    """``{field: (unit, doc)}`` for a parameter dataclass, for TOML comments and reports."""
+    """``{field: (unit, doc)}`` for a parameter dataclass, for TOML comments and reports.
+
+    Parameters
+    ----------
+    obj : Validated
+        A parameter dataclass instance (or class).
+
+    Returns
+    -------
+    dict
+        Field -> ``(unit, doc)`` as declared with :func:`param`.
+    """
     return {
         f.name: (f.metadata.get("unit", ""), f.metadata.get("doc", ""))
         for f in dataclasses.fields(obj)
@@ -198,7 +264,21 @@ def describe(obj: Any) -> dict[str, tuple[str, str]]:
 
 
 def non_defaults(obj: Any, prefix: str = "") -> dict[str, Any]:
-    """Flattened ``{"table.key": value}`` of every field that differs from its default."""
+    """Flattened ``{"table.key": value}`` of every field that differs from its default.
+
+    Parameters
+    ----------
+    obj : Validated
+        A parameter dataclass instance.
+    prefix : str
+        Prepended to each key as it is (``"trunk."`` gives ``"trunk.m"``).
+
+    Returns
+    -------
+    dict
+        ``"table.key"`` -> value for the fields (nested ones flattened) that differ from the
+        class defaults.
+    """
     out: dict[str, Any] = {}
     default = type(obj)()
     for f in dataclasses.fields(obj):

@@ -213,6 +213,15 @@ def compute_shared(
 ) -> tuple[dict[str, Any], list[str]]:
     """Every shared stage the schemes ``ids`` declare, computed once, and its run.json notes.
 
+    Parameters
+    ----------
+    ids : iterable of str
+        The scheme ids of the run.
+    session : Session
+        The canonical session.
+    config : RunConfig
+        Gives each stage its own table's parameters (:meth:`RunConfig.stage_params`).
+
     Returns
     -------
     shared : dict
@@ -492,6 +501,7 @@ def run_session(
     mapping : str, optional
         Channel mapping (preset name or TOML file); overrides ``config.session.mapping``.
     progress : Progress, optional
+        Receives the import, run and write stages.
 
     Returns
     -------
@@ -569,6 +579,26 @@ def ensure_results(
 
     A folder is reused when its input SHA-256, configuration hash and scheme list equal this
     call's; anything else runs :func:`run_session` into ``out_dir``.
+
+    Parameters
+    ----------
+    session_path : str or Path
+        The session log.
+    out_dir : str or Path
+        The run folder to reuse or write.
+    config : RunConfig, optional
+        Defaults when None.
+    schemes : iterable of str, optional
+        Scheme ids (default: all).
+    mapping : str, optional
+        Channel mapping (preset or TOML file); part of what must match for a reuse.
+    progress : Progress, optional
+        Told when the folder is reused; receives the run's stages otherwise.
+
+    Returns
+    -------
+    RunResults
+        Loaded from the folder, or as :func:`run_session` wrote it.
     """
     config = config if config is not None else RunConfig()
     out_dir = Path(out_dir)
@@ -601,6 +631,19 @@ def run_demo(
     progress: Progress | None = None,
 ) -> RunResults:
     """Synthesize the demo session if absent, then run everything into ``out_dir/results``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Folder of the demo: the synthesized session and ``results/``.
+    track : str
+        A track of :data:`importers.synth.TRACKS` (``opening`` 30 s, ``lap``).
+    seed : int
+        Seed of the synthesizer's random driver inputs.
+    config : RunConfig, optional
+        Defaults when None.
+    progress : Progress, optional
+        Receives the synthesis and run stages.
 
     Returns
     -------

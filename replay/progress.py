@@ -42,4 +42,16 @@ class NullProgress:
 
 
 def ensure(progress: Progress | None) -> Progress:
+    """``progress``, or a :class:`NullProgress` when it is None: library code calls it once.
+
+    Parameters
+    ----------
+    progress : Progress or None
+        What the caller was given; None when it wants no progress shown.
+
+    Returns
+    -------
+    Progress
+        ``progress`` itself, or a progress that shows nothing.
+    """
     return progress if progress is not None else NullProgress()

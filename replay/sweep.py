@@ -207,6 +207,22 @@ def evaluate_point(
     """Run one configuration on one session (what a dask task does): metrics, turns, time [s].
 
     Single-threaded: a worker is one core; the numbers equal a multi-threaded run's.
+
+    Parameters
+    ----------
+    session : Session
+        The imported session (scattered to the worker once).
+    config : RunConfig
+        The point's configuration.
+    schemes : sequence of str
+        The scheme ids to run.
+
+    Returns
+    -------
+    metrics, turns : pa.Table
+        As :func:`point_metrics`.
+    seconds : float
+        Wall time of the run on the worker [s].
     """
 
     t0 = time.perf_counter()
@@ -231,6 +247,17 @@ def import_sessions(
     paths: Sequence[Path], config: RunConfig, mapping: str | None, progress: Progress | None
 ) -> tuple[list[SessionRef], dict[str, Session]]:
     """Import every session once (the base configuration's ``[session]`` table).
+
+    Parameters
+    ----------
+    paths : sequence of Path
+        Session logs (any format an importer reads).
+    config : RunConfig
+        Its ``[session]`` table sets the import (rate, time source, gaps...).
+    mapping : str or None
+        Channel mapping (preset or TOML file); None: ``[session].mapping``.
+    progress : Progress or None
+        Receives one step per file.
 
     Returns
     -------
@@ -265,7 +292,22 @@ def import_sessions(
 
 
 def task_key(config: RunConfig, session_sha256: str, schemes: Sequence[str]) -> str:
-    """Content address of a task: equal configuration, session bytes and schemes, equal key."""
+    """Content address of a task: equal configuration, session bytes and schemes, equal key.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The point's configuration (hashed with :func:`replay.config.config_hash`).
+    session_sha256 : str
+        SHA-256 of the session file.
+    schemes : sequence of str
+        The scheme ids run.
+
+    Returns
+    -------
+    str
+        A hex digest; the name of the task's point file.
+    """
     blob = json.dumps(
         {"config": config_hash(config), "session": session_sha256, "schemes": list(schemes)},
         sort_keys=True,
@@ -375,6 +417,33 @@ def run_tasks(
     what is still running; what landed stays. ``scattered`` (``{sha256: future}``) keeps the
     scattered sessions across calls (tuning: one call per generation); without it they are
     released at the end.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        A client of the cluster (:func:`replay.cluster.open_client`).
+    tasks : sequence of Task
+        The (point, session) pairs.
+    sessions : mapping
+        ``{sha256: Session}`` from :func:`import_sessions`.
+    schemes : sequence of str
+        The scheme ids every task runs.
+    out_dir : Path
+        The sweep folder; results land in ``out_dir/points``.
+    progress : Progress, optional
+        One step per landed task.
+    label : str
+        Name of the progress stage (``sweep``, ``generation 3``).
+    on_landed : callable, optional
+        Called with each task once its result is written.
+    scattered : dict, optional
+        ``{sha256: future}`` of sessions already on the workers, kept across calls.
+
+    Returns
+    -------
+    TaskRunStats
+        Tasks computed now and found finished, failures (key -> error), each task's time
+        and the wall time [s].
 
     Raises
     ------
@@ -614,6 +683,18 @@ def pareto_front(
 
     A row dominates another when it is no worse on every objective and better on one; rows with
     a non-finite objective are never on the front.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        Aggregated rows (one per point and scheme), each holding every objective.
+    objectives : sequence of str
+        Column names, each minimised [their own units].
+
+    Returns
+    -------
+    list of int
+        Indices into ``rows``, ascending.
     """
     values = np.array([[float(r[k]) for k in objectives] for r in rows], dtype=np.float64)
     if values.size == 0:
@@ -773,12 +854,20 @@ def run_sweep(
         Base configuration every point changes (default: the defaults).
     schemes : ids, optional
         Default: all.
-    samples, seed : int
-        Draw ``samples`` Latin-hypercube points (seeded) instead of the grid's product.
-    cluster, workers
-        See :func:`replay.cluster.open_client`.
+    mapping : str, optional
+        Channel mapping (preset or TOML file) for every session.
+    samples : int, optional
+        Draw this many Latin-hypercube points instead of the grid's product.
+    seed : int
+        Seed of the Latin hypercube.
+    cluster : str
+        ``"local"`` or a scheduler address (:func:`replay.cluster.open_client`).
+    workers : int, optional
+        Local worker processes (default: the usable cores).
     report : bool
         Write ``report.html``.
+    progress : Progress, optional
+        Receives the import and the task stages.
     on_landed : callable, optional
         Called with each task as its result is written (tests use it to interrupt).
 

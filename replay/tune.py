@@ -126,7 +126,19 @@ def _metric(name: str, what: str) -> str:
 
 
 def parse_constraint(text: str) -> Constraint:
-    """``"time_saturated_s <= 0.5"`` -> :class:`Constraint` (ConfigError when malformed)."""
+    """``"time_saturated_s <= 0.5"`` -> :class:`Constraint` (ConfigError when malformed).
+
+    Parameters
+    ----------
+    text : str
+        ``METRIC <= VALUE`` (or ``<``, ``>=``, ``>``), the metric a column of the sweep
+        metrics.
+
+    Returns
+    -------
+    Constraint
+        The metric, the comparison and the bound [the metric's unit].
+    """
     m = re.fullmatch(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|<|>)\s*([-+0-9.eE]+)\s*", text)
     if not m:
         raise ConfigError(
@@ -144,6 +156,18 @@ def parse_constraint(text: str) -> Constraint:
 
 def parse_tune_params(text: str, base: RunConfig) -> list[TuneParam]:
     """``"actual.trunk_gain=0.5:2.5,filters.tau_lp"`` -> checked :class:`TuneParam` list.
+
+    Parameters
+    ----------
+    text : str
+        Comma-separated ``table.key`` or ``table.key=LOW:HIGH`` [the parameter's unit].
+    base : RunConfig
+        The configuration whose declarations give the bounds left out and check the rest.
+
+    Returns
+    -------
+    list of TuneParam
+        In the order given.
 
     Raises
     ------
@@ -285,6 +309,9 @@ def run_tune(
         The scheme whose parameters are tuned (only it is run).
     params : str or TuneParam list
         ``"table.key[=LOW:HIGH],..."``.
+    out_dir : Path
+        The tuning folder: ``points/``, trials.parquet, best.toml and the report; points
+        already computed there are reused (content-addressed tasks).
     objective : str
         A metric column, minimised.
     constraints : strings or Constraint
@@ -294,8 +321,22 @@ def run_tune(
     budget : int
         At most this many points (each on every tuning session): the population
         (``popsize`` × parameters) times the generations.
+    popsize : int
+        Population size per tuned parameter (scipy's ``differential_evolution`` ``popsize``).
     seed : int
         Seeds the optimiser: the same seed and arguments, the same trials.
+    config : RunConfig, optional
+        Base configuration (default: the defaults).
+    mapping : str, optional
+        Channel mapping (preset or TOML file) for every session.
+    cluster : str
+        ``"local"`` or a scheduler address (:func:`replay.cluster.open_client`).
+    workers : int, optional
+        Local worker processes (default: the usable cores).
+    report : bool
+        Write ``report.html``.
+    progress : Progress, optional
+        Receives the import and one stage per generation.
 
     Raises
     ------

@@ -2,10 +2,15 @@
 
 1. every ``param()`` field of every parameter set has a doc and, when it holds a number, a unit
    (``"1"`` for a dimensionless one);
-2. every ``>>>`` example of every module runs and prints what it shows;
-3. in the modules of :data:`STRICT`, every public function documents each argument in its
-   numpydoc ``Parameters`` section, and every float or array argument states its unit in
-   brackets (``[Pa]``, ``[s]``, ``[1]``) or names its type as one that carries units itself.
+2. every ``>>>`` example of every module runs and prints what it shows (``--doctest-modules``
+   runs the same examples under pytest's collector: ``pytest --doctest-modules replay schemes
+   importers reports``);
+3. in every module of the four packages (private ``_name`` modules aside), every public
+   function documents each argument in its numpydoc ``Parameters`` section, and every float or
+   array argument states its unit in brackets (``[Pa]``, ``[s]``, ``[1]``) or names its type
+   as one that carries units itself; the CLI's commands document theirs as typer ``help``
+   texts instead (that is what ``--help`` shows). :data:`PENDING` lists the functions not
+   written up yet, each checked to still fail, so fixing one means deleting its line.
 """
 
 from __future__ import annotations
@@ -27,24 +32,95 @@ from replay.params import Validated
 
 PACKAGES = ("replay", "schemes", "importers", "reports")
 
-# modules held to rule 3 (the ones written against it; add a module once it complies)
-STRICT = (
-    "importers.readers",
-    "replay.atomic",
-    "replay.config",
-    "replay.decimate",
-    "replay.results",
-    "reports.analysis",
-    "reports.metrics_config",
-    "schemes.actual",
-    "schemes.actual_enhanced",
-    "schemes.evaluation",
-    "schemes.haptic_feedforward",
-    "schemes.model_feedforward",
-    "schemes.model_mpc",
-    "schemes.registry",
-    "schemes.spec",
-    "schemes.world_models",
+# the typer commands: their arguments are documented by typer.Option/Argument(help=...)
+CLI_MODULE = "replay.cli"
+
+# public functions whose Parameters sections are still to be written (module.function); the
+# modules being split by other work (the HTML report, the Rerun recording) and the importers'
+# internals. Shrinks to empty: test_pending_entries_still_fail refuses a line that passes.
+PENDING: frozenset[str] = frozenset(
+    {
+        "importers.base.normalize_name",
+        "importers.base.tabular_channels",
+        "importers.base.tabular_read",
+        "importers.load.choose_mapping",
+        "importers.load.inspect_session",
+        "importers.load.is_session_source",
+        "importers.load.load_session",
+        "importers.load.write_session_parquet",
+        "importers.mapping.apply",
+        "importers.mapping.get_mapping",
+        "importers.mapping.gravity_in_body",
+        "importers.mapping.load_mapping",
+        "importers.mapping.parse_mapping",
+        "importers.mapping.preset",
+        "importers.mapping.quaternion_roll_pitch",
+        "importers.mapping.resolve",
+        "importers.mcap_file.flatten",
+        "importers.mcap_file.get_path",
+        "importers.mcap_file.tokens",
+        "importers.plausibility.findings",
+        "importers.plausibility.plausibility_warnings",
+        "importers.plausibility.validate_names",
+        "importers.resample.check_track",
+        "importers.resample.find_gaps",
+        "importers.resample.nominal_interval",
+        "importers.resample.resample",
+        "importers.ros.bag_path",
+        "importers.ros.imu_mapping_doc",
+        "importers.ros.imu_topics",
+        "importers.ros_messages.plain",
+        "importers.schema.attach_metadata",
+        "importers.schema.make_session",
+        "importers.schema.validate",
+        "importers.synth.track.close_loop",
+        "importers.synth.track.get_track",
+        "importers.synth.track.sample_segments",
+        "importers.synth.vehicle.drive",
+        "importers.synth.washout.rotation_filter",
+        "importers.synth.washout.simulate_platform_states",
+        "importers.synth.washout.tilt_filter",
+        "importers.synth.washout.translation_filter",
+        "importers.synth.writer.write_session",
+        "importers.units.dimension",
+        "importers.units.dimension_of_si",
+        "importers.units.factor",
+        "replay.commands.demo",
+        "replay.commands.replay_session",
+        "replay.rerun_log.minmax_indices",
+        "replay.rerun_log.serve_web",
+        "replay.rerun_log.spawn_viewer",
+        "reports.conflict.conflict_intervals",
+        "reports.conflict.magnitude_rate",
+        "reports.headroom.headroom_margin",
+        "reports.html.align_turns",
+        "reports.html.compare_report_html",
+        "reports.html.distance_driven",
+        "reports.html.minmax_downsample",
+        "reports.html.run_metrics",
+        "reports.html.select_lap",
+        "reports.html.session_caveats",
+        "reports.html.session_report_html",
+        "reports.html.write_compare_report",
+        "reports.metrics.lagged_correlation",
+        "reports.nightly.find_regressions",
+        "reports.nightly.find_sessions",
+        "reports.nightly.open_history",
+        "reports.nightly.session_result",
+        "reports.nightly.track_key",
+        "reports.response.chain_response",
+        "reports.response.chain_responses",
+        "reports.seat_checks.headroom_summary",
+        "reports.seat_checks.scheme_conflict",
+        "reports.seat_checks.session_conflict_summary",
+        "reports.seat_checks.session_responses",
+        "reports.seat_checks_html.seat_checks_sections",
+        "reports.sweep_html.sweep_report_html",
+        "reports.sweep_html.write_sweep_report",
+        "reports.turns.corner_table",
+        "reports.turns.match_corners",
+        "reports.turns.session_turns",
+    }
 )
 
 
@@ -177,21 +253,75 @@ def _public_functions(
             yield name, obj
 
 
-@pytest.mark.parametrize("name", STRICT)
+def _is_private_module(name: str) -> bool:
+    return any(part.startswith("_") for part in name.split("."))
+
+
+CHECKED = [
+    m.__name__ for m in MODULES if not _is_private_module(m.__name__) and m.__name__ != CLI_MODULE
+]
+
+
+def _problems(fname: str, fn: typing.Callable[..., object]) -> list[str]:
+    doc = inspect.getdoc(fn) or ""
+    documented = documented_parameters(doc)
+    problems = []
+    for arg in inspect.signature(fn).parameters.values():
+        if arg.name in ("self", "cls"):
+            continue
+        if arg.name not in documented:
+            problems.append(f"{fname}({arg.name}): not in its Parameters section")
+        elif _needs_unit(str(arg.annotation), documented[arg.name]):
+            problems.append(f"{fname}({arg.name}): a number or array without a [unit]")
+    return problems
+
+
+def test_every_package_module_is_checked() -> None:
+    assert {"schemes.models.trunk", "importers.load", "reports.turns", "replay.pipeline"} <= set(
+        CHECKED
+    )
+    assert "schemes.models._validate" not in CHECKED  # private: its helpers are internal
+
+
+@pytest.mark.parametrize("name", CHECKED)
 def test_public_functions_document_every_argument_with_its_unit(name: str) -> None:
     module = importlib.import_module(name)
     problems = []
     for fname, fn in _public_functions(module):
-        doc = inspect.getdoc(fn) or ""
-        documented = documented_parameters(doc)
-        for arg in inspect.signature(fn).parameters.values():
-            if arg.name in ("self", "cls"):
-                continue
-            if arg.name not in documented:
-                problems.append(f"{fname}({arg.name}): not in its Parameters section")
-            elif _needs_unit(str(arg.annotation), documented[arg.name]):
-                problems.append(f"{fname}({arg.name}): a number or array without a [unit]")
+        if f"{name}.{fname}" not in PENDING:
+            problems.extend(_problems(fname, fn))
     assert not problems, f"{name}:\n" + "\n".join(problems)
+
+
+@pytest.mark.parametrize("entry", sorted(PENDING))
+def test_pending_entries_still_fail(entry: str) -> None:
+    module_name, fname = entry.rsplit(".", 1)
+    fn = dict(_public_functions(importlib.import_module(module_name))).get(fname)
+    assert fn is not None, f"{entry}: no such public function (delete it from PENDING)"
+    assert _problems(fname, fn), f"{entry} is documented now: delete it from PENDING"
+
+
+def test_every_cli_option_has_a_help_text() -> None:
+    cli = importlib.import_module(CLI_MODULE)
+    problems = []
+    for fname, fn in _public_functions(cli):
+        if not fname.endswith("_cmd"):
+            continue
+        hints = typing.get_type_hints(fn, include_extras=True)
+        for arg in inspect.signature(fn).parameters:
+            metadata = getattr(hints.get(arg), "__metadata__", ())
+            helps = [getattr(m, "help", None) for m in metadata]
+            if not any(helps):
+                problems.append(f"{fname}({arg}): no typer help text")
+    assert not problems, "\n".join(problems)
+
+
+def test_every_cli_command_shows_an_example() -> None:
+    cli = importlib.import_module(CLI_MODULE)
+    commands = [fn for name, fn in _public_functions(cli) if name.endswith("_cmd")]
+    assert len(commands) >= 10
+    missing = [fn.__name__ for fn in commands if "asreplay" not in (inspect.getdoc(fn) or "")]
+    assert not missing, f"commands whose --help shows no example: {missing}"
 
 
 def test_docstrings_cite_nothing_outside_the_repository() -> None:

@@ -45,6 +45,8 @@ def vi_baseline_bar(
         Chassis acceleration, gravity excluded [m/s^2], sampled at ``rate_hz``.
     rate_hz : float
         Sample rate [Hz] the filters run at.
+    g : float
+        Gravitational acceleration [m/s^2], dividing the accelerations into g.
 
     Notes
     -----
