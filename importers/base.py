@@ -55,7 +55,18 @@ class RawChannel:
 
 def normalize_name(name: str) -> str:
     """A lenient key for matching channel names: lower case, ``[._/ -]`` runs to ``_``,
-    ``in_``/``out_`` prefix dropped (VI-grade exports prefix inputs with ``in_``)."""
+    ``in_``/``out_`` prefix dropped (VI-grade exports prefix inputs with ``in_``).
+
+    Parameters
+    ----------
+    name : str
+        A channel or column name as the file spells it.
+
+    Returns
+    -------
+    str
+        The key two spellings of one name share (``"In.Chassis-Ay"`` -> ``"chassis_ay"``).
+    """
     key = re.sub(r"[^0-9a-z\[\]]+", "_", name.strip().lower()).strip("_")
     for prefix in ("in_", "out_"):
         if key.startswith(prefix):
@@ -153,7 +164,28 @@ class _Columns:
 
 
 def tabular_read(reader: Reader, cols: _Columns, names: Sequence[str]) -> dict[str, RawChannel]:
-    """:meth:`Reader.read` for tabular readers: every channel on the time column."""
+    """:meth:`Reader.read` for tabular readers: every channel on the time column.
+
+    Parameters
+    ----------
+    reader : Reader
+        A tabular reader (CSV, Parquet, MAT): its ``time_column`` or ``fixed_rate_hz``.
+    cols : _Columns
+        The file's columns and their units.
+    names : sequence of str
+        The channels asked for.
+
+    Returns
+    -------
+    dict
+        Name -> :class:`RawChannel` (float64 values on the common time [s]).
+
+    Raises
+    ------
+    SessionError
+        An unknown, non-numeric or wrong-length channel, or a time column that is no number
+        (naming the file and the channel).
+    """
     if reader.fixed_rate_hz:
         n = max((len(a) for a in cols.arrays.values()), default=0)
         t = np.arange(n, dtype=np.float64) / reader.fixed_rate_hz
@@ -193,6 +225,18 @@ def _numeric_time(reader: Reader, t: np.ndarray) -> np.ndarray:
 
 
 def tabular_channels(cols: _Columns) -> list[ChannelInfo]:
+    """(undocumented)
+
+    Parameters
+    ----------
+    cols : _Columns
+        The file's columns and their units.
+
+    Returns
+    -------
+    list of ChannelInfo
+        One per column: name, unit, sample count and whether it is numeric.
+    """
     out = []
     for name, arr in cols.arrays.items():
         numeric = np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_

@@ -173,7 +173,25 @@ def _mapping_unit(unit: str, dimension: str | None, where: str) -> None:
 
 
 def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
-    """Build a :class:`Mapping` from a parsed TOML document; errors name ``where``."""
+    """Build a :class:`Mapping` from a parsed TOML document; errors name ``where``.
+
+    Parameters
+    ----------
+    doc : dict
+        The parsed TOML: ``name``, ``description``, ``[time]``, ``[channels]``...
+    where : str
+        The file or preset name, for messages.
+
+    Returns
+    -------
+    Mapping
+        The checked mapping.
+
+    Raises
+    ------
+    ConfigError
+        An unknown key (with a suggestion), a malformed channel entry or unit.
+    """
     for key in doc:
         if key not in _TOP_KEYS:
             raise ConfigError(f"{where}: unknown key {key!r}{_suggest(key, sorted(_TOP_KEYS))}")
@@ -289,7 +307,23 @@ def parse_mapping(doc: dict[str, Any], where: str) -> Mapping:
 
 
 def load_mapping(path: Path | str) -> Mapping:
-    """Read a mapping TOML file."""
+    """Read a mapping TOML file.
+
+    Parameters
+    ----------
+    path : Path or str
+        A mapping TOML file.
+
+    Returns
+    -------
+    Mapping
+        As :func:`parse_mapping`.
+
+    Raises
+    ------
+    ConfigError
+        The file is missing or is not valid TOML, or :func:`parse_mapping` refuses it.
+    """
     path = Path(path)
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -308,7 +342,23 @@ def preset_names() -> list[str]:
 
 
 def preset(name: str) -> Mapping:
-    """A built-in preset by name."""
+    """A built-in preset by name.
+
+    Parameters
+    ----------
+    name : str
+        A name of :func:`preset_names` (``asreplay``, ``ros2-imu``, ``vi-grade``, ``canonical``).
+
+    Returns
+    -------
+    Mapping
+        The preset.
+
+    Raises
+    ------
+    ConfigError
+        An unknown name (the known ones listed).
+    """
     path = PRESET_DIR / f"{name}.toml"
     if not path.exists():
         raise ConfigError(
@@ -320,7 +370,18 @@ def preset(name: str) -> Mapping:
 
 
 def get_mapping(mapping: Mapping | str | Path) -> Mapping:
-    """A mapping given as a :class:`Mapping`, a preset name or a TOML path."""
+    """A mapping given as a :class:`Mapping`, a preset name or a TOML path.
+
+    Parameters
+    ----------
+    mapping : Mapping, str or Path
+        A mapping, a preset name, or a mapping TOML file.
+
+    Returns
+    -------
+    Mapping
+        The mapping.
+    """
     if isinstance(mapping, Mapping):
         return mapping
     text = str(mapping)
@@ -339,7 +400,22 @@ def _lookup(name: str, exact: dict[str, str], lenient: dict[str, list[str]]) -> 
 
 
 def resolve(mapping: Mapping, channels: Sequence[ChannelInfo], tabular: bool) -> Resolved:
-    """Match ``mapping`` against a file's raw channels (exact names first, then lenient)."""
+    """Match ``mapping`` against a file's raw channels (exact names first, then lenient).
+
+    Parameters
+    ----------
+    mapping : Mapping
+        The mapping.
+    channels : sequence of ChannelInfo
+        The file's raw channels (:meth:`importers.base.Reader.channels`).
+    tabular : bool
+        The file is a table (CSV, Parquet, MAT): also find its time column.
+
+    Returns
+    -------
+    Resolved
+        Canonical name -> raw names found, the ones missing, and the time column.
+    """
     exact = {c.name: c.name for c in channels}
     lenient: dict[str, list[str]] = {}
     for c in channels:
@@ -377,6 +453,16 @@ def quaternion_roll_pitch(
     roll = atan2(2(wx + yz), 1 - 2(x² + y²)), pitch = asin(2(wy - zx)), the ISO 8855 / ROS
     REP-103 convention (x forward, y left, z up: positive roll lifts the left side).
     Quaternions are normalised first; the pitch argument is clipped to [-1, 1].
+
+    Parameters
+    ----------
+    x, y, z, w : numpy.ndarray
+        Quaternion components [1] (normalised here), one sample each.
+
+    Returns
+    -------
+    roll, pitch : numpy.ndarray
+        [rad].
     """
     norm = np.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
@@ -393,6 +479,18 @@ def gravity_in_body(
     An accelerometer measures the specific force f = R^T (a - g_vec) with g_vec = [0, 0, -g0]
     in the world frame, so the kinematic acceleration is a_body = f - R^T [0, 0, g0].
     R^T e_z is the third row of the rotation matrix of the quaternion.
+
+    Parameters
+    ----------
+    x, y, z, w : numpy.ndarray
+        Quaternion components [1] (normalised here), one sample each.
+    axis : {"x", "y", "z"}
+        The body axis.
+
+    Returns
+    -------
+    numpy.ndarray
+        Gravity's specific-force component along ``axis`` [m/s^2].
     """
     norm = np.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
@@ -444,6 +542,20 @@ def apply(
     The unit is the mapping's, else the one stored in the file, else the canonical SI unit;
     with ``prefer_file_unit`` (built-in presets, whose units are only defaults) a unit stored in
     the file wins over the mapping's. Returns ``(t, values, info)``; ``info`` records the unit used and where it came from.
+
+    Parameters
+    ----------
+    spec : ChannelSpec
+        The mapping's entry for the canonical channel (source, field, unit, scale, offset,
+        derivation, gravity removal).
+    raw : dict
+        Raw name -> :class:`importers.base.RawChannel` read from the file.
+    names : list of str
+        The raw channels the entry resolved to (several for a combination).
+    where : str
+        The file and channel, for messages.
+    prefer_file_unit : bool
+        A unit stored in the file wins over the mapping's (built-in presets).
     """
     first = raw[names[0]]
     for n in names[1:]:

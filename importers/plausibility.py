@@ -190,7 +190,20 @@ def _fmt(x: float, unit: str) -> str:
 
 
 def validate_names(names: Iterable[str], where: str = "--accept") -> tuple[str, ...]:
-    """The check names, each known (:class:`ConfigError` with a suggestion otherwise)."""
+    """The check names, each known (:class:`ConfigError` with a suggestion otherwise).
+
+    Parameters
+    ----------
+    names : iterable of str
+        Check names given by the user.
+    where : str
+        The option or key naming them, for messages.
+
+    Returns
+    -------
+    tuple of str
+        The names, in order, duplicates dropped.
+    """
     out = []
     for n in names:
         if n not in CHECKS:
@@ -443,7 +456,19 @@ def _rates(channels: dict[str, Any], out: list[Finding]) -> None:
 
 
 def findings(session: Session) -> list[Finding]:
-    """Every check on ``session``: the refusals and the borderline values (nothing relaxed)."""
+    """Every check on ``session``: the refusals and the borderline values (nothing relaxed).
+
+    Parameters
+    ----------
+    session : Session
+        An imported session (metadata ``channels`` and ``raw``: the importer's per-channel
+        facts).
+
+    Returns
+    -------
+    list of Finding
+        One per check that failed or came near its limit.
+    """
     channels: dict[str, dict[str, Any]] = {}
     for key in ("channels", "raw"):  # what the mapping applied; what the file holds
         for k, v in (session.metadata.get(key) or {}).items():
@@ -521,6 +546,17 @@ def check_session(session: Session, accept: Iterable[str] = (), where: str = "")
 
 
 def plausibility_warnings(metadata: dict[str, Any]) -> list[str]:
-    """The gate's warnings stored in a session's metadata (for summaries and reports)."""
+    """The gate's warnings stored in a session's metadata (for summaries and reports).
+
+    Parameters
+    ----------
+    metadata : dict
+        A session's metadata.
+
+    Returns
+    -------
+    list of str
+        The text of each finding :func:`check_session` stored, in order.
+    """
     p = metadata.get("plausibility") or {}
     return [str(f.get("text")) for f in p.get("findings") or [] if isinstance(f, dict)]

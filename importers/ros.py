@@ -37,7 +37,18 @@ def _is_ros2_bag_dir(path: Path) -> bool:
 
 def bag_path(path: Path) -> Path | None:
     """The bag a path names: a ROS 1 ``.bag``, a ROS 2 bag folder, or a ``.db3``/``.mcap``
-    storage file inside one (its folder); ``None`` when it is none of these."""
+    storage file inside one (its folder); ``None`` when it is none of these.
+
+    Parameters
+    ----------
+    path : Path
+        A file or folder given as a session.
+
+    Returns
+    -------
+    Path or None
+        The bag (file or folder) rosbags opens.
+    """
     if _is_ros2_bag_dir(path):
         return path
     if path.is_file() and path.suffix == ".db3" and _is_ros2_bag_dir(path.parent):
@@ -177,7 +188,18 @@ class RosbagReader(Reader):
 
 
 def imu_topics(reader: Reader) -> list[str]:
-    """Topics whose message type is ``sensor_msgs/Imu`` (ROS 1) or ``sensor_msgs/msg/Imu``."""
+    """Topics whose message type is ``sensor_msgs/Imu`` (ROS 1) or ``sensor_msgs/msg/Imu``.
+
+    Parameters
+    ----------
+    reader : Reader
+        An opened ROS bag or ROS 1 MCAP reader.
+
+    Returns
+    -------
+    list of str
+        The topic names, sorted.
+    """
     reader.channels()
     topics = reader.info.get("topics") or {}
     return sorted(t for t, d in topics.items() if (d or {}).get("schema") in IMU_TYPES)
@@ -198,6 +220,22 @@ def imu_mapping_doc(reader: Reader) -> dict[str, Any] | None:
     One IMU topic: the vehicle (the platform is then simulated). Two: the one whose name says
     platform/motion/cueing is the platform, the other the vehicle; when the names do not say,
     :class:`SessionError` asks for a mapping. ``None`` when the log has no IMU topic.
+
+    Parameters
+    ----------
+    reader : Reader
+        An opened ROS bag or ROS 1 MCAP reader.
+
+    Returns
+    -------
+    dict or None
+        The mapping document: ``name``, ``description`` and ``channels`` (each canonical
+        channel's topic, field, unit and gravity removal).
+
+    Raises
+    ------
+    SessionError
+        More than two IMU topics, or two whose names do not say which is the platform.
     """
     topics = imu_topics(reader)
     if not topics:

@@ -110,14 +110,41 @@ class Session:
 
 
 def attach_metadata(table: pa.Table, meta: dict[str, Any]) -> pa.Table:
-    """Return ``table`` with ``meta`` stored as JSON under the ``asreplay`` schema key."""
+    """Return ``table`` with ``meta`` stored as JSON under the ``asreplay`` schema key.
+
+    Parameters
+    ----------
+    table : pa.Table
+        Any table.
+    meta : dict
+        JSON-serializable metadata (other values are stored as their ``str``).
+
+    Returns
+    -------
+    pa.Table
+        The same columns, the metadata under ``asreplay`` (other schema keys kept).
+    """
     existing = dict(table.schema.metadata or {})
     existing[METADATA_KEY] = json.dumps(meta, sort_keys=True, default=str).encode()
     return table.replace_schema_metadata(existing)
 
 
 def make_session(columns: dict[str, np.ndarray], metadata: dict[str, Any] | None = None) -> Session:
-    """Build and validate a session from NumPy columns (``t`` first)."""
+    """Build and validate a session from NumPy columns (``t`` first).
+
+    Parameters
+    ----------
+    columns : dict
+        Canonical name -> values: ``t`` [s] and the channels in the SI units of :data:`UNITS`
+        (stored as float64; ``lap`` keeps its integer type).
+    metadata : dict, optional
+        Session metadata (source, sha256, warnings...).
+
+    Returns
+    -------
+    Session
+        Validated by :func:`validate`.
+    """
     arrays = {}
     for name, values in columns.items():
         arr = np.asarray(values)
@@ -127,7 +154,23 @@ def make_session(columns: dict[str, np.ndarray], metadata: dict[str, Any] | None
 
 
 def validate(session: Session, source: str = "<session>") -> None:
-    """Check the canonical contract; raise :class:`SessionError` naming the first problem."""
+    """Check the canonical contract; raise :class:`SessionError` naming the first problem.
+
+    Parameters
+    ----------
+    session : Session
+        The session to check.
+    source : str
+        The file it came from, for messages.
+
+    Raises
+    ------
+    MissingChannelError
+        No ``t`` or a required channel missing.
+    SessionError
+        Fewer than two samples, a time that is not strictly increasing, or a non-finite
+        value (naming the channel and the first bad sample).
+    """
     names = session.table.column_names
     if "t" not in names:
         raise MissingChannelError(f"{source}: no time column 't'; columns: {', '.join(names)}")

@@ -95,7 +95,20 @@ def _key(unit: str) -> str:
 
 
 def dimension(unit: str, where: str = "") -> str:
-    """The dimension of ``unit``; :class:`SessionError` naming ``where`` if unknown."""
+    """The dimension of ``unit``; :class:`SessionError` naming ``where`` if unknown.
+
+    Parameters
+    ----------
+    unit : str
+        A unit as a file or mapping writes it (``"m/s^2"``, ``"deg"``, ``"bar"``, ``"g"``).
+    where : str
+        Prefix of the message (the file and channel).
+
+    Returns
+    -------
+    str
+        The dimension (``"acceleration"``, ``"angle"``, ``"pressure"``...).
+    """
     key = _key(unit)
     if key not in UNITS:
         raise SessionError(
@@ -105,7 +118,22 @@ def dimension(unit: str, where: str = "") -> str:
 
 
 def factor(unit: str, expected_dimension: str | None = None, where: str = "") -> float:
-    """The factor taking values in ``unit`` to SI, checking the dimension if given."""
+    """The factor taking values in ``unit`` to SI, checking the dimension if given.
+
+    Parameters
+    ----------
+    unit : str
+        A unit as a file or mapping writes it.
+    expected_dimension : str, optional
+        The channel's dimension; a unit of another one is a :class:`SessionError`.
+    where : str
+        Prefix of the messages (the file and channel).
+
+    Returns
+    -------
+    float
+        SI value = factor × value in ``unit`` [SI unit / unit].
+    """
     dim = dimension(unit, where)
     if expected_dimension is not None and dim != expected_dimension:
         choices = sorted(u for u, (d, _) in UNITS.items() if d == expected_dimension)
@@ -117,7 +145,18 @@ def factor(unit: str, expected_dimension: str | None = None, where: str = "") ->
 
 
 def dimension_of_si(si_unit: str) -> str:
-    """The dimension of a canonical SI unit string (``importers.schema.UNITS`` values)."""
+    """The dimension of a canonical SI unit string (``importers.schema.UNITS`` values).
+
+    Parameters
+    ----------
+    si_unit : str
+        A canonical unit (``"m/s^2"``, ``"rad"``, ``"Pa"``).
+
+    Returns
+    -------
+    str
+        Its dimension.
+    """
     for dim, u in SI.items():
         if u == si_unit:
             return dim

@@ -69,6 +69,20 @@ def magnitude_rate(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
     ``(|x|[i+h] - |x|[i-h]) / (t[i+h] - t[i-h])`` with ``h = round(window_s / (2 dt))`` (at
     least one sample), one-sided at the ends. The window keeps sample-to-sample noise from
     masquerading as a rising or washing-out cue.
+
+    Parameters
+    ----------
+    t : array
+        Time [s], uniform.
+    x : array
+        A signed signal [any unit; the rate is in that unit per second].
+    window_s : float
+        Width of the centred difference [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``d|x|/dt`` at every sample [unit of x / s].
     """
     t = np.asarray(t, dtype=np.float64)
     mag = np.abs(np.asarray(x, dtype=np.float64))
@@ -227,6 +241,20 @@ def conflict_intervals(
     """Contiguous conflicts as ``(t_start [s], t_end [s], peak strength [Pa])``.
 
     ``t_end`` is the time of the last conflicting sample.
+
+    Parameters
+    ----------
+    t : array
+        Time [s].
+    mask : bool array
+        Conflicting samples (:attr:`Conflict.mask`).
+    strength : array
+        Per-sample conflict strength [Pa] (:attr:`Conflict.strength`).
+
+    Returns
+    -------
+    list of tuple
+        ``(t_start [s], t_end [s], peak strength [Pa])`` per run of ``mask``, in time order.
     """
     mask = np.asarray(mask, dtype=bool)
     edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))

@@ -105,6 +105,18 @@ def headroom_margin(pc_left: np.ndarray, pc_right: np.ndarray, ceiling_pa: float
     """Per-sample margin to the ceiling of the fuller trunk bladder [Pa] (the track map's colour).
 
     ``ceiling - max(pc_left, pc_right)``: 0 where either bladder is at the ceiling.
+
+    Parameters
+    ----------
+    pc_left, pc_right : arrays
+        Delivered inner-pressure commands of bladders 2 and 5 [Pa].
+    ceiling_pa : float
+        The valve ceiling [Pa].
+
+    Returns
+    -------
+    numpy.ndarray
+        The margin [Pa] per sample.
     """
     return ceiling_pa - np.maximum(
         np.asarray(pc_left, dtype=np.float64), np.asarray(pc_right, dtype=np.float64)

@@ -68,6 +68,25 @@ def lagged_correlation(
     ``k`` in ``[-max_lag, max_lag]`` that stays inside the signal (positive ``k``: the signal is
     late). The peak is refined by a parabola through its neighbours. Returns ``(nan, nan)``
     when either window is constant.
+
+    Parameters
+    ----------
+    reference : array
+        The reference signal over the whole session [any unit].
+    signal_full : array
+        The compared signal over the whole session [any unit], the length of ``reference``.
+    i0, i1 : int
+        The window ``[i0, i1)`` of the turn [samples].
+    max_lag : int
+        Largest lag searched either way [samples].
+
+    Returns
+    -------
+    lag : float
+        Lag of the peak [samples], sub-sample by the parabola; positive: the signal is late.
+    value : float
+        The normalised correlation at the best integer lag [1], in [-1, 1]; both NaN when
+        either window is constant.
     """
     n_total = signal_full.size
     lo = max(-max_lag, -i0)

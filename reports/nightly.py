@@ -153,7 +153,23 @@ def _sql_type(t: pa.DataType) -> str:
 
 
 def open_history(path: Path) -> duckdb.DuckDBPyConnection:
-    """Open (creating if needed) the DuckDB history at ``path``."""
+    """Open (creating if needed) the DuckDB history at ``path``.
+
+    Parameters
+    ----------
+    path : Path
+        The DuckDB file (its folder is created).
+
+    Returns
+    -------
+    duckdb.DuckDBPyConnection
+        With the history's tables created if absent.
+
+    Raises
+    ------
+    OutputError
+        The file cannot be opened or is not a history (a damaged file: move it aside).
+    """
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         con = duckdb.connect(str(path))
@@ -277,6 +293,16 @@ def track_key(session: Any) -> str | None:
     The session metadata's ``track`` when it has one, else its lap length class (the largest
     lap distance rounded to 100 m, for sessions with lap distance); sessions of different keys
     never share corner ids.
+
+    Parameters
+    ----------
+    session : Session
+        A canonical session.
+
+    Returns
+    -------
+    str or None
+        The key, or None without track and lap distance.
     """
     meta = session.metadata or {}
     if isinstance(meta.get("track"), str) and meta["track"]:
@@ -366,6 +392,17 @@ def session_result(task: TaskOutcome) -> dict[str, Any]:
 
     A process killed by a signal (a native library crashing on a damaged log) is a failed
     session whose error names the signal; the other sessions are not affected.
+
+    Parameters
+    ----------
+    task : TaskOutcome
+        The outcome of the session's child process (:func:`replay.isolation.run_isolated`).
+
+    Returns
+    -------
+    dict
+        The session's result, or ``{"ok": False, "error": ...}`` naming the time limit, the
+        crash (signal or exit code) or the exception.
     """
     if task.ok:
         return dict(task.value)
@@ -421,6 +458,20 @@ def find_regressions(
     before ``night`` (nights sort as text: ISO dates). A value is a regression when it is worse
     than the reference by more than ``regression_margin`` times the reference's magnitude and by
     more than the unit's absolute floor (``regression_min_abs_pa``, ``regression_min_abs_s``).
+
+    Parameters
+    ----------
+    con : duckdb.DuckDBPyConnection
+        The history (:func:`open_history`).
+    night : str
+        The night checked (``YYYY-MM-DD``).
+    config : MetricsConfig
+        ``regression_window``, ``regression_margin`` [1] and the absolute floors.
+
+    Returns
+    -------
+    list of Regression
+        Scheme, turn, metric, value, reference and the number of nights behind it.
     """
     found = []
     values = _night_values(con, config.regression_metrics)
@@ -611,6 +662,18 @@ def find_sessions(sessions_dir: Path, exclude: Sequence[Path] = ()) -> list[Path
 
     Nothing under ``exclude`` (the nightly's own output folder, when it is inside the sessions
     folder) nor inside an asreplay run folder (one holding ``run.json``) is a session.
+
+    Parameters
+    ----------
+    sessions_dir : Path
+        The folder searched.
+    exclude : sequence of Path
+        Folders left out (with everything under them).
+
+    Returns
+    -------
+    list of Path
+        The session files (:data:`SESSION_SUFFIXES`).
     """
     if not sessions_dir.is_dir():
         raise InputError(f"{sessions_dir}: not a folder of sessions")

@@ -287,8 +287,8 @@ def chain_response(
     t : array
         Time [s], uniform.
     u, y : arrays
-        Input and output of the chain, the length of ``t`` (any units; the gain is in output
-        units per input unit).
+        Input and output of the chain, the length of ``t`` [any units; the gain is in output
+        units per input unit].
     segment_s : float
         Welch segment length [s] (frequency resolution ``1/segment_s``); shortened so that at
         least five segments are averaged.
@@ -343,8 +343,16 @@ def chain_responses(
         Named signals, each the length of ``t``.
     pairs : mapping
         ``name -> (input signal name, output signal name)``.
-    segment_s, coherence_min, excitation_db, max_hz, max_lag_s
-        As :func:`chain_response`.
+    segment_s : float
+        Welch segment length [s], as :func:`chain_response`.
+    coherence_min : float
+        Coherence threshold of an identified bin [1].
+    excitation_db : float
+        Excitation window below the input PSD's peak [dB].
+    max_hz : float
+        Highest frequency reported [Hz].
+    max_lag_s : float
+        Largest lag of the cross-correlation search [s].
 
     Returns
     -------

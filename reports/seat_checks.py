@@ -50,6 +50,20 @@ def scheme_conflict(models: pa.Table, table: pa.Table, config: MetricsConfig) ->
     ``y_perceived - cueing_p_lat_perceived`` (W_hp of p0_delivered, W_hp being linear); the
     platform is ``cueing_p_lat`` and ``cueing_p_lat_perceived``.
     Thresholds: ``config.conflict_*`` (see :mod:`reports.conflict`).
+
+    Parameters
+    ----------
+    models : pa.Table
+        The world models (``cueing_p_lat``, ``cueing_p_lat_perceived``).
+    table : pa.Table
+        The scheme table (``t``, ``y_total``, ``y_perceived``).
+    config : MetricsConfig
+        The ``conflict_*`` thresholds.
+
+    Returns
+    -------
+    Conflict
+        Per-sample mask, kinds and strength [Pa].
     """
     t = _f64(models, "t")
     platform = _f64(models, "cueing_p_lat")
@@ -68,7 +82,21 @@ def scheme_conflict(models: pa.Table, table: pa.Table, config: MetricsConfig) ->
 
 
 def session_conflict_summary(t: np.ndarray, conflict: Conflict) -> dict[str, Any]:
-    """Session totals of a conflict: ``conflict_s``, by kind, peak [Pa] and interval count."""
+    """Session totals of a conflict: ``conflict_s``, by kind, peak [Pa] and interval count.
+
+    Parameters
+    ----------
+    t : array
+        Time [s], uniform.
+    conflict : Conflict
+        From :func:`scheme_conflict`.
+
+    Returns
+    -------
+    dict
+        ``conflict_s`` [s], ``conflict_opposite_s`` [s], ``conflict_diverging_s`` [s],
+        ``conflict_peak_pa`` [Pa] and ``conflict_count`` (the number of intervals).
+    """
     dt = _dt(t)
     return {
         "conflict_s": float(np.count_nonzero(conflict.mask)) * dt,
@@ -88,6 +116,17 @@ def headroom_summary(
     either bladder), ``floor_margin_min_pa``, ``at_ceiling_s`` (either at the ceiling),
     ``cut_peak_pa``, ``cut_pa_s`` (both bladders); ``headroom`` holds each side's
     :class:`reports.headroom.Headroom` figures.
+
+    Parameters
+    ----------
+    table : pa.Table
+        The scheme table (``pc_trunk_left/right`` and, when present, ``pc_cut_trunk_*``).
+    dt : float
+        Sample period [s].
+    ceiling_pa : float
+        The valve ceiling [Pa] (``[bladder] ceiling_pa``).
+    config : MetricsConfig
+        Its ``ceiling_tolerance_pa``: a command within it of the ceiling is at the ceiling.
     """
     per_side: dict[str, dict[str, float]] = {}
     for side, pc_col, cut_col in SIDES:
@@ -120,6 +159,19 @@ def session_responses(
     ``chassis_p_lat_perceived``, the passive seat ``cueing_p_lat_perceived``, each scheme's
     ``y_perceived``; gain in Pa/(m/s²)); ``reference_to_perceived``: the reference perceived
     pressure → the one delivered (gain 1 and phase 0 would be a perfect seat).
+
+    Parameters
+    ----------
+    models : pa.Table
+        The world models (the reference and the passive seat's perceived pressures).
+    chassis_ay : array
+        The session's chassis lateral acceleration [m/s^2].
+    schemes : dict
+        Scheme id -> scheme table (``y_perceived``).
+    config : MetricsConfig
+        The ``response_*`` settings of the Welch estimate and ``max_lag_s``.
+    baseline : str
+        The name of the passive seat's entry.
 
     Returns
     -------

@@ -197,6 +197,15 @@ def seat_checks_sections(
 ) -> tuple[str, dict[str, Any]]:
     """HTML of the conflict/headroom and the chain-response sections, and their page data.
 
+    Parameters
+    ----------
+    run : RunResults
+        The run (models, scheme tables, run.json ``response``).
+    metrics : pa.Table
+        Its turns.parquet (the per-turn conflict and headroom columns).
+    config : MetricsConfig
+        The ``[metrics]`` thresholds quoted in the notes.
+
     Returns
     -------
     html : str

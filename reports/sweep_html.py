@@ -176,7 +176,33 @@ def sweep_report_html(
     title: str,
     extra: str = "",
 ) -> str:
-    """The report as one HTML string (see :func:`write_sweep_report`)."""
+    """The report as one HTML string (see :func:`write_sweep_report`).
+
+    Parameters
+    ----------
+    table : pa.Table
+        sweep.parquet: one row per point, session and scheme.
+    aggregated : sequence of mapping
+        One row per point and scheme, aggregated over the sessions
+        (:func:`replay.sweep.aggregate`); the base point is the reference.
+    pareto : pa.Table
+        pareto.parquet: the points on the Pareto front per scheme.
+    params : sequence of str
+        The swept ``table.key`` names (one plot each).
+    tasks : sequence of Task
+        The sweep's tasks (point, session, key), to find each point's turn rows.
+    turns : mapping
+        Task key -> its per-turn rows (for the turns a point changes most).
+    title : str
+        The page title.
+    extra : str
+        HTML inserted after the introduction (tuning adds its trials there).
+
+    Returns
+    -------
+    str
+        A self-contained HTML page.
+    """
     schemes = list(dict.fromkeys(table.column("scheme").to_pylist()))
     base_rows = {r["scheme"]: r for r in aggregated if r["point"] == BASE_POINT}
     best: dict[str, Mapping[str, Any]] = {}
@@ -284,5 +310,18 @@ def sweep_report_html(
 
 
 def write_sweep_report(path: str | Path, **kwargs: Any) -> Path:
-    """Write the sweep report atomically (keyword arguments of :func:`sweep_report_html`)."""
+    """Write the sweep report atomically (keyword arguments of :func:`sweep_report_html`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The HTML file to write.
+    **kwargs
+        The keyword arguments of :func:`sweep_report_html`.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     return write_text(path, sweep_report_html(**kwargs))

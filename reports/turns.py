@@ -336,7 +336,20 @@ def _turn_ids(rows: dict[str, list[Any]], has_distance: bool, tolerance_m: float
 
 
 def session_turns(session: Session, config: TurnConfig = TurnConfig()) -> pa.Table:
-    """:func:`detect_turns` on a canonical session (chassis a_y, lap distance and lap if present)."""
+    """:func:`detect_turns` on a canonical session (chassis a_y, lap distance and lap if present).
+
+    Parameters
+    ----------
+    session : Session
+        A canonical session (``chassis_ay``; ``distance`` and ``lap`` when it has them).
+    config : TurnConfig
+        Thresholds, see :class:`TurnConfig`.
+
+    Returns
+    -------
+    pa.Table
+        As :func:`detect_turns`.
+    """
     return detect_turns(
         session.t,
         session.column("chassis_ay"),
@@ -347,7 +360,19 @@ def session_turns(session: Session, config: TurnConfig = TurnConfig()) -> pa.Tab
 
 
 def corner_table(turns: pa.Table) -> list[dict[str, Any]]:
-    """The corners of a turn (or metrics) table: ``turn_id, direction, s_ref`` (median apex [m])."""
+    """The corners of a turn (or metrics) table: ``turn_id, direction, s_ref`` (median apex [m]).
+
+    Parameters
+    ----------
+    turns : pa.Table
+        A turns or turns.parquet table (``turn_id``, ``direction``, ``s_apex``).
+
+    Returns
+    -------
+    list of dict
+        One ``{"turn_id", "direction", "s_ref"}`` per corner, ``s_ref`` [m] NaN without lap
+        distance.
+    """
     groups: dict[str, dict[str, Any]] = {}
     for tid, direction, s_apex in zip(
         turns.column("turn_id").to_pylist(),
@@ -375,6 +400,15 @@ def match_corners(
     nearest pairs first; a corner the reference lacks gets the next free ``T<n>`` id. This keeps
     a corner's id across sessions even when a session misses a corner (which would shift ids
     numbered by position). Without lap distance (``s_ref`` NaN) nothing is renamed.
+
+    Parameters
+    ----------
+    turns : pa.Table
+        The session's turns (or per-turn metrics) table.
+    reference : list of dict
+        The track's known corners (``turn_id``, ``direction``, ``s_ref`` [m]).
+    tolerance_m : float
+        Largest apex distance between a corner and its reference [m].
 
     Returns
     -------
