@@ -84,7 +84,18 @@ def _size(path: Path) -> int:
 
 
 def is_session_source(path: Path | str) -> bool:
-    """A session log: a file, or a ROS 2 bag folder (``metadata.yaml`` inside)."""
+    """A session log: a file, or a ROS 2 bag folder (``metadata.yaml`` inside).
+
+    Parameters
+    ----------
+    path : Path or str
+        A path given as a session.
+
+    Returns
+    -------
+    bool
+        True for a file or a ROS 2 bag folder.
+    """
     path = Path(path)
     return path.is_file() or (path.is_dir() and (path / "metadata.yaml").is_file())
 
@@ -128,6 +139,21 @@ def choose_mapping(
     """The mapping to use (given, or the best-matching preset) resolved on the file.
 
     Returns the chosen resolution and every preset tried (for error messages and inspect).
+
+    Parameters
+    ----------
+    reader : Reader
+        The opened file.
+    mapping : Mapping, str, Path or None
+        A mapping, a preset name or a TOML file; None tries every preset.
+
+    Returns
+    -------
+    chosen : Resolved
+        The mapping matched on the file's channels.
+    tried : list of Resolved
+        Every preset tried (for error messages and ``inspect``); ``[chosen]`` for a given
+        mapping.
     """
     listing = reader.channels()
     if mapping is not None:
@@ -222,6 +248,9 @@ def load_session(
     allow_gaps
         Bridge gaps longer than ``max_gap_s`` [s] by interpolation instead of refusing them
         (they are listed in the metadata either way).
+    max_gap_s
+        An interval between two samples of a channel longer than this [s] and than 1.5 times
+        its nominal interval is a gap.
     accept
         Plausibility checks relaxed by name (:data:`importers.plausibility.CHECKS`), besides
         those the mapping relaxes; a relaxed failure is a warning in the metadata.
@@ -696,7 +725,20 @@ def _make(columns: dict[str, np.ndarray], meta: dict[str, Any], where: str) -> S
 
 
 def write_session_parquet(session: Session, path: Path | str) -> Path:
-    """Write ``session`` (table and metadata) as Parquet, atomically."""
+    """Write ``session`` (table and metadata) as Parquet, atomically.
+
+    Parameters
+    ----------
+    session : Session
+        A canonical session.
+    path : Path or str
+        The Parquet file to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     with atomic_file(path) as tmp:
         write_table(session.table, tmp)
@@ -803,7 +845,22 @@ def inspect_session(
     dbc: Path | str | None = None,
 ) -> Inspection:
     """List a log's channels and how a mapping (given or auto-detected) would use them;
-    ``dbc`` decodes an MDF file's raw CAN frames first."""
+    ``dbc`` decodes an MDF file's raw CAN frames first.
+
+    Parameters
+    ----------
+    path : Path or str
+        A session log in any format an importer reads.
+    mapping : Mapping, str, Path or None
+        A mapping, a preset name or a TOML file; None auto-detects a preset.
+    dbc : Path or str, optional
+        A CAN database (.dbc) decoding an MDF file's raw CAN frames first.
+
+    Returns
+    -------
+    Inspection
+        The channels, the mapping's matches and what is missing (``.render()`` prints it).
+    """
     path = Path(path)
     probe = open_reader(path, recover=True)
     if probe.native_code and not _in_isolated_child():

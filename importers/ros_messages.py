@@ -18,7 +18,18 @@ __all__ = ["plain", "ros1_decoder"]
 
 
 def plain(obj: Any) -> Any:
-    """A rosbags message (dataclasses, NumPy arrays) as dicts and lists of numbers."""
+    """A rosbags message (dataclasses, NumPy arrays) as dicts and lists of numbers.
+
+    Parameters
+    ----------
+    obj : object
+        A decoded message or one of its fields.
+
+    Returns
+    -------
+    object
+        Dicts for messages, lists for arrays, numbers and strings as they are.
+    """
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {
             f.name: plain(getattr(obj, f.name))

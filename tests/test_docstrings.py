@@ -35,16 +35,13 @@ PACKAGES = ("replay", "schemes", "importers", "reports")
 # the typer commands: their arguments are documented by typer.Option/Argument(help=...)
 CLI_MODULE = "replay.cli"
 
-# public functions whose Parameters sections are still to be written (module.function); the
-# modules being split by other work (the HTML report, the Rerun recording) and the importers'
-# internals. Shrinks to empty: test_pending_entries_still_fail refuses a line that passes.
+# public functions whose Parameters sections are still to be written (module.function): those
+# of modules other work is restructuring at the same time (the HTML report's view model, the
+# Rerun split, the MCAP import speed-up, and the two commands beside the Rerun imports), left
+# so as not to collide with it. Shrinks to empty: test_pending_entries_still_fail refuses a
+# line whose function passes.
 PENDING: frozenset[str] = frozenset(
     {
-        "importers.load.choose_mapping",
-        "importers.load.inspect_session",
-        "importers.load.is_session_source",
-        "importers.load.load_session",
-        "importers.load.write_session_parquet",
         "importers.mcap_file.flatten",
         "importers.mcap_file.get_path",
         "importers.mcap_file.tokens",
@@ -52,16 +49,6 @@ PENDING: frozenset[str] = frozenset(
         "importers.resample.find_gaps",
         "importers.resample.nominal_interval",
         "importers.resample.resample",
-        "importers.ros_messages.plain",
-        "importers.synth.track.close_loop",
-        "importers.synth.track.get_track",
-        "importers.synth.track.sample_segments",
-        "importers.synth.vehicle.drive",
-        "importers.synth.washout.rotation_filter",
-        "importers.synth.washout.simulate_platform_states",
-        "importers.synth.washout.tilt_filter",
-        "importers.synth.washout.translation_filter",
-        "importers.synth.writer.write_session",
         "replay.commands.demo",
         "replay.commands.replay_session",
         "replay.rerun_log.minmax_indices",

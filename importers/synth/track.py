@@ -154,6 +154,23 @@ def sample_segments(
     The heading is the exact integral of the curvature; position and elevation are
     integrated with the trapezoidal rule (error O(ds²): about a millimetre over a lap at the
     default 0.5 m).
+
+    Parameters
+    ----------
+    name : str
+        The track's name (kept in the geometry).
+    segments : tuple of Segment
+        The centreline pieces, in driving order.
+    closed : bool
+        The track is a loop (the last segment ends where the first starts).
+    ds : float
+        Grid step along the centreline [m].
+
+    Returns
+    -------
+    TrackGeometry
+        ``s`` [m], curvature [1/m], heading [rad], position [m] and elevation [m] per grid
+        point.
     """
     lengths = np.array([seg.length for seg in segments])
     bounds = np.concatenate([[0.0], np.cumsum(lengths)])
@@ -240,6 +257,27 @@ def close_loop(
     displacement)`` and ``Σ L_i = length − (corners' length)``. The heading closes by
     construction (the corners' angles sum to ±360°). The elevation closes when the mean
     grade is zero; ``grade_index``'s grade is solved for that.
+
+    Parameters
+    ----------
+    segments : list of Segment
+        The track with provisional straights.
+    adjustable : tuple of int
+        Indices of the three straights whose lengths are solved for [m].
+    length : float
+        The lap length wanted [m].
+    grade_index : int
+        Index of the segment whose grade [1] closes the elevation.
+
+    Returns
+    -------
+    tuple of Segment
+        The segments with those lengths and that grade.
+
+    Raises
+    ------
+    ConfigError
+        The corners do not turn ±360°, or no positive straight lengths close the loop.
     """
     total_turn = sum(seg.heading_change() for seg in segments)
     if abs(abs(total_turn) - 2 * math.pi) > 1e-9:
@@ -372,7 +410,18 @@ TRACKS: dict[str, Track] = {
 
 
 def get_track(name: str) -> Track:
-    """The track called ``name``, or a :class:`ConfigError` listing the known ones."""
+    """The track called ``name``, or a :class:`ConfigError` listing the known ones.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`TRACKS` (``opening``, ``lap``).
+
+    Returns
+    -------
+    Track
+        Its name, description, segments, whether it is closed and its default duration.
+    """
     try:
         return TRACKS[name]
     except KeyError:

@@ -124,7 +124,9 @@ def speed_profile(
     Parameters
     ----------
     geom : TrackGeometry
+        The sampled track.
     params : VehicleParameters
+        Grip limits [g], power to mass [W/kg], drag and the smoothing of the distance.
     start_speed : float, optional
         Speed at ``s = 0`` for an open track [m/s] (a closed track is periodic).
     """
@@ -188,7 +190,29 @@ def drive(
     rng: np.random.Generator,
     params: VehicleParameters = VehicleParameters(),
 ) -> VehicleSignals:
-    """Drive ``geom`` at ``profile`` for ``duration_s``, laps repeated, sampled at ``rate_hz``."""
+    """Drive ``geom`` at ``profile`` for ``duration_s``, laps repeated, sampled at ``rate_hz``.
+
+    Parameters
+    ----------
+    geom : TrackGeometry
+        The sampled track.
+    profile : SpeedProfile
+        The speed over ``geom`` (:func:`speed_profile`).
+    duration_s : float
+        Length of the drive [s].
+    rate_hz : float
+        Sample rate of the output [Hz].
+    rng : numpy.random.Generator
+        Source of the road and steering vibration (seeded by the caller).
+    params : VehicleParameters
+        The vehicle (roll and pitch gradients, suspension, road vibration).
+
+    Returns
+    -------
+    VehicleSignals
+        Time [s], accelerations [m/s^2], roll, pitch and yaw [rad], yaw rate [rad/s], speed
+        [m/s], position and lap distance [m], lap number.
+    """
     dt = 1.0 / rate_hz
     n = int(round(duration_s * rate_hz)) + 1
     pad = int(math.ceil(5 * params.smoothing_s * rate_hz)) + 2

@@ -160,7 +160,20 @@ def _filter(b: np.ndarray, a: np.ndarray, x: np.ndarray, dc: float) -> np.ndarra
 
 
 def translation_filter(params: WashoutParameters, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Discrete third-order washout ``s³ / ((s² + 2ζωs + ω²)(s + ω_b))`` (bilinear)."""
+    """Discrete third-order washout ``s³ / ((s² + 2ζωs + ω²)(s + ω_b))`` (bilinear).
+
+    Parameters
+    ----------
+    params : WashoutParameters
+        Break frequencies [rad/s] and damping [1] of the washout.
+    rate_hz : float
+        Sample rate the filter is discretized for [Hz].
+
+    Returns
+    -------
+    b, a : numpy.ndarray
+        Numerator and denominator of the discrete filter (``scipy.signal.lfilter`` form).
+    """
     w, z, wb = params.hp_omega, params.hp_damping, params.hp_omega_b
     den = np.polymul([1.0, 2 * z * w, w * w], [1.0, wb])
     b, a = bilinear([1.0, 0.0, 0.0, 0.0], den, fs=rate_hz)
@@ -168,14 +181,40 @@ def translation_filter(params: WashoutParameters, rate_hz: float) -> tuple[np.nd
 
 
 def tilt_filter(params: WashoutParameters, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Discrete tilt-coordination low-pass ``ω² / (s² + 2ζωs + ω²)`` (bilinear)."""
+    """Discrete tilt-coordination low-pass ``ω² / (s² + 2ζωs + ω²)`` (bilinear).
+
+    Parameters
+    ----------
+    params : WashoutParameters
+        Break frequencies [rad/s] and damping [1] of the washout.
+    rate_hz : float
+        Sample rate the filter is discretized for [Hz].
+
+    Returns
+    -------
+    b, a : numpy.ndarray
+        Numerator and denominator of the discrete filter (``scipy.signal.lfilter`` form).
+    """
     w, z = params.tilt_omega, params.tilt_damping
     b, a = bilinear([w * w], [1.0, 2 * z * w, w * w], fs=rate_hz)
     return np.asarray(b), np.asarray(a)
 
 
 def rotation_filter(params: WashoutParameters, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Discrete rotational washout ``s / (s + ω_r)`` (bilinear)."""
+    """Discrete rotational washout ``s / (s + ω_r)`` (bilinear).
+
+    Parameters
+    ----------
+    params : WashoutParameters
+        Break frequencies [rad/s] and damping [1] of the washout.
+    rate_hz : float
+        Sample rate the filter is discretized for [Hz].
+
+    Returns
+    -------
+    b, a : numpy.ndarray
+        Numerator and denominator of the discrete filter (``scipy.signal.lfilter`` form).
+    """
     b, a = bilinear([1.0, 0.0], [1.0, params.rot_omega], fs=rate_hz)
     return np.asarray(b), np.asarray(a)
 
@@ -235,7 +274,25 @@ def simulate_platform_states(
     pitch: np.ndarray,
     params: WashoutParameters = WashoutParameters(),
 ) -> PlatformMotion:
-    """Platform motion from vehicle motion; see :func:`simulate_platform`."""
+    """Platform motion from vehicle motion; see :func:`simulate_platform`.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time [s], uniform.
+    ax, ay, az : numpy.ndarray
+        Vehicle body acceleration, gravity excluded [m/s^2].
+    roll, pitch : numpy.ndarray
+        Vehicle attitude [rad].
+    params : WashoutParameters
+        The washout's gains, break frequencies and limits.
+
+    Returns
+    -------
+    PlatformMotion
+        Translational acceleration [m/s^2], velocity [m/s] and excursion [m]; the tilt, the
+        rotational channel and their clipped sum, roll and pitch [rad].
+    """
     channels = {
         name: np.asarray(x, dtype=np.float64)
         for name, x in (("ax", ax), ("ay", ay), ("az", az), ("roll", roll), ("pitch", pitch))

@@ -234,6 +234,22 @@ def write_session(
 
     ``bulk=False`` adds the messages one by one through :class:`mcap.writer.Writer` (the
     reference; same bytes, several times slower).
+
+    Parameters
+    ----------
+    session : SynthSession
+        The synthesized session (:func:`synthesize`).
+    path : Path
+        The MCAP file to write.
+    chunk_size : int
+        Uncompressed size of an MCAP chunk [bytes].
+    bulk : bool
+        Encode whole chunks at once (fast); False: message by message through ``mcap``.
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
     path = Path(path)
     n = session.t.size
