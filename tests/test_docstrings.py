@@ -2,9 +2,9 @@
 
 1. every ``param()`` field of every parameter set has a doc and, when it holds a number, a unit
    (``"1"`` for a dimensionless one);
-2. every ``>>>`` example of every module runs and prints what it shows (``--doctest-modules``
-   runs the same examples under pytest's collector: ``pytest --doctest-modules replay schemes
-   importers reports``);
+2. every ``>>>`` example of every module runs and prints what it shows: pyproject's pytest
+   configuration passes ``--doctest-modules`` over the four packages, so each example is a
+   test item of the default run (``replay/atomic.py::replay.atomic.strict_json``);
 3. in every module of the four packages (private ``_name`` modules aside), every public
    function documents each argument in its numpydoc ``Parameters`` section, and every float or
    array argument states its unit in brackets (``[Pa]``, ``[s]``, ``[1]``) or names its type
@@ -21,6 +21,7 @@ import importlib
 import inspect
 import pkgutil
 import re
+import tomllib
 import types
 import typing
 from collections.abc import Iterator
@@ -31,6 +32,7 @@ import pytest
 from replay.params import Validated
 
 PACKAGES = ("replay", "schemes", "importers", "reports")
+ROOT = Path(__file__).resolve().parents[1]
 
 # the typer commands: their arguments are documented by typer.Option/Argument(help=...)
 CLI_MODULE = "replay.cli"
@@ -132,12 +134,20 @@ def test_some_modules_have_examples() -> None:
     }
 
 
+def test_pytest_runs_the_examples_of_every_package() -> None:
+    # the >>> examples run as pytest items (--doctest-modules over the packages), so the
+    # default `pytest` run, and a failing example, show each one by name
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    options = config["tool"]["pytest"]["ini_options"]
+    assert "--doctest-modules" in options["addopts"].split()
+    assert set(PACKAGES) <= set(options["testpaths"])
+    assert {"ELLIPSIS", "NORMALIZE_WHITESPACE"} <= set(options["doctest_optionflags"])
+
+
 @pytest.mark.parametrize("module", DOCTEST_MODULES, ids=lambda m: m.__name__)
-def test_examples_run(module: types.ModuleType) -> None:
-    result = doctest.testmod(
-        module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE, verbose=False
-    )
-    assert result.failed == 0, f"{module.__name__}: {result.failed} of {result.attempted} failed"
+def test_examples_are_found_by_the_doctest_finder(module: types.ModuleType) -> None:
+    # a >>> that doctest does not see (outside any docstring) would never run
+    assert doctest.DocTestFinder().find(module), f"{module.__name__}: no example found"
 
 
 _SECTION = re.compile(r"^(?P<title>[A-Z][A-Za-z ]+)\n-{3,}\n", re.M)
