@@ -48,7 +48,7 @@ def js_list(a: np.ndarray, digits: int) -> list[float | None]:
     a : array
         Values in any one unit [any].
     digits : int
-        Decimals kept.
+        Decimals kept [1].
 
     Examples
     --------
@@ -90,7 +90,7 @@ def format_value(v: Any, scale: float = 1.0, digits: int = 2) -> str:
     scale : float
         Factor to the unit shown (``1e-3``: Pa to kPa) [1].
     digits : int
-        Decimals of a float.
+        Decimals of a float [1].
 
     Examples
     --------
@@ -120,7 +120,7 @@ def fmt(v: Any, scale: float = 1.0, digits: int = 2) -> str:
     scale : float
         Factor to the unit shown (``1e-3``: Pa to kPa) [1].
     digits : int
-        Decimals of a float.
+        Decimals of a float [1].
 
     Examples
     --------

@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CLI_MODULE = "replay.cli"
 
 # public functions whose Parameters sections are still to be written (module.function): those
-# of modules other work is restructuring at the same time (the HTML report's view model, the
+# of modules other work is restructuring at the same time (the
 # Rerun split, the MCAP import speed-up, and the two commands beside the Rerun imports), left
 # so as not to collide with it. Shrinks to empty: test_pending_entries_still_fail refuses a
 # line whose function passes.
@@ -56,15 +56,6 @@ PENDING: frozenset[str] = frozenset(
         "replay.rerun_log.minmax_indices",
         "replay.rerun_log.serve_web",
         "replay.rerun_log.spawn_viewer",
-        "reports.html.align_turns",
-        "reports.html.compare_report_html",
-        "reports.html.distance_driven",
-        "reports.html.minmax_downsample",
-        "reports.html.run_metrics",
-        "reports.html.select_lap",
-        "reports.html.session_caveats",
-        "reports.html.session_report_html",
-        "reports.html.write_compare_report",
     }
 )
 
