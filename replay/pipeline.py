@@ -43,7 +43,7 @@ from replay.results import (
     write_run,
 )
 from reports.analysis import baseline_rms, scheme_summary, summary_rows
-from reports.metrics import turn_metrics
+from reports.metrics import conflict_samples, turn_metrics
 from reports.seat_checks import (
     headroom_summary,
     scheme_conflict,
@@ -124,35 +124,62 @@ class _Timer:
         self.peak_rss_mb[key] = round(_peak_rss_mb(), 1)
 
 
-def _turns_and_metrics(results: RunResults, config: RunConfig, timer: _Timer) -> pa.Table:
+def _turns_and_metrics(
+    results: RunResults,
+    config: RunConfig,
+    timer: _Timer,
+    conflicts: dict[str, tuple[np.ndarray, np.ndarray]],
+) -> pa.Table:
     with timer.stage("turns", "turns"):
         turns = session_turns(results.session, config.turns)
     results.run_info["turn_count"] = int(turns.num_rows)
     with timer.stage("metrics", "metrics"):
-        return turn_metrics(results, turns, config.metrics)
+        return turn_metrics(results, turns, config.metrics, conflicts=conflicts)
 
 
-def _seat_check_figures(results: RunResults, config: RunConfig, timer: _Timer) -> None:
+def _seat_check_totals(
+    results: RunResults, config: RunConfig, timer: _Timer
+) -> tuple[dict[str, dict[str, Any]], dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """Session conflict and headroom figures per scheme, and each conflict's samples.
+
+    Each scheme's conflict is computed once: its session totals go to ``summary``, its
+    conflicting samples (sparse) to the per-turn metrics.
+    """
+    models = results.models
+    t = models.column("t").to_numpy()
+    dt = float((t[-1] - t[0]) / (len(t) - 1)) if len(t) > 1 else 0.0
+    figures: dict[str, dict[str, Any]] = {}
+    samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    with timer.stage("seat_checks", "conflict, headroom"):
+        for sid, table in results.schemes.items():
+            conflict = scheme_conflict(models, table, config.metrics)
+            samples[sid] = conflict_samples(conflict)
+            figures[sid] = {
+                **session_conflict_summary(t, conflict),
+                **headroom_summary(table, dt, config.bladder.ceiling_pa, config.metrics),
+            }
+            del conflict
+    return figures, samples
+
+
+def _seat_check_figures(
+    results: RunResults,
+    config: RunConfig,
+    timer: _Timer,
+    figures: dict[str, dict[str, Any]],
+) -> None:
     """Session conflict and headroom per scheme (``summary``) and chain responses (``response``).
 
     Flat numbers in ``summary.<scheme>`` (``conflict_s``, ``headroom_min_pa``, ``cut_pa_s``,
     ``latency_phase_s``...) are what a sweep can rank on like any other figure.
     """
     models = results.models
-    t = models.column("t").to_numpy()
-    dt = float((t[-1] - t[0]) / (len(t) - 1)) if len(t) > 1 else 0.0
     summary = results.run_info["summary"]
     summary["platform_only"].update(
         {"conflict_s": 0.0, "conflict_peak_pa": 0.0, "conflict_count": 0}
     )
-    with timer.stage("seat_checks", "conflict, headroom"):
-        for sid, table in results.schemes.items():
-            summary[sid].update(
-                session_conflict_summary(t, scheme_conflict(models, table, config.metrics))
-            )
-            summary[sid].update(
-                headroom_summary(table, dt, config.bladder.ceiling_pa, config.metrics)
-            )
+    for sid in results.schemes:
+        summary[sid].update(figures[sid])
     with timer.stage("response", "chain response"):
         response = session_responses(
             models, results.session.column("chassis_ay"), results.schemes, config.metrics
@@ -380,12 +407,14 @@ def run_results(
         },
     }
     notes.extend(stage_notes)
-    results.turns = _turns_and_metrics(results, config, timer)
+    seat_figures, conflicts = _seat_check_totals(results, config, timer)
+    results.turns = _turns_and_metrics(results, config, timer, conflicts)
+    del conflicts
     results.run_info["summary"] = {
         "platform_only": {"rms_error_pa": baseline_rms(models)},
         **{sid: scheme_summary(models, tab) for sid, tab in tables.items()},
     }
-    _seat_check_figures(results, config, timer)
+    _seat_check_figures(results, config, timer, seat_figures)
     for sid, table in tables.items():
         spec = config.scheme_spec(sid)
         if spec.solve_budget_s is None or "solve_time_s" not in table.column_names:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -14,6 +15,7 @@ from scipy import signal
 
 from replay.errors import InputError, MissingChannelError
 from replay.results import RunResults
+from reports.conflict import Conflict
 from reports.headroom import bladder_headroom
 from reports.metrics_config import BASELINE, COLUMNS, MetricsConfig
 from reports.seat_checks import SIDES, scheme_conflict
@@ -68,6 +70,11 @@ def lagged_correlation(
     ``k`` in ``[-max_lag, max_lag]`` that stays inside the signal (positive ``k``: the signal is
     late). The peak is refined by a parabola through its neighbours. Returns ``(nan, nan)``
     when either window is constant.
+
+    Where SciPy would correlate directly, an FFT correlation picks the few lags that can hold
+    the peak (every lag whose FFT value is within its rounding bound of the FFT maximum) and
+    only those and their neighbours are correlated directly: the same bits as correlating every
+    lag directly, at a fraction of the cost.
     """
     n_total = signal_full.size
     lo = max(-max_lag, -i0)
@@ -79,18 +86,26 @@ def lagged_correlation(
     if n < 2 or ref_norm == 0.0 or hi < lo:
         return math.nan, math.nan
     ext = signal_full[i0 + lo : i1 + hi]
-    cov = signal.correlate(ext, ref_c, mode="valid", method="auto")  # one value per lag
     csum = np.concatenate(([0.0], np.cumsum(ext)))
     csum2 = np.concatenate(([0.0], np.cumsum(ext * ext)))
     win_sum = csum[n:] - csum[:-n]
     win_sum2 = csum2[n:] - csum2[:-n]
     var = np.maximum(win_sum2 - win_sum * win_sum / n, 0.0)
+    usable = var > 1e-12 * max(float(win_sum2.max()), 1e-300)
+    if signal.choose_conv_method(ext, ref_c, mode="valid") == "fft":
+        cov = signal.correlate(ext, ref_c, mode="valid", method="auto")  # one value per lag
+        return _parabola_peak(_normalised(cov, ref_norm, var, usable), lo)
+    return _peak_by_candidates(ext, ref_c, ref_norm, var, usable, lo)
+
+
+def _normalised(
+    cov: np.ndarray, ref_norm: float, var: np.ndarray, usable: np.ndarray
+) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
-        rho = np.where(
-            var > 1e-12 * max(float(win_sum2.max()), 1e-300),
-            cov / (ref_norm * np.sqrt(var)),
-            np.nan,
-        )
+        return np.where(usable, cov / (ref_norm * np.sqrt(var)), np.nan)
+
+
+def _parabola_peak(rho: np.ndarray, lo: int) -> tuple[float, float]:
     if not np.any(np.isfinite(rho)):
         return math.nan, math.nan
     j = int(np.nanargmax(rho))
@@ -101,6 +116,55 @@ def lagged_correlation(
         if denom < 0:
             offset = float(0.5 * (rho[j - 1] - rho[j + 1]) / denom)
     return lo + j + offset, peak
+
+
+_EPS = float(np.finfo(np.float64).eps)
+
+
+def _peak_by_candidates(
+    ext: np.ndarray,
+    ref_c: np.ndarray,
+    ref_norm: float,
+    var: np.ndarray,
+    usable: np.ndarray,
+    lo: int,
+) -> tuple[float, float]:
+    """:func:`_parabola_peak` of the directly correlated ``rho``, correlating few lags."""
+    n = ref_c.size
+    n_lags = var.size
+    if not usable.any():
+        return math.nan, math.nan
+    approx = _normalised(signal.fftconvolve(ext, ref_c[::-1], mode="valid"), ref_norm, var, usable)
+    # |cov_fft - cov| <= bound for every lag, so |rho_fft - rho| <= bound / (|ref| sqrt(var)):
+    # the FFT's error is a few eps log2(N) |ext| |ref| (a thousand eps is generous), the
+    # direct sum's at most n eps |ext| |ref|
+    bound = (1e3 + n) * _EPS * ref_norm * math.sqrt(float(ext @ ext))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slack = np.where(usable, bound / (ref_norm * np.sqrt(var)), np.inf) + 1e-8
+    finite = np.isfinite(approx)
+    if not finite.any():
+        return math.nan, math.nan
+    # the exact peak's lag j* has approx[j*] + slack[j*] >= rho[j*] >= rho[k] >= approx[k] -
+    # slack[k] for every k: it is among the lags reaching the best lower bound
+    best_lower = float(np.max(np.where(finite, approx - slack, -np.inf)))
+    candidates = np.flatnonzero(finite & (approx + slack >= best_lower))
+    if candidates.size > n_lags // 4:  # a flat correlation: no lags to spare
+        cov = signal.correlate(ext, ref_c, mode="valid", method="direct")
+        return _parabola_peak(_normalised(cov, ref_norm, var, usable), lo)
+    wanted = np.zeros(n_lags, dtype=bool)
+    wanted[candidates] = True
+    wanted[np.maximum(candidates - 1, 0)] = True
+    wanted[np.minimum(candidates + 1, n_lags - 1)] = True
+    rho = np.full(n_lags, np.nan)
+    # each run of wanted lags correlated directly on its own sub-window of ext: every value
+    # is the same dot product of the same memory as in a correlation over all lags
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], wanted.view(np.int8), [0]))))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        cov = signal.correlate(ext[a : b - 1 + n], ref_c, mode="valid", method="direct")
+        rho[a:b] = _normalised(cov, ref_norm, var[a:b], usable[a:b])
+    # rho is NaN outside the wanted lags; the peak is at a candidate (all lags tying with it
+    # are candidates too, so nanargmax's first index is the same)
+    return _parabola_peak(rho, lo)
 
 
 def _window_metrics(
@@ -215,7 +279,11 @@ def _headroom_keys(side: str) -> tuple[str, ...]:
 
 
 def turn_metrics(
-    results: RunResults, turns: pa.Table, config: MetricsConfig | None = None
+    results: RunResults,
+    turns: pa.Table,
+    config: MetricsConfig | None = None,
+    *,
+    conflicts: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> pa.Table:
     """Per-turn metrics of every scheme and of the passive seat (``turns.parquet``).
 
@@ -227,6 +295,10 @@ def turn_metrics(
         solve_time_s``). Pressures in [Pa], times in [s].
     turns : the output of :func:`reports.turns.detect_turns`
     config : thresholds, see :class:`MetricsConfig`
+    conflicts : mapping, optional
+        Scheme id -> its session conflict as :func:`conflict_samples` gives it, when the
+        caller has computed it already (the run does, for its session totals); the schemes
+        missing from it have theirs computed here.
 
     Returns
     -------
@@ -273,7 +345,9 @@ def turn_metrics(
                     if "bladder_valid" in cols
                     else None,
                     "solve": _solve_column(table, t) if "solve_time_s" in cols else None,
-                    "conflict": _conflict_arrays(models, table, config),
+                    "conflict": conflicts[scheme_id]
+                    if conflicts is not None and scheme_id in conflicts
+                    else conflict_samples(scheme_conflict(models, table, config)),
                     "pc_cut": {
                         side: _cut_column(table, cut_col, t) if cut_col in cols else None
                         for side, _, cut_col in SIDES
@@ -360,15 +434,27 @@ def _cut_column(table: pa.Table, name: str, t_ref: np.ndarray) -> np.ndarray:
     return np.interp(t_ref, t, values)
 
 
-def _conflict_arrays(
-    models: pa.Table, table: pa.Table, config: MetricsConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    # on the whole session (the models' clock), so a conflict crossing a turn boundary is
-    # judged as one; kept sparse (indices and strengths of the conflicting samples): every
-    # scheme's full-length mask at once would cost an hour-long run 200 MB
-    c = scheme_conflict(models, table, config)
-    where = np.flatnonzero(c.mask)
-    return where, c.strength[where]
+def conflict_samples(conflict: Conflict) -> tuple[np.ndarray, np.ndarray]:
+    """The conflicting samples of a session conflict: their indices and strengths [Pa].
+
+    The conflict is judged on the whole session (the models' clock), so that one crossing a
+    turn boundary counts as one; kept sparse because every scheme's full-length mask at once
+    would cost an hour-long run 200 MB.
+
+    Parameters
+    ----------
+    conflict : Conflict
+        :func:`reports.seat_checks.scheme_conflict` of a scheme.
+
+    Returns
+    -------
+    where : int array
+        Indices of the samples in conflict, ascending.
+    strength : float array
+        ``conflict.strength`` at those samples [Pa].
+    """
+    where = np.flatnonzero(conflict.mask)
+    return where, conflict.strength[where]
 
 
 def _bool_column(table: pa.Table, name: str, t_ref: np.ndarray) -> np.ndarray:

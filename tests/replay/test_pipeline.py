@@ -334,7 +334,8 @@ def test_progress_stages_and_thread_independence(tmp_path, session_file):
     names = [s[0] for s in rec.stages]
     assert names[:2] == ["import", "models (trunk, haptic, filters)"]
     assert names[2] == f"schemes ({len(SCHEME_IDS) - 1})" and names[3] == "model_mpc"
-    assert names[-5:] == ["turns", "metrics", "conflict, headroom", "chain response", "write"]
+    # each conflict is computed once, before the metrics that count it per turn
+    assert names[-5:] == ["conflict, headroom", "turns", "metrics", "chain response", "write"]
     assert all(done == (total or 1) for _, total, done in rec.stages)  # every bar completed
     # one thread or two: the same numbers (schemes are pure functions)
     single = pipeline.run_results(res.session, threads=1)
