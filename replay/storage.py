@@ -59,10 +59,17 @@ import pyarrow.parquet as pq
 from replay.atomic import ROW_GROUP_ROWS, write_table
 from replay.errors import InputError
 from replay.params import from_mapping
+from schemes.evaluation import delivered_pressure
 from schemes.models._validate import check_time, uniform_step
 from schemes.models.filters import specific_force_y, tactile_highpass, vestibular_filter
 from schemes.models.haptic import haptic_pressure, haptic_pressure_filtered
-from schemes.models.parameters import HapticParameters, TrunkParameters
+from schemes.models.parameters import (
+    BladderParameters,
+    FilterParameters,
+    HapticParameters,
+    TrunkParameters,
+)
+from schemes.models.policies import POLICIES
 from schemes.models.trunk import contact_pressure
 
 __all__ = [
@@ -177,6 +184,25 @@ def _trunk_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, An
     )
 
 
+def _delivered(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    t, pc_left, pc_right, cueing_d = (resolve(ref) for ref in inputs)
+    step = getattr(resolve, "step", None)
+    return delivered_pressure(
+        t,
+        pc_left,
+        pc_right,
+        cueing_d,
+        from_mapping(BladderParameters, params["bladder"], "bladder"),
+        from_mapping(FilterParameters, params["filters"], "filters"),
+        step=step(inputs[0]) if step is not None else None,
+    )
+
+
+def _policy(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    p_ch, p_cu, f_vest = (resolve(ref) for ref in inputs)
+    return np.asarray(POLICIES[str(params["policy"])](p_ch, p_cu, f_vest), dtype=np.float64)
+
+
 def _vestibular(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     t, ay, roll = (resolve(ref) for ref in inputs)
     f_y = specific_force_y(ay, roll, float(params["g"]))
@@ -192,6 +218,8 @@ RECIPES: dict[str, Callable[[Resolve, list[str], Mapping[str, Any]], np.ndarray]
     "haptic_pressure_filtered": _haptic_filtered,
     "vestibular_filter": _vestibular,
     "trunk_pressure": _trunk_pressure,
+    "delivered": _delivered,
+    "policy": _policy,
 }
 """Recipe name -> ``f(resolve, inputs, params)`` giving the column's float64 values."""
 
@@ -202,6 +230,11 @@ class _Candidate:
     recipe: str
     inputs: list[str]
     params: dict[str, Any]
+    elementwise: bool = False  # sample i depends on the inputs' sample i only
+
+
+_POLICY_PRESSURES = ("p_lat", "p_lat_original", "p_star", "p_star_filtered")
+"""The models' pressures a feedforward scheme's ``p0`` may be a policy of (both worlds)."""
 
 
 def _model_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
@@ -260,10 +293,39 @@ def _scheme_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
         _Candidate("y_total", "sum", ["models:cueing_p_lat", "self:p0_delivered"], {}),
     ]
     filters = (config or {}).get("filters") or {}
+    bladder = (config or {}).get("bladder") or {}
     if filters.get("tau_hp") is not None and filters.get("discretization"):
         hp = {"tau_hp": filters["tau_hp"], "method": filters["discretization"]}
         out.append(_Candidate("y_perceived", "tactile_highpass", ["session:t", "self:y_total"], hp))
+    if bladder and filters.get("tau_lp") is not None and filters.get("discretization"):
+        out.append(
+            _Candidate(
+                "p0_delivered",
+                "delivered",
+                ["session:t", "self:pc_trunk_left", "self:pc_trunk_right", "models:cueing_d"],
+                {"bladder": dict(bladder), "filters": dict(filters)},
+            )
+        )
+    for pressure in _POLICY_PRESSURES:
+        for policy in POLICIES:
+            out.append(
+                _Candidate(
+                    "p0",
+                    "policy",
+                    [
+                        f"models:chassis_{pressure}",
+                        f"models:cueing_{pressure}",
+                        "models:chassis_f_vest",
+                    ],
+                    {"policy": policy},
+                    elementwise=True,
+                )
+            )
     return out
+
+
+_SAMPLE = 4096
+"""Samples an elementwise recipe is checked on before it is computed in full."""
 
 
 def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
@@ -346,11 +408,22 @@ def encode_run(
         names = table.column_names
         for cand in candidates:
             actual = _float64(table, cand.column)
-            if actual is None:
+            if actual is None or any(d["column"] == cand.column for d in derived):
                 continue
+            resolve = resolver(key)
             try:
-                rebuilt = RECIPES[cand.recipe](resolver(key), cand.inputs, cand.params)
-            except (KeyError, ValueError, TypeError):
+                if cand.elementwise and actual.size > _SAMPLE:
+                    # a few thousand samples first: most of the candidates differ there
+                    picks = np.linspace(0, actual.size - 1, _SAMPLE).astype(np.intp)
+                    sample = RECIPES[cand.recipe](
+                        lambda ref, base=resolve, at=picks: base(ref)[at],  # type: ignore[misc]
+                        cand.inputs,
+                        cand.params,
+                    )
+                    if not _same_bits(actual[picks], np.asarray(sample, dtype=np.float64)):
+                        continue
+                rebuilt = RECIPES[cand.recipe](resolve, cand.inputs, cand.params)
+            except (KeyError, ValueError, TypeError, InputError):
                 continue  # an input is missing or unusable: the column stays stored
             if _same_bits(actual, np.asarray(rebuilt, dtype=np.float64)):
                 derived.append(

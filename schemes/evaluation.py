@@ -33,6 +33,7 @@ from schemes.models.parameters import BladderParameters, FilterParameters
 __all__ = [
     "SCHEME_COLUMNS",
     "compenetration",
+    "delivered_pressure",
     "evaluate",
     "finish_scheme",
     "inner_pressures",
@@ -128,6 +129,49 @@ def inner_pressures(
     return np.asarray(left.pc, dtype=np.float64), np.asarray(right.pc, dtype=np.float64), valid
 
 
+def delivered_pressure(
+    t: np.ndarray,
+    pc_left: np.ndarray,
+    pc_right: np.ndarray,
+    cueing_d: np.ndarray,
+    bladder: BladderParameters,
+    filters: FilterParameters,
+    step: float | None = None,
+) -> np.ndarray:
+    """``p0_delivered`` [Pa]: the valve lag and the bladder forward model of both sides (1-3).
+
+    The one code path of the evaluation's ``p0_delivered``, so that a run folder can rebuild
+    the column bit for bit from the commands it stores (:mod:`replay.storage`).
+
+    Parameters
+    ----------
+    t : array
+        Uniform time [s].
+    pc_left, pc_right : arrays
+        Saturated inner-pressure commands of bladders 2 and 5 [Pa].
+    cueing_d : array
+        Cueing-world trunk displacement [m] (the compenetration, 2.28-2.29).
+    bladder, filters : parameter sets
+        The forward model; the valve lag ``tau_lp`` [s] and its discretization.
+    step : float, optional
+        The sample period of ``t`` [s] when already checked (else it is checked here).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``p0_left - p0_right`` [Pa], signed like ``p_lat``.
+    """
+    disc = filters.discretization
+    pc_l = np.asarray(pc_left, dtype=np.float64)
+    pc_r = np.asarray(pc_right, dtype=np.float64)
+    lag_l = valve_lag(t, pc_l, filters.tau_lp, method=disc, step=step)
+    lag_r = valve_lag(t, pc_r, filters.tau_lp, method=disc, step=step)
+    eps_l, eps_r = compenetration(cueing_d)
+    p0_l = np.asarray(contact_from_inner(lag_l, eps_l, bladder), dtype=np.float64)
+    p0_r = np.asarray(contact_from_inner(lag_r, eps_r, bladder), dtype=np.float64)
+    return np.asarray(p0_l - p0_r, dtype=np.float64)
+
+
 def evaluate(
     t: np.ndarray,
     pc_left: np.ndarray,
@@ -178,14 +222,7 @@ def evaluate(
             )
     disc = filters.discretization
     step = uniform_step(check_time(t))  # one clock for the three filters: checked once
-    pc_l = np.asarray(pc_left, dtype=np.float64)
-    pc_r = np.asarray(pc_right, dtype=np.float64)
-    lag_l = valve_lag(t, pc_l, filters.tau_lp, method=disc, step=step)
-    lag_r = valve_lag(t, pc_r, filters.tau_lp, method=disc, step=step)
-    eps_l, eps_r = compenetration(cueing_d)
-    p0_l = np.asarray(contact_from_inner(lag_l, eps_l, bladder), dtype=np.float64)
-    p0_r = np.asarray(contact_from_inner(lag_r, eps_r, bladder), dtype=np.float64)
-    p0_delivered = p0_l - p0_r
+    p0_delivered = delivered_pressure(t, pc_left, pc_right, cueing_d, bladder, filters, step)
     y_total = np.asarray(cueing_p_lat, dtype=np.float64) + p0_delivered
     y_perceived = tactile_highpass(t, y_total, filters.tau_hp, method=disc, step=step)
     return {

@@ -91,8 +91,16 @@ def test_derived_columns_are_not_stored(results, tmp_path):
     assert {"chassis_d", "chassis_v", "cueing_p_lat_original"} <= set(models.column_names)
     for sid in results.schemes:
         stored = pq.read_table(tmp_path / "run" / "schemes" / f"{sid}.parquet")
-        assert {"t", "y_total", "y_perceived"}.isdisjoint(stored.column_names), sid
-        assert {"pc_trunk_left", "p0_delivered"} <= set(stored.column_names), sid
+        # p0_delivered: the valve lag and bladder forward model of the stored commands
+        assert {"t", "y_total", "y_perceived", "p0_delivered"}.isdisjoint(stored.column_names)
+        assert "pc_trunk_left" in stored.column_names, sid
+        recipes = {e["column"]: e["recipe"] for e in derived_entries(stored)}
+        assert recipes["p0_delivered"] == "delivered", sid
+        # a feedforward scheme's p0 is its policy of the models' pressures
+        if sid.startswith(("model_feedforward", "haptic_feedforward")):
+            assert recipes["p0"] == "policy", sid
+        else:
+            assert recipes.get("p0") != "policy", sid
     enhanced = pq.read_table(tmp_path / "run" / "schemes" / "actual_enhanced.parquet")
     copies = {e["column"]: e["inputs"] for e in derived_entries(enhanced) if e["recipe"] == "copy"}
     # the VI legs, back and seat pan are the baseline's own: stored once
