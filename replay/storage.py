@@ -70,7 +70,7 @@ from schemes.models.parameters import (
     TrunkParameters,
 )
 from schemes.models.policies import POLICIES
-from schemes.models.trunk import contact_pressure
+from schemes.models.trunk import contact_pressure, simulate_trunk
 
 __all__ = [
     "DERIVED_KEY",
@@ -184,6 +184,14 @@ def _trunk_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, An
     )
 
 
+def _trunk_simulation(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    t, ay, ax, roll = (resolve(ref) for ref in inputs)
+    result = simulate_trunk(
+        t, ay, ax, roll, params=_trunk(params["trunk"]), variant=params["variant"]
+    )
+    return np.asarray(getattr(result, str(params["output"])), dtype=np.float64)
+
+
 def _delivered(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     t, pc_left, pc_right, cueing_d = (resolve(ref) for ref in inputs)
     step = getattr(resolve, "step", None)
@@ -196,6 +204,13 @@ def _delivered(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -
         from_mapping(FilterParameters, params["filters"], "filters"),
         step=step(inputs[0]) if step is not None else None,
     )
+
+
+def _undelta(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    bits = np.ascontiguousarray(resolve(inputs[0])).view(np.int64)
+    for _ in range(int(params["order"])):
+        bits = np.cumsum(bits)  # int64 wraps around as the differences did: exact
+    return bits.view(np.float64)
 
 
 def _policy(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
@@ -219,7 +234,9 @@ RECIPES: dict[str, Callable[[Resolve, list[str], Mapping[str, Any]], np.ndarray]
     "vestibular_filter": _vestibular,
     "trunk_pressure": _trunk_pressure,
     "delivered": _delivered,
+    "trunk_simulation": _trunk_simulation,
     "policy": _policy,
+    "undelta": _undelta,
 }
 """Recipe name -> ``f(resolve, inputs, params)`` giving the column's float64 values."""
 
@@ -257,6 +274,15 @@ def _model_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
                 )
             )
             out.append(_Candidate(f"{w}_p_star", "haptic_pressure", [ay, roll], {"trunk": trunk}))
+            # the original model is read by no report: simulated again only when asked for
+            out.append(
+                _Candidate(
+                    f"{w}_p_lat_original",
+                    "trunk_simulation",
+                    ["session:t", ay, f"session:{w}_ax", roll],
+                    {"trunk": trunk, "variant": "original", "output": "p_lat"},
+                )
+            )
             if haptic:
                 out.append(
                     _Candidate(
@@ -323,6 +349,46 @@ def _scheme_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
             )
     return out
 
+
+HIDDEN = "~"
+"""Prefix of a stored column that is not a column of the table (an ``undelta`` input)."""
+
+_DELTA_GAIN = 0.97
+"""A column is stored as differences when that is at least 3 % smaller."""
+
+
+def _differences(values: np.ndarray, order: int) -> np.ndarray:
+    """``order``-th differences of the float64 bit patterns as int64 (wrapping), as float64."""
+    bits = np.ascontiguousarray(values).view(np.int64)
+    for _ in range(order):
+        bits = np.diff(bits, prepend=np.int64(0))
+    return bits.view(np.float64)
+
+
+def _stored_bytes(values: np.ndarray) -> int:
+    sink = pa.BufferOutputStream()
+    write_table(pa.table({"x": values}), sink)
+    return int(sink.tell())
+
+
+def _delta_order(values: np.ndarray) -> int:
+    """The difference order (0, 1, 2) that stores ``values`` smallest, judged on a slice.
+
+    Smooth signals (a trunk displacement, a speed, a filtered command) change little from one
+    sample to the next: the differences of their bit patterns have more zero high bytes.
+    """
+    n = values.size
+    if n < 4 * _DELTA_SLICE:
+        return 0
+    mid = n // 2
+    part = np.ascontiguousarray(values[mid - _DELTA_SLICE // 2 : mid + _DELTA_SLICE // 2])
+    sizes = [_stored_bytes(_differences(part, k)) for k in (0, 1, 2)]
+    best = int(np.argmin(sizes))
+    return best if sizes[best] < _DELTA_GAIN * sizes[0] else 0
+
+
+_DELTA_SLICE = 1 << 16
+"""Samples the difference order is chosen on."""
 
 _SAMPLE = 4096
 """Samples an elementwise recipe is checked on before it is computed in full."""
@@ -456,10 +522,35 @@ def encode_run(
                             }
                         )
                         break
+        # the remaining float columns: stored as differences where those are smaller
+        hidden: dict[str, np.ndarray] = {}
+        taken = {d["column"] for d in derived}
+        for name in names:
+            actual = _float64(table, name)
+            if name in taken or actual is None:
+                continue
+            order_k = _delta_order(actual)
+            if not order_k:
+                continue
+            stored = _differences(actual, order_k)
+            ref = f"self:{HIDDEN}{name}"
+            params = {"order": order_k}
+            if not _same_bits(actual, _undelta(lambda _ref, s=stored: s, [ref], params)):
+                continue  # cannot happen (wrapping arithmetic is exact); stored as it is then
+            hidden[f"{HIDDEN}{name}"] = stored
+            derived.append(
+                {
+                    "column": name,
+                    "recipe": "undelta",
+                    "inputs": [ref],
+                    "params": params,
+                    "crc32": _crc(actual),
+                }
+            )
         for d in derived:
             d["index"] = names.index(d["column"])
         derived.sort(key=lambda d: d["index"])
-        return _with_derived(table, derived)
+        return _with_derived(table, derived, hidden)
 
     # the recipes are NumPy and numba (nogil) work on separate tables: both cores
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
@@ -468,8 +559,12 @@ def encode_run(
     return StoredRun(tables=out)
 
 
-def _with_derived(table: pa.Table, derived: list[dict[str, Any]]) -> pa.Table:
+def _with_derived(
+    table: pa.Table, derived: list[dict[str, Any]], hidden: Mapping[str, np.ndarray] | None = None
+) -> pa.Table:
     dropped = table.drop_columns([d["column"] for d in derived]) if derived else table
+    for name, values in (hidden or {}).items():  # after the table's own columns
+        dropped = dropped.append_column(name, pa.array(values))
     meta = dict(table.schema.metadata or {})
     meta[DERIVED_KEY] = json.dumps(derived, sort_keys=True, separators=(",", ":")).encode()
     return dropped.replace_schema_metadata(meta)
@@ -682,7 +777,7 @@ def read_stored_run(
         ]
         fields, arrays_out = [], []
         for name in order:
-            if name not in need[key]:
+            if name not in need[key] or name.startswith(HIDDEN):
                 continue
             if name in have:
                 fields.append(pa.field(name, pa.float64()))

@@ -18,7 +18,15 @@ from importers.schema import make_session
 from replay import pipeline
 from replay.errors import InputError
 from replay.results import RUN_JSON, RunResults, load_run, write_run
-from replay.storage import DERIVED_KEY, LAYOUT_VERSION, derived_entries
+from replay.storage import (
+    DERIVED_KEY,
+    HIDDEN,
+    LAYOUT_VERSION,
+    derived_entries,
+    encode_run,
+    read_stored_run,
+    write_table,
+)
 
 G = 9.81
 
@@ -88,12 +96,16 @@ def test_derived_columns_are_not_stored(results, tmp_path):
     gone = {"t", "chassis_p_lat", "cueing_p_lat", "chassis_p_lat_perceived"}
     gone |= {f"{w}_{c}" for w in ("chassis", "cueing") for c in ("p_star", "f_vest")}
     assert gone.isdisjoint(models.column_names)
-    assert {"chassis_d", "chassis_v", "cueing_p_lat_original"} <= set(models.column_names)
+    stored = {name.removeprefix(HIDDEN) for name in models.column_names}  # or as differences
+    assert {"chassis_d", "chassis_v"} <= stored
+    # the original trunk model, which no report reads, is simulated again when asked for
+    recipes = {e["column"]: e["recipe"] for e in derived_entries(models)}
+    assert recipes["cueing_p_lat_original"] == "trunk_simulation"
     for sid in results.schemes:
         stored = pq.read_table(tmp_path / "run" / "schemes" / f"{sid}.parquet")
         # p0_delivered: the valve lag and bladder forward model of the stored commands
         assert {"t", "y_total", "y_perceived", "p0_delivered"}.isdisjoint(stored.column_names)
-        assert "pc_trunk_left" in stored.column_names, sid
+        assert {"pc_trunk_left", f"{HIDDEN}pc_trunk_left"} & set(stored.column_names), sid
         recipes = {e["column"]: e["recipe"] for e in derived_entries(stored)}
         assert recipes["p0_delivered"] == "delivered", sid
         # a feedforward scheme's p0 is its policy of the models' pressures
@@ -234,3 +246,37 @@ def test_a_recipe_input_outside_the_run_folder_is_refused(results, tmp_path):
     pq.write_table(table.replace_schema_metadata(meta), path)
     with pytest.raises(InputError, match=r"not a table of this run folder"):
         load_run(tmp_path / "run")
+
+
+def test_smooth_columns_stored_as_differences(tmp_path):
+    # a slow ramp plus a small wiggle: its bit patterns' differences compress, noise's do not
+    n = 400_000
+    rng = np.random.default_rng(4)
+    x = np.arange(n) * 1e-3
+    smooth = 0.02 * np.sin(0.3 * x) + 1e-4 * np.sin(7.0 * x) - 0.001
+    noise = rng.standard_normal(n)
+    table = pa.table({"smooth": smooth, "noise": noise, "flags": np.arange(n) % 3 == 0})
+    session = pa.table({"t": x})
+    stored = encode_run(session, table, {}, None).tables["models"]
+    assert f"{HIDDEN}smooth" in stored.column_names and "smooth" not in stored.column_names
+    assert "noise" in stored.column_names and f"{HIDDEN}noise" not in stored.column_names
+    entry = next(e for e in derived_entries(stored) if e["column"] == "smooth")
+    assert entry["recipe"] == "undelta" and entry["params"]["order"] in (1, 2)
+    # wrapping differences of the int64 bit patterns, summed back, are the same bits
+    (tmp_path / "run").mkdir()
+    write_table(session, tmp_path / "run" / "session.parquet")
+    write_table(stored, tmp_path / "run" / "models.parquet")
+    back = read_stored_run(tmp_path / "run", ["models"])["models"]
+    assert back.column_names == ["smooth", "noise", "flags"]
+    assert _bits_equal(back, table) == []
+    assert (tmp_path / "run" / "models.parquet").stat().st_size < 0.97 * (
+        _size_as_is(table, tmp_path / "plain.parquet")
+    )
+    # only the columns asked for (and the stored differences they need) are read
+    only = read_stored_run(tmp_path / "run", ["models"], columns={"models": ["smooth"]})
+    assert only["models"].column_names == ["smooth"]
+
+
+def _size_as_is(table: pa.Table, path: Path) -> int:
+    write_table(table, path)
+    return path.stat().st_size
