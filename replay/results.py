@@ -30,11 +30,9 @@ import contextlib
 import fnmatch
 import json
 import math
-import os
 import shutil
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
-from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -279,31 +277,25 @@ def write_run(results: RunResults, out_dir: Path, inputs: Sequence[Path | str] =
         The folder cannot be written, or replacing it would lose files asreplay did not write.
     """
     check_replaceable(Path(out_dir), inputs)
-    stored = encode_run(
-        results.session.table,
-        results.models,
-        results.schemes,
-        results.run_info.get("config") if isinstance(results.run_info, dict) else None,
-    )
     info = {**results.run_info, "layout": LAYOUT_VERSION}
     try:
         with atomic_dir(Path(out_dir), inputs=inputs) as tmp:
             (tmp / "schemes").mkdir()
-            files = [(tmp / f"{key}.parquet", table) for key, table in stored.tables.items()]
+
+            def store(key: str, table: pa.Table) -> None:
+                write_table(table, tmp / f"{key}.parquet")
+
+            # each table written as soon as it is encoded, two at a time (Parquet encoding
+            # releases the GIL), and let go: the encoded copies are never all in memory
+            encode_run(
+                results.session.table,
+                results.models,
+                results.schemes,
+                results.run_info.get("config") if isinstance(results.run_info, dict) else None,
+                sink=store,
+            )
             if results.turns is not None:
-                files.append((tmp / "turns.parquet", results.turns))
-            # Parquet encoding releases the GIL: the files are written two at a time
-            pool = ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1))
-            try:
-                futures = [pool.submit(write_table, table, path) for path, table in files]
-                wait(futures, return_when=FIRST_EXCEPTION)
-                for fut in futures:
-                    if fut.done():
-                        fut.result()  # the first error (or Ctrl-C in a writer) surfaces here
-                for fut in futures:
-                    fut.result()
-            finally:  # on Ctrl-C or an error, files not yet started are not written at all
-                pool.shutdown(wait=True, cancel_futures=True)
+                write_table(results.turns, tmp / "turns.parquet")
             (tmp / RUN_JSON).write_text(
                 json.dumps(
                     _strict_json(info),

@@ -47,7 +47,7 @@ import re
 import threading
 import zlib
 from collections.abc import Callable, Collection, Mapping
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -371,6 +371,16 @@ def _stored_bytes(values: np.ndarray) -> int:
     return int(sink.tell())
 
 
+class _Fixed:
+    """A resolver giving one array whatever the reference (a recipe checked on its input)."""
+
+    def __init__(self, values: np.ndarray) -> None:
+        self._values = values
+
+    def __call__(self, ref: str) -> np.ndarray:
+        return self._values
+
+
 def _delta_order(values: np.ndarray) -> int:
     """The difference order (0, 1, 2) that stores ``values`` smallest, judged on a slice.
 
@@ -429,6 +439,7 @@ def encode_run(
     models: pa.Table,
     schemes: Mapping[str, pa.Table],
     config: Mapping[str, Any] | None,
+    sink: Callable[[str, pa.Table], None] | None = None,
 ) -> StoredRun:
     """The tables to store: derivable columns dropped after a bit-exact check (module doc).
 
@@ -441,11 +452,16 @@ def encode_run(
     config : mapping, optional
         ``run.json["config"]``: the parameters the recipes need; without it only the time base,
         sums and copies are dropped.
+    sink : callable, optional
+        ``sink(key, table)`` is called with each table as soon as it is encoded (on one of two
+        threads), e.g. to write it, and the table is not kept: an hour-long run then never
+        holds every encoded table at once.
 
     Returns
     -------
     StoredRun
-        ``session``, ``models`` and ``schemes/<id>`` tables, each with ``asreplay.derived``.
+        ``session``, ``models`` and ``schemes/<id>`` tables, each with ``asreplay.derived``
+        (none when ``sink`` took them).
     """
     full: dict[str, pa.Table] = {"session": session, "models": models}
     full.update({f"schemes/{sid}": tab for sid, tab in schemes.items()})
@@ -535,7 +551,7 @@ def encode_run(
             stored = _differences(actual, order_k)
             ref = f"self:{HIDDEN}{name}"
             params = {"order": order_k}
-            if not _same_bits(actual, _undelta(lambda _ref, s=stored: s, [ref], params)):
+            if not _same_bits(actual, _undelta(_Fixed(stored), [ref], params)):
                 continue  # cannot happen (wrapping arithmetic is exact); stored as it is then
             hidden[f"{HIDDEN}{name}"] = stored
             derived.append(
@@ -552,11 +568,31 @@ def encode_run(
         derived.sort(key=lambda d: d["index"])
         return _with_derived(table, derived, hidden)
 
-    # the recipes are NumPy and numba (nogil) work on separate tables: both cores
-    with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
-        encoded = list(pool.map(encode_one, range(len(order))))
-    out: dict[str, pa.Table] = {"session": session, **dict(zip(order, encoded, strict=True))}
-    return StoredRun(tables=out)
+    if sink is None:
+        # the recipes are NumPy and numba (nogil) work on separate tables: both cores
+        with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+            encoded = list(pool.map(encode_one, range(len(order))))
+        out: dict[str, pa.Table] = {"session": session, **dict(zip(order, encoded, strict=True))}
+        return StoredRun(tables=out)
+
+    def encode_and_sink(position: int) -> None:
+        if position < 0:
+            sink("session", session)
+        else:
+            sink(order[position], encode_one(position))
+
+    pool = ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1))
+    try:
+        futures = [pool.submit(encode_and_sink, p) for p in range(-1, len(order))]
+        wait(futures, return_when=FIRST_EXCEPTION)
+        for fut in futures:
+            if fut.done():
+                fut.result()  # the first error (or Ctrl-C in a worker) surfaces here
+        for fut in futures:
+            fut.result()
+    finally:  # on Ctrl-C or an error, tables not yet started are not encoded at all
+        pool.shutdown(wait=True, cancel_futures=True)
+    return StoredRun(tables={})
 
 
 def _with_derived(
