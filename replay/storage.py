@@ -16,10 +16,23 @@ Layout 2 (this version) stores every value of layout 1 bit for bit, but not twic
   ``w_f_vest``                  ``vestibular_filter(t, specific_force_y(w_ay, w_roll, g))``
                                 (3.13)
   ``w_p_lat_perceived``         ``tactile_highpass(t, models w_p_lat, tau_hp)`` (3.17)
+  ``w_p_lat_original``          ``simulate_trunk(t, w_ay, w_ax, w_roll, [trunk],
+                                "original").p_lat`` (2.16, 2.17; ``trunk_simulation``: no
+                                report reads it, so no reader pays the simulation)
   schemes ``y_total``           ``models cueing_p_lat + p0_delivered`` (common ground, 4)
   schemes ``y_perceived``       ``tactile_highpass(t, y_total, tau_hp)`` (3.17)
+  schemes ``p0_delivered``      ``delivered_pressure(t, pc_trunk_left, pc_trunk_right,
+                                models cueing_d, [bladder], [filters])`` (``delivered``:
+                                the evaluation's own valve lag + bladder forward model)
+  a feedforward ``p0``          ``POLICIES[policy](models chassis_X, cueing_X,
+                                chassis_f_vest)`` (``policy``; X one of the models'
+                                pressures; checked on 4096 samples before in full)
   a scheme's column equal to    a reference to that column (``copy``: ``actual_enhanced``
   an earlier scheme's           shares the VI legs, back and seat pan with ``actual``)
+  a smooth float column         ``undelta`` of the stored column ``~name``: its first or
+                                second differences of the float64 bit patterns as int64
+                                (wrapping), summed back by ``cumsum``; used where a slice
+                                of 65536 samples stores at least 3 % smaller that way
   ============================  ==========================================================
 
   The writer computes each recipe from the values it is about to store and drops the column

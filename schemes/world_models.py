@@ -154,8 +154,9 @@ def compute_models(
         sims = {job: run(job) for job in jobs}
     cols: dict[str, np.ndarray] = {"t": t}
     perceived: dict[str, np.ndarray] = {}
-    for w in WORLDS:
-        out = world_models(
+
+    def one_world(w: str) -> dict[str, np.ndarray]:
+        return world_models(
             t,
             *inputs[w],
             trunk,
@@ -163,6 +164,15 @@ def compute_models(
             filters,
             trunk_results=(sims[(w, "extended")], sims[(w, "original")]),
         )
+
+    # the worlds' filters are independent (numba and NumPy release the GIL): both cores
+    if n_threads > 1:
+        with ThreadPoolExecutor(max_workers=min(n_threads, len(WORLDS))) as pool:
+            per_world = dict(zip(WORLDS, pool.map(one_world, WORLDS), strict=True))
+    else:
+        per_world = {w: one_world(w) for w in WORLDS}
+    for w in WORLDS:
+        out = per_world[w]
         perceived[w] = out.pop("p_lat_perceived")
         cols.update({f"{w}_{k}": v for k, v in out.items()})
     cols["chassis_p_lat_perceived"] = perceived["chassis"]
