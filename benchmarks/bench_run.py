@@ -508,23 +508,32 @@ seconds add up to more than the CPU time: read them as shares.
 - Run folder, layout 2 (`replay/storage.py`): one time base (`t` in session.parquet only);
   columns that are exact functions of stored ones are rebuilt on reading, each checked bit for
   bit by the writer (`y_total`, `y_perceived`, the two perceived references, `w_p_lat`,
-  `w_p_star`, `w_p_star_filtered`, `w_f_vest`, `actual_enhanced`'s copies of `actual`'s
-  legs, back and seat pan); BYTE_STREAM_SPLIT + zstd level 1 for floats. The values are
-  bit-identical (`benchmarks/check_layout.py`, run above on the two folders).
-- The write encodes and writes two files at a time; the writer's bit-exact checks of the
-  recipes run on two threads; readers rebuild on two threads, and `report`/`compare` read
-  only the columns they plot (`reports.html.REPORT_COLUMNS`).
-- Metrics: the sources' per-turn windows on two threads (the same numbers).
-- Filters on one clock check that clock once (`step=`), in the evaluation and the storage.
+  `w_p_star`, `w_p_star_filtered`, `w_f_vest`, `w_p_lat_original` (simulated again),
+  every scheme's `p0_delivered` (the evaluation's valve lag + bladder forward model of the
+  stored commands), a feedforward scheme's `p0` (its policy), `actual_enhanced`'s copies of
+  `actual`'s legs, back and seat pan); BYTE_STREAM_SPLIT + zstd level 1 for floats, and smooth
+  float columns stored as the first or second wrapping differences of their bit patterns where
+  that is at least 3 % smaller (zstd level 6 instead of 1: under 1 % smaller on ten of the
+  largest columns, for about twice the write time).
+  The values are bit-identical (`benchmarks/check_layout.py`, run above on the two folders).
+- The write encodes each table and writes it at once, two at a time, so the encoded copies
+  are never all in memory; readers rebuild on two threads, and `report`/`compare` read only
+  the columns they plot (`reports.html.REPORT_COLUMNS`). The price: `report` rebuilds each
+  scheme's `p0_delivered` (two valve lags, two bladder forward models) to get `y_total`.
+- Metrics: the per-turn lagged correlation picks its candidate lags with an FFT correlation
+  (every lag within its rounding bound of the FFT maximum) and correlates only those and
+  their neighbours directly: bit-identical to correlating every lag directly (tested against
+  the old function on random and turn-shaped windows), two orders of magnitude less work.
+  Each scheme's platform-seat conflict is computed once, for the session totals and the
+  per-turn columns. The sources' windows run on two threads.
+- Models: the four trunk simulations and then the two worlds' filters on two threads.
 
-Left, by the profile: the per-turn lagged cross-correlation (`numpy` direct correlation,
-±1 s of lags on every turn of every source) is the largest CPU item; an FFT correlation would
-cut it by two orders of magnitude but changes `corr_at_lag` (and possibly `lag_s`) in the last
-bits, which the issue rules out. The four trunk simulations are the next (numba, already on
-the cores). Peak memory is the run held in memory (about 100 float64 columns of the hour:
-2.9 GB): below 1.5 GB needs the pipeline to write and release each scheme as it finishes,
-which is the reshaped pipeline's (#10) to carry. The remaining floors (10 s, 1.5 GB, 400 MB,
-3 s report) are not met."""
+Left: peak memory is the run held in memory (the session, the models and every scheme's
+float64 columns, about 2.9 GB for the hour): below 1.5 GB needs the pipeline to write and
+release each scheme as it finishes and the per-turn, conflict and response figures to be
+computed per scheme before the release; the import alone peaks near 1.5 GB. The wall-time
+floor needs the import, the models, the evaluation and the write to shrink as well (the
+profile above)."""
 
 
 if __name__ == "__main__":
