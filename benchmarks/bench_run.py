@@ -51,7 +51,10 @@ from importers.schema import make_session  # noqa: E402
 from replay.results import write_table  # noqa: E402
 
 G = 9.81
-BASELINE = "b11b796"  # main before issue #12 (layout 1, the pipeline it profiled)
+# main before the second round of issue #12 (layout 2 as first landed, the pipeline with #14's
+# seat checks): the same outputs, so the two folders are compared value by value. b11b796
+# (layout 1, before #12) predates #14's columns and cannot be compared value by value any more.
+BASELINE = "0d06ab0"
 
 
 def synthetic_session(duration_s: float, rate_hz: float = 1000.0, seed: int = 0):

@@ -220,8 +220,11 @@ def _delivered(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -
 
 
 def _undelta(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    order = int(params["order"])
+    if order not in (1, 2):
+        raise ValueError(f"difference order {order} (1 or 2)")
     bits = np.ascontiguousarray(resolve(inputs[0])).view(np.int64)
-    for _ in range(int(params["order"])):
+    for _ in range(order):
         bits = np.cumsum(bits)  # int64 wraps around as the differences did: exact
     return bits.view(np.float64)
 
