@@ -11,7 +11,7 @@ canonical Parquet file in a temporary folder, so the run goes through the real p
 import, models, every scheme with its evaluation, turns, metrics and the atomic write. With
 ``--source synth`` the demo synthesizer's MCAP (``importers.synth``) is used instead.
 
-The baseline (``--baseline REF``, default the commit before issue #12) is extracted with
+The baseline (``--baseline REF``, default :data:`BASELINE`) is extracted with
 ``git archive`` into a temporary folder and run with the same interpreter and packages
 (``PYTHONPATH`` first), on the same input, one after the other; each child's own CPU time,
 peak RSS and page faults come from ``os.wait4``. The two run folders are then compared value by
