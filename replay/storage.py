@@ -74,8 +74,8 @@ from replay.errors import InputError
 from replay.params import from_mapping
 from schemes.evaluation import delivered_pressure
 from schemes.models._validate import check_time, uniform_step
+from schemes.models.adapters import HapticModel, PolicyModel, TrunkModel
 from schemes.models.filters import specific_force_y, tactile_highpass, vestibular_filter
-from schemes.models.haptic import haptic_pressure, haptic_pressure_filtered
 from schemes.models.parameters import (
     BladderParameters,
     FilterParameters,
@@ -83,7 +83,6 @@ from schemes.models.parameters import (
     TrunkParameters,
 )
 from schemes.models.policies import POLICIES
-from schemes.models.trunk import contact_pressure, simulate_trunk
 
 __all__ = [
     "DERIVED_KEY",
@@ -179,13 +178,15 @@ class _Steps:
 
 def _haptic_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     ay, roll = (resolve(ref) for ref in inputs)
-    return np.asarray(haptic_pressure(ay, roll, _trunk(params["trunk"])), dtype=np.float64)
+    return np.asarray(HapticModel(_trunk(params["trunk"])).pressure(ay, roll), dtype=np.float64)
 
 
 def _haptic_filtered(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     t, ay, roll = (resolve(ref) for ref in inputs)
     return np.asarray(
-        haptic_pressure_filtered(t, ay, roll, _trunk(params["trunk"]), _haptic(params["haptic"])),
+        HapticModel(_trunk(params["trunk"]), _haptic(params["haptic"])).pressure_filtered(
+            t, ay, roll
+        ),
         dtype=np.float64,
     )
 
@@ -193,14 +194,15 @@ def _haptic_filtered(resolve: Resolve, inputs: list[str], params: Mapping[str, A
 def _trunk_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     d, v = (resolve(ref) for ref in inputs)
     return np.asarray(
-        contact_pressure(d, v, _trunk(params["trunk"]), str(params["variant"])), dtype=np.float64
+        TrunkModel(_trunk(params["trunk"])).contact_pressure(d, v, str(params["variant"])),
+        dtype=np.float64,
     )
 
 
 def _trunk_simulation(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     t, ay, ax, roll = (resolve(ref) for ref in inputs)
-    result = simulate_trunk(
-        t, ay, ax, roll, params=_trunk(params["trunk"]), variant=params["variant"]
+    result = TrunkModel(_trunk(params["trunk"])).simulate(
+        t, ay, ax, roll, variant=str(params["variant"])
     )
     return np.asarray(getattr(result, str(params["output"])), dtype=np.float64)
 
@@ -231,7 +233,7 @@ def _undelta(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> 
 
 def _policy(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     p_ch, p_cu, f_vest = (resolve(ref) for ref in inputs)
-    return np.asarray(POLICIES[str(params["policy"])](p_ch, p_cu, f_vest), dtype=np.float64)
+    return np.asarray(PolicyModel(str(params["policy"])).apply(p_ch, p_cu, f_vest), np.float64)
 
 
 def _vestibular(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:

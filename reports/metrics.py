@@ -75,6 +75,25 @@ def lagged_correlation(
     the peak (every lag whose FFT value is within its rounding bound of the FFT maximum) and
     only those and their neighbours are correlated directly: the same bits as correlating every
     lag directly, at a fraction of the cost.
+
+    Parameters
+    ----------
+    reference : array
+        The reference signal over the whole session [any unit].
+    signal_full : array
+        The compared signal over the whole session [any unit], the length of ``reference``.
+    i0, i1 : int
+        The window ``[i0, i1)`` of the turn [samples].
+    max_lag : int
+        Largest lag searched either way [samples].
+
+    Returns
+    -------
+    lag : float
+        Lag of the peak [samples], sub-sample by the parabola; positive: the signal is late.
+    value : float
+        The normalised correlation at the best integer lag [1], in [-1, 1]; both NaN when
+        either window is constant.
     """
     n_total = signal_full.size
     lo = max(-max_lag, -i0)
