@@ -72,9 +72,9 @@ import pyarrow.parquet as pq
 from replay.atomic import ROW_GROUP_ROWS, write_table
 from replay.errors import InputError
 from replay.params import from_mapping
-from schemes.evaluation import delivered_pressure
 from schemes.models._validate import check_time, uniform_step
 from schemes.models.adapters import HapticModel, PolicyModel, TrunkModel
+from schemes.models.delivery import delivered_pressure
 from schemes.models.filters import specific_force_y, tactile_highpass, vestibular_filter
 from schemes.models.parameters import (
     BladderParameters,

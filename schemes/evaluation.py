@@ -27,6 +27,7 @@ import pyarrow as pa
 from replay.errors import ModelInputError
 from schemes.models._validate import check_time, uniform_step
 from schemes.models.adapters import BladderModel, FilterModel
+from schemes.models.delivery import compenetration, delivered_pressure
 from schemes.models.parameters import BladderParameters, FilterParameters
 
 __all__ = [
@@ -51,23 +52,6 @@ SCHEME_COLUMNS = (
     "bladder_valid",
 )
 """Columns every scheme table starts with, in this order (docs/ARCHITECTURE.md)."""
-
-
-def compenetration(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Compenetration of the trunk into the left and right bladders (2.28-2.29).
-
-    Parameters
-    ----------
-    d : array
-        Lateral trunk displacement [m], positive towards the left bladder.
-
-    Returns
-    -------
-    eps_left, eps_right : arrays
-        ``max(d, 0)`` and ``max(-d, 0)`` [m].
-    """
-    d = np.asarray(d, dtype=np.float64)
-    return np.maximum(d, 0.0), np.maximum(-d, 0.0)
 
 
 def saturate(pc: np.ndarray, ceiling_pa: float) -> tuple[np.ndarray, np.ndarray]:
@@ -127,50 +111,6 @@ def inner_pressures(
     right = model.inverse(np.maximum(-p0, 0.0), eps_r)
     valid = np.asarray(left.valid, dtype=bool) & np.asarray(right.valid, dtype=bool)
     return np.asarray(left.pc, dtype=np.float64), np.asarray(right.pc, dtype=np.float64), valid
-
-
-def delivered_pressure(
-    t: np.ndarray,
-    pc_left: np.ndarray,
-    pc_right: np.ndarray,
-    cueing_d: np.ndarray,
-    bladder: BladderParameters,
-    filters: FilterParameters,
-    step: float | None = None,
-) -> np.ndarray:
-    """``p0_delivered`` [Pa]: the valve lag and the bladder forward model of both sides (1-3).
-
-    The one code path of the evaluation's ``p0_delivered``, so that a run folder can rebuild
-    the column bit for bit from the commands it stores (:mod:`replay.storage`).
-
-    Parameters
-    ----------
-    t : array
-        Uniform time [s].
-    pc_left, pc_right : arrays
-        Saturated inner-pressure commands of bladders 2 and 5 [Pa].
-    cueing_d : array
-        Cueing-world trunk displacement [m] (the compenetration, 2.28-2.29).
-    bladder, filters : parameter sets
-        The forward model; the valve lag ``tau_lp`` [s] and its discretization.
-    step : float, optional
-        The sample period of ``t`` [s] when already checked (else it is checked here).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``p0_left - p0_right`` [Pa], signed like ``p_lat``.
-    """
-    filter_model = FilterModel(filters)
-    bladder_model = BladderModel(bladder)
-    pc_l = np.asarray(pc_left, dtype=np.float64)
-    pc_r = np.asarray(pc_right, dtype=np.float64)
-    lag_l = filter_model.valve(t, pc_l, step=step)
-    lag_r = filter_model.valve(t, pc_r, step=step)
-    eps_l, eps_r = compenetration(cueing_d)
-    p0_l = np.asarray(bladder_model.contact_from_inner(lag_l, eps_l), dtype=np.float64)
-    p0_r = np.asarray(bladder_model.contact_from_inner(lag_r, eps_r), dtype=np.float64)
-    return np.asarray(p0_l - p0_r, dtype=np.float64)
 
 
 def evaluate(
