@@ -90,6 +90,8 @@ LAYERS: tuple[tuple[str, str], ...] = (
     ("replay.pipeline", "application"),
     ("replay.ui", "application"),
     ("replay.rerun_log", "application"),
+    ("replay.rerun_plan", "presentation"),
+    ("replay.rerun_viewer", "application"),
     ("reports.nightly", "application"),
     ("replay.param_space", "application"),
     ("replay.sweep", "application"),

@@ -38,7 +38,7 @@ import numpy as np  # noqa: E402
 import rerun as rr  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from replay import rerun_log  # noqa: E402
+from replay import rerun_log, rerun_plan, rerun_viewer  # noqa: E402
 from replay.results import load_run  # noqa: E402
 
 WINDOW = "1920x1080"  # logical points (the 1080p screen of the issue); PNG scaled to MAX_SIDE
@@ -87,12 +87,12 @@ def viewer_screenshots(
     run_dir: Path, out: Path, settle_s: float, only: list[str] | None = None
 ) -> None:
     run = load_run(run_dir)
-    plan = rerun_log._plan(run, None, rerun_log.MAX_FULL_RATE_S)
+    plan = rerun_plan.make_plan(run, None)
     port = _free_port()
     viewer = rr.Viewer.spawn(
         port=port,
         hide_welcome_screen=True,
-        executable_path=rerun_log._rerun_executable(),
+        executable_path=rerun_viewer.rerun_executable(),
         extra_args=["--window-size", WINDOW],
     )
     try:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import uuid
 from collections import defaultdict
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from importers.schema import make_session
-from replay import rerun_log
+from replay import rerun_log, rerun_plan
 from replay.errors import ConfigError, InputError, OutputError
 from replay.palette import SCHEME_COLORS, VIEWER_REFERENCE_COLOR, WORLD_COLORS
 from replay.rerun_log import BLADDERS, build_blueprint, minmax_indices, write_recording
@@ -247,21 +248,21 @@ def _rgba(rgb: tuple[int, int, int]) -> int:
 def test_entities_and_timelines(small_rrd) -> None:
     info, rrd, _run_dir, notices = small_rrd
     expected = {
-        "/world/chassis/accel/y",
-        "/world/cueing/accel/y",
-        "/world/chassis/accel/x",
-        "/world/cueing/roll",
-        "/world/chassis/d",
-        "/world/cueing/d",
+        "/world/accel_y/chassis",
+        "/world/accel_y/cueing",
+        "/world/accel_x/chassis",
+        "/world/roll/cueing",
+        "/world/d/chassis",
+        "/world/d/cueing",
         "/world/chassis/p_lat",
         "/world/cueing/p_star",
         "/world/chassis/p_star_filtered",
-        "/world/chassis/p_lat_perceived",
-        "/schemes/actual/p0_delivered",
-        "/schemes/actual/y_total",
-        "/schemes/actual/y_perceived",
+        "/world/perceived/reference",
+        "/schemes/actual/contact/p0_delivered",
+        "/schemes/actual/contact/y_total",
+        "/compare/perceived/actual",
         *(f"/schemes/actual/pc/{n}" for n in range(1, 9)),
-        "/schemes/model_feedforward/p0",
+        "/schemes/model_feedforward/contact/p0",
         "/schemes/model_feedforward/pc/2",
         "/schemes/model_feedforward/pc/5",
         "/schemes/model_mpc/solve_time",
@@ -283,12 +284,12 @@ def test_entities_and_timelines(small_rrd) -> None:
     }
     assert expected <= set(rrd), sorted(expected - set(rrd))
     # a scheme without p0 (actual: all NaN) gets no empty entity
-    assert "/schemes/actual/p0" not in rrd
+    assert "/schemes/actual/contact/p0" not in rrd
     # model schemes drive only bladders 2 and 5
     assert "/schemes/model_feedforward/pc/1" not in rrd
     for ent in (
-        "/world/chassis/accel/y",
-        "/schemes/model_mpc/y_perceived",
+        "/world/accel_y/chassis",
+        "/compare/perceived/model_mpc",
         "/seat/actual/bladders/2",
         "/compare/error/model_mpc",
     ):
@@ -307,14 +308,14 @@ def test_rows_and_values_equal_the_parquet_results(small_rrd) -> None:
     n = t.size
     dist_mm = np.round(session.column("chassis_distance").to_numpy() * 1e3).astype(np.int64)
     cases = [
-        ("/world/chassis/accel/y", session.column("chassis_ay").to_numpy()),
-        ("/world/cueing/roll", np.degrees(session.column("cueing_roll").to_numpy())),
-        ("/world/cueing/d", models.column("cueing_d").to_numpy() * 1e3),
+        ("/world/accel_y/chassis", session.column("chassis_ay").to_numpy()),
+        ("/world/roll/cueing", np.degrees(session.column("cueing_roll").to_numpy())),
+        ("/world/d/cueing", models.column("cueing_d").to_numpy() * 1e3),
         (
-            "/world/chassis/p_lat_perceived",
+            "/world/perceived/reference",
             models.column("chassis_p_lat_perceived").to_numpy() / 1e3,
         ),
-        ("/schemes/model_mpc/y_perceived", mpc.column("y_perceived").to_numpy() / 1e3),
+        ("/compare/perceived/model_mpc", mpc.column("y_perceived").to_numpy() / 1e3),
         ("/schemes/actual/pc/7", actual.column("pc_seat_left").to_numpy() / 1e5),
         ("/schemes/model_feedforward/pc/5", ff.column("pc_trunk_right").to_numpy() / 1e5),
     ]
@@ -332,7 +333,7 @@ def test_rows_and_values_equal_the_parquet_results(small_rrd) -> None:
         np.testing.assert_array_equal(got["distance"], dist_mm)
     # NaN samples are left out, not logged as NaN: p0 of model_feedforward is NaN on its first quarter
     p0 = ff.column("p0").to_numpy()
-    got = rrd["/schemes/model_feedforward/p0"]
+    got = rrd["/schemes/model_feedforward/contact/p0"]
     keep = np.isfinite(p0)
     assert len(got["Scalars:scalars"]) == keep.sum() < n
     np.testing.assert_allclose(flat(got["Scalars:scalars"]), p0[keep] / 1e3, rtol=RTOL_UNITS)
@@ -352,25 +353,25 @@ def test_series_names_units_and_colours(small_rrd) -> None:
         return s["SeriesLines:names"][0], s["SeriesLines:colors"][0]
 
     # short legend names (units are in the view titles): the perceived y is the scheme's id
-    name, color = style("/schemes/model_mpc/y_perceived")
+    name, color = style("/compare/perceived/model_mpc")
     assert name == "model_mpc"
     assert color == _rgba(SCHEME_COLORS["model_mpc"])  # the scheme's own colour, as in reports
-    name, color = style("/schemes/model_feedforward/y_perceived")
+    name, color = style("/compare/perceived/model_feedforward")
     assert color == _rgba(SCHEME_COLORS["model_feedforward"])
     assert style("/schemes/actual/pc/2")[0] == "2 trunk L"
     assert style("/schemes/actual/pc/5")[0] == "5 trunk R"
-    assert style("/world/chassis/d")[0] == "chassis d"
-    assert style("/world/cueing/roll")[0] == "cueing roll"
-    assert style("/world/cueing/accel/y")[1] == _rgba(WORLD_COLORS["cueing"])
+    assert style("/world/d/chassis")[0] == "chassis d"
+    assert style("/world/roll/cueing")[0] == "cueing roll"
+    assert style("/world/accel_y/cueing")[1] == _rgba(WORLD_COLORS["cueing"])
     # the reference: white, a colour no scheme or world uses, and the thickest line
-    ref = rrd["/world/chassis/p_lat_perceived"]["static"]
+    ref = rrd["/world/perceived/reference"]["static"]
     assert ref["SeriesLines:names"][0] == "reference"
     assert ref["SeriesLines:colors"][0] == _rgba(VIEWER_REFERENCE_COLOR)
     assert VIEWER_REFERENCE_COLOR not in {*SCHEME_COLORS.values(), *WORLD_COLORS.values()}
     widths = [
         rrd[e]["static"]["SeriesLines:widths"][0]
         for e in rrd
-        if "SeriesLines:widths" in rrd[e]["static"] and e != "/world/chassis/p_lat_perceived"
+        if "SeriesLines:widths" in rrd[e]["static"] and e != "/world/perceived/reference"
     ]
     assert ref["SeriesLines:widths"][0] > max(widths)
     # left and right bladders of a group: one hue family, told apart by width and lightness
@@ -383,7 +384,7 @@ def test_series_names_units_and_colours(small_rrd) -> None:
     assert len(groups) == 4  # trunk, leg, back, seat pan: four colours
     # every y_perceived series has a distinct colour
     colours = {
-        style(f"/schemes/{s}/y_perceived")[1] for s in ("actual", "model_feedforward", "model_mpc")
+        style(f"/compare/perceived/{s}")[1] for s in ("actual", "model_feedforward", "model_mpc")
     }
     assert len(colours) == 3
 
@@ -450,18 +451,48 @@ def _name(bp: dict[str, Any], node: str) -> str | None:
     return (bp["views"].get(node) or bp["containers"].get(node) or {}).get("name")
 
 
+def shown(view: dict[str, Any], entities: Iterable[str]) -> list[str]:
+    """The entities a view shows, by Rerun's documented query rule, in entity-tree order.
+
+    Each query is ``+``/``-`` a path, ``/**`` for its subtree; ``$origin`` is the view's origin.
+    Of the rules matching a path the most specific wins (a longer path; an exact rule over a
+    subtree rule of the same path), and of equally specific ones the last.
+    (https://rerun.io/docs/reference/entity-queries)
+    """
+    rules = []
+    for k, q in enumerate(view.get("contents") or []):
+        q = q.strip()
+        sign = q[0] if q[0] in "+-" else "+"
+        body = q.lstrip("+-").strip().replace("$origin", view["origin"].rstrip("/"))
+        subtree = body.endswith("/**")
+        root = body[: -len("/**")] if subtree else body
+        rules.append((root.rstrip("/") or "/", subtree, sign, k))
+
+    def matches(path: str, root: str, subtree: bool) -> bool:
+        return path == root or (subtree and (root == "/" or path.startswith(root + "/")))
+
+    out = []
+    for path in sorted(entities):
+        hits = [r for r in rules if matches(path, r[0], r[1])]
+        if hits:
+            best = max(hits, key=lambda r: (len(r[0].strip("/").split("/")), not r[1], r[3]))
+            if best[2] == "+":
+                out.append(path)
+    return out
+
+
 def expected_range(values: list[np.ndarray], symmetric: bool = False) -> tuple[float, float]:
     """The documented axis rule, from the Parquet values: extent plus AXIS_MARGIN of the span."""
     allv = np.concatenate([v[np.isfinite(v)] for v in values])
     lo, hi = float(allv.min()), float(allv.max())
     if symmetric:
         lo, hi = -max(-lo, hi), max(-lo, hi)
-    m = rerun_log.AXIS_MARGIN * (hi - lo)
+    m = rerun_plan.AXIS_MARGIN * (hi - lo)
     return lo - m, hi + m
 
 
 def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
-    info, _rrd, run_dir, _ = small_rrd
+    info, rrd, run_dir, _ = small_rrd
     bp = read_blueprint(info.path)
     root = bp["containers"][bp["root"]]
     assert [_name(bp, c) for c in root["contents"]] == list(rerun_log.TAB_NAMES)
@@ -479,26 +510,36 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
     for v in bp["views"].values():
         if v["class"] == "TimeSeries" and v.get("contents"):
             assert "y_range" in v, v["name"]
+            # a plot is a subtree: its origin and everything below, plus other whole subtrees
+            assert v["contents"][0] == "+ $origin/**", v
+            assert all(q.startswith("+ /") and q.endswith("/**") for q in v["contents"][1:]), v
+            assert shown(v, rrd), v["name"]  # every plot shows something
     overview = views_under(bp, tab(bp, "Overview"))
     session = back.session.table
     ay = overview[0]
-    assert ay["contents"] == ["/world/chassis/accel/y", "/world/cueing/accel/y"]
+    assert ay["origin"] == "/world/accel_y"
+    assert shown(ay, rrd) == ["/world/accel_y/chassis", "/world/accel_y/cueing"]
+    assert shown(overview[2], rrd) == [
+        "/world/perceived/platform_only",
+        "/world/perceived/reference",
+    ]
     np.testing.assert_allclose(
         ay["y_range"],
         expected_range([session.column(c).to_numpy() for c in ("chassis_ay", "cueing_ay")]),
         rtol=1e-12,
     )
 
-    # comparison: every scheme's perceived y with the reference listed last (drawn on top)
+    # comparison: every scheme's perceived y with the reference last in the tree (drawn on top)
     perceived, error, scores = views_under(bp, tab(bp, "Comparison"))
-    assert perceived["contents"] == [f"/schemes/{s}/y_perceived" for s in schemes] + [
-        "/world/chassis/p_lat_perceived"
+    assert shown(perceived, rrd) == [f"/compare/perceived/{s}" for s in sorted(schemes)] + [
+        "/world/perceived/reference"
     ]
     y_kpa = [tables[s].column("y_perceived").to_numpy() / 1e3 for s in schemes]
     np.testing.assert_allclose(
         perceived["y_range"], expected_range([*y_kpa, ref / 1e3]), rtol=1e-12
     )
-    assert error["contents"] == [f"/compare/error/{s}" for s in ("platform_only", *schemes)]
+    assert error["origin"] == "/compare/error"
+    assert shown(error, rrd) == sorted(f"/compare/error/{s}" for s in ("platform_only", *schemes))
     errors = [y - ref / 1e3 for y in y_kpa] + [
         (models.column("cueing_p_lat_perceived").to_numpy() - ref) / 1e3
     ]
@@ -510,8 +551,11 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
     assert [v["name"] for v in scheme_views] == [f"{s} [kPa]" for s in schemes]
     assert len({v["y_range"] for v in scheme_views}) == 1
     for sid, v in zip(schemes, scheme_views, strict=True):
-        assert v["contents"][-1] == "/world/chassis/p_lat_perceived"
-        assert f"/schemes/{sid}/y_perceived" in v["contents"]
+        assert v["origin"] == f"/schemes/{sid}/contact"
+        got = shown(v, rrd)
+        assert got[-1] == "/world/perceived/reference" and f"/compare/perceived/{sid}" in got
+        assert {f"/schemes/{sid}/contact/{c}" for c in ("p0_delivered", "y_total")} <= set(got)
+        assert not any("/pc/" in e for e in got)
     pc_views = views_under(bp, tab(bp, "Bladders"))
     assert len({v["y_range"] for v in pc_views}) == 1
     pcs = [
@@ -523,7 +567,7 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
     top = float(np.max(np.concatenate(pcs)))
     lo, hi = pc_views[0]["y_range"]
     assert lo == 0.0 and hi == pytest.approx(
-        top + rerun_log.AXIS_MARGIN * (top - min(map(np.min, pcs))), rel=1e-12
+        top + rerun_plan.AXIS_MARGIN * (top - min(map(np.min, pcs))), rel=1e-12
     )
 
     # 3D seat: one tab per scheme, opening on the seat scheme, each showing its own bladders
@@ -532,7 +576,10 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
     assert _name(bp, seat["active"]) == info.seat_scheme == "actual"
     for sid, child in zip(schemes, seat["contents"], strict=True):
         view3d = [v for v in views_under(bp, child) if v["class"] == "3D"]
-        assert view3d[0]["contents"] == [f"/seat/{sid}/**", "/seat/trunk/**"]
+        assert view3d[0]["origin"] == "/seat"
+        assert shown(view3d[0], rrd) == sorted(
+            e for e in rrd if e.startswith((f"/seat/{sid}/", "/seat/trunk/"))
+        )
 
     # track: one map per scheme, fitted to the track (all of it inside, margins under 25 %)
     x = session.column("chassis_x").to_numpy()
@@ -541,13 +588,15 @@ def test_blueprint_tabs_views_and_axis_ranges(small_rrd, small_run) -> None:
     assert [_name(bp, c) for c in track["contents"]] == schemes
     for sid, child in zip(schemes, track["contents"], strict=True):
         (map2d,) = [v for v in views_under(bp, child) if v["class"] == "2D"]
-        assert map2d["contents"] == [
-            f"/track/error/{sid}",
-            "/track/legend",
-            "/track/legend_labels",
-            "/track/turns",
-            "/track/car",
-        ]
+        assert shown(map2d, rrd) == sorted(
+            [
+                f"/track/error/{sid}",
+                "/track/legend",
+                "/track/legend_labels",
+                "/track/turns",
+                "/track/car",
+            ]
+        )
         (x0, x1), (y0, y1) = map2d["bounds"]["x_range"], map2d["bounds"]["y_range"]
         assert x0 < x.min() and x1 > x.max() and y0 < y.min() and y1 > y.max()
         span = max(np.ptp(x), np.ptp(y))  # margins: 5 % of the larger side, legend below
@@ -608,10 +657,11 @@ def test_blueprint_for_every_scheme_opens_on_any_tab(tmp_path) -> None:
         assert _name(bp, bp["containers"][bp["root"]]["active"]) == name
     assert len(SCHEME_COLORS) == 7
     names = [v["name"] for v in bp["views"].values()]
-    queries = [q for v in bp["views"].values() for q in v.get("contents", [])]
+    series = [x.path for x in rerun_plan.make_plan(run, None).series]
+    queries = {e for v in bp["views"].values() if "contents" in v for e in shown(v, series)}
     for sid in SCHEME_COLORS:
         assert f"{sid} [kPa]" in names and f"{sid} [bar]" in names, sid
-        assert f"/schemes/{sid}/y_perceived" in queries and f"/compare/error/{sid}" in queries
+        assert f"/compare/perceived/{sid}" in queries and f"/compare/error/{sid}" in queries
         assert f"/schemes/{sid}/pc/2" in queries and f"/schemes/{sid}/pc/5" in queries, sid
     seat = bp["containers"][tab(bp, "3D seat")]
     assert _name(bp, seat["active"]) == "haptic_feedforward"
@@ -623,7 +673,7 @@ def test_seat_colours_follow_inner_pressure_and_trunk_follows_d(small_rrd, small
     _info, rrd, _, _ = small_rrd
     actual = small_run.schemes["actual"]
     t = small_run.session.t
-    stride = round(1000.0 / rerun_log.SEAT_RATE_HZ)
+    stride = round(1000.0 / rerun_plan.SEAT_RATE_HZ)
     idx = np.arange(0, t.size, stride)
     for n, (col, _label, center, half) in BLADDERS.items():
         ent = rrd[f"/seat/actual/bladders/{n}"]
@@ -733,7 +783,7 @@ def test_without_distance_or_track(tmp_path) -> None:
     path = tmp_path / "plain.rrd"
     write_recording(run, path)
     rrd = read_rrd(path)
-    assert rrd["/world/chassis/accel/y"]["timelines"] == ["time"]
+    assert rrd["/world/accel_y/chassis"]["timelines"] == ["time"]
     assert not any(e.startswith("/track") for e in rrd)
     assert "/turns/log" not in rrd
     assert "no track map" in rrd["/about"]["static"]["TextDocument:text"][0]
@@ -782,9 +832,9 @@ def test_long_session_is_decimated_and_keeps_extremes(tmp_path) -> None:
     assert "**Decimated**" in about
     t = run.session.t
     for ent, values in (
-        ("/world/chassis/accel/y", run.session.column("chassis_ay")),
+        ("/world/accel_y/chassis", run.session.column("chassis_ay")),
         (
-            "/schemes/model_mpc/y_perceived",
+            "/compare/perceived/model_mpc",
             run.schemes["model_mpc"].column("y_perceived").to_numpy() / 1e3,
         ),
         ("/schemes/actual/pc/8", run.schemes["actual"].column("pc_seat_right").to_numpy() / 1e5),
@@ -804,7 +854,7 @@ def test_ten_minutes_is_full_rate(tmp_path) -> None:
     info = write_recording(run, tmp_path / "ten.rrd")
     assert not info.decimated
     rrd = read_rrd(tmp_path / "ten.rrd")
-    assert len(rrd["/schemes/model_mpc/y_total"]["Scalars:scalars"]) == run.session.t.size
+    assert len(rrd["/schemes/model_mpc/contact/y_total"]["Scalars:scalars"]) == run.session.t.size
 
 
 def test_written_atomically(tmp_path, small_run, monkeypatch) -> None:
@@ -872,7 +922,7 @@ def test_full_rate_limit_is_a_parameter(tmp_path, small_run) -> None:
     assert info.decimated and info.bucket == math.ceil(n / (1000 / 2))
     assert "3 s (> 1 s)" in notices[0]
     rrd = read_rrd(tmp_path / "short.rrd")
-    assert len(rrd["/world/chassis/accel/y"]["Scalars:scalars"]) <= 1000
+    assert len(rrd["/world/accel_y/chassis"]["Scalars:scalars"]) <= 1000
     with pytest.raises(ConfigError, match="max_full_rate_s"):
         write_recording(small_run, tmp_path / "bad.rrd", max_full_rate_s=0.0)
 
@@ -904,13 +954,13 @@ def test_chunks_are_sorted_on_both_timelines(small_rrd, small_run) -> None:
     resets = int(np.sum(np.diff(small_run.session.column("chassis_distance")) < 0))
     seen = 0
     for chunk in RrdReader(info.path).stream():
-        if chunk.entity_path != "/world/chassis/accel/y" or chunk.is_static:
+        if chunk.entity_path != "/world/accel_y/chassis" or chunk.is_static:
             continue
         rb = chunk.to_record_batch()
         d = rb.column("distance").to_numpy()
         t = rb.column("time").cast(pa.int64()).to_numpy()
         assert np.all(np.diff(t) > 0) and np.all(np.diff(d) >= 0)  # cut at the lap reset
-        assert rb.num_rows <= rerun_log.CHUNK_ROWS
+        assert rb.num_rows <= rerun_plan.CHUNK_ROWS
         seen += 1
     assert resets >= 1 and seen == resets + 1  # one chunk per lap (each < CHUNK_ROWS here)
 
@@ -920,7 +970,7 @@ def test_without_the_perceived_reference(tmp_path, small_run) -> None:
     run = RunResults(session=small_run.session, models=models, schemes=small_run.schemes)
     write_recording(run, tmp_path / "noref.rrd")
     rrd = read_rrd(tmp_path / "noref.rrd")
-    assert "/world/chassis/p_lat_perceived" not in rrd
+    assert "/world/perceived/reference" not in rrd
     assert "/track/error/none" in rrd and not any(e.startswith("/track/error/a") for e in rrd)
     assert "no perceived-pressure reference" in rrd["/about"]["static"]["TextDocument:text"][0]
 
@@ -937,7 +987,7 @@ def test_without_the_perceived_reference(tmp_path, small_run) -> None:
 def test_axis_ranges_hold_two_labelled_ticks(
     lo: float, hi: float, ticks: list[float] | None
 ) -> None:
-    got_lo, got_hi = rerun_log._labelled(lo, hi)
+    got_lo, got_hi = rerun_plan.labelled(lo, hi)
     assert got_lo <= lo and got_hi >= hi
     if ticks is None:
         assert (got_lo, got_hi) == (lo, hi)
@@ -946,6 +996,6 @@ def test_axis_ranges_hold_two_labelled_ticks(
         assert got_hi - got_lo < 1.1 * (max(ticks) - min(ticks))  # no wider than the ticks need
     # the finest power of ten with at most LABELLED_STEPS steps: two of its multiples inside
     span = got_hi - got_lo
-    step = next(10.0**k for k in range(-6, 7) if span / 10.0**k <= rerun_log.LABELLED_STEPS)
+    step = next(10.0**k for k in range(-6, 7) if span / 10.0**k <= rerun_plan.LABELLED_STEPS)
     inside = [k * step for k in range(math.ceil(got_lo / step), math.floor(got_hi / step) + 1)]
     assert len(inside) >= 2

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from test_rerun_log import RTOL_UNITS, fabricate_run, flat, read_rrd
 
-from replay import rerun_log
+from replay import rerun_log, rerun_viewer
 from replay.errors import OutputError
 from replay.results import load_run, write_run
 
@@ -50,7 +50,7 @@ def test_spawn_with_a_dead_display_reports_the_viewer_error(monkeypatch, quiet_h
 
 def test_child_environment_turns_analytics_off(monkeypatch) -> None:
     monkeypatch.setenv("FORCE_RERUN_ANALYTICS", "1")
-    env = rerun_log._child_env({"X": "y"})
+    env = rerun_viewer.child_env({"X": "y"})
     assert env["CI"] == "1" and "FORCE_RERUN_ANALYTICS" not in env and env["X"] == "y"
 
 
@@ -97,14 +97,14 @@ def test_recording_of_a_real_pipeline_run(tmp_path) -> None:
     for sid in results.schemes:
         table = results.schemes[sid]  # the values before the run folder stored them
         y = table.column("y_perceived").to_numpy()
-        got = rrd[f"/schemes/{sid}/y_perceived"]
+        got = rrd[f"/compare/perceived/{sid}"]
         finite = np.isfinite(y)
         np.testing.assert_allclose(flat(got["Scalars:scalars"]), y[finite] / 1e3, rtol=RTOL_UNITS)
         np.testing.assert_array_equal(got["time"], np.round(t[finite] * 1e9).astype(np.int64))
         for n, (col, *_rest) in rerun_log.BLADDERS.items():
             assert (f"/schemes/{sid}/pc/{n}" in rrd) == (col in table.column_names)
     models = results.models
-    ref = rrd["/world/chassis/p_lat_perceived"]
+    ref = rrd["/world/perceived/reference"]
     np.testing.assert_allclose(
         flat(ref["Scalars:scalars"]),
         models.column("chassis_p_lat_perceived").to_numpy() / 1e3,
@@ -128,13 +128,13 @@ def test_spawned_viewer_receives_the_recording(quiet_home, tmp_path) -> None:
     import rerun as rr
 
     run = fabricate_run(duration_s=1.0)
-    port = rerun_log._free_port()
+    port = rerun_viewer.free_port()
     try:
         info = rerun_log.spawn_viewer(run, port=port, headless=True, env=quiet_home)
     except OutputError as exc:  # no Vulkan/GL adapter on this machine
         pytest.skip(f"headless Rerun viewer unavailable: {str(exc)[:200]}")
     viewer = rr.Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
-    (proc,) = [p for p, _log in rerun_log._CHILDREN if p.pid == info.pid]
+    (proc,) = [p for p, _log in rerun_viewer.CHILDREN if p.pid == info.pid]
     try:
         try:
             state = viewer.get_state()
