@@ -9,6 +9,7 @@ stretch's first and last time (``reports.html.minmax_downsample``).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 __all__ = ["bucket_extremes"]
@@ -42,32 +43,42 @@ def bucket_extremes(values: np.ndarray, bucket: int) -> tuple[np.ndarray, np.nda
     >>> first.tolist(), second.tolist(), finite.tolist()
     ([0, 2, 4], [1, 3, 4], [True, True, True])
     """
-    v = np.asarray(values, dtype=np.float64)
-    n = v.size
+    v = np.ascontiguousarray(values, dtype=np.float64)
     bucket = max(1, int(bucket))
-    m = n // bucket
-    parts = [_extremes(v[: m * bucket].reshape(m, bucket), 0, bucket)]
-    if m * bucket < n:  # the last, shorter stretch
-        parts.append(_extremes(v[m * bucket :].reshape(1, -1), m * bucket, bucket))
-    first, second, finite = (np.concatenate(p) for p in zip(*parts, strict=True))
-    return first, second, finite
+    return _bucket_extremes(v, bucket)
 
 
-def _extremes(
-    blocks: np.ndarray, offset: int, bucket: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    if blocks.size == 0:
-        empty = np.empty(0, dtype=np.int64)
-        return empty, empty, np.empty(0, dtype=bool)
-    if bool(np.isfinite(blocks).all()):  # the common case: no masked copies of a long series
-        lo, hi = blocks.argmin(axis=1), blocks.argmax(axis=1)
-        finite = np.ones(blocks.shape[0], dtype=bool)
-    else:
-        ok = np.isfinite(blocks)
-        finite = ok.any(axis=1)
-        lo = np.where(ok, blocks, np.inf).argmin(axis=1)
-        hi = np.where(ok, blocks, -np.inf).argmax(axis=1)
-    base = offset + np.arange(blocks.shape[0], dtype=np.int64) * bucket
-    first = (base + np.minimum(lo, hi)).astype(np.int64)
-    second = (base + np.maximum(lo, hi)).astype(np.int64)
+@numba.njit(cache=True, nogil=True)
+def _bucket_extremes(
+    v: np.ndarray, bucket: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    # one pass over the samples: a (m, bucket) argmin/argmax in NumPy loops per row and
+    # costs ~25x this on buckets of 15 samples (benchmarks/rerun.md)
+    n = v.size
+    m = (n + bucket - 1) // bucket
+    first = np.empty(m, dtype=np.int64)
+    second = np.empty(m, dtype=np.int64)
+    finite = np.zeros(m, dtype=np.bool_)
+    for k in range(m):
+        a = k * bucket
+        b = min(a + bucket, n)
+        lo = hi = -1
+        vlo = vhi = 0.0
+        for i in range(a, b):
+            x = v[i]
+            if not np.isfinite(x):
+                continue
+            if lo < 0:
+                lo = hi = i
+                vlo = vhi = x
+            elif x < vlo:  # strict: ties go to the first occurrence
+                lo, vlo = i, x
+            elif x > vhi:
+                hi, vhi = i, x
+        if lo < 0:  # no finite sample: the stretch's first index, flagged
+            first[k] = second[k] = a
+        else:
+            finite[k] = True
+            first[k] = min(lo, hi)
+            second[k] = max(lo, hi)
     return first, second, finite

@@ -31,6 +31,8 @@ import subprocess
 import uuid
 import webbrowser
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
@@ -42,6 +44,7 @@ import rerun.blueprint as rrb
 from importers.plausibility import plausibility_warnings
 from importers.schema import WORLDS
 from replay.atomic import atomic_file
+from replay.decimate import bucket_extremes
 from replay.errors import ConfigError, InputError, OutputError
 from replay.palette import FALLBACK_COLOR, WORLD_COLORS
 from replay.rerun_plan import (
@@ -124,6 +127,16 @@ def _col(table: Any, name: str) -> np.ndarray:
     return np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=np.float64)
 
 
+def _column(descriptor: Any, batch: Any) -> list[rr.ComponentColumn]:
+    """One component, one instance per row, as ``send_columns`` takes it.
+
+    The same Arrow column and descriptor as ``rr.<Archetype>.columns(<field>=...)`` builds
+    (checked in tests/replay/test_rerun_log.py), without its per-call validation, which cost
+    ~1 ms per 50 000 scalars and ~60 ms per 180 000 seat colours (benchmarks/rerun.md).
+    """
+    return [rr.ComponentColumn(descriptor, batch)]
+
+
 def _metadata(plan: RecordingPlan) -> dict[str, Any]:
     return dict(plan.results.session.metadata or {})
 
@@ -132,12 +145,21 @@ def _metadata(plan: RecordingPlan) -> dict[str, Any]:
 # emitting
 
 
+@dataclass
+class _Prepared:
+    y: np.ndarray  # displayed unit
+    times: np.ndarray  # timedelta64[ns]
+    distance: np.ndarray | None  # lap distance [mm]
+    pieces: list[slice]
+
+
 class _Emitter:
     def __init__(self, rec: rr.RecordingStream, plan: RecordingPlan) -> None:
         self.rec = rec
         self.plan = plan
         self.rows = 0
         self.entities: set[str] = set()
+        self._frames: dict[tuple[int, int], list[rr.TimeColumn]] = {}
 
     def indexes(self, clock: Clock, idx: np.ndarray | None) -> list[rr.TimeColumn]:
         t = clock.t_ns if idx is None else clock.t_ns[idx]
@@ -146,6 +168,14 @@ class _Emitter:
             d = clock.distance_mm if idx is None else clock.distance_mm[idx]
             cols.append(rr.TimeColumn(DISTANCE, sequence=d))
         return cols
+
+    def frames(self, clock: Clock, stride: int) -> tuple[np.ndarray, list[rr.TimeColumn]]:
+        """Every ``stride``-th sample of ``clock`` and its time columns, built once per clock."""
+        idx = np.arange(0, clock.t_ns.size, stride)
+        key = (id(clock), stride)
+        if key not in self._frames:
+            self._frames[key] = self.indexes(clock, idx)
+        return idx, self._frames[key]
 
     def send(self, path: str, indexes: list[rr.TimeColumn], columns: Any, rows: int) -> None:
         self.rec.send_columns(path, indexes=indexes, columns=columns, strict=True)
@@ -157,33 +187,49 @@ class _Emitter:
         self.entities.add(path)
 
     # -- series
-    def series(self, s: Series) -> bool:
-        values = s.values()
+    def prepare(self, s: Series) -> _Prepared | None:
+        """The samples of ``s`` to log, in its displayed unit (None: no finite sample).
+
+        Rerun-free NumPy and the compiled decimation kernel (which releases the GIL): this runs
+        on a worker thread while the main thread sends the previous series.
+        """
+        raw = s.source()
         clock = self.plan.clocks[s.table]
-        if values.shape != clock.t_ns.shape:
+        if raw.shape != clock.t_ns.shape:
             raise InputError(
-                f"{s.table}: column for {s.path} has {values.size} values but {clock.t_ns.size} "
+                f"{s.table}: column for {s.path} has {raw.size} values but {clock.t_ns.size} "
                 "time stamps"
             )
-        if self.plan.bucket == 1 and np.all(np.isfinite(values)):
+        if self.plan.bucket == 1 and np.all(np.isfinite(raw)):
             idx = None
-            y = values
+            kept = raw
         else:
-            idx = minmax_indices(values, self.plan.bucket)
+            # the stored SI values are decimated: the unit conversion is increasing, so the
+            # same samples are the extremes, and only those are converted
+            idx = minmax_indices(raw, self.plan.bucket)
             if idx.size == 0:
-                return False  # e.g. p0 of a scheme that has none: no empty entity
-            y = values[idx]
-        self.static(s.path, rr.SeriesLines(names=s.name, colors=[s.color], widths=s.width))
-        self.plan.extents[s.path] = (float(np.min(y)), float(np.max(y)))  # for the axis ranges
+                return None  # e.g. p0 of a scheme that has none: no empty entity
+            kept = raw[idx]
+        y = kept if s.convert is None else s.convert(kept)
         t = clock.t_ns if idx is None else clock.t_ns[idx]
         d = clock.distance_mm
         if d is not None and idx is not None:
             d = d[idx]
-        for sl in pieces(y.size, d):
-            indexes = [rr.TimeColumn(TIME, duration=t[sl].astype("timedelta64[ns]"))]
-            if d is not None:
-                indexes.append(rr.TimeColumn(DISTANCE, sequence=d[sl]))
-            self.send(s.path, indexes, rr.Scalars.columns(scalars=y[sl]), y[sl].size)
+        return _Prepared(y, t.view("timedelta64[ns]"), d, pieces(y.size, d))
+
+    def series(self, s: Series, prepared: _Prepared | None = None) -> bool:
+        """Send one series (prepared by :meth:`prepare` unless given); False if it is empty."""
+        p = self.prepare(s) if prepared is None else prepared
+        if p is None:
+            return False
+        self.static(s.path, rr.SeriesLines(names=s.name, colors=[s.color], widths=s.width))
+        self.plan.extents[s.path] = (float(np.min(p.y)), float(np.max(p.y)))  # axis ranges
+        for sl in p.pieces:
+            indexes = [rr.TimeColumn(TIME, duration=p.times[sl])]
+            if p.distance is not None:
+                indexes.append(rr.TimeColumn(DISTANCE, sequence=p.distance[sl]))
+            scalars = _column(rr.Scalars.descriptor_scalars(), rr.components.ScalarBatch(p.y[sl]))
+            self.send(s.path, indexes, scalars, sl.stop - sl.start)
         return True
 
     # -- 3D seat
@@ -197,7 +243,7 @@ class _Emitter:
             self.seat_of(sid, stride)
         models = plan.results.models
         mclock = plan.clocks["models"]
-        midx = np.arange(0, mclock.t_ns.size, stride)
+        midx, mframes = self.frames(mclock, stride)
         for w, fill, alpha in (
             ("cueing", rr.components.FillMode.Solid, 110),
             ("chassis", rr.components.FillMode.MajorWireframe, 255),
@@ -218,18 +264,16 @@ class _Emitter:
             d = _col(models, col)[midx]
             translation = np.zeros((midx.size, 3))
             translation[:, 1] = np.where(np.isfinite(d), d, 0.0)  # d > 0: trunk moves left
+            batch = rr.components.Translation3DBatch(translation)
             self.send(
-                path,
-                self.indexes(mclock, midx),
-                rr.Transform3D.columns(translation=translation),
-                midx.size,
+                path, mframes, _column(rr.Transform3D.descriptor_translation(), batch), midx.size
             )
 
     def seat_of(self, sid: str, stride: int) -> None:
         plan = self.plan
         tbl = plan.results.schemes[sid]
         clock = plan.clocks[f"scheme:{sid}"]
-        idx = np.arange(0, clock.t_ns.size, stride)
+        idx, frames = self.frames(clock, stride)
         labels: list[str] = []
         where: list[tuple[float, float, float]] = []
         for num, (col, _label, center, half) in BLADDERS.items():
@@ -248,10 +292,8 @@ class _Emitter:
                     ),
                 )
                 pc = _col(tbl, col)[idx]
-                colors = colormap(pc / PC_COLOR_MAX_PA, VIRIDIS)
-                self.send(
-                    path, self.indexes(clock, idx), rr.Boxes3D.columns(colors=colors), idx.size
-                )
+                colors = rr.components.ColorBatch(colormap(pc / PC_COLOR_MAX_PA, VIRIDIS))
+                self.send(path, frames, _column(rr.Boxes3D.descriptor_colors(), colors), idx.size)
             else:
                 self.static(
                     path,
@@ -278,17 +320,23 @@ class _Emitter:
         session = plan.results.session
         x = session.column("chassis_x").astype(np.float64)
         y = session.column("chassis_y").astype(np.float64)
-        pos = np.column_stack([x, -y])  # 2D views draw y down: negate so that north is up
         n = x.size
+
+        def pos(idx: np.ndarray) -> np.ndarray:  # 2D views draw y down: north up is −y
+            return np.column_stack([x[idx], -y[idx]])
+
         stride = max(1, -(-n // TRACK_MAX_POINTS))
         starts = np.arange(0, n, stride)
-        finite = np.isfinite(pos).all(axis=1)
+        finite = np.isfinite(x) & np.isfinite(y)
         if not finite.any():
             plan.remarks.append("chassis_x/chassis_y have no finite sample: no track map.")
             return None
-        extent = float(np.max(np.ptp(pos[finite], axis=0)))
+        xf, yf = (x, -y) if finite.all() else (x[finite], -y[finite])
+        lo = np.array([xf.min(), yf.min()])
+        hi = np.array([xf.max(), yf.max()])
+        extent = float(np.max(hi - lo))
+        del xf, yf
         radius = max(extent / 600.0, 0.3)
-        lo, hi = pos[finite].min(axis=0), pos[finite].max(axis=0)
         margin = 0.05 * max(extent, 1.0)
         errors: dict[str, np.ndarray] = {}
         if plan.has_reference:
@@ -296,17 +344,13 @@ class _Emitter:
             for sid, tbl in plan.results.schemes.items():
                 if "y_perceived" not in tbl.column_names or tbl.num_rows != n:
                     continue
-                err = np.abs(_col(tbl, "y_perceived") - ref) / PA_PER_KPA
-                pad = np.full(starts.size * stride, np.nan)
-                pad[:n] = err
-                blocks = pad.reshape(starts.size, stride)
-                with np.errstate(all="ignore"):
-                    worst = np.where(
-                        np.isfinite(blocks).any(axis=1),
-                        np.nanmax(np.where(np.isfinite(blocks), blocks, -np.inf), axis=1),
-                        np.nan,
-                    )
+                # the worst |error| of a stretch is at its most negative or most positive error
+                err = _col(tbl, "y_perceived") - ref
+                first, second, some = bucket_extremes(err, stride)
+                worst = np.maximum(np.abs(err[first]), np.abs(err[second])) / PA_PER_KPA
+                worst[~some] = np.nan
                 errors[sid] = worst
+                del err
         top: float | None = None
         if errors:
             allv = np.concatenate(list(errors.values()))
@@ -316,7 +360,7 @@ class _Emitter:
                 self.static(
                     f"/track/error/{sid}",
                     rr.Points2D(
-                        positions=pos[starts],
+                        positions=pos(starts),
                         radii=radius,
                         colors=colormap(worst / top, ERROR_SCALE),
                     ),
@@ -324,7 +368,7 @@ class _Emitter:
         else:
             self.static(
                 "/track/error/none",
-                rr.Points2D(positions=pos[starts], radii=radius, colors=[FALLBACK_COLOR]),
+                rr.Points2D(positions=pos(starts), radii=radius, colors=[FALLBACK_COLOR]),
             )
         legend_bottom = hi[1] + margin
         if top is not None:  # the colour legend, under the track in map units
@@ -351,7 +395,7 @@ class _Emitter:
                 ),
             )
             legend_bottom = hi[1] + margin + 2.5 * height + margin
-        self.track_labels(pos, radius)
+        self.track_labels(x, y, radius)
         plan.track_bounds = (
             float(lo[0] - margin),
             float(hi[0] + margin),
@@ -361,19 +405,19 @@ class _Emitter:
         clock = plan.clocks["session"]
         rate = plan.rate_hz if math.isfinite(plan.rate_hz) and plan.rate_hz > 0 else SEAT_RATE_HZ
         cidx = np.arange(0, n, max(1, round(rate / SEAT_RATE_HZ)))
-        cidx = cidx[np.isfinite(pos[cidx]).all(axis=1)]
+        cidx = cidx[finite[cidx]]
         self.static(
             "/track/car", rr.Points2D.from_fields(radii=radius * 4, colors=[(255, 255, 255)])
         )
         self.send(
             "/track/car",
             self.indexes(clock, cidx),
-            rr.Points2D.columns(positions=pos[cidx]),
+            _column(rr.Points2D.descriptor_positions(), rr.components.Position2DBatch(pos(cidx))),
             cidx.size,
         )
         return top
 
-    def track_labels(self, pos: np.ndarray, radius: float) -> None:
+    def track_labels(self, x: np.ndarray, y: np.ndarray, radius: float) -> None:
         """``T<id> L/R`` at each corner's apex (its first occurrence), white."""
         turns = self.plan.results.turns
         need = ("turn_id", "direction", "t_apex")
@@ -388,11 +432,12 @@ class _Emitter:
             if tid in seen or not isinstance(ta, (int, float)) or not math.isfinite(ta):
                 continue
             i = int(np.clip(np.searchsorted(t_s, ta), 0, t_s.size - 1))
-            if not np.all(np.isfinite(pos[i])):
+            at = np.array([x[i], -y[i]])  # view coordinates: north up
+            if not np.all(np.isfinite(at)):
                 continue
             seen.add(tid)
             side = {1.0: " L", -1.0: " R"}.get(direction_sign(row["direction"]), "")
-            where.append(pos[i])
+            where.append(at)
             words.append(f"{turn_name(tid)}{side}")
         if where:
             self.static(
@@ -470,11 +515,13 @@ class _Emitter:
         return sum(1 for e in events if e[3] == "entry")
 
     # -- platform–seat conflicts (reports/conflict.py)
-    def conflicts(self) -> int:
+    def conflicts(self, by_scheme: Mapping[str, list[tuple[float, str]]] | None = None) -> int:
         clock = self.plan.clocks["session"]
         t_s = self.plan.results.session.t
         count = 0
-        for sid, events in conflict_events(self.plan.results).items():
+        if by_scheme is None:
+            by_scheme = conflict_events(self.plan.results)
+        for sid, events in by_scheme.items():
             times = np.array([e[0] for e in events])
             idx = np.clip(np.searchsorted(t_s, times), 0, t_s.size - 1)
             indexes = [
@@ -808,14 +855,27 @@ def _plausibility_lines(meta: dict[str, Any]) -> list[str]:
 
 def _emit(rec: rr.RecordingStream, plan: RecordingPlan) -> tuple[int, int]:
     em = _Emitter(rec, plan)
-    for s in plan.series:
-        if not em.series(s):
-            plan.remarks.append(f"{s.path}: no finite sample (not logged)")
-    em.seat()
-    track_top = em.track() if plan.has_track else None
+    # two workers beside the sending thread: the conflict intervals (compiled, GIL released)
+    # and the next series' decimation, one series ahead (two in memory at most)
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="asreplay-rerun") as pool:
+        conflicts = pool.submit(conflict_events, plan.results)
+        ahead: Future[_Prepared | None] | None = None
+        for k, s in enumerate(plan.series):
+            current = ahead if ahead is not None else pool.submit(em.prepare, s)
+            nxt = plan.series[k + 1] if k + 1 < len(plan.series) else None
+            ahead = pool.submit(em.prepare, nxt) if nxt is not None else None
+            prepared = current.result()
+            if prepared is None:
+                plan.remarks.append(f"{s.path}: no finite sample (not logged)")
+            else:
+                em.series(s, prepared)
+            del prepared, current
+        em.seat()
+        track_top = em.track() if plan.has_track else None
+        by_scheme = conflicts.result()
     n_turns = em.turns()
     em.scores()
-    em.conflicts()
+    em.conflicts(by_scheme)
     em.static(
         "/about",
         rr.TextDocument(

@@ -421,19 +421,29 @@ class Series:
         Line colour.
     table : str
         ``session``, ``models`` or ``scheme:<id>``: which time column (clock) it uses.
-    values : callable
-        Returns the series in its display unit [see the entity tree], read when it is sent (a
-        one-hour run does not fit in memory twice).
+    source : callable
+        Returns the stored values in SI units, read when the series is sent (a one-hour run
+        does not fit in memory twice); zero-copy where Arrow allows.
     width : float
         Line width [px].
+    convert : callable or None
+        The unit conversion to the displayed unit, increasing (a division or multiplication by
+        a positive constant, or radians to degrees): the min/max samples of a stretch are the
+        same before and after it, so the emitter converts only the samples it keeps.
     """
 
     path: str
     name: str
     color: RGB
     table: str
-    values: Callable[[], np.ndarray]
+    source: Callable[[], np.ndarray]
     width: float = 1.5
+    convert: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def values(self) -> np.ndarray:
+        """The whole series in its displayed unit [see the entity tree]."""
+        raw = self.source()
+        return raw if self.convert is None else self.convert(raw)
 
 
 @dataclass
@@ -633,18 +643,25 @@ def minutes(seconds: float) -> str:
     return f"{m:.0f} min" if abs(m - round(m)) < 0.05 else f"{m:.1f} min"
 
 
-def _getter(
-    table: pa.Table, name: str, scale: float = 1.0, op: str = "div"
-) -> Callable[[], np.ndarray]:
+def _getter(table: pa.Table, name: str) -> Callable[[], np.ndarray]:
     def get() -> np.ndarray:
-        x = _col(table, name)
-        if op == "div":
-            return x / scale if scale != 1.0 else x
-        if op == "mul":
-            return x * scale
-        return np.degrees(x)
+        return _col(table, name)
 
     return get
+
+
+def _divide(scale: float) -> Callable[[np.ndarray], np.ndarray]:
+    def convert(x: np.ndarray) -> np.ndarray:
+        return x / scale
+
+    return convert
+
+
+def _multiply(scale: float) -> Callable[[np.ndarray], np.ndarray]:
+    def convert(x: np.ndarray) -> np.ndarray:
+        return x * scale
+
+    return convert
 
 
 def _world_series(results: RunResults) -> list[Series]:
@@ -673,7 +690,8 @@ def _world_series(results: RunResults) -> list[Series]:
                 f"{w} roll",
                 color,
                 "session",
-                _getter(session_tbl, f"{w}_roll", op="deg"),
+                _getter(session_tbl, f"{w}_roll"),
+                convert=np.degrees,
             ),
         ]
         if f"{w}_d" in models.column_names:
@@ -683,7 +701,8 @@ def _world_series(results: RunResults) -> list[Series]:
                     f"{w} d",
                     color,
                     "models",
-                    _getter(models, f"{w}_d", 1e3, "mul"),
+                    _getter(models, f"{w}_d"),
+                    convert=_multiply(1e3),
                 )
             )
         for suffix, name, col in (
@@ -699,7 +718,8 @@ def _world_series(results: RunResults) -> list[Series]:
                         name,
                         col,
                         "models",
-                        _getter(models, column, PA_PER_KPA),
+                        _getter(models, column),
+                        convert=_divide(PA_PER_KPA),
                     )
                 )
     # platform only first: the reference, drawn after it, lies on top
@@ -710,7 +730,8 @@ def _world_series(results: RunResults) -> list[Series]:
                 "platform only",
                 WORLD_COLORS["cueing"],
                 "models",
-                _getter(models, "cueing_p_lat_perceived", PA_PER_KPA),
+                _getter(models, "cueing_p_lat_perceived"),
+                convert=_divide(PA_PER_KPA),
             )
         )
     if "chassis_p_lat_perceived" in models.column_names:
@@ -720,7 +741,8 @@ def _world_series(results: RunResults) -> list[Series]:
                 "reference",
                 VIEWER_REFERENCE_COLOR,
                 "models",
-                _getter(models, "chassis_p_lat_perceived", PA_PER_KPA),
+                _getter(models, "chassis_p_lat_perceived"),
+                convert=_divide(PA_PER_KPA),
                 width=3.0,
             )
         )
@@ -746,7 +768,8 @@ def _scheme_series(results: RunResults) -> list[Series]:
                         label,
                         shade(color, factor),
                         key,
-                        _getter(tbl, col, PA_PER_KPA),
+                        _getter(tbl, col),
+                        convert=_divide(PA_PER_KPA),
                         width=1.0,
                     )
                 )
@@ -757,8 +780,9 @@ def _scheme_series(results: RunResults) -> list[Series]:
                     sid,
                     color,
                     key,
-                    _getter(tbl, "y_perceived", PA_PER_KPA),
-                    2.0,
+                    _getter(tbl, "y_perceived"),
+                    width=2.0,
+                    convert=_divide(PA_PER_KPA),
                 )
             )
         for n, (col, _label, _c, _h) in BLADDERS.items():
@@ -771,7 +795,8 @@ def _scheme_series(results: RunResults) -> list[Series]:
                         BLADDER_SHORT[n],
                         shade(hue, 1.35) if side == "left" else shade(hue, 0.8),
                         key,
-                        _getter(tbl, col, PA_PER_BAR),
+                        _getter(tbl, col),
+                        convert=_divide(PA_PER_BAR),
                         width=2.5 if side == "left" else 1.0,
                     )
                 )
@@ -782,7 +807,8 @@ def _scheme_series(results: RunResults) -> list[Series]:
                     "QP solve",
                     color,
                     key,
-                    _getter(tbl, "solve_time_s", 1e3, "mul"),
+                    _getter(tbl, "solve_time_s"),
+                    convert=_multiply(1e3),
                 )
             )
     return out
@@ -823,7 +849,7 @@ def _difference(
     a: Callable[[], np.ndarray], b: Callable[[], np.ndarray]
 ) -> Callable[[], np.ndarray]:
     def get() -> np.ndarray:
-        return (a() - b()) / PA_PER_KPA
+        return a() - b()
 
     return get
 
@@ -847,6 +873,7 @@ def _error_series(
                 "models",
                 _difference(_getter(models, "cueing_p_lat_perceived"), ref),
                 width=1.0,
+                convert=_divide(PA_PER_KPA),
             )
         )
     for sid, tbl in results.schemes.items():
@@ -861,6 +888,7 @@ def _error_series(
                 f"scheme:{sid}",
                 _difference(_getter(tbl, "y_perceived"), ref),
                 width=1.5,
+                convert=_divide(PA_PER_KPA),
             )
         )
     return out
