@@ -999,3 +999,65 @@ def test_axis_ranges_hold_two_labelled_ticks(
     step = next(10.0**k for k in range(-6, 7) if span / 10.0**k <= rerun_plan.LABELLED_STEPS)
     inside = [k * step for k in range(math.ceil(got_lo / step), math.floor(got_hi / step) + 1)]
     assert len(inside) >= 2
+
+
+def test_component_columns_equal_the_archetype_columns() -> None:
+    """The emitter builds its columns straight from component batches: the same Arrow data and
+    descriptors as the archetypes' own ``columns()`` (which validate each call, slowly)."""
+    import rerun as rr
+
+    rng = np.random.default_rng(3)
+    scalars = rng.normal(size=257)
+    colors = rng.integers(0, 2**32, size=257, dtype=np.uint64).astype(np.uint32)
+    xyz = rng.normal(size=(257, 3))
+    xy = rng.normal(size=(257, 2))
+    cases = [
+        (
+            rr.Scalars.columns(scalars=scalars),
+            rerun_log._column(rr.Scalars.descriptor_scalars(), rr.components.ScalarBatch(scalars)),
+        ),
+        (
+            rr.Boxes3D.columns(colors=colors),
+            rerun_log._column(rr.Boxes3D.descriptor_colors(), rr.components.ColorBatch(colors)),
+        ),
+        (
+            rr.Transform3D.columns(translation=xyz),
+            rerun_log._column(
+                rr.Transform3D.descriptor_translation(), rr.components.Translation3DBatch(xyz)
+            ),
+        ),
+        (
+            rr.Points2D.columns(positions=xy),
+            rerun_log._column(
+                rr.Points2D.descriptor_positions(), rr.components.Position2DBatch(xy)
+            ),
+        ),
+    ]
+    for archetype, direct in cases:
+        (a,) = list(archetype)
+        (b,) = direct
+        assert a.component_descriptor() == b.component_descriptor()
+        assert a.as_arrow_array().equals(b.as_arrow_array()), a.component_descriptor()
+
+
+@pytest.mark.parametrize("bucket", [1, 2, 5, 15, 1000])
+def test_the_compiled_min_max_kernel_against_a_loop(bucket: int) -> None:
+    from replay.decimate import bucket_extremes
+
+    rng = np.random.default_rng(bucket)
+    v = rng.normal(size=2003)
+    v[rng.random(v.size) < 0.05] = np.nan
+    v[rng.random(v.size) < 0.01] = np.inf  # not finite either: skipped like NaN
+    v[100:140] = np.nan
+    v[700:760] = 1.5  # ties: the first occurrence
+    first, second, finite = bucket_extremes(v, bucket)
+    for k, start in enumerate(range(0, v.size, bucket)):
+        block = v[start : start + bucket]
+        ok = np.flatnonzero(np.isfinite(block))
+        assert finite[k] == (ok.size > 0)
+        if ok.size:
+            lo = start + ok[np.argmin(block[ok])]
+            hi = start + ok[np.argmax(block[ok])]
+            assert (first[k], second[k]) == (min(lo, hi), max(lo, hi))
+        else:
+            assert first[k] == second[k] == start
