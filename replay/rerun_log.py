@@ -60,7 +60,6 @@ from replay.rerun_plan import (
     PERCEIVED_WORLDS,
     REFERENCE,
     SEAT,
-    SEAT_RATE_HZ,
     TIME,
     TRACK,
     TRACK_MAX_POINTS,
@@ -83,6 +82,7 @@ from replay.rerun_plan import (
     scheme_contact,
     scheme_pc,
     scheme_solve_time,
+    seat_stride,
     track_bounds,
     turn_events,
     turn_name,
@@ -236,8 +236,7 @@ class _Emitter:
     def seat(self) -> None:
         """One seat per scheme under ``/seat/<id>`` (the scheme selector is the 3D tab's tabs)."""
         plan = self.plan
-        rate = plan.rate_hz if math.isfinite(plan.rate_hz) and plan.rate_hz > 0 else SEAT_RATE_HZ
-        stride = max(1, round(rate / SEAT_RATE_HZ))
+        stride = seat_stride(plan.rate_hz)
         self.static("/seat", rr.ViewCoordinates.FLU)
         for sid in plan.results.schemes:
             self.seat_of(sid, stride)
@@ -403,8 +402,7 @@ class _Emitter:
             float(legend_bottom + margin),
         )
         clock = plan.clocks["session"]
-        rate = plan.rate_hz if math.isfinite(plan.rate_hz) and plan.rate_hz > 0 else SEAT_RATE_HZ
-        cidx = np.arange(0, n, max(1, round(rate / SEAT_RATE_HZ)))
+        cidx = np.arange(0, n, seat_stride(plan.rate_hz))
         cidx = cidx[finite[cidx]]
         self.static(
             "/track/car", rr.Points2D.from_fields(radii=radius * 4, colors=[(255, 255, 255)])

@@ -329,7 +329,12 @@ def minmax_indices(values: np.ndarray, bucket: int) -> np.ndarray:
 
 
 def bucket_for(
-    n_samples: int, duration_s: float, rate_hz: float, n_series: int, max_full_rate_s: float
+    n_samples: int,
+    duration_s: float,
+    rate_hz: float,
+    n_series: int,
+    max_full_rate_s: float,
+    fixed_rows: int = 0,
 ) -> int:
     """Samples per min/max bucket: 1 up to ``max_full_rate_s``, else enough to fit the budget.
 
@@ -345,11 +350,15 @@ def bucket_for(
         Scalar series in the recording (the size budget is shared among them).
     max_full_rate_s : float
         Longest session logged at full rate [s].
+    fixed_rows : int
+        Rows the recording holds whatever the bucket (the 3D seats, the trunks and the car at
+        ``SEAT_RATE_HZ``): they take their share of the size budget first.
     """
     if duration_s <= max_full_rate_s or n_samples < 4:
         return 1
     rows_10min = max_full_rate_s * rate_hz if math.isfinite(rate_hz) else n_samples
-    rows_budget = SIZE_BUDGET_BYTES / (BYTES_PER_ROW * max(n_series, 1))
+    series_budget = max(SIZE_BUDGET_BYTES - BYTES_PER_ROW * fixed_rows, 0.0)
+    rows_budget = series_budget / (BYTES_PER_ROW * max(n_series, 1))
     rows = max(min(rows_10min, rows_budget), 2.0)
     return max(2, math.ceil(n_samples / (rows / 2.0)))  # each bucket keeps ≤ 2 samples
 
@@ -593,7 +602,9 @@ def make_plan(
         remarks.append("models has no chassis_p_lat_perceived: no perceived-pressure reference.")
     duration = session.duration_s
     rate = session.rate_hz
-    bucket = bucket_for(n, duration, rate, len(series), max_full_rate_s)
+    bucket = bucket_for(
+        n, duration, rate, len(series), max_full_rate_s, _frame_rows(results, rate, has_track)
+    )
     if bucket > 1:
         rows = 2 * -(-n // bucket)
         notices.append(
@@ -618,6 +629,31 @@ def make_plan(
         notices=notices,
         remarks=remarks,
     )
+
+
+def seat_stride(rate_hz: float) -> int:
+    """Samples between two frames of the 3D seats, the trunks and the car (``SEAT_RATE_HZ``).
+
+    Parameters
+    ----------
+    rate_hz : float
+        Session rate [Hz] (not finite or not positive: every sample).
+    """
+    rate = rate_hz if math.isfinite(rate_hz) and rate_hz > 0 else SEAT_RATE_HZ
+    return max(1, round(rate / SEAT_RATE_HZ))
+
+
+def _frame_rows(results: RunResults, rate_hz: float, has_track: bool) -> int:
+    """Rows of the 3D seats (each driven bladder), the trunks and the car marker."""
+    stride = seat_stride(rate_hz)
+    frames = -(-results.session.t.size // stride)
+    bladders = sum(
+        col in tbl.column_names
+        for tbl in results.schemes.values()
+        for col, *_r in BLADDERS.values()
+    )
+    trunks = sum(f"{w}_d" in results.models.column_names for w in WORLDS)
+    return frames * (bladders + trunks + (1 if has_track else 0))
 
 
 def _shared_clock(

@@ -1061,3 +1061,16 @@ def test_the_compiled_min_max_kernel_against_a_loop(bucket: int) -> None:
             assert (first[k], second[k]) == (min(lo, hi), max(lo, hi))
         else:
             assert first[k] == second[k] == start
+
+
+def test_the_size_budget_counts_the_seat_and_car_frames() -> None:
+    # one hour at 1 kHz, 78 series, 26 driven bladders + 2 trunks + the car at 50 Hz
+    n, fixed = 3_600_001, 180_001 * 29
+    plain = rerun_plan.bucket_for(n, 3600.0, 1000.0, 78, 600.0)
+    bucket = rerun_plan.bucket_for(n, 3600.0, 1000.0, 78, 600.0, fixed_rows=fixed)
+    rows = 78 * 2 * -(-n // bucket) + fixed
+    assert bucket > plain
+    assert rows * rerun_plan.BYTES_PER_ROW <= rerun_plan.SIZE_BUDGET_BYTES
+    # one sample less per bucket would overrun it: the bucket is the smallest that fits
+    over = 78 * 2 * -(-n // (bucket - 1)) + fixed
+    assert over * rerun_plan.BYTES_PER_ROW > rerun_plan.SIZE_BUDGET_BYTES
