@@ -294,6 +294,24 @@ def main() -> None:
         "and the float64, LZ4-compressed by the SDK); the budget rule in `replay/rerun_plan.py` "
         "(`BYTES_PER_ROW`) uses this figure.",
         "",
+        "Profile (issue #12, measured once on 2026-12-18, not re-run by this script; py-spy "
+        "at 100 Hz on the one-hour session, load ~10). Before: of the Python samples of "
+        "`write_recording`, the min/max decimation (NumPy argmin/argmax over 240 000 x 15 "
+        "blocks per series) took 26 %, sending the series 24 %, the seat colours 11 % (half of "
+        "it `Boxes3D.columns` validating each call), the track map 12 % (`column_stack` and "
+        "`ptp` over (n, 2) arrays, boolean-mask copies), the conflict intervals 8 %. Changed: "
+        "one compiled pass per series (`replay.decimate.bucket_extremes`, GIL released; 23 ms "
+        "CPU per 3.6 M samples), the stored SI values decimated and only the kept samples "
+        "converted, component columns built straight from component batches (1 ms → 0.04 ms "
+        "per 50 000 scalars, 62 → 11 ms per 180 000 seat colours), the track map from 1-D "
+        "extents and each stretch's error extremes, the next series' decimation and the "
+        "conflict intervals on two worker threads, and the 1 GB budget counting the seat and "
+        "car frames (bucket 17 instead of 15: the hour had grown to 1.10 GB). After, CPU per "
+        "phase of the hour (bucket 15): series 8.6 s (the SDK's own work, ~0.2 µs per row of "
+        "its 37 M rows, is most; 50 000- to 500 000-row chunks cost the same), seats 2.0 s, "
+        "conflicts 2.0 s (beside the sends), track 0.7 s, plan 0.25 s. What is left is the "
+        "SDK encoding and writing rows; fewer rows (the budget) is the remaining lever.",
+        "",
         "Chunk size (measured once on 2026-12-15, not re-run by this script): sending each "
         "series as one 600 000-row chunk took 52.9 s for the 10-minute session; 50 000-row "
         "chunks (`CHUNK_ROWS`) took 10-21 s under the same kind of load. 20 000-row chunks "

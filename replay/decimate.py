@@ -3,7 +3,7 @@
 A long series is cut into stretches of ``bucket`` samples; each stretch keeps the sample of its
 minimum and of its maximum, in time order, so every peak of the full-rate signal survives.
 :func:`bucket_extremes` gives those two indices per stretch; the Rerun recording logs the
-samples at them (``replay.rerun_log.minmax_indices``), the HTML report draws them at the
+samples at them (``replay.rerun_plan.minmax_indices``), the HTML report draws them at the
 stretch's first and last time (``reports.html.minmax_downsample``).
 """
 
