@@ -629,6 +629,12 @@ def blueprint_views(plan: RecordingPlan) -> dict[str, Any]:
     shows and the range of its y axis come from the same place. Kept apart from
     :func:`build_blueprint` so that a tab's layout can be read and tested on its own, and the
     screenshot script can open the viewer on any tab.
+
+    Parameters
+    ----------
+    plan : RecordingPlan
+        The recording (:func:`replay.rerun_plan.make_plan`); its axis extents are filled from
+        the data where the emitter has not done so.
     """
     schemes = list(plan.results.schemes)
     a_y, d = world_quantity("accel_y"), world_quantity("d")
@@ -1010,8 +1016,14 @@ def spawn_viewer(
 
     Parameters
     ----------
-    results, seat_scheme, max_full_rate_s, on_notice
-        As :func:`write_recording`.
+    results : RunResults
+        A run (``replay.results.load_run`` or the pipeline).
+    seat_scheme : str, optional
+        Scheme the 3D seat and track tabs open on (default ``actual``).
+    max_full_rate_s : float
+        Sessions up to this long [s] are logged at full rate; longer ones are min/max-decimated.
+    on_notice : callable, optional
+        Called with each notice (decimation, unusable distance, the URL) for the terminal.
     port : int, optional
         Port of the viewer's gRPC server (default: a free one).
     memory_limit : str
@@ -1081,6 +1093,32 @@ def serve_web(
     free port when 9090 is taken; gRPC proxy on ``grpc_port``, default 9876 likewise; 0 picks a
     free port), streams the recording to it, reports the URL through ``on_notice`` and, with
     ``block``, serves until Ctrl-C.
+
+    Parameters
+    ----------
+    results : RunResults
+        A run (``replay.results.load_run`` or the pipeline).
+    port : int, optional
+        Port of the web viewer (None: 9090 or a free one; 0: a free one).
+    grpc_port : int, optional
+        Port of the gRPC proxy the recording is streamed to (None: 9876 or a free one; 0: a
+        free one).
+    seat_scheme : str, optional
+        Scheme the 3D seat and track tabs open on (default ``actual``).
+    max_full_rate_s : float
+        Sessions up to this long [s] are logged at full rate; longer ones are min/max-decimated.
+    on_notice : callable, optional
+        Called with each notice (decimation, unusable distance, the URL) for the terminal.
+    open_browser : bool
+        Open the URL in a browser when there is a display.
+    block : bool
+        Serve until Ctrl-C before returning.
+    server_memory_limit : str
+        The server's memory limit (Rerun syntax: ``2GiB``, ``50%``).
+    env : mapping, optional
+        Extra environment for the server process.
+    startup_timeout_s : float
+        How long to wait for the server to listen [s].
 
     Returns
     -------
