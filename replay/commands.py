@@ -168,7 +168,36 @@ def replay_session(
     seat_scheme: str | None = None,
     ui: Any = None,
 ) -> RunResults:
-    """``asreplay SESSION``: run (or reuse) every scheme, then record to Rerun."""
+    """``asreplay SESSION``: run (or reuse) every scheme, then record to Rerun.
+
+    Parameters
+    ----------
+    session : Path
+        The session log (any format an importer reads) or a run folder to reuse.
+    out_dir : Path, optional
+        Where the run folder goes (default: beside the session, see :func:`results_for`).
+    config : RunConfig, optional
+        The run's configuration (default: every parameter at its default).
+    schemes : sequence of str, optional
+        Scheme ids to run (default: every registered scheme).
+    mapping : str, optional
+        A mapping preset name or TOML file for the importer.
+    open_rerun : bool
+        Stream into a Rerun viewer started for it (refused at once when none can open).
+    save_rrd : Path, optional
+        Also write the recording to this ``.rrd`` file (never one of the inputs).
+    serve : bool
+        Serve the recording to a web viewer instead of a native one.
+    seat_scheme : str, optional
+        The scheme whose pressures the 3D seat shows (default: the recording's choice).
+    ui : object, optional
+        The terminal front end (progress bars, notices, summary); ``None``: silent.
+
+    Returns
+    -------
+    RunResults
+        The run that was recorded.
+    """
     # lazy: the Rerun SDK is heavy and only the recording commands need it
     from replay import rerun_log
 
@@ -210,7 +239,27 @@ def demo(
     config: RunConfig | None = None,
     ui: Any = None,
 ) -> RunResults:
-    """``asreplay demo``: synthesize the demo session (once), run everything, write all outputs."""
+    """``asreplay demo``: synthesize the demo session (once), run everything, write all outputs.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder: ``demo.mcap``, ``results/`` (the run folder), ``demo.rrd`` and
+        ``report.html`` go there.
+    track : str
+        The demo track: ``opening`` (30 s) or ``lap`` (a whole 5.05 km lap).
+    seed : int
+        Seed of the synthetic driver and vehicle (the same seed gives the same session).
+    config : RunConfig, optional
+        The run's configuration (default: every parameter at its default).
+    ui : object, optional
+        The terminal front end (progress bars, notices, summary); ``None``: silent.
+
+    Returns
+    -------
+    RunResults
+        The demo run.
+    """
     # lazy: the Rerun SDK is heavy and only the recording commands need it
     from replay import rerun_log
 

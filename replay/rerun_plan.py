@@ -1166,7 +1166,8 @@ def about_text(
     """
     res = plan.results
     meta = res.session.metadata or {}
-    source = meta.get("source") or meta.get("source_file") or res.run_info.get("input") or "?"
+    inp = res.provenance.input
+    source = meta.get("source") or meta.get("source_file") or (inp.path if inp else None) or "?"
     lines = [
         "# asreplay recording",
         "",

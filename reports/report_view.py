@@ -459,7 +459,7 @@ def _run_description(
     info = run.run_info
     cfg, _, _, note = _configs(run)
     meta = run.session.metadata or {}
-    inp = info.get("input", {}) if isinstance(info.get("input"), dict) else {}
+    inp = run.provenance.input
     sess = info.get("session", {}) if isinstance(info.get("session"), dict) else {}
     items: list[tuple[str, str]] = []
     if label:
@@ -467,13 +467,18 @@ def _run_description(
     items.append(
         (
             "source",
-            str(inp.get("path") or meta.get("source") or sess.get("source") or "(in memory)"),
+            str(
+                (inp.path if inp else None)
+                or meta.get("source")
+                or sess.get("source")
+                or "(in memory)"
+            ),
         )
     )
-    sha = inp.get("sha256") or meta.get("sha256") or sess.get("sha256")
+    sha = (inp.sha256 if inp else None) or meta.get("sha256") or sess.get("sha256")
     if sha:
         items.append(("source SHA-256", str(sha)))
-    mapping = inp.get("mapping") or meta.get("mapping") or meta.get("preset")
+    mapping = (inp.mapping if inp else None) or meta.get("mapping") or meta.get("preset")
     if mapping:
         items.append(
             (
@@ -482,7 +487,7 @@ def _run_description(
             )
         )
     if cfg is not None:
-        items.append(("actual control preset", str(getattr(cfg.actual, "preset", "default"))))
+        items.append(("actual control preset", cfg.actual.preset))
     t = session_t
     # as Session.rate_hz and Session.duration_s, on the clock read once
     rate_hz = float((len(t) - 1) / (t[-1] - t[0])) if len(t) > 1 else math.nan
@@ -875,7 +880,8 @@ def session_view(run: RunResults, title: str | None = None) -> SessionView:
     plots = _time_plots(arrays)
     t = arrays.t
     meta = run.session.metadata or {}
-    source = str((run.run_info.get("input") or {}).get("path") or meta.get("source") or "session")
+    inp = run.provenance.input
+    source = str((inp.path if inp else None) or meta.get("source") or "session")
     title = title or f"asreplay session report — {Path(source).name}"
     best = ranking[0] if ranking and ranking[0]["rank"] == 1 else None
     map_data = _map_data(arrays, turns)
@@ -1299,7 +1305,7 @@ def compare_view(
     same_session = (
         len(
             {
-                (r.run_info.get("input") or {}).get("sha256")
+                (r.provenance.input.sha256 if r.provenance.input else None)
                 or (r.session.metadata or {}).get("sha256")
                 or id(r)
                 for r in runs

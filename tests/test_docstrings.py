@@ -51,8 +51,6 @@ PENDING: frozenset[str] = frozenset(
         "importers.resample.find_gaps",
         "importers.resample.nominal_interval",
         "importers.resample.resample",
-        "replay.commands.demo",
-        "replay.commands.replay_session",
     }
 )
 
