@@ -16,10 +16,23 @@ Layout 2 (this version) stores every value of layout 1 bit for bit, but not twic
   ``w_f_vest``                  ``vestibular_filter(t, specific_force_y(w_ay, w_roll, g))``
                                 (3.13)
   ``w_p_lat_perceived``         ``tactile_highpass(t, models w_p_lat, tau_hp)`` (3.17)
+  ``w_p_lat_original``          ``simulate_trunk(t, w_ay, w_ax, w_roll, [trunk],
+                                "original").p_lat`` (2.16, 2.17; ``trunk_simulation``: no
+                                report reads it, so no reader pays the simulation)
   schemes ``y_total``           ``models cueing_p_lat + p0_delivered`` (common ground, 4)
   schemes ``y_perceived``       ``tactile_highpass(t, y_total, tau_hp)`` (3.17)
+  schemes ``p0_delivered``      ``delivered_pressure(t, pc_trunk_left, pc_trunk_right,
+                                models cueing_d, [bladder], [filters])`` (``delivered``:
+                                the evaluation's own valve lag + bladder forward model)
+  a feedforward ``p0``          ``POLICIES[policy](models chassis_X, cueing_X,
+                                chassis_f_vest)`` (``policy``; X one of the models'
+                                pressures; checked on 4096 samples before in full)
   a scheme's column equal to    a reference to that column (``copy``: ``actual_enhanced``
   an earlier scheme's           shares the VI legs, back and seat pan with ``actual``)
+  a smooth float column         ``undelta`` of the stored column ``~name``: its first or
+                                second differences of the float64 bit patterns as int64
+                                (wrapping), summed back by ``cumsum``; used where a slice
+                                of 65536 samples stores at least 3 % smaller that way
   ============================  ==========================================================
 
   The writer computes each recipe from the values it is about to store and drops the column
@@ -47,7 +60,7 @@ import re
 import threading
 import zlib
 from collections.abc import Callable, Collection, Mapping
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -60,9 +73,16 @@ from replay.atomic import ROW_GROUP_ROWS, write_table
 from replay.errors import InputError
 from replay.params import from_mapping
 from schemes.models._validate import check_time, uniform_step
-from schemes.models.adapters import HapticModel, TrunkModel
+from schemes.models.adapters import HapticModel, PolicyModel, TrunkModel
+from schemes.models.delivery import delivered_pressure
 from schemes.models.filters import specific_force_y, tactile_highpass, vestibular_filter
-from schemes.models.parameters import HapticParameters, TrunkParameters
+from schemes.models.parameters import (
+    BladderParameters,
+    FilterParameters,
+    HapticParameters,
+    TrunkParameters,
+)
+from schemes.models.policies import POLICIES
 
 __all__ = [
     "DERIVED_KEY",
@@ -179,6 +199,43 @@ def _trunk_pressure(resolve: Resolve, inputs: list[str], params: Mapping[str, An
     )
 
 
+def _trunk_simulation(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    t, ay, ax, roll = (resolve(ref) for ref in inputs)
+    result = TrunkModel(_trunk(params["trunk"])).simulate(
+        t, ay, ax, roll, variant=str(params["variant"])
+    )
+    return np.asarray(getattr(result, str(params["output"])), dtype=np.float64)
+
+
+def _delivered(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    t, pc_left, pc_right, cueing_d = (resolve(ref) for ref in inputs)
+    step = getattr(resolve, "step", None)
+    return delivered_pressure(
+        t,
+        pc_left,
+        pc_right,
+        cueing_d,
+        from_mapping(BladderParameters, params["bladder"], "bladder"),
+        from_mapping(FilterParameters, params["filters"], "filters"),
+        step=step(inputs[0]) if step is not None else None,
+    )
+
+
+def _undelta(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    order = int(params["order"])
+    if order not in (1, 2):
+        raise ValueError(f"difference order {order} (1 or 2)")
+    bits = np.ascontiguousarray(resolve(inputs[0])).view(np.int64)
+    for _ in range(order):
+        bits = np.cumsum(bits)  # int64 wraps around as the differences did: exact
+    return bits.view(np.float64)
+
+
+def _policy(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
+    p_ch, p_cu, f_vest = (resolve(ref) for ref in inputs)
+    return np.asarray(PolicyModel(str(params["policy"])).apply(p_ch, p_cu, f_vest), np.float64)
+
+
 def _vestibular(resolve: Resolve, inputs: list[str], params: Mapping[str, Any]) -> np.ndarray:
     t, ay, roll = (resolve(ref) for ref in inputs)
     f_y = specific_force_y(ay, roll, float(params["g"]))
@@ -194,6 +251,10 @@ RECIPES: dict[str, Callable[[Resolve, list[str], Mapping[str, Any]], np.ndarray]
     "haptic_pressure_filtered": _haptic_filtered,
     "vestibular_filter": _vestibular,
     "trunk_pressure": _trunk_pressure,
+    "delivered": _delivered,
+    "trunk_simulation": _trunk_simulation,
+    "policy": _policy,
+    "undelta": _undelta,
 }
 """Recipe name -> ``f(resolve, inputs, params)`` giving the column's float64 values."""
 
@@ -204,6 +265,11 @@ class _Candidate:
     recipe: str
     inputs: list[str]
     params: dict[str, Any]
+    elementwise: bool = False  # sample i depends on the inputs' sample i only
+
+
+_POLICY_PRESSURES = ("p_lat", "p_lat_original", "p_star", "p_star_filtered")
+"""The models' pressures a feedforward scheme's ``p0`` may be a policy of (both worlds)."""
 
 
 def _model_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
@@ -226,6 +292,15 @@ def _model_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
                 )
             )
             out.append(_Candidate(f"{w}_p_star", "haptic_pressure", [ay, roll], {"trunk": trunk}))
+            # the original model is read by no report: simulated again only when asked for
+            out.append(
+                _Candidate(
+                    f"{w}_p_lat_original",
+                    "trunk_simulation",
+                    ["session:t", ay, f"session:{w}_ax", roll],
+                    {"trunk": trunk, "variant": "original", "output": "p_lat"},
+                )
+            )
             if haptic:
                 out.append(
                     _Candidate(
@@ -262,10 +337,89 @@ def _scheme_candidates(config: Mapping[str, Any] | None) -> list[_Candidate]:
         _Candidate("y_total", "sum", ["models:cueing_p_lat", "self:p0_delivered"], {}),
     ]
     filters = (config or {}).get("filters") or {}
+    bladder = (config or {}).get("bladder") or {}
     if filters.get("tau_hp") is not None and filters.get("discretization"):
         hp = {"tau_hp": filters["tau_hp"], "method": filters["discretization"]}
         out.append(_Candidate("y_perceived", "tactile_highpass", ["session:t", "self:y_total"], hp))
+    if bladder and filters.get("tau_lp") is not None and filters.get("discretization"):
+        out.append(
+            _Candidate(
+                "p0_delivered",
+                "delivered",
+                ["session:t", "self:pc_trunk_left", "self:pc_trunk_right", "models:cueing_d"],
+                {"bladder": dict(bladder), "filters": dict(filters)},
+            )
+        )
+    for pressure in _POLICY_PRESSURES:
+        for policy in POLICIES:
+            out.append(
+                _Candidate(
+                    "p0",
+                    "policy",
+                    [
+                        f"models:chassis_{pressure}",
+                        f"models:cueing_{pressure}",
+                        "models:chassis_f_vest",
+                    ],
+                    {"policy": policy},
+                    elementwise=True,
+                )
+            )
     return out
+
+
+HIDDEN = "~"
+"""Prefix of a stored column that is not a column of the table (an ``undelta`` input)."""
+
+_DELTA_GAIN = 0.97
+"""A column is stored as differences when that is at least 3 % smaller."""
+
+
+def _differences(values: np.ndarray, order: int) -> np.ndarray:
+    """``order``-th differences of the float64 bit patterns as int64 (wrapping), as float64."""
+    bits = np.ascontiguousarray(values).view(np.int64)
+    for _ in range(order):
+        bits = np.diff(bits, prepend=np.int64(0))
+    return bits.view(np.float64)
+
+
+def _stored_bytes(values: np.ndarray) -> int:
+    sink = pa.BufferOutputStream()
+    write_table(pa.table({"x": values}), sink)
+    return int(sink.tell())
+
+
+class _Fixed:
+    """A resolver giving one array whatever the reference (a recipe checked on its input)."""
+
+    def __init__(self, values: np.ndarray) -> None:
+        self._values = values
+
+    def __call__(self, ref: str) -> np.ndarray:
+        return self._values
+
+
+def _delta_order(values: np.ndarray) -> int:
+    """The difference order (0, 1, 2) that stores ``values`` smallest, judged on a slice.
+
+    Smooth signals (a trunk displacement, a speed, a filtered command) change little from one
+    sample to the next: the differences of their bit patterns have more zero high bytes.
+    """
+    n = values.size
+    if n < 4 * _DELTA_SLICE:
+        return 0
+    mid = n // 2
+    part = np.ascontiguousarray(values[mid - _DELTA_SLICE // 2 : mid + _DELTA_SLICE // 2])
+    sizes = [_stored_bytes(_differences(part, k)) for k in (0, 1, 2)]
+    best = int(np.argmin(sizes))
+    return best if sizes[best] < _DELTA_GAIN * sizes[0] else 0
+
+
+_DELTA_SLICE = 1 << 16
+"""Samples the difference order is chosen on."""
+
+_SAMPLE = 4096
+"""Samples an elementwise recipe is checked on before it is computed in full."""
 
 
 def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
@@ -303,6 +457,7 @@ def encode_run(
     models: pa.Table,
     schemes: Mapping[str, pa.Table],
     config: Mapping[str, Any] | None,
+    sink: Callable[[str, pa.Table], None] | None = None,
 ) -> StoredRun:
     """The tables to store: derivable columns dropped after a bit-exact check (module doc).
 
@@ -315,11 +470,16 @@ def encode_run(
     config : mapping, optional
         ``run.json["config"]``: the parameters the recipes need; without it only the time base,
         sums and copies are dropped.
+    sink : callable, optional
+        ``sink(key, table)`` is called with each table as soon as it is encoded (on one of two
+        threads), e.g. to write it, and the table is not kept: an hour-long run then never
+        holds every encoded table at once.
 
     Returns
     -------
     StoredRun
-        ``session``, ``models`` and ``schemes/<id>`` tables, each with ``asreplay.derived``.
+        ``session``, ``models`` and ``schemes/<id>`` tables, each with ``asreplay.derived``
+        (none when ``sink`` took them).
     """
     full: dict[str, pa.Table] = {"session": session, "models": models}
     full.update({f"schemes/{sid}": tab for sid, tab in schemes.items()})
@@ -348,11 +508,22 @@ def encode_run(
         names = table.column_names
         for cand in candidates:
             actual = _float64(table, cand.column)
-            if actual is None:
+            if actual is None or any(d["column"] == cand.column for d in derived):
                 continue
+            resolve = resolver(key)
             try:
-                rebuilt = RECIPES[cand.recipe](resolver(key), cand.inputs, cand.params)
-            except (KeyError, ValueError, TypeError):
+                if cand.elementwise and actual.size > _SAMPLE:
+                    # a few thousand samples first: most of the candidates differ there
+                    picks = np.linspace(0, actual.size - 1, _SAMPLE).astype(np.intp)
+                    sample = RECIPES[cand.recipe](
+                        lambda ref, base=resolve, at=picks: base(ref)[at],  # type: ignore[misc]
+                        cand.inputs,
+                        cand.params,
+                    )
+                    if not _same_bits(actual[picks], np.asarray(sample, dtype=np.float64)):
+                        continue
+                rebuilt = RECIPES[cand.recipe](resolve, cand.inputs, cand.params)
+            except (KeyError, ValueError, TypeError, InputError):
                 continue  # an input is missing or unusable: the column stays stored
             if _same_bits(actual, np.asarray(rebuilt, dtype=np.float64)):
                 derived.append(
@@ -385,20 +556,69 @@ def encode_run(
                             }
                         )
                         break
+        # the remaining float columns: stored as differences where those are smaller
+        hidden: dict[str, np.ndarray] = {}
+        taken = {d["column"] for d in derived}
+        for name in names:
+            actual = _float64(table, name)
+            if name in taken or actual is None:
+                continue
+            order_k = _delta_order(actual)
+            if not order_k:
+                continue
+            stored = _differences(actual, order_k)
+            ref = f"self:{HIDDEN}{name}"
+            params = {"order": order_k}
+            if not _same_bits(actual, _undelta(_Fixed(stored), [ref], params)):
+                continue  # cannot happen (wrapping arithmetic is exact); stored as it is then
+            hidden[f"{HIDDEN}{name}"] = stored
+            derived.append(
+                {
+                    "column": name,
+                    "recipe": "undelta",
+                    "inputs": [ref],
+                    "params": params,
+                    "crc32": _crc(actual),
+                }
+            )
         for d in derived:
             d["index"] = names.index(d["column"])
         derived.sort(key=lambda d: d["index"])
-        return _with_derived(table, derived)
+        return _with_derived(table, derived, hidden)
 
-    # the recipes are NumPy and numba (nogil) work on separate tables: both cores
-    with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
-        encoded = list(pool.map(encode_one, range(len(order))))
-    out: dict[str, pa.Table] = {"session": session, **dict(zip(order, encoded, strict=True))}
-    return StoredRun(tables=out)
+    if sink is None:
+        # the recipes are NumPy and numba (nogil) work on separate tables: both cores
+        with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+            encoded = list(pool.map(encode_one, range(len(order))))
+        out: dict[str, pa.Table] = {"session": session, **dict(zip(order, encoded, strict=True))}
+        return StoredRun(tables=out)
+
+    def encode_and_sink(position: int) -> None:
+        if position < 0:
+            sink("session", session)
+        else:
+            sink(order[position], encode_one(position))
+
+    pool = ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1))
+    try:
+        futures = [pool.submit(encode_and_sink, p) for p in range(-1, len(order))]
+        wait(futures, return_when=FIRST_EXCEPTION)
+        for fut in futures:
+            if fut.done():
+                fut.result()  # the first error (or Ctrl-C in a worker) surfaces here
+        for fut in futures:
+            fut.result()
+    finally:  # on Ctrl-C or an error, tables not yet started are not encoded at all
+        pool.shutdown(wait=True, cancel_futures=True)
+    return StoredRun(tables={})
 
 
-def _with_derived(table: pa.Table, derived: list[dict[str, Any]]) -> pa.Table:
+def _with_derived(
+    table: pa.Table, derived: list[dict[str, Any]], hidden: Mapping[str, np.ndarray] | None = None
+) -> pa.Table:
     dropped = table.drop_columns([d["column"] for d in derived]) if derived else table
+    for name, values in (hidden or {}).items():  # after the table's own columns
+        dropped = dropped.append_column(name, pa.array(values))
     meta = dict(table.schema.metadata or {})
     meta[DERIVED_KEY] = json.dumps(derived, sort_keys=True, separators=(",", ":")).encode()
     return dropped.replace_schema_metadata(meta)
@@ -611,7 +831,7 @@ def read_stored_run(
         ]
         fields, arrays_out = [], []
         for name in order:
-            if name not in need[key]:
+            if name not in need[key] or name.startswith(HIDDEN):
                 continue
             if name in have:
                 fields.append(pa.field(name, pa.float64()))

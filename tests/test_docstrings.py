@@ -51,11 +51,6 @@ PENDING: frozenset[str] = frozenset(
         "importers.resample.find_gaps",
         "importers.resample.nominal_interval",
         "importers.resample.resample",
-        "replay.commands.demo",
-        "replay.commands.replay_session",
-        "replay.rerun_log.minmax_indices",
-        "replay.rerun_log.serve_web",
-        "replay.rerun_log.spawn_viewer",
     }
 )
 
