@@ -5,7 +5,11 @@ chunks decompressed here (zstd, lz4 or none, CRC checked), so that damage is fou
 and, with ``recover=True``, everything readable before or around it is kept.
 
 JSON topics take the columnar path (:mod:`importers._jsonscan`): a numba kernel walks the
-chunk's records and the JSON text and fills float64 columns, a few 10^6 messages/s. Protobuf
+chunk's records and the JSON text and fills float64 columns, a few 10^6 messages/s. Chunks are
+read through a read-only memory mapping of the file; two worker threads each decompress a
+chunk, check its CRC-32 (libdeflate), index and tally its records in one pass and decode it
+while it is still in that core's cache; the main thread keeps the records in file order
+(Schema and Channel records first) and fills each topic's columns in place. Protobuf
 (``mcap-protobuf-support``) and ROS 2 CDR (``mcap-ros2-support``) messages are decoded one by
 one by those packages' decoders (about 10^5 messages/s), as is anything else the decoders know.
 
@@ -18,17 +22,17 @@ from __future__ import annotations
 
 import json
 import math
+import mmap
 import re
 import struct
 import warnings
-import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+import deflate
 import numpy as np
-from numba import njit
 
 from importers import _jsonscan as js
 from importers.base import ChannelInfo, RawChannel, Reader
@@ -80,11 +84,43 @@ class _Topic:
     values: list[np.ndarray] = field(default_factory=list)
     rows: list[list[float]] = field(default_factory=list)
     row_times: list[int] = field(default_factory=list)
+    # JSON topics: arrays sized from the message counts the file declares, filled in place
+    # (one copy per value); messages beyond the declared count go to ``times``/``values``
+    out_t: np.ndarray | None = None
+    out_v: np.ndarray | None = None
+    filled: int = 0
+    overflow: bool = False
+
+    def add(self, lt: np.ndarray, vals: np.ndarray) -> None:
+        """Append a batch of a JSON topic: log times (n,) and values (fields, n)."""
+        n = lt.size
+        if self.out_t is not None and not self.overflow and self.filled + n <= self.out_t.size:
+            assert self.out_v is not None
+            self.out_t[self.filled : self.filled + n] = lt
+            self.out_v[:, self.filled : self.filled + n] = vals
+            self.filled += n
+            return
+        self.overflow = True  # from here on in lists, which keeps the order
+        self.times.append(lt.copy())
+        self.values.append(vals.copy())
+
+    def collected(self) -> tuple[np.ndarray, np.ndarray]:
+        """Log times (n,) and values (fields, n) of a JSON topic, in file order."""
+        parts_t, parts_v = list(self.times), list(self.values)
+        if self.out_t is not None and self.out_v is not None:
+            parts_t.insert(0, self.out_t[: self.filled])
+            parts_v.insert(0, self.out_v[:, : self.filled])
+        self.times, self.values, self.out_t, self.out_v = [], [], None, None
+        if not parts_t:
+            return np.zeros(0, np.int64), np.zeros((len(self.paths), 0))
+        if len(parts_t) == 1:
+            return parts_t[0], parts_v[0]
+        return np.concatenate(parts_t), np.concatenate(parts_v, axis=1)
 
 
-def _string(body: bytes, pos: int) -> tuple[str, int]:
+def _string(body: bytes | memoryview, pos: int) -> tuple[str, int]:
     (n,) = struct.unpack_from("<I", body, pos)
-    return body[pos + 4 : pos + 4 + n].decode("utf-8", errors="replace"), pos + 4 + n
+    return bytes(body[pos + 4 : pos + 4 + n]).decode("utf-8", errors="replace"), pos + 4 + n
 
 
 def _parse_schema(body: bytes) -> _Schema:
@@ -157,32 +193,6 @@ def flatten(obj: Any, prefix: str = "", out: dict[str, Any] | None = None) -> di
     return out
 
 
-@njit(cache=True, nogil=True)
-def _tally(
-    buf: np.ndarray, offsets: np.ndarray, counts: np.ndarray, known: np.ndarray
-) -> tuple[Any, Any, Any]:
-    """Count the Message records at ``offsets`` per channel id into ``counts``.
-
-    Returns the lowest and highest log time and the first channel id that ``known`` does not
-    hold (-1: none). Record layout: opcode u8, length u64, channel u16, sequence u32, log time u64.
-    """
-    lo = np.uint64(0xFFFFFFFFFFFFFFFF)
-    hi = np.uint64(0)
-    unknown = np.int64(-1)
-    for m in range(offsets.size):
-        o = offsets[m]
-        cid = np.int64(buf[o + 9]) | (np.int64(buf[o + 10]) << 8)
-        counts[cid] += 1
-        if unknown < 0 and not known[cid]:
-            unknown = cid
-        t = np.uint64(0)
-        for b in range(8):
-            t |= np.uint64(buf[o + 15 + b]) << np.uint64(8 * b)
-        lo = min(lo, t)
-        hi = max(hi, t)
-    return lo, hi, unknown
-
-
 def _ros1_decoder(path: Path, topic: str, schema: _Schema) -> Any:
     """ROS 1 messages in MCAP (``ros1`` encoding), decoded by ``rosbags`` from the schema."""
     try:
@@ -238,7 +248,11 @@ class McapReader(Reader):
             warnings.warn(f"recovering: {text}", stacklevel=4)
 
     # -- record stream --------------------------------------------------------------------
-    def _records(self, fh: BinaryIO) -> Iterator[tuple[int, bytes, int]]:
+    def _records(
+        self, fh: BinaryIO, mapped: memoryview | None = None
+    ) -> Iterator[tuple[int, Any, int]]:
+        """The file's records in order: ``(opcode, body, byte offset)``; with ``mapped`` (the
+        whole file memory-mapped) a Chunk's body is a view of the mapping, not a copy."""
         head = fh.read(8)
         if head != MAGIC:
             raise SessionError(
@@ -270,7 +284,11 @@ class McapReader(Reader):
                 fh.seek(length, 1)  # recovering: skip it and read on
                 pos += 9 + length
                 continue
-            if op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_FOOTER):
+            body: bytes | memoryview
+            if op == OP_CHUNK and mapped is not None:
+                body = mapped[pos + 9 : pos + 9 + length]
+                fh.seek(length, 1)
+            elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_FOOTER):
                 body = fh.read(length)
             else:  # attachments, indexes, metadata...: skipped without reading them
                 fh.seek(length, 1)
@@ -345,7 +363,8 @@ class McapReader(Reader):
                 raise ValueError(f"unsupported compression {comp!r}")
             if len(raw) != usize:
                 raise ValueError(f"decompressed to {len(raw)} bytes, expected {usize}")
-            if crc and zlib.crc32(raw) != crc:
+            # libdeflate's CRC-32 (the same checksum as zlib's, several times faster)
+            if crc and deflate.crc32(raw) != crc:
                 raise ValueError("CRC mismatch of the decompressed records")
         except Exception as exc:  # any decoder error means this chunk is unreadable
             self._damaged(f"chunk at byte {pos} is corrupt ({type(exc).__name__}: {exc})")
@@ -377,20 +396,38 @@ class McapReader(Reader):
 
     # -- iteration over message batches ---------------------------------------------------
     def _stage1(self, op: int, body: bytes, pos: int) -> tuple[np.ndarray, Any] | None:
-        """Decompress a chunk and find its records (runs in a worker thread)."""
+        """Decompress a chunk, find its records and tally its messages (a worker thread)."""
         if op == OP_CHUNK:
             buf = self._chunk_data(body, pos)
             if buf is None:
                 return None
         else:  # a message record outside any chunk
             buf = np.frombuffer(struct.pack("<BQ", op, len(body)) + body, dtype=np.uint8)
-        return buf, js.scan_records(buf)
+        return buf, js.index_chunk(buf)
+
+    def _stage1_decode(
+        self, op: int, body: bytes, pos: int, arrays: tuple[np.ndarray, ...], want_json: bool
+    ) -> tuple[np.ndarray, Any, tuple[np.ndarray, ...], Any] | None:
+        """:meth:`_stage1`, then the decoding with the channel slots known when the chunk was
+        queued, while the chunk is still in this core's cache. Used only if no Schema or
+        Channel record changed the slots meanwhile (:meth:`_batches` checks), else decoded
+        again; a chunk that holds such records itself is left to the second stage."""
+        got = self._stage1(op, body, pos)
+        if got is None:
+            return None
+        buf, scan = got
+        offsets, others = scan[0], scan[1]
+        decoded = None
+        if offsets.size and not others.size:
+            json_slots = arrays[1] if want_json else np.zeros_like(arrays[1])
+            decoded = js.decode_messages(buf, offsets, arrays[0], json_slots, arrays[2], arrays[3])
+        return buf, scan, arrays, decoded
 
     def _stage2(
         self, buf: np.ndarray, pos: int, scan: Any, slots: dict[int, int], want_json: bool
     ) -> Any:
         """In file order: note the chunk's schemas/channels, then queue the decoding."""
-        count, offs, ops, status = scan
+        offsets, offs, ops, status, ids, counts, lo, hi = scan
         if offs.size:
             raw = buf.tobytes()
             for off, opc in zip(offs.tolist(), ops.tolist(), strict=True):
@@ -400,8 +437,7 @@ class McapReader(Reader):
         if status != js.OK:
             # the messages before the bad record are intact
             self._damaged(f"chunk at byte {pos} has corrupt record framing")
-        offsets = js.message_offsets(buf, count)
-        self._tally_chunk(buf, offsets, pos)
+        self._tally_chunk(ids, counts, int(lo), int(hi), pos)
         arr = self._arrays
         json_slots = arr[1] if want_json else np.zeros_like(arr[1])
         return offsets, (buf, offsets, arr[0], json_slots, arr[2], arr[3])
@@ -432,22 +468,35 @@ class McapReader(Reader):
         chunks are in flight: memory stays bounded for any file size.
         """
         from collections import deque
-        from concurrent.futures import ThreadPoolExecutor
+        from concurrent.futures import Future, ThreadPoolExecutor
 
         window = 4
         raw_q: deque[Any] = deque()
         dec_q: deque[Any] = deque()
         with ThreadPoolExecutor(max_workers=2) as pool, open(self.path, "rb") as fh:
             self._reset_tally()
+            # chunks are read through a read-only mapping of the file: the workers decompress
+            # straight from the page cache (no copy in the main thread); the mapping closes
+            # when the last view of it is gone
+            mapped = None
+            if self._size > 0:
+                mapped = memoryview(mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ))
 
             def advance() -> None:
                 fut, pos = raw_q.popleft()
                 got = fut.result()
                 if got is None:
                     return
-                buf, scan = got
+                buf, scan, used, decoded = got
                 offsets, args = self._stage2(buf, pos, scan, slots, want_json)
-                if offsets.size:
+                if not offsets.size:
+                    return
+                if decoded is not None and used is self._arrays:
+                    # decoded in the first stage with the slots that still hold
+                    done: Future[Any] = Future()
+                    done.set_result(decoded)
+                    dec_q.append((done, buf, offsets, pos))
+                else:
                     dec_q.append((pool.submit(js.decode_messages, *args), buf, offsets, pos))
 
             def ready() -> Any:
@@ -455,14 +504,21 @@ class McapReader(Reader):
                 return self._finish(buf, offsets, pos, fut.result())
 
             try:
-                for op, body, pos in self._records(fh):
+                for op, body, pos in self._records(fh, mapped):
                     if op in (OP_SCHEMA, OP_CHANNEL):
                         self._note_record(op, body, pos)
                         self._refresh(slots)
                     elif op in (OP_CHUNK, OP_MESSAGE):
                         if op == OP_CHUNK:
                             self._chunks_read.add(pos)
-                        raw_q.append((pool.submit(self._stage1, op, body, pos), pos))
+                        raw_q.append(
+                            (
+                                pool.submit(
+                                    self._stage1_decode, op, body, pos, self._arrays, want_json
+                                ),
+                                pos,
+                            )
+                        )
                     else:
                         continue  # indexes, statistics, attachments, metadata, the summary
                     while len(raw_q) > window:
@@ -491,16 +547,17 @@ class McapReader(Reader):
         self._chunks_read: set[int] = set()
         self._undefined: dict[int, int] = {}  # channel id without a Channel record -> chunk
 
-    def _tally_chunk(self, buf: np.ndarray, offsets: np.ndarray, pos: int) -> None:
-        """Count the messages of a chunk per channel id and their log-time span."""
-        if not offsets.size:
+    def _tally_chunk(self, ids: np.ndarray, counts: np.ndarray, lo: int, hi: int, pos: int) -> None:
+        """Add a chunk's messages per channel id (``ids``, ``counts``, from
+        :func:`importers._jsonscan.index_chunk`) and their log-time span ``lo..hi`` [ns]."""
+        if not ids.size:
             return
-        lo_u, hi_u, unknown = _tally(buf, offsets, self._count_by_id, self._known_ids)
-        lo, hi = int(lo_u), int(hi_u)
+        self._count_by_id[ids] += counts
         span = self._read_span
         self._read_span = [min(span[0], lo), max(span[1], hi)] if span else [lo, hi]
-        if unknown >= 0:
-            self._undefined.setdefault(int(unknown), pos)
+        unknown = ids[~self._known_ids[ids]]
+        if unknown.size:
+            self._undefined.setdefault(int(unknown[0]), pos)
 
     def _check_read(self) -> None:
         """After a full pass: every message has a channel, and the summary agrees.
@@ -899,6 +956,13 @@ class McapReader(Reader):
                 _Topic(topic, ch.message_encoding, paths, json=ch.message_encoding == "json")
             )
         self._setup(topics)
+        for tp in topics:
+            declared = sum(
+                self._counts.get(c.id, 0) for c in self._channels.values() if c.topic == tp.name
+            )
+            if tp.json and declared:
+                tp.out_t = np.empty(declared, dtype=np.int64)
+                tp.out_v = np.empty((len(tp.paths), declared))
         slots: dict[int, int] = {}
         self._refresh(slots)
         n_bad_before = len(self.damage)
@@ -914,8 +978,7 @@ class McapReader(Reader):
                 if hi == lo:
                     continue
                 if tp.json:
-                    tp.times.append(lt[lo:hi])
-                    tp.values.append(vals[: len(tp.paths), lo:hi].copy())
+                    tp.add(lt[lo:hi], vals[: len(tp.paths), lo:hi])
                 else:
                     self._decode_python(tp, buf, np.arange(lo, hi), lt, doff, dlen)
         self._check_read()
@@ -923,12 +986,8 @@ class McapReader(Reader):
         t_ref: int | None = None
         for tp in topics:
             if tp.json:
-                t_ns = np.concatenate(tp.times) if tp.times else np.zeros(0, np.int64)
                 # (fields, messages): each field's samples contiguous
-                vals = (
-                    np.concatenate(tp.values, axis=1) if tp.values else np.zeros((len(tp.paths), 0))
-                )
-                tp.times, tp.values = [], []
+                t_ns, vals = tp.collected()
             else:
                 t_ns = np.asarray(tp.row_times, dtype=np.int64)
                 vals = np.asarray(tp.rows, dtype=np.float64).reshape(-1, len(tp.paths)).T.copy()
@@ -950,7 +1009,8 @@ class McapReader(Reader):
                 )
             if t_ref is None and t_ns.size:
                 t_ref = int(t_ns[0])
-            t = (t_ns - (t_ref or 0)).astype(np.float64) * 1e-9
+            t = (t_ns - (t_ref or 0)).astype(np.float64)
+            t *= 1e-9  # in place: the same product, one temporary fewer
             wanted = set(names)
             for k, p in enumerate(tp.paths):
                 name = f"{tp.name}.{p}"
