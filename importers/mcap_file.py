@@ -156,18 +156,73 @@ def _channel_metadata(body: bytes, pos: int) -> dict[str, str]:
 
 
 def tokens(path: str) -> list[str | int]:
-    """``"a.b[2].c"`` -> ``["a", "b", 2, "c"]``."""
+    """Split a mapping's field path into keys and list indices.
+
+    Parameters
+    ----------
+    path : str
+        A dotted field path with optional indices, as a mapping names a message field.
+
+    Returns
+    -------
+    list of str or int
+        The keys (str) and indices (int) in order.
+
+    Examples
+    --------
+    >>> tokens("a.b[2].c")
+    ['a', 'b', 2, 'c']
+    """
     return [int(i) if i else k for k, i in _TOKEN.findall(path)]
 
 
 def get_path(obj: Any, toks: Sequence[str | int]) -> Any:
+    """The field of a decoded message at a tokenised path.
+
+    Parameters
+    ----------
+    obj : object
+        A decoded message: a dict (JSON), a ROS 2 or protobuf object, or lists of them.
+    toks : sequence of str or int
+        The path as :func:`tokens` splits it: keys (items of a dict, attributes of an object)
+        and list indices.
+
+    Returns
+    -------
+    object
+        The value found there (a missing key raises KeyError, AttributeError or IndexError,
+        which the caller reports with the channel's name).
+    """
     for tok in toks:
         obj = obj[tok] if isinstance(tok, int) or isinstance(obj, dict) else getattr(obj, tok)
     return obj
 
 
 def flatten(obj: Any, prefix: str = "", out: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Numeric leaves of a decoded message (dict, ROS 2 object, protobuf, lists) by path."""
+    """Numeric leaves of a decoded message (dict, ROS 2 object, protobuf, lists) by path.
+
+    Booleans, strings and bytes are left out (flags and labels, not measurements); ``None``
+    is kept as ``None``; lists longer than 64 values (images, point clouds) are skipped.
+
+    Parameters
+    ----------
+    obj : object
+        A decoded message or a part of it.
+    prefix : str
+        The path of ``obj`` inside the message (``""`` at the top).
+    out : dict, optional
+        The dict to add the leaves to (a new one when not given).
+
+    Returns
+    -------
+    dict
+        Field path (as :func:`tokens` reads it) -> numeric value, in the message's units.
+
+    Examples
+    --------
+    >>> flatten({"accel": {"x": 1.5, "ok": True}, "cov": [0.1, 0.2]})
+    {'accel.x': 1.5, 'cov[0]': 0.1, 'cov[1]': 0.2}
+    """
     out = {} if out is None else out
     if isinstance(obj, bool | np.bool_):
         pass  # a flag, not a measurement (read as NaN if a mapping names it)

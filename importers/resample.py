@@ -67,8 +67,21 @@ class Resampled:
 def check_track(track: Track, where: str, clock_checked: bool = False) -> None:
     """Time finite and strictly increasing, values finite; errors name the first bad sample.
 
-    ``clock_checked``: the track's time vector is one already checked for another track (the
-    fields of one topic share it), so only the values are checked.
+    Parameters
+    ----------
+    track : Track
+        The channel: times [s] and values (SI units).
+    where : str
+        The file (and topic) the channel came from, for the error message.
+    clock_checked : bool
+        The track's time vector is one already checked for another track (the fields of one
+        topic share it), so only the values are checked.
+
+    Raises
+    ------
+    SessionError
+        Lengths differ, fewer than 2 samples, a non-finite or non-increasing time, or a
+        non-finite value; the message names the channel, the sample and its time.
     """
     t, v = track.t, track.values
     label = f"{where}: channel {track.name} ({track.origin})"
@@ -113,7 +126,24 @@ def _check_clock(t: np.ndarray, label: str) -> None:
 
 
 def nominal_interval(t: np.ndarray) -> float:
-    """Median sampling interval [s] (robust to a few gaps)."""
+    """Median sampling interval [s] (robust to a few gaps).
+
+    Parameters
+    ----------
+    t : array
+        Sample times [s], increasing (at least 2).
+
+    Returns
+    -------
+    float
+        The median step [s]; above 200 000 samples, of an evenly spaced subsample (divided by
+        its stride), which is plenty for a median.
+
+    Examples
+    --------
+    >>> round(nominal_interval(np.array([0.0, 0.01, 0.02, 0.5, 0.51])), 9)  # one gap of 0.48 s
+    0.01
+    """
     step = max(1, t.size // 200_000)  # the median of a subsample is plenty
     return float(np.median(np.diff(t[::step]))) / step if step > 1 else float(np.median(np.diff(t)))
 
@@ -121,8 +151,25 @@ def nominal_interval(t: np.ndarray) -> float:
 def find_gaps(
     track: Track, max_gap_s: float, interval_s: float | None = None
 ) -> list[dict[str, Any]]:
-    """Gaps of a track: steps longer than ``max_gap_s`` and 1.5 x its nominal interval [s]
-    (``interval_s``, computed from the track when not given)."""
+    """Gaps of a track: steps longer than ``max_gap_s`` and 1.5 x its nominal interval.
+
+    Parameters
+    ----------
+    track : Track
+        The channel: times [s] and values.
+    max_gap_s : float
+        The longest step that is not a gap [s] (a step must exceed this and 1.5 x the
+        nominal interval).
+    interval_s : float, optional
+        The track's nominal interval [s] (computed by :func:`nominal_interval` when not
+        given; the fields of one topic share it).
+
+    Returns
+    -------
+    list of dict
+        One per gap: ``channel``, ``source``, ``sample`` (index of the sample after the gap),
+        ``start_s``, ``end_s`` and ``duration_s`` [s].
+    """
     dt = np.diff(track.t)
     nominal = nominal_interval(track.t) if interval_s is None else interval_s
     limit = max(max_gap_s, GAP_FACTOR * nominal)
@@ -209,8 +256,35 @@ def resample(
 ) -> Resampled:
     """Resample ``tracks`` onto one uniform clock at ``rate_hz`` [Hz], starting at t = 0.
 
-    The output clock spans the interval every track covers; ``info`` holds the method, the
-    absolute start, and per channel its nominal source rate and what was done.
+    The output clock spans the interval every track covers; each channel is linearly
+    interpolated onto it (bit for bit as ``numpy.interp``; integer channels take the
+    previous sample).
+
+    Parameters
+    ----------
+    tracks : list of Track
+        The channels, each on its own clock [s] (fields of one topic share one time array).
+    rate_hz : float
+        The output rate [Hz], positive.
+    max_gap_s : float
+        The longest source step that is not a gap [s] (see :func:`find_gaps`).
+    allow_gaps : bool
+        Bridge gaps by interpolation with a warning instead of refusing the session.
+    where : str
+        The file the channels came from, for messages.
+
+    Returns
+    -------
+    Resampled
+        The clock ``t`` [s] from 0, the columns by channel name, ``info`` (the method, the
+        absolute start, and per channel its nominal source rate and what was done) and the
+        gaps found.
+
+    Raises
+    ------
+    SessionError
+        A bad rate, no channels, a bad track (:func:`check_track`), gaps when
+        ``allow_gaps`` is false, or channels sharing no common time span.
     """
     if not (np.isfinite(rate_hz) and rate_hz > 0):
         raise SessionError(f"rate_hz must be a positive number, not {rate_hz!r}")

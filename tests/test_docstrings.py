@@ -37,22 +37,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # the typer commands: their arguments are documented by typer.Option/Argument(help=...)
 CLI_MODULE = "replay.cli"
 
-# public functions whose Parameters sections are still to be written (module.function): those
-# of modules other work is restructuring at the same time (the
-# Rerun split, the MCAP import speed-up, and the two commands beside the Rerun imports), left
-# so as not to collide with it. Shrinks to empty: test_pending_entries_still_fail refuses a
-# line whose function passes.
-PENDING: frozenset[str] = frozenset(
-    {
-        "importers.mcap_file.flatten",
-        "importers.mcap_file.get_path",
-        "importers.mcap_file.tokens",
-        "importers.resample.check_track",
-        "importers.resample.find_gaps",
-        "importers.resample.nominal_interval",
-        "importers.resample.resample",
-    }
-)
+# public functions whose Parameters sections are still to be written (module.function); empty
+# now, and kept empty: a new public function is documented when it lands.
+# test_pending_entries_still_fail refuses a line whose function passes.
+PENDING: frozenset[str] = frozenset()
 
 
 def _modules() -> Iterator[types.ModuleType]:
@@ -232,12 +220,12 @@ def test_public_functions_document_every_argument_with_its_unit(name: str) -> No
     assert not problems, f"{name}:\n" + "\n".join(problems)
 
 
-@pytest.mark.parametrize("entry", sorted(PENDING))
-def test_pending_entries_still_fail(entry: str) -> None:
-    module_name, fname = entry.rsplit(".", 1)
-    fn = dict(_public_functions(importlib.import_module(module_name))).get(fname)
-    assert fn is not None, f"{entry}: no such public function (delete it from PENDING)"
-    assert _problems(fname, fn), f"{entry} is documented now: delete it from PENDING"
+def test_pending_entries_still_fail() -> None:
+    for entry in sorted(PENDING):
+        module_name, fname = entry.rsplit(".", 1)
+        fn = dict(_public_functions(importlib.import_module(module_name))).get(fname)
+        assert fn is not None, f"{entry}: no such public function (delete it from PENDING)"
+        assert _problems(fname, fn), f"{entry} is documented now: delete it from PENDING"
 
 
 def test_every_cli_option_has_a_help_text() -> None:
