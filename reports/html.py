@@ -41,6 +41,7 @@ from reports.report_view import (
     session_caveats,
     session_view,
 )
+from reports.seat_checks_html import render_seat_checks
 
 __all__ = [
     "ALIGNED_POINTS",
@@ -259,7 +260,7 @@ def render_session(view: SessionView) -> str:
         turns=render_table(view.turns),
         x_switch=_x_switch(view.has_distance),
         plots=_plot_divs(view.plot_ids),
-        seat_checks=view.seat_checks_html,
+        seat_checks=render_seat_checks(view.seat_checks),
         detail_rows=view.detail_rows,
         details=render_table(view.details),
         columns=render_table(view.columns),

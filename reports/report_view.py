@@ -29,7 +29,7 @@ from reports.analysis import best_per_turn, nanmean, rank_schemes, session_error
 from reports.analysis import value_map as _value_map
 from reports.html_blocks import MAX_POINTS, color_of, format_value, js_list
 from reports.metrics import BASELINE, COLUMNS, MetricsConfig, turn_metrics
-from reports.seat_checks_html import seat_checks_sections
+from reports.seat_checks_view import SeatChecksView, seat_checks_view
 from reports.turns import TURN_COLUMNS, TurnConfig, session_turns
 
 __all__ = [
@@ -184,8 +184,8 @@ class SessionView:
         A track map is drawn; the traces can be shown against distance driven.
     plot_ids : list of str
         The trace plots, in order.
-    seat_checks_html : str
-        The conflict/headroom and chain-response sections (:mod:`reports.seat_checks_html`).
+    seat_checks : SeatChecksView
+        The conflict/headroom and chain-response sections (:mod:`reports.seat_checks_view`).
     data : dict
         The page script's data: plots, turns, map, ranges, seat checks (numbers only).
     """
@@ -205,7 +205,7 @@ class SessionView:
     turns: TableView
     has_distance: bool
     plot_ids: list[str]
-    seat_checks_html: str
+    seat_checks: SeatChecksView
     details: TableView
     detail_rows: int
     columns: TableView
@@ -885,7 +885,7 @@ def session_view(run: RunResults, title: str | None = None) -> SessionView:
     title = title or f"asreplay session report — {Path(source).name}"
     best = ranking[0] if ranking and ranking[0]["rank"] == 1 else None
     map_data = _map_data(arrays, turns)
-    seat_html, seat_data = seat_checks_sections(run, metrics, metrics_cfg)
+    seat_view = seat_checks_view(run, metrics, metrics_cfg)
     driven = arrays.driven()
     # the distance driven at every turn's entry, apex and exit in one interpolation (a
     # scalar np.interp per turn scans the hour-long arrays each time)
@@ -913,7 +913,7 @@ def session_view(run: RunResults, title: str | None = None) -> SessionView:
         "map": map_data,
         "t_range": [float(t[0]), float(t[-1])],
         "s_range": None if driven is None else [float(driven[0]), float(driven[-1])],
-        "seat_checks": seat_data,
+        "seat_checks": seat_view.data,
     }
     laps = _laps_table(arrays, turns)
     return SessionView(
@@ -934,7 +934,7 @@ def session_view(run: RunResults, title: str | None = None) -> SessionView:
         turns=_turn_table(metrics, metrics_cfg.rank_metric, schemes),
         has_distance=bool(plots) and plots[0].get("xd") is not None,
         plot_ids=[p["id"] for p in plots],
-        seat_checks_html=seat_html,
+        seat_checks=seat_view,
         details=_detail_table(metrics),
         detail_rows=metrics.num_rows,
         columns=_columns_legend(),

@@ -86,6 +86,7 @@ LAYERS: tuple[tuple[str, str], ...] = (
     ("reports.html_blocks", "presentation"),
     ("reports.report_view", "presentation"),
     ("reports.seat_checks_html", "presentation"),
+    ("reports.seat_checks_view", "presentation"),
     ("replay.cli", "application"),
     ("replay.commands", "application"),
     ("replay.pipeline", "application"),

@@ -15,7 +15,8 @@ from reports_fixtures import OPENING, highpass, make_run
 from replay.results import RunResults
 from reports.html import run_metrics, write_session_report
 from reports.metrics import MetricsConfig
-from reports.seat_checks_html import _responses, seat_checks_sections
+from reports.seat_checks_html import seat_checks_sections
+from reports.seat_checks_view import _responses
 from reports.turns import session_turns
 
 CHROMIUM = find_chromium()
