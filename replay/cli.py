@@ -614,50 +614,6 @@ def compare_cmd(
     typer.echo(f"wrote {path}")
 
 
-@app.command("nightly")
-@handle_errors
-def nightly_cmd(
-    sessions_dir: Annotated[
-        Path, typer.Argument(help="Folder of session logs.", exists=True, file_okay=False)
-    ],
-    out: Annotated[
-        Path,
-        typer.Option("--output", "-o", help="Report folder (index.html and one page per session)."),
-    ],
-    history: Annotated[
-        Path | None, typer.Option(help="History store (DuckDB file; default OUT/history.duckdb).")
-    ] = None,
-    config: ConfigOpt = None,
-    jobs: Annotated[
-        int | None, typer.Option("--jobs", "-j", help="Parallel sessions (default: cores).")
-    ] = None,
-    accept: AcceptOpt = None,
-    time_source: TimeSourceOpt = None,
-    quiet: QuietOpt = False,
-) -> None:
-    """Process every new session of a folder; flag regressions against past nights.
-
-    Exit code 0: all clean; 1: a regression or a failed session (for schedulers).
-
-    Example:
-
-        asreplay nightly /data/sessions -o /data/nightly
-    """
-    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
-    from reports.nightly import run_nightly
-
-    outcome = run_nightly(
-        sessions_dir,
-        out,
-        history=history,
-        config=_config(config, accept=accept, time_source=time_source),
-        jobs=jobs,
-        progress=_ui(quiet),
-    )
-    typer.echo(outcome.render())
-    raise typer.Exit(outcome.exit_code)
-
-
 ClusterOpt = Annotated[
     str,
     typer.Option(
@@ -672,6 +628,61 @@ WorkersOpt = Annotated[
         "--workers", "-w", help="Worker processes of --cluster local (default: the cores)."
     ),
 ]
+
+
+@app.command("nightly")
+@handle_errors
+def nightly_cmd(
+    sessions_dir: Annotated[
+        Path, typer.Argument(help="Folder of session logs.", exists=True, file_okay=False)
+    ],
+    out: Annotated[
+        Path,
+        typer.Option("--output", "-o", help="Report folder (index.html and one page per session)."),
+    ],
+    history: Annotated[
+        Path | None, typer.Option(help="History store (DuckDB file; default OUT/history.duckdb).")
+    ] = None,
+    config: ConfigOpt = None,
+    cluster: ClusterOpt = "local",
+    workers: WorkersOpt = None,
+    jobs: Annotated[
+        int | None,
+        typer.Option("--jobs", "-j", help="The former name of --workers.", hidden=True),
+    ] = None,
+    accept: AcceptOpt = None,
+    time_source: TimeSourceOpt = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Process every new session of a folder; flag regressions against past nights.
+
+    One dask task per new session, each in its own child process on its worker (a crash or a
+    session over its time limit fails only that session). On a cluster the sessions folder and
+    -o must be on a file system the workers share.
+
+    Exit code 0: all clean; 1: a regression or a failed session (for schedulers).
+
+    Example:
+
+        asreplay nightly /data/sessions -o /data/nightly
+        asreplay nightly /shared/sessions -o /shared/nightly --cluster tcp://head:8786
+    """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
+    from reports.nightly import run_nightly
+
+    outcome = run_nightly(
+        sessions_dir,
+        out,
+        history=history,
+        config=_config(config, accept=accept, time_source=time_source),
+        progress=_ui(quiet),
+        cluster=cluster,
+        workers=workers if workers is not None else jobs,
+    )
+    typer.echo(outcome.render())
+    raise typer.Exit(outcome.exit_code)
+
+
 SessionsArg = Annotated[list[Path], typer.Argument(help="Session logs (any supported format).")]
 
 

@@ -36,7 +36,11 @@ def _local_workers(workers: int | None) -> int:
 
 @contextlib.contextmanager
 def open_client(
-    cluster: str = LOCAL, workers: int | None = None, *, timeout_s: float = 30.0
+    cluster: str = LOCAL,
+    workers: int | None = None,
+    *,
+    timeout_s: float = 30.0,
+    worker_children: bool = False,
 ) -> Iterator[Any]:
     """A ``distributed.Client`` on ``cluster``, closed (and a local cluster shut down) on exit.
 
@@ -49,6 +53,9 @@ def open_client(
         Local worker processes; with an address, ignored (the cluster has its own).
     timeout_s : float
         How long to wait for a scheduler [s].
+    worker_children : bool
+        The local workers may start child processes (``nightly`` runs each session in one):
+        they are not daemonic processes, dask's default for a nanny's worker.
 
     Raises
     ------
@@ -66,7 +73,14 @@ def open_client(
         # adaptive mmap threshold: every large NumPy array is then mmapped and zero-filled
         # afresh, and a task costs about 1.6x the CPU it takes in one process (measured, see
         # benchmarks/sweep.md). The other settings (one BLAS thread) stay.
-        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        settings: dict[str, Any] = {
+            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None
+        }
+        if worker_children:
+            # multiprocessing refuses children to a daemonic process; the nanny still stops
+            # its worker when the cluster closes
+            settings["distributed.worker.daemon"] = False
+        with dask.config.set(settings):
             local = LocalCluster(
                 n_workers=n,
                 threads_per_worker=1,

@@ -85,6 +85,7 @@ def _child(
 ) -> None:
     global _IN_CHILD
     _IN_CHILD = True
+    _die_with_parent()
     # the fork server's environment is the one of its start; the task sees the caller's now
     os.environ.clear()
     os.environ.update(env)
@@ -100,6 +101,23 @@ def _child(
         conn.send(("error", None, f"cannot send the result back: {exc!r}; {message[2]}"))
     finally:
         conn.close()
+
+
+def _die_with_parent() -> None:
+    """Have the kernel kill this child when its parent (the fork server) ends.
+
+    The fork server ends with the process that started it; a caller that dies without running
+    its ``finally`` (a dask worker stopped by its nanny, a SIGKILL) then leaves no child
+    working on. Linux only (``prctl(PR_SET_PDEATHSIG)``); elsewhere a no-op.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        pr_set_pdeathsig = 1
+        libc.prctl(pr_set_pdeathsig, signal.SIGKILL)
 
 
 def _start_without_main(proc: Any) -> None:

@@ -1,7 +1,8 @@
 """The nightly run: every new session of a folder, metrics into a history, trends, regressions.
 
 :func:`run_nightly` runs each session of ``sessions_dir`` that the history does not hold yet
-for this configuration (parallel across cores, one process per session), appends its per-turn
+for this configuration (one dask task per session, on a LocalCluster or a cluster reached by
+address; each session in its own child process of the worker), appends its per-turn
 metrics to a DuckDB history (``history.duckdb``), writes a report page per session and an index
 page with the trends over nights, and flags regressions: a metric of a scheme on a turn worse,
 this night, than its median over the previous ``regression_window`` nights by more than
@@ -28,10 +29,11 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
+import multiprocessing
 import os
 import traceback
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,9 +44,10 @@ import pyarrow as pa
 
 from importers import file_sha256, load_session
 from replay.atomic import write_text
+from replay.cluster import LOCAL, open_client, worker_count
 from replay.config import RunConfig, config_hash
-from replay.errors import AsreplayError, InputError, OutputError
-from replay.isolation import TaskOutcome, run_isolated, time_limit_s
+from replay.errors import AsreplayError, ClusterError, InputError, OutputError
+from replay.isolation import TaskOutcome, call_isolated, time_limit_s
 from replay.pipeline import run_results
 from replay.progress import Progress, ensure
 from replay.results import write_run
@@ -382,6 +385,73 @@ def session_result(task: TaskOutcome) -> dict[str, Any]:
     return {"ok": False, "error": f"worker failed: {task.error}"}
 
 
+WORKER_DAEMON_FIX = (
+    "start the dask workers with DASK_DISTRIBUTED__WORKER__DAEMON=False in their environment "
+    "(or `dask worker --no-nanny`)"
+)
+"""How to let a dask worker start the child process a session runs in (README: nightly)."""
+
+
+def _worker_can_isolate() -> bool:
+    """Whether this process may start child processes (a nanny's worker is daemonic by default,
+    and multiprocessing refuses children to a daemonic process)."""
+    return not multiprocessing.current_process().daemon
+
+
+def run_session_task(
+    path: str,
+    sha: str,
+    out_dir: str,
+    config: Any,
+    corners: dict[str, list[dict[str, Any]]] | None,
+    time_limit: float,
+) -> dict[str, Any]:
+    """One session of the night, as a dask task: :func:`_run_one` in a child process.
+
+    The child (:func:`replay.isolation.call_isolated`) is what keeps a reader crashing on a
+    damaged log (a signal) or looping past ``time_limit`` [s] from taking the worker, and the
+    sessions queued on it, down with it. Never raises: a failure is returned as
+    ``{"ok": False, "error": ...}`` (see :func:`session_result`).
+    """
+    if not _worker_can_isolate():
+        return {
+            "ok": False,
+            "error": "the dask worker is a daemonic process and cannot start the child process "
+            f"a session runs in: {WORKER_DAEMON_FIX}",
+        }
+    if not Path(path).is_file():
+        return {
+            "ok": False,
+            "error": f"the dask worker cannot read {path}: on a cluster, the sessions folder and "
+            "the output folder must be on a file system the workers share, at the same path",
+        }
+    return session_result(
+        call_isolated(_run_one, path, sha, out_dir, config, corners, timeout_s=time_limit)
+    )
+
+
+def _lost_worker_result(exc: BaseException | None, status: str) -> dict[str, Any]:
+    """A session whose task did not return: its worker died (killed, out of memory) each time
+    dask ran it, or the cluster lost it."""
+    text = f"{type(exc).__name__}: {exc}" if exc is not None else f"task {status}"
+    return {
+        "ok": False,
+        "error": f"crashed: the dask worker running it died ({text}); the other sessions went on",
+    }
+
+
+def _check_workers_can_isolate(client: Any, cluster: str) -> None:
+    """Refuse, before anything runs, a cluster whose workers cannot start child processes."""
+    answers = client.run(_worker_can_isolate)
+    daemonic = sorted(addr for addr, ok in answers.items() if not ok)
+    if daemonic:
+        raise ClusterError(
+            f"--cluster {cluster}: the dask worker(s) {', '.join(daemonic)} are daemonic "
+            f"processes, which cannot start the child process each session runs in: "
+            f"{WORKER_DAEMON_FIX}"
+        )
+
+
 # ---------------------------------------------------------------------------------------------
 # regressions and trends
 
@@ -639,6 +709,8 @@ def run_nightly(
     progress: Progress | None = None,
     *,
     night: str | None = None,
+    cluster: str = LOCAL,
+    workers: int | None = None,
 ) -> NightlyOutcome:
     """Run every new session of ``sessions_dir``; update the history, the pages, the verdict.
 
@@ -649,16 +721,27 @@ def run_nightly(
     history : the DuckDB history file (default ``out_dir/history.duckdb``)
     config : a ``replay.config.RunConfig`` (default: the defaults); its ``metrics`` table holds
         the regression thresholds
-    jobs : sessions run at once (default: the number of cores); each session runs in its own
-        child process (:func:`replay.isolation.run_isolated`), so that a reader crashing on a
-        damaged log (a signal) or looping past its time limit fails that session only
+    jobs : the former name of ``workers`` (kept for scripts); ``workers`` wins when both given
     progress : receives one stage advanced per session, and a notice per failure
     night : the night's label (default: today's UTC date, ``YYYY-MM-DD``); nights sort as text
+    cluster : where the sessions run (:func:`replay.cluster.open_client`): ``"local"`` starts a
+        LocalCluster of ``workers`` single-threaded processes (default: the cores, at most one
+        per new session), anything else is a dask scheduler's address. One task per session;
+        on the worker each session runs in its own child process
+        (:func:`run_session_task`), so that a reader crashing on a damaged log (a signal) or
+        looping past its time limit fails that session only. On a cluster, the sessions and
+        ``out_dir`` must be on a file system the workers share, at the same paths.
+    workers : local worker processes (ignored with a scheduler address)
 
     Returns
     -------
     NightlyOutcome
         ``exit_code`` 1 when a session failed or a regression was found, else 0.
+
+    Raises
+    ------
+    ClusterError
+        No scheduler at ``cluster``, or its workers cannot start child processes.
     """
     sessions_dir, out_dir = Path(sessions_dir), Path(out_dir)
     config = config if config is not None else RunConfig()
@@ -716,22 +799,17 @@ def run_nightly(
         def finish(s: SessionOutcome, result: dict[str, Any]) -> None:
             _finish(con, night, cfg_hash, s, result, prog, corners, tolerance)
 
-        workers = jobs if jobs is not None else (os.cpu_count() or 1)
         with prog.stage(f"nightly {night}: {len(todo)} new session(s)", total=len(todo)) as bar:
-
-            def done(i: int, task: TaskOutcome) -> None:
-                finish(todo[i], session_result(task))
-                bar.advance(1)
-
-            # each session in its own process: a reader crashing on a damaged log (a signal,
-            # not an exception) fails that session only
-            run_isolated(
-                _run_one,
-                [(str(s.path), s.sha256, str(out_dir), config, corners) for s in todo],
-                workers=min(max(1, workers), max(1, len(todo))),
-                on_done=done,
-                timeouts=[_session_time_limit(s.path) for s in todo],
-            )
+            if todo:
+                _run_on_dask(
+                    todo,
+                    out_dir,
+                    config,
+                    corners,
+                    cluster,
+                    workers if workers is not None else jobs,
+                    lambda s, result: (finish(s, result), bar.advance(1)),
+                )
         outcome.regressions = find_regressions(con, night, config.metrics)
         text = _index_html(con, outcome, config.metrics)
     except duckdb.Error as exc:  # a truncated or damaged history shows only once it is read
@@ -763,6 +841,81 @@ def run_nightly(
     }
     write_text(out_dir / "nightly.json", json.dumps(summary, indent=2) + "\n")
     return outcome
+
+
+def _local_workers(workers: int | None, sessions: int) -> int:
+    """LocalCluster size: ``workers``, else the cores; never more than the sessions to run."""
+    if workers is not None:
+        return workers  # open_client refuses a value below 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, sessions))
+
+
+def _run_on_dask(
+    todo: Sequence[SessionOutcome],
+    out_dir: Path,
+    config: Any,
+    corners: dict[str, list[dict[str, Any]]],
+    cluster: str,
+    workers: int | None,
+    on_result: Callable[[SessionOutcome, dict[str, Any]], Any],
+) -> None:
+    """One dask task per session of ``todo``; ``on_result`` in this process as each ends.
+
+    No retries: a session's own failure is its result, and a task whose worker died is retried
+    by dask itself (``distributed.scheduler.allowed-failures``) before it is a failure here.
+    Interrupted (Ctrl-C), the tasks still queued are cancelled; what was stored stays.
+    """
+    from distributed import as_completed
+
+    n = _local_workers(workers, len(todo)) if cluster == LOCAL else workers
+    with open_client(cluster, n, worker_children=True) as client:
+        if cluster != LOCAL:
+            _check_workers_can_isolate(client, cluster)
+        queue = list(todo)[::-1]
+        futures: dict[Any, SessionOutcome] = {}
+
+        def submit_next() -> Any:
+            s = queue.pop()
+            fut = client.submit(
+                run_session_task,
+                str(s.path),
+                s.sha256,
+                str(out_dir),
+                config,
+                # as it is now: the sessions finished before this one may have added corners
+                {track: list(refs) for track, refs in corners.items()},
+                _session_time_limit(s.path),
+                key=f"asreplay-nightly-{s.sha256[:16]}-{len(todo) - len(queue)}",
+                pure=False,
+            )
+            futures[fut] = s
+            return fut
+
+        # as many at once as the cluster runs, the next one submitted as one ends: each session
+        # is matched against the corner reference of the sessions stored before it starts
+        running = as_completed(
+            [submit_next() for _ in range(min(worker_count(client), len(queue)))]
+        )
+        try:
+            for fut in running:
+                s = futures.pop(fut)
+                if fut.status == "finished":
+                    result = fut.result()
+                else:
+                    error = fut.exception() if fut.status == "error" else None
+                    result = _lost_worker_result(error, fut.status)
+                fut.release()
+                on_result(s, result)
+                if queue:
+                    running.add(submit_next())
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
 
 
 def _finish(

@@ -4,7 +4,6 @@ resume after SIGINT and after a killed worker; failures recorded; the report in 
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -29,6 +28,7 @@ from replay.sweep import (
     pareto_front,
     run_sweep,
 )
+from tests.replay.dask_cluster import DaskProcesses
 
 BIN = Path(sys.executable).parent
 SCHEMES = ["actual", "model_feedforward"]
@@ -228,77 +228,6 @@ def test_sweep_help_has_an_example() -> None:
 
 # ---------------------------------------------------------------------------------------------
 # a real scheduler and workers, as separate processes
-
-
-class DaskProcesses:
-    def __init__(self, root: Path, n_workers: int) -> None:
-        self.root = root
-        self.file = root / "scheduler.json"
-        env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-        self.scheduler = subprocess.Popen(
-            [
-                str(BIN / "dask"),
-                "scheduler",
-                "--host",
-                "127.0.0.1",
-                "--port",
-                "0",
-                "--no-dashboard",
-                "--scheduler-file",
-                str(self.file),
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=open(root / "scheduler.log", "w"),  # noqa: SIM115
-            env=env,
-            start_new_session=True,
-        )
-        deadline = time.monotonic() + 60
-        while not self.file.is_file() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert self.file.is_file(), (root / "scheduler.log").read_text()
-        time.sleep(0.2)
-        self.address = json.loads(self.file.read_text())["address"]
-        self.workers = [
-            subprocess.Popen(
-                [
-                    str(BIN / "dask"),
-                    "worker",
-                    self.address,
-                    "--nthreads",
-                    "1",
-                    "--no-nanny",
-                    "--no-dashboard",
-                    "--host",
-                    "127.0.0.1",
-                    "--name",
-                    f"w{i}",
-                ],
-                stdout=subprocess.DEVNULL,
-                stderr=open(root / f"worker{i}.log", "w"),  # noqa: SIM115
-                env=env,
-                start_new_session=True,
-            )
-            for i in range(n_workers)
-        ]
-        from distributed import Client
-
-        with Client(self.address, timeout=60) as c:
-            c.wait_for_workers(n_workers, timeout=120)
-
-    def kill_worker(self, i: int) -> None:
-        os.killpg(self.workers[i].pid, signal.SIGKILL)
-        self.workers[i].wait(timeout=30)
-
-    def stop(self) -> None:
-        for p in [*self.workers, self.scheduler]:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-        for p in [*self.workers, self.scheduler]:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait(timeout=10)
 
 
 @pytest.fixture()
