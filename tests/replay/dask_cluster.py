@@ -95,6 +95,18 @@ class DaskProcesses:
         os.killpg(self.workers[i].pid, signal.SIGKILL)
         self.workers[i].wait(timeout=30)
 
+    def kill_a_busy_worker(self) -> int:
+        """SIGKILL a worker that is running a task now (the first one when none is: the test
+        then covers a worker lost between tasks); its index."""
+        from distributed import Client
+
+        with Client(self.address, timeout=self.START_TIMEOUT_S) as c:
+            names = {a: str(w["name"]) for a, w in c.scheduler_info()["workers"].items()}
+            busy = [names[a] for a, keys in c.processing().items() if keys and a in names]
+        index = int(busy[0][1:]) if busy else 0  # names are w0, w1, ...
+        self.kill_worker(index)
+        return index
+
     def stop(self) -> None:
         scheduler = getattr(self, "scheduler", None)
         procs = [*self.workers, *([scheduler] if scheduler is not None else [])]

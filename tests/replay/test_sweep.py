@@ -239,7 +239,7 @@ def dask_procs(tmp_path: Path) -> Iterator[DaskProcesses]:
         procs.stop()
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(900)
 def test_sweep_through_a_real_scheduler_equals_the_local_one(
     local_sweep: Path, sessions: list[Path], dask_procs: DaskProcesses, tmp_path: Path
 ) -> None:
@@ -257,17 +257,20 @@ def test_sweep_through_a_real_scheduler_equals_the_local_one(
     )
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(900)
 def test_a_killed_worker_loses_nothing_and_computes_nothing_twice(
     local_sweep: Path, sessions: list[Path], dask_procs: DaskProcesses, tmp_path: Path
 ) -> None:
+    """Whatever the timing (the killed worker may be mid-task, hold finished results not
+    fetched yet, or be idle), every task lands exactly once, with the local sweep's values."""
     out = tmp_path / "killed"
     landed: list[str] = []
+    killed: list[int] = []
 
     def on_landed(task: object) -> None:
         landed.append(task.key)  # type: ignore[attr-defined]
         if len(landed) == 1:
-            dask_procs.kill_worker(0)
+            killed.append(dask_procs.kill_a_busy_worker())
 
     outcome = run_sweep(
         sessions,
@@ -277,19 +280,26 @@ def test_a_killed_worker_loses_nothing_and_computes_nothing_twice(
         cluster=dask_procs.address,
         on_landed=on_landed,
     )
-    assert dask_procs.workers[0].poll() is not None  # it really died
+    assert killed and dask_procs.workers[killed[0]].poll() is not None  # it really died
     assert outcome.exit_code == 0
     assert len(landed) == len(set(landed)) == 6
     local = _without_timings(pq.read_table(local_sweep / "sweep.parquet"))
     assert _without_timings(pq.read_table(out / "sweep.parquet")).equals(local)
 
 
-@pytest.mark.timeout(600)
+#: tasks of the SIGINT test: many more than the 3 it waits for, so that however slowly this
+#: process (polling) or the sweep's (handling the signal) is scheduled on a loaded machine, the
+#: signal lands while tasks are still queued; the workers slow down with the same load
+SIGINT_STEPS = 32
+
+
+@pytest.mark.timeout(1200)
 def test_sigint_then_rerun_finishes_only_the_missing_points(
     sessions: list[Path], tmp_path: Path
 ) -> None:
     grid = tmp_path / "grid.toml"
-    grid.write_text("[actual]\ntrunk_gain = { min = 0.5, max = 2.0, steps = 8 }\n")
+    grid.write_text(f"[actual]\ntrunk_gain = {{ min = 0.5, max = 2.0, steps = {SIGINT_STEPS} }}\n")
+    total = SIGINT_STEPS + 1  # and the base configuration
     out = tmp_path / "sweep"
     cmd = [
         str(BIN / "asreplay"),
@@ -304,38 +314,45 @@ def test_sigint_then_rerun_finishes_only_the_missing_points(
         "--workers",
         "1",
     ]
+
+    def landed_now() -> set[str]:
+        if not (out / "points").is_dir():
+            return set()
+        return {
+            p.name
+            for p in (out / "points").glob("*.parquet")
+            if not p.name.endswith(".turns.parquet")
+        }
+
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 300
-    done: list[Path] = []
-    while time.monotonic() < deadline and proc.poll() is None:
-        done = (
-            [p for p in (out / "points").glob("*.parquet") if not p.name.endswith(".turns.parquet")]
-            if (out / "points").is_dir()
-            else []
-        )
-        if len(done) >= 3:
-            break
-        time.sleep(0.05)
-    assert proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    try:
+        # a fresh clone compiles the numba kernels in the worker first: minutes, not seconds
+        deadline = time.monotonic() + 900
+        while time.monotonic() < deadline and proc.poll() is None and len(landed_now()) < 3:
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()
+        assert len(landed_now()) >= 3, "no 3 tasks landed within the deadline"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 130, err
     assert not (out / "sweep.parquet").exists()
-    landed = {
-        p.name for p in (out / "points").glob("*.parquet") if not p.name.endswith(".turns.parquet")
-    }
-    assert 3 <= len(landed) < 9
+    landed = landed_now()
+    assert 3 <= len(landed) < total
     assert not list((out / "points").glob(".*partial"))  # no half-written result
     mtimes = {p.name: p.stat().st_mtime_ns for p in (out / "points").glob("*.parquet")}
-    again = subprocess.run(cmd + ["--quiet"], capture_output=True, text=True, timeout=300)
+    again = subprocess.run(cmd + ["--quiet"], capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr
-    assert f"{9 - len(landed)} task(s) computed, {len(landed)} reused" in again.stdout
+    assert f"{total - len(landed)} task(s) computed, {len(landed)} reused" in again.stdout
     # the landed results were not rewritten
     for name, ns in mtimes.items():
         assert (out / "points" / name).stat().st_mtime_ns == ns
     table = pq.read_table(out / "sweep.parquet")
-    assert table.num_rows == 9 and table.column("error").null_count == 9
-    assert sorted(table.column("point").to_pylist()) == [BASE_POINT, *range(8)]
+    assert table.num_rows == total and table.column("error").null_count == total
+    assert sorted(table.column("point").to_pylist()) == [BASE_POINT, *range(SIGINT_STEPS)]
 
 
 def test_a_failing_task_is_retried_then_recorded_and_the_rest_go_on(
