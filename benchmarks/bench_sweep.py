@@ -9,14 +9,22 @@ side by side in one invocation: (S) one process, :func:`replay.sweep.evaluate_po
 (D1) ``run_sweep`` on a LocalCluster of 1 worker; (D2) of 2 workers. This process runs with one
 BLAS/OpenMP thread, as dask's worker processes do. Every wall time covers
 the whole command: importing the sessions, (the cluster's start,) every task, writing the
-results (D: and the report). Overhead per task = (the tasks' wall time on D1 − the sum of the
-task times the worker measured) / tasks. The 64-core projection uses the measured per-task
-time, the per-task overhead (counted as serial, the conservative case) and the fixed start-up.
+results (D: and the report). Overhead per task = (the tasks' wall time on D1 − the sessions'
+scatter − the sum of the task times the worker measured) / tasks: what dispatching, returning
+and landing a task adds to it; the fixed costs (cluster start and close, scatter, a worker's
+first-task warm-up, assembly, report) are reported apart. The 64-core projection uses the
+measured per-task time, the per-task overhead (counted as serial, the conservative case) and
+the fixed costs.
+
+The schemes are ``actual`` and ``model_feedforward`` (``--schemes`` to change): the baseline
+and the feedforward scheme, whose tasks cost about what an average scheme's do; all seven
+(the MPC's 600 k QP steps per session) would make the one-process reference alone take longer
+than the 20 minutes the whole benchmark is given on a quiet machine.
 
 Usage::
 
     .venv/bin/python benchmarks/bench_sweep.py                 # writes benchmarks/sweep.md
-    .venv/bin/python benchmarks/bench_sweep.py --minutes 2 --no-write
+    .venv/bin/python benchmarks/bench_sweep.py --minutes 1 --no-write
 """
 
 from __future__ import annotations
@@ -51,7 +59,7 @@ GRID = (
 )
 
 
-def serial(paths: list[Path], grid: Path) -> tuple[float, list[float]]:
+def serial(paths: list[Path], grid: Path, schemes: list[str]) -> tuple[float, list[float]]:
     """The same tasks one after another in this process: wall [s] and each task's time [s]."""
     from replay.config import RunConfig
     from replay.param_space import apply_point, grid_points, load_grid
@@ -65,16 +73,18 @@ def serial(paths: list[Path], grid: Path) -> tuple[float, list[float]]:
     times = []
     for cfg in configs:
         for ref in refs:
-            _, _, seconds = evaluate_point(sessions[ref.sha256], cfg, SCHEMES)
+            _, _, seconds = evaluate_point(sessions[ref.sha256], cfg, schemes)
             times.append(seconds)
     return time.perf_counter() - t0, times
 
 
-def on_dask(paths: list[Path], grid: Path, out: Path, workers: int) -> tuple[float, dict]:
+def on_dask(
+    paths: list[Path], grid: Path, out: Path, workers: int, schemes: list[str]
+) -> tuple[float, dict]:
     from replay.sweep import run_sweep
 
     t0 = time.perf_counter()
-    outcome = run_sweep(paths, grid, out, schemes=SCHEMES, cluster="local", workers=workers)
+    outcome = run_sweep(paths, grid, out, schemes=schemes, cluster="local", workers=workers)
     wall = time.perf_counter() - t0
     assert outcome.exit_code == 0, outcome.stats.failed
     info = json.loads((out / "sweep.json").read_text())
@@ -102,7 +112,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0, help="length of each session [min]")
     ap.add_argument("--no-write", action="store_true", help="do not update benchmarks/sweep.md")
+    ap.add_argument(
+        "--schemes",
+        default=",".join(SCHEMES),
+        help=f"scheme ids, comma-separated (default {','.join(SCHEMES)})",
+    )
     args = ap.parse_args()
+    schemes = [x.strip() for x in args.schemes.split(",") if x.strip()]
 
     from bench_run import synthetic_session
 
@@ -120,17 +136,17 @@ def main() -> int:
         # warm numba's on-disk caches (as on a user's second run)
         warm = tmpd / "warm.parquet"
         write_table(synthetic_session(10.0).table, warm)
-        serial([warm], _one_point(tmpd))
+        serial([warm], _one_point(tmpd), schemes)
 
         load0 = os.getloadavg()
         c0 = _cpu_s()
-        s_wall, s_times = serial(paths, grid)
+        s_wall, s_times = serial(paths, grid, schemes)
         c1 = _cpu_s()
         load1 = os.getloadavg()
-        d1_wall, d1 = on_dask(paths, grid, tmpd / "d1", 1)
+        d1_wall, d1 = on_dask(paths, grid, tmpd / "d1", 1, schemes)
         c2 = _cpu_s()
         load2 = os.getloadavg()
-        d2_wall, d2 = on_dask(paths, grid, tmpd / "d2", 2)
+        d2_wall, d2 = on_dask(paths, grid, tmpd / "d2", 2, schemes)
         c3 = _cpu_s()
         load3 = os.getloadavg()
     s_cpu, d1_cpu, d2_cpu = c1 - c0, c2 - c1, c3 - c2
@@ -143,14 +159,23 @@ def main() -> int:
     n = len(s_times)
     t_task = float(np.median(s_times))
     d1_tasks = d1["task_times"]
-    d1_tasks_wall = float(d1["timings_s"]["tasks_wall"])
-    overhead = (d1_tasks_wall - float(np.sum(d1_tasks))) / n
+    ph1 = d1["timings_s"]
+    d1_tasks_wall = float(ph1["tasks_wall"])
+    scatter1 = float(ph1["scatter"])
+    overhead = (d1_tasks_wall - scatter1 - float(np.sum(d1_tasks))) / n
+    client_task = float(ph1["client_per_task"])
     warmup = float(np.max(d1_tasks) - np.median(d1_tasks))
-    startup1 = d1_wall - d1_tasks_wall  # cluster start, session import, assembling, report
+    # cluster start and close, session import, scatter, assembling, report
+    startup1 = d1_wall - d1_tasks_wall + scatter1
+    fixed = {
+        k: float(ph1[k])
+        for k in ("cluster_start", "import", "scatter", "cluster_close", "assemble", "report")
+    }
+    t_worker = float(np.median(d1_tasks))
     ratio2 = d2_wall / s_wall
     eff1 = s_wall / (1 * d1_wall)
     eff2 = s_wall / (2 * d2_wall)
-    over_pct = 100.0 * overhead / float(np.median(d1_tasks))
+    over_pct = 100.0 * overhead / t_worker
 
     def projected(n_tasks: int, cores: int) -> tuple[float, float]:
         """Wall time [s] and efficiency on ``cores`` workers (start-up + waves + serial overhead)."""
@@ -164,12 +189,14 @@ def main() -> int:
     ok_ratio, ok_over = ratio2 <= 0.6, over_pct < 5.0
     lines_out = [
         f"sessions: 2 × {args.minutes:g} min at 1 kHz; {n // 2} points × 2 sessions = {n} tasks; "
-        f"schemes {', '.join(SCHEMES)}",
+        f"schemes {', '.join(schemes)}",
         f"S  one process:        {s_wall:7.1f} s  (task median {t_task:.2f} s)  load {load0[0]:.1f}->{load1[0]:.1f}",
         f"D1 dask, 1 worker:     {d1_wall:7.1f} s  efficiency {eff1:.2f}  load {load2[0]:.1f}",
         f"D2 dask, 2 workers:    {d2_wall:7.1f} s  efficiency {eff2:.2f}  D2/S = {ratio2:.2f}  load {load3[0]:.1f}",
         f"overhead per task (D1): {overhead * 1e3:.1f} ms = {over_pct:.2f} % of the median task "
-        f"({np.median(d1_tasks):.2f} s); worker warm-up {warmup:.1f} s; start-up and assembly {startup1:.1f} s",
+        f"({t_worker:.2f} s on a worker, {t_task:.2f} s in one process); of it in this process "
+        f"{client_task * 1e3:.1f} ms (fetch, land, progress); worker warm-up {warmup:.1f} s",
+        "fixed (D1): " + ", ".join(f"{k} {v:.2f} s" for k, v in fixed.items()),
         f"projected on 64 cores: {n} tasks {p64[0]:.1f} s (efficiency {p64[1]:.2f}); "
         f"{100 * n} tasks {p64_big[0]:.0f} s (efficiency {p64_big[1]:.2f})",
         f"floors: D2/S <= 0.6: {'MET' if ok_ratio else 'NOT MET'}; overhead < 5 %: "
@@ -193,7 +220,8 @@ def main() -> int:
             f"Workload: two {args.minutes:g}-minute sessions at 1 kHz (benchmarks/bench_run.py's "
             f"generator, canonical Parquet), the grid `{GRID.strip().replace(chr(10), ' ')}` "
             f"(32 points) plus the base configuration = {n // 2} points × 2 sessions = {n} tasks, "
-            f"schemes {', '.join(SCHEMES)}. Numba caches warm.",
+            f"schemes {', '.join(schemes)} (the reason for this set: the module docstring). "
+            "Numba caches warm.",
             "",
             "| run | wall [s] | efficiency S/(N·wall) | vs S |",
             "|---|---:|---:|---:|",
@@ -203,12 +231,16 @@ def main() -> int:
             "",
             f"Floor D2 ≤ 0.6 × S: **{'met' if ok_ratio else 'NOT met'}** ({ratio2:.2f}).",
             "",
-            f"Per task: median {t_task:.2f} s in one process, {np.median(d1_tasks):.2f} s on a "
-            f"worker; overhead per task (D1's tasks wall {d1_tasks_wall:.1f} s − Σ task times "
-            f"{np.sum(d1_tasks):.1f} s, over {n} tasks) **{overhead * 1e3:.1f} ms = "
-            f"{over_pct:.2f} %** of the task (floor < 5 %: {'met' if ok_over else 'NOT met'}). "
-            f"Fixed costs: a worker's first task is {warmup:.1f} s longer (imports, numba cache "
-            f"loads); start-up, session import, assembly and report {startup1:.1f} s.",
+            f"Per task: median {t_task:.2f} s in one process, {t_worker:.2f} s on a "
+            f"worker; overhead per task (D1's tasks wall {d1_tasks_wall:.1f} s − scatter "
+            f"{scatter1:.1f} s − Σ task times {np.sum(d1_tasks):.1f} s, over {n} tasks) "
+            f"**{overhead * 1e3:.1f} ms = {over_pct:.2f} %** of the task (floor < 5 %: "
+            f"{'met' if ok_over else 'NOT met'}); of it {client_task * 1e3:.1f} ms in the "
+            "`asreplay` process (fetching the result, writing its two Parquet files, the "
+            f"progress bar). Fixed costs: a worker's first task is {warmup:.1f} s longer "
+            "(numba cache loads; the imports are done while the sessions are imported); "
+            + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in fixed.items())
+            + f" ({startup1:.1f} s in all).",
             "",
             "Projection for a 64-core cluster (64 single-threaded workers), from these "
             "figures: wall = start-up + warm-up + ⌈tasks/64⌉ × task + tasks × overhead "

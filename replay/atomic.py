@@ -119,6 +119,30 @@ def sweep_stale_partials(target: Path) -> list[Path]:
     """
     target = Path(target)
     parent = target.parent if str(target.parent) else Path(".")
+    return _sweep(parent, target.name)
+
+
+def sweep_stale_partials_in(folder: Path) -> list[Path]:
+    """Remove the temporaries of every file and folder in ``folder`` left by killed runs.
+
+    The once-per-run form for a folder that receives many files (a sweep's ``points/``):
+    :func:`atomic_file` with ``sweep_stale=False`` then skips its own listing of the folder,
+    which would otherwise make writing N files cost N listings of up to N entries.
+
+    Parameters
+    ----------
+    folder : Path
+        The folder to sweep.
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+    """
+    return _sweep(Path(folder), None)
+
+
+def _sweep(parent: Path, name: str | None) -> list[Path]:
     removed: list[Path] = []
     try:
         entries = list(parent.iterdir())
@@ -126,7 +150,9 @@ def sweep_stale_partials(target: Path) -> list[Path]:
         return removed
     for p in entries:
         m = _PARTIAL.match(p.name)
-        if not m or m.group("name") != target.name or _pid_alive(int(m.group("pid"))):
+        if not m or (name is not None and m.group("name") != name):
+            continue
+        if _pid_alive(int(m.group("pid"))):
             continue
         try:
             if p.is_dir() and not p.is_symlink():
@@ -151,7 +177,7 @@ def tmp_prefix(target: Path) -> str:
 
 
 @contextlib.contextmanager
-def atomic_file(target: Path) -> Iterator[Path]:
+def atomic_file(target: Path, *, sweep_stale: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success it is renamed onto ``target``.
 
     Temporaries of killed earlier writers are swept first (:func:`sweep_stale_partials`).
@@ -160,6 +186,9 @@ def atomic_file(target: Path) -> Iterator[Path]:
     ----------
     target : Path
         The file to create or replace.
+    sweep_stale : bool
+        Sweep ``target``'s stale temporaries first; False when the caller swept the whole
+        folder once already (:func:`sweep_stale_partials_in`).
 
     Raises
     ------
@@ -169,7 +198,8 @@ def atomic_file(target: Path) -> Iterator[Path]:
     target = Path(target)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        sweep_stale_partials(target)
+        if sweep_stale:
+            sweep_stale_partials(target)
         fd, name = tempfile.mkstemp(prefix=tmp_prefix(target), suffix=".partial", dir=target.parent)
         os.close(fd)
     except OSError as exc:

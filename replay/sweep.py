@@ -47,6 +47,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from importers.schema import Session
+from replay.atomic import sweep_stale_partials_in
 from replay.cluster import open_client
 from replay.config import RunConfig, config_hash, config_to_dict
 from replay.errors import ClusterError, ConfigError, InputError, OutputError
@@ -215,6 +216,12 @@ def evaluate_point(
     return metrics, turns, time.perf_counter() - t0
 
 
+def warm_worker() -> None:
+    """Import what a task runs (on a worker, while the caller imports the sessions)."""
+    import replay.pipeline  # noqa: F401
+    import schemes.registry  # noqa: F401
+
+
 # ---------------------------------------------------------------------------------------------
 # sessions and tasks
 
@@ -320,6 +327,10 @@ class TaskRunStats:
     failed: dict[str, str] = field(default_factory=dict)
     task_times_s: list[float] = field(default_factory=list)
     wall_s: float = 0.0
+    scatter_s: float = 0.0
+    client_s: float = 0.0
+    """Time [s] this process spent on finished tasks: fetching each result, writing it,
+    advancing the progress bar (the client-side part of the per-task overhead)."""
 
 
 def _points_dir(out_dir: Path) -> Path:
@@ -339,11 +350,14 @@ def _failed_path(out_dir: Path, key: str) -> Path:
 
 
 def _land(out_dir: Path, key: str, metrics: pa.Table, turns: pa.Table, seconds: float) -> None:
-    """Write one finished task: its turns first, then its metrics (whose presence marks done)."""
-    with atomic_file(_turns_path(out_dir, key)) as tmp:
+    """Write one finished task: its turns first, then its metrics (whose presence marks done).
+
+    ``points/`` was swept of stale temporaries once when the run started: a sweep per file
+    would list a folder of thousands of files twice per task."""
+    with atomic_file(_turns_path(out_dir, key), sweep_stale=False) as tmp:
         write_table(turns, tmp)
     meta = {b"asreplay.task_time_s": repr(float(seconds)).encode()}
-    with atomic_file(_done_path(out_dir, key)) as tmp:
+    with atomic_file(_done_path(out_dir, key), sweep_stale=False) as tmp:
         write_table(metrics.replace_schema_metadata(meta), tmp)
     _failed_path(out_dir, key).unlink(missing_ok=True)
 
@@ -391,6 +405,7 @@ def run_tasks(
         _points_dir(out_dir).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot write {_points_dir(out_dir)}: {exc.strerror or exc}") from exc
+    sweep_stale_partials_in(_points_dir(out_dir))
     todo: dict[str, Task] = {}
     for task in tasks:
         if _done_path(out_dir, task.key).is_file():
@@ -402,9 +417,11 @@ def run_tasks(
         return stats
     keep = scattered is not None
     scattered = scattered if scattered is not None else {}
+    t_scatter = time.perf_counter()
     for sha in sorted({t.session.sha256 for t in todo.values()}):
         if sha not in scattered:
             scattered[sha] = client.scatter(sessions[sha], broadcast=True, hash=False)
+    stats.scatter_s = time.perf_counter() - t_scatter
 
     generation = dict.fromkeys(scattered, 0)  # bumped each time a session is scattered again
 
@@ -451,6 +468,7 @@ def run_tasks(
                     fut.release()
                     continue
                 used.pop(fut, None)
+                t_client = time.perf_counter()
                 if fut.status == "finished":
                     metrics, turns, seconds = fut.result()
                     _land(out_dir, task.key, metrics, turns, seconds)
@@ -471,6 +489,7 @@ def run_tasks(
                     )
                 fut.release()
                 bar.advance(1)
+                stats.client_s += time.perf_counter() - t_client
     except BaseException as exc:
         for fut in futures:
             fut.cancel()
@@ -797,17 +816,34 @@ def run_sweep(
     params = [a.name for a in axes]
     out_dir = Path(out_dir)
     check_out_dir(out_dir, "sweep.json")
-    refs, loaded = import_sessions(sessions, base, mapping, progress)
-    tasks = make_tasks([{}], [base], refs, ids, first_point=BASE_POINT)
-    tasks += make_tasks(points, configs, refs, ids)
     t0 = time.perf_counter()
+    phases: dict[str, float] = {}
     with open_client(cluster, workers) as client:
+        phases["cluster_start"] = time.perf_counter() - t0
+        # the workers import the task code while this process imports the sessions: their
+        # first task would otherwise start with seconds of imports
+        warming = [
+            client.submit(warm_worker, key=f"asreplay-warm-{addr}", workers=[addr], pure=False)
+            for addr in client.scheduler_info().get("workers", {})
+        ]
+        t_import = time.perf_counter()
+        refs, loaded = import_sessions(sessions, base, mapping, progress)
+        phases["import"] = time.perf_counter() - t_import
+        tasks = make_tasks([{}], [base], refs, ids, first_point=BASE_POINT)
+        tasks += make_tasks(points, configs, refs, ids)
         stats = run_tasks(client, tasks, loaded, ids, out_dir, progress, on_landed=on_landed)
+        for fut in warming:
+            fut.release()
+        t_close = time.perf_counter()
+    phases["cluster_close"] = time.perf_counter() - t_close
+    t_assemble = time.perf_counter()
     table = assemble(tasks, out_dir, params, ids)
     _write_parquet(table, out_dir / "sweep.parquet")
     agg = aggregate(table, params)
     pareto = pareto_table(agg, params)
     _write_parquet(pareto, out_dir / "pareto.parquet")
+    phases["assemble"] = time.perf_counter() - t_assemble
+    t_report = time.perf_counter()
     report_path = None
     if report:
         base_keys = [t.key for t in tasks if t.point == BASE_POINT]
@@ -823,6 +859,7 @@ def run_sweep(
             turns=turn_tables(out_dir, base_keys + best_keys),
             title=f"asreplay sweep: {len(points)} points × {len(refs)} sessions",
         )
+    phases["report"] = time.perf_counter() - t_report
     _write_json(
         {
             "command": "sweep",
@@ -844,7 +881,12 @@ def run_sweep(
                 "failed": stats.failed,
             },
             "timings_s": {
+                **{k: round(v, 6) for k, v in phases.items()},
+                "scatter": round(stats.scatter_s, 6),
                 "tasks_wall": round(stats.wall_s, 6),
+                "client_per_task": round(stats.client_s / stats.computed, 6)
+                if stats.computed
+                else None,
                 "total": round(time.perf_counter() - t0, 6),
                 "task_mean": round(float(np.mean(stats.task_times_s)), 6)
                 if stats.task_times_s
