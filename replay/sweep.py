@@ -216,10 +216,17 @@ def evaluate_point(
     return metrics, turns, time.perf_counter() - t0
 
 
-def warm_worker() -> None:
-    """Import what a task runs (on a worker, while the caller imports the sessions)."""
-    import replay.pipeline  # noqa: F401
-    import schemes.registry  # noqa: F401
+def warm_worker() -> list[str]:
+    """A worker's first task, run while the caller imports the sessions: receiving it imports
+    this module and with it everything :func:`evaluate_point` runs (the pipeline, every
+    scheme), seconds the first real task would otherwise wait.
+
+    Returns
+    -------
+    list of str
+        The scheme ids the worker knows (a cheap use of what was imported).
+    """
+    return resolve_scheme_ids(None)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -796,10 +796,12 @@ def run_nightly(
             )
         tolerance = config.turns.match_tolerance_m
 
-        def finish(s: SessionOutcome, result: dict[str, Any]) -> None:
-            _finish(con, night, cfg_hash, s, result, prog, corners, tolerance)
-
         with prog.stage(f"nightly {night}: {len(todo)} new session(s)", total=len(todo)) as bar:
+
+            def finish(s: SessionOutcome, result: dict[str, Any]) -> None:
+                _finish(con, night, cfg_hash, s, result, prog, corners, tolerance)
+                bar.advance(1)
+
             if todo:
                 _run_on_dask(
                     todo,
@@ -808,7 +810,7 @@ def run_nightly(
                     corners,
                     cluster,
                     workers if workers is not None else jobs,
-                    lambda s, result: (finish(s, result), bar.advance(1)),
+                    finish,
                 )
         outcome.regressions = find_regressions(con, night, config.metrics)
         text = _index_html(con, outcome, config.metrics)
@@ -861,7 +863,7 @@ def _run_on_dask(
     corners: dict[str, list[dict[str, Any]]],
     cluster: str,
     workers: int | None,
-    on_result: Callable[[SessionOutcome, dict[str, Any]], Any],
+    on_result: Callable[[SessionOutcome, dict[str, Any]], None],
 ) -> None:
     """One dask task per session of ``todo``; ``on_result`` in this process as each ends.
 
