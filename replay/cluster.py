@@ -18,9 +18,14 @@ from typing import Any
 
 from replay.errors import ClusterError, ConfigError
 
-__all__ = ["LOCAL", "open_client", "worker_count"]
+__all__ = ["FINAL_STATES", "LOCAL", "open_client", "worker_count"]
 
 LOCAL = "local"
+
+FINAL_STATES = frozenset({"finished", "error", "cancelled"})
+"""A future's states once dask is done with it. ``as_completed`` may yield a future that is
+back to ``"pending"`` or ``"lost"``: it finished, then the worker holding its result was lost
+before the caller fetched it, and dask computes it again."""
 
 
 def _local_workers(workers: int | None) -> int:

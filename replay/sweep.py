@@ -48,7 +48,7 @@ import pyarrow.parquet as pq
 
 from importers.schema import Session
 from replay.atomic import sweep_stale_partials_in
-from replay.cluster import open_client
+from replay.cluster import FINAL_STATES, open_client
 from replay.config import RunConfig, config_hash, config_to_dict
 from replay.errors import ClusterError, ConfigError, InputError, OutputError
 from replay.param_space import Axis, apply_point, grid_points, load_grid, sample_points
@@ -454,6 +454,11 @@ def run_tasks(
         with prog.stage(f"{label}: {len(todo)} task(s)", total=len(todo)) as bar:
             pending = as_completed(list(futures))
             for fut in pending:
+                if fut.status not in FINAL_STATES:
+                    # it finished, then the worker holding its result was lost before this
+                    # process fetched it: dask computes it again; wait for that
+                    pending.add(fut)
+                    continue
                 task = futures.pop(fut)
                 attempt = resubmitted.get(task.key, 0)
                 if (

@@ -44,7 +44,7 @@ import pyarrow as pa
 
 from importers import file_sha256, load_session
 from replay.atomic import write_text
-from replay.cluster import LOCAL, open_client, worker_count
+from replay.cluster import FINAL_STATES, LOCAL, open_client, worker_count
 from replay.config import RunConfig, config_hash
 from replay.errors import AsreplayError, ClusterError, InputError, OutputError
 from replay.isolation import TaskOutcome, call_isolated, time_limit_s
@@ -904,6 +904,11 @@ def _run_on_dask(
         )
         try:
             for fut in running:
+                if fut.status not in FINAL_STATES:
+                    # its worker was lost after it finished, before the result was fetched:
+                    # dask runs it again
+                    running.add(fut)
+                    continue
                 s = futures.pop(fut)
                 if fut.status == "finished":
                     result = fut.result()

@@ -281,7 +281,7 @@ def test_a_killed_worker_loses_nothing_and_computes_nothing_twice(
         on_landed=on_landed,
     )
     assert killed and dask_procs.workers[killed[0]].poll() is not None  # it really died
-    assert outcome.exit_code == 0
+    assert outcome.exit_code == 0, outcome.stats.failed
     assert len(landed) == len(set(landed)) == 6
     local = _without_timings(pq.read_table(local_sweep / "sweep.parquet"))
     assert _without_timings(pq.read_table(out / "sweep.parquet")).equals(local)
