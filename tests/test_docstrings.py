@@ -2,10 +2,15 @@
 
 1. every ``param()`` field of every parameter set has a doc and, when it holds a number, a unit
    (``"1"`` for a dimensionless one);
-2. every ``>>>`` example of every module runs and prints what it shows;
-3. in the modules of :data:`STRICT`, every public function documents each argument in its
-   numpydoc ``Parameters`` section, and every float or array argument states its unit in
-   brackets (``[Pa]``, ``[s]``, ``[1]``) or names its type as one that carries units itself.
+2. every ``>>>`` example of every module runs and prints what it shows: pyproject's pytest
+   configuration passes ``--doctest-modules`` over the four packages, so each example is a
+   test item of the default run (``replay/atomic.py::replay.atomic.strict_json``);
+3. in every module of the four packages (private ``_name`` modules aside), every public
+   function documents each argument in its numpydoc ``Parameters`` section, and every float or
+   array argument states its unit in brackets (``[Pa]``, ``[s]``, ``[1]``) or names its type
+   as one that carries units itself; the CLI's commands document theirs as typer ``help``
+   texts instead (that is what ``--help`` shows). :data:`PENDING` lists the functions not
+   written up yet, each checked to still fail, so fixing one means deleting its line.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import importlib
 import inspect
 import pkgutil
 import re
+import tomllib
 import types
 import typing
 from collections.abc import Iterator
@@ -26,25 +32,40 @@ import pytest
 from replay.params import Validated
 
 PACKAGES = ("replay", "schemes", "importers", "reports")
+ROOT = Path(__file__).resolve().parents[1]
 
-# modules held to rule 3 (the ones written against it; add a module once it complies)
-STRICT = (
-    "importers.readers",
-    "replay.atomic",
-    "replay.config",
-    "replay.decimate",
-    "replay.results",
-    "reports.analysis",
-    "reports.metrics_config",
-    "schemes.actual",
-    "schemes.actual_enhanced",
-    "schemes.evaluation",
-    "schemes.haptic_feedforward",
-    "schemes.model_feedforward",
-    "schemes.model_mpc",
-    "schemes.registry",
-    "schemes.spec",
-    "schemes.world_models",
+# the typer commands: their arguments are documented by typer.Option/Argument(help=...)
+CLI_MODULE = "replay.cli"
+
+# public functions whose Parameters sections are still to be written (module.function): those
+# of modules other work is restructuring at the same time (the HTML report's view model, the
+# Rerun split, the MCAP import speed-up, and the two commands beside the Rerun imports), left
+# so as not to collide with it. Shrinks to empty: test_pending_entries_still_fail refuses a
+# line whose function passes.
+PENDING: frozenset[str] = frozenset(
+    {
+        "importers.mcap_file.flatten",
+        "importers.mcap_file.get_path",
+        "importers.mcap_file.tokens",
+        "importers.resample.check_track",
+        "importers.resample.find_gaps",
+        "importers.resample.nominal_interval",
+        "importers.resample.resample",
+        "replay.commands.demo",
+        "replay.commands.replay_session",
+        "replay.rerun_log.minmax_indices",
+        "replay.rerun_log.serve_web",
+        "replay.rerun_log.spawn_viewer",
+        "reports.html.align_turns",
+        "reports.html.compare_report_html",
+        "reports.html.distance_driven",
+        "reports.html.minmax_downsample",
+        "reports.html.run_metrics",
+        "reports.html.select_lap",
+        "reports.html.session_caveats",
+        "reports.html.session_report_html",
+        "reports.html.write_compare_report",
+    }
 )
 
 
@@ -113,12 +134,20 @@ def test_some_modules_have_examples() -> None:
     }
 
 
+def test_pytest_runs_the_examples_of_every_package() -> None:
+    # the >>> examples run as pytest items (--doctest-modules over the packages), so the
+    # default `pytest` run, and a failing example, show each one by name
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    options = config["tool"]["pytest"]["ini_options"]
+    assert "--doctest-modules" in options["addopts"].split()
+    assert set(PACKAGES) <= set(options["testpaths"])
+    assert {"ELLIPSIS", "NORMALIZE_WHITESPACE"} <= set(options["doctest_optionflags"])
+
+
 @pytest.mark.parametrize("module", DOCTEST_MODULES, ids=lambda m: m.__name__)
-def test_examples_run(module: types.ModuleType) -> None:
-    result = doctest.testmod(
-        module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE, verbose=False
-    )
-    assert result.failed == 0, f"{module.__name__}: {result.failed} of {result.attempted} failed"
+def test_examples_are_found_by_the_doctest_finder(module: types.ModuleType) -> None:
+    # a >>> that doctest does not see (outside any docstring) would never run
+    assert doctest.DocTestFinder().find(module), f"{module.__name__}: no example found"
 
 
 _SECTION = re.compile(r"^(?P<title>[A-Z][A-Za-z ]+)\n-{3,}\n", re.M)
@@ -177,21 +206,75 @@ def _public_functions(
             yield name, obj
 
 
-@pytest.mark.parametrize("name", STRICT)
+def _is_private_module(name: str) -> bool:
+    return any(part.startswith("_") for part in name.split("."))
+
+
+CHECKED = [
+    m.__name__ for m in MODULES if not _is_private_module(m.__name__) and m.__name__ != CLI_MODULE
+]
+
+
+def _problems(fname: str, fn: typing.Callable[..., object]) -> list[str]:
+    doc = inspect.getdoc(fn) or ""
+    documented = documented_parameters(doc)
+    problems = []
+    for arg in inspect.signature(fn).parameters.values():
+        if arg.name in ("self", "cls"):
+            continue
+        if arg.name not in documented:
+            problems.append(f"{fname}({arg.name}): not in its Parameters section")
+        elif _needs_unit(str(arg.annotation), documented[arg.name]):
+            problems.append(f"{fname}({arg.name}): a number or array without a [unit]")
+    return problems
+
+
+def test_every_package_module_is_checked() -> None:
+    assert {"schemes.models.trunk", "importers.load", "reports.turns", "replay.pipeline"} <= set(
+        CHECKED
+    )
+    assert "schemes.models._validate" not in CHECKED  # private: its helpers are internal
+
+
+@pytest.mark.parametrize("name", CHECKED)
 def test_public_functions_document_every_argument_with_its_unit(name: str) -> None:
     module = importlib.import_module(name)
     problems = []
     for fname, fn in _public_functions(module):
-        doc = inspect.getdoc(fn) or ""
-        documented = documented_parameters(doc)
-        for arg in inspect.signature(fn).parameters.values():
-            if arg.name in ("self", "cls"):
-                continue
-            if arg.name not in documented:
-                problems.append(f"{fname}({arg.name}): not in its Parameters section")
-            elif _needs_unit(str(arg.annotation), documented[arg.name]):
-                problems.append(f"{fname}({arg.name}): a number or array without a [unit]")
+        if f"{name}.{fname}" not in PENDING:
+            problems.extend(_problems(fname, fn))
     assert not problems, f"{name}:\n" + "\n".join(problems)
+
+
+@pytest.mark.parametrize("entry", sorted(PENDING))
+def test_pending_entries_still_fail(entry: str) -> None:
+    module_name, fname = entry.rsplit(".", 1)
+    fn = dict(_public_functions(importlib.import_module(module_name))).get(fname)
+    assert fn is not None, f"{entry}: no such public function (delete it from PENDING)"
+    assert _problems(fname, fn), f"{entry} is documented now: delete it from PENDING"
+
+
+def test_every_cli_option_has_a_help_text() -> None:
+    cli = importlib.import_module(CLI_MODULE)
+    problems = []
+    for fname, fn in _public_functions(cli):
+        if not fname.endswith("_cmd"):
+            continue
+        hints = typing.get_type_hints(fn, include_extras=True)
+        for arg in inspect.signature(fn).parameters:
+            metadata = getattr(hints.get(arg), "__metadata__", ())
+            helps = [getattr(m, "help", None) for m in metadata]
+            if not any(helps):
+                problems.append(f"{fname}({arg}): no typer help text")
+    assert not problems, "\n".join(problems)
+
+
+def test_every_cli_command_shows_an_example() -> None:
+    cli = importlib.import_module(CLI_MODULE)
+    commands = [fn for name, fn in _public_functions(cli) if name.endswith("_cmd")]
+    assert len(commands) >= 10
+    missing = [fn.__name__ for fn in commands if "asreplay" not in (inspect.getdoc(fn) or "")]
+    assert not missing, f"commands whose --help shows no example: {missing}"
 
 
 def test_docstrings_cite_nothing_outside_the_repository() -> None:
