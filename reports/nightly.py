@@ -447,9 +447,29 @@ def run_session_task(
     """One session of the night, as a dask task: :func:`_run_one` in a child process.
 
     The child (:func:`replay.isolation.call_isolated`) is what keeps a reader crashing on a
-    damaged log (a signal) or looping past ``time_limit`` [s] from taking the worker, and the
-    sessions queued on it, down with it. Never raises: a failure is returned as
-    ``{"ok": False, "error": ...}`` (see :func:`session_result`).
+    damaged log (a signal) or looping past ``time_limit`` from taking the worker, and the
+    sessions queued on it, down with it.
+
+    Parameters
+    ----------
+    path : str
+        The session log, as the worker sees it (a path every worker shares).
+    sha : str
+        Its SHA-256 (hex), computed by the caller.
+    out_dir : str
+        The nightly's output folder (``runs/`` and ``sessions/`` are written there).
+    config : RunConfig
+        The night's configuration.
+    corners : dict, optional
+        The history's corner reference per track key, as it is when the task is submitted.
+    time_limit : float
+        Wall time [s] after which the child is stopped.
+
+    Returns
+    -------
+    dict
+        :func:`_run_one`'s result; never raises: a failure is ``{"ok": False, "error": ...}``
+        (see :func:`session_result`).
     """
     if not _worker_can_isolate():
         return {
