@@ -11,6 +11,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
+import pyarrow.parquet as pq
+
 from importers import load_session, write_session_parquet
 from importers.load import is_session_source
 from importers.schema import Session
@@ -19,7 +22,7 @@ from replay.errors import ConfigError, InputError, OutputError
 from replay.pipeline import demo_session_path, ensure_results, run_demo
 from replay.progress import ensure
 from replay.results import RunResults, is_run_dir, load_run
-from reports.html import REPORT_COLUMNS, select_lap, write_compare_report, write_session_report
+from reports.html import report_columns, select_lap, write_compare_report, write_session_report
 
 
 def _inputs_of(results: RunResults) -> list[str]:
@@ -165,7 +168,36 @@ def replay_session(
     seat_scheme: str | None = None,
     ui: Any = None,
 ) -> RunResults:
-    """``asreplay SESSION``: run (or reuse) every scheme, then record to Rerun."""
+    """``asreplay SESSION``: run (or reuse) every scheme, then record to Rerun.
+
+    Parameters
+    ----------
+    session : Path
+        The session log (any format an importer reads) or a run folder to reuse.
+    out_dir : Path, optional
+        Where the run folder goes (default: beside the session, see :func:`results_for`).
+    config : RunConfig, optional
+        The run's configuration (default: every parameter at its default).
+    schemes : sequence of str, optional
+        Scheme ids to run (default: every registered scheme).
+    mapping : str, optional
+        A mapping preset name or TOML file for the importer.
+    open_rerun : bool
+        Stream into a Rerun viewer started for it (refused at once when none can open).
+    save_rrd : Path, optional
+        Also write the recording to this ``.rrd`` file (never one of the inputs).
+    serve : bool
+        Serve the recording to a web viewer instead of a native one.
+    seat_scheme : str, optional
+        The scheme whose pressures the 3D seat shows (default: the recording's choice).
+    ui : object, optional
+        The terminal front end (progress bars, notices, summary); ``None``: silent.
+
+    Returns
+    -------
+    RunResults
+        The run that was recorded.
+    """
     # lazy: the Rerun SDK is heavy and only the recording commands need it
     from replay import rerun_log
 
@@ -207,7 +239,27 @@ def demo(
     config: RunConfig | None = None,
     ui: Any = None,
 ) -> RunResults:
-    """``asreplay demo``: synthesize the demo session (once), run everything, write all outputs."""
+    """``asreplay demo``: synthesize the demo session (once), run everything, write all outputs.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder: ``demo.mcap``, ``results/`` (the run folder), ``demo.rrd`` and
+        ``report.html`` go there.
+    track : str
+        The demo track: ``opening`` (30 s) or ``lap`` (a whole 5.05 km lap).
+    seed : int
+        Seed of the synthetic driver and vehicle (the same seed gives the same session).
+    config : RunConfig, optional
+        The run's configuration (default: every parameter at its default).
+    ui : object, optional
+        The terminal front end (progress bars, notices, summary); ``None``: silent.
+
+    Returns
+    -------
+    RunResults
+        The demo run.
+    """
     # lazy: the Rerun SDK is heavy and only the recording commands need it
     from replay import rerun_log
 
@@ -237,6 +289,17 @@ def demo(
     return results
 
 
+def _stored_metrics(source: Path) -> bool:
+    """A run folder whose turns.parquet holds the per-turn metrics (the report reads them)."""
+    path = Path(source) / "turns.parquet"
+    if not (is_run_dir(Path(source)) and path.is_file()):
+        return False
+    try:
+        return "scheme" in pq.read_schema(path).names
+    except (OSError, pa.ArrowException, ValueError):
+        return False  # damaged: load_run says so, naming the file
+
+
 def session_report(
     source: Path, output: Path, *, config: RunConfig | None = None, ui: Any = None
 ) -> Path:
@@ -259,7 +322,9 @@ def session_report(
         ``output``.
     """
     refuse_overwriting_inputs(output, [source], "--output")
-    results = results_for(source, config=config, ui=ui, columns=REPORT_COLUMNS)
+    results = results_for(
+        source, config=config, ui=ui, columns=report_columns(_stored_metrics(source))
+    )
     refuse_overwriting_inputs(output, _inputs_of(results), "--output")
     with ensure(ui).stage("write HTML report", total=1) as bar:
         path = write_session_report(results, output)
@@ -319,7 +384,8 @@ def compare_report(
         if (accept or time_source) and not is_run_dir(Path(sources[0])):
             cfg = with_accept(cfg, accept, time_source)
         refuse_overwriting_inputs(output, list(sources), "--output")
-        run = results_for(Path(sources[0]), config=cfg, ui=ui)
+        columns = report_columns(_stored_metrics(Path(sources[0])))
+        run = results_for(Path(sources[0]), config=cfg, ui=ui, columns=columns)
         refuse_overwriting_inputs(output, _inputs_of(run), "--output")
         lap_runs = [select_lap(run, k) for k in laps]
         with ensure(ui).stage("write comparison report", total=1) as bar:
@@ -344,7 +410,8 @@ def compare_report(
         cfg = load_config(cfg_path) if cfg_path is not None else None
         if (accept or time_source) and not is_run_dir(Path(source)):
             cfg = with_accept(cfg, accept, time_source)
-        runs.append(results_for(Path(source), config=cfg, ui=ui, columns=REPORT_COLUMNS))
+        columns = report_columns(_stored_metrics(Path(source)))
+        runs.append(results_for(Path(source), config=cfg, ui=ui, columns=columns))
         name = Path(source).name.removesuffix(".asreplay")
         labels.append(f"{name} [{cfg_path.name}]" if cfg_path is not None else name)
     if len(set(labels)) < len(labels):

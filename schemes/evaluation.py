@@ -27,11 +27,13 @@ import pyarrow as pa
 from replay.errors import ModelInputError
 from schemes.models._validate import check_time, uniform_step
 from schemes.models.adapters import BladderModel, FilterModel
+from schemes.models.delivery import compenetration, delivered_pressure
 from schemes.models.parameters import BladderParameters, FilterParameters
 
 __all__ = [
     "SCHEME_COLUMNS",
     "compenetration",
+    "delivered_pressure",
     "evaluate",
     "finish_scheme",
     "inner_pressures",
@@ -50,23 +52,6 @@ SCHEME_COLUMNS = (
     "bladder_valid",
 )
 """Columns every scheme table starts with, in this order (docs/ARCHITECTURE.md)."""
-
-
-def compenetration(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Compenetration of the trunk into the left and right bladders (2.28-2.29).
-
-    Parameters
-    ----------
-    d : array
-        Lateral trunk displacement [m], positive towards the left bladder.
-
-    Returns
-    -------
-    eps_left, eps_right : arrays
-        ``max(d, 0)`` and ``max(-d, 0)`` [m].
-    """
-    d = np.asarray(d, dtype=np.float64)
-    return np.maximum(d, 0.0), np.maximum(-d, 0.0)
 
 
 def saturate(pc: np.ndarray, ceiling_pa: float) -> tuple[np.ndarray, np.ndarray]:
@@ -177,16 +162,8 @@ def evaluate(
                 f"evaluate: {name} has shape {np.shape(arr)}, expected {t.shape} like t"
             )
     filter_model = FilterModel(filters)
-    bladder_model = BladderModel(bladder)
     step = uniform_step(check_time(t))  # one clock for the three filters: checked once
-    pc_l = np.asarray(pc_left, dtype=np.float64)
-    pc_r = np.asarray(pc_right, dtype=np.float64)
-    lag_l = filter_model.valve(t, pc_l, step=step)
-    lag_r = filter_model.valve(t, pc_r, step=step)
-    eps_l, eps_r = compenetration(cueing_d)
-    p0_l = np.asarray(bladder_model.contact_from_inner(lag_l, eps_l), dtype=np.float64)
-    p0_r = np.asarray(bladder_model.contact_from_inner(lag_r, eps_r), dtype=np.float64)
-    p0_delivered = p0_l - p0_r
+    p0_delivered = delivered_pressure(t, pc_left, pc_right, cueing_d, bladder, filters, step)
     y_total = np.asarray(cueing_p_lat, dtype=np.float64) + p0_delivered
     y_perceived = filter_model.tactile(t, y_total, step=step)
     return {
