@@ -18,9 +18,14 @@ from typing import Any
 
 from replay.errors import ClusterError, ConfigError
 
-__all__ = ["LOCAL", "open_client", "worker_count"]
+__all__ = ["FINAL_STATES", "LOCAL", "open_client", "worker_count"]
 
 LOCAL = "local"
+
+FINAL_STATES = frozenset({"finished", "error", "cancelled"})
+"""A future's states once dask is done with it. ``as_completed`` may yield a future that is
+back to ``"pending"`` or ``"lost"``: it finished, then the worker holding its result was lost
+before the caller fetched it, and dask computes it again."""
 
 
 def _local_workers(workers: int | None) -> int:
@@ -36,7 +41,11 @@ def _local_workers(workers: int | None) -> int:
 
 @contextlib.contextmanager
 def open_client(
-    cluster: str = LOCAL, workers: int | None = None, *, timeout_s: float = 30.0
+    cluster: str = LOCAL,
+    workers: int | None = None,
+    *,
+    timeout_s: float = 30.0,
+    worker_children: bool = False,
 ) -> Iterator[Any]:
     """A ``distributed.Client`` on ``cluster``, closed (and a local cluster shut down) on exit.
 
@@ -49,6 +58,9 @@ def open_client(
         Local worker processes; with an address, ignored (the cluster has its own).
     timeout_s : float
         How long to wait for a scheduler [s].
+    worker_children : bool
+        The local workers may start child processes (``nightly`` runs each session in one):
+        they are not daemonic processes, dask's default for a nanny's worker.
 
     Raises
     ------
@@ -66,7 +78,14 @@ def open_client(
         # adaptive mmap threshold: every large NumPy array is then mmapped and zero-filled
         # afresh, and a task costs about 1.6x the CPU it takes in one process (measured, see
         # benchmarks/sweep.md). The other settings (one BLAS thread) stay.
-        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        settings: dict[str, Any] = {
+            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None
+        }
+        if worker_children:
+            # multiprocessing refuses children to a daemonic process; the nanny still stops
+            # its worker when the cluster closes
+            settings["distributed.worker.daemon"] = False
+        with dask.config.set(settings):
             local = LocalCluster(
                 n_workers=n,
                 threads_per_worker=1,
