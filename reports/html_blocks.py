@@ -268,14 +268,3 @@ def page(title: str, subtitle: str, body: str, data: dict[str, Any]) -> str:
         uplot=uplot,
         script=script,
     )
-
-
-# The names reports.nightly uses (its body is another change's; it moves to the public names
-# above when that lands).
-_esc = escape
-_fmt = fmt
-_table = table
-_swatch = swatch
-_color_of = color_of
-_js_list = js_list
-_page = page

@@ -607,36 +607,36 @@ def _index_html(
         f"{len(outcome.failures)} failure(s)</span>"
     )
     body.append(
-        f"<section><h2>Night {H._esc(outcome.night)} {state}</h2>"
-        f'<p class="note">configuration {H._esc(outcome.config_hash[:12])}; history '
-        f"{H._esc(outcome.history.name)}; a regression is a metric worse than its median over "
+        f"<section><h2>Night {H.escape(outcome.night)} {state}</h2>"
+        f'<p class="note">configuration {H.escape(outcome.config_hash[:12])}; history '
+        f"{H.escape(outcome.history.name)}; a regression is a metric worse than its median over "
         f"the previous {config.regression_window} night(s) by more than "
         f"{100 * config.regression_margin:.0f} % and {config.regression_min_abs_pa:.0f} Pa / "
         f"{config.regression_min_abs_s:.2f} s; metrics checked: "
-        f"{H._esc(', '.join(config.regression_metrics))}.</p></section>"
+        f"{H.escape(', '.join(config.regression_metrics))}.</p></section>"
     )
     rows = []
     attrs = []
     for s in outcome.sessions:
         link = (
-            f'<a href="{H._esc(os.path.relpath(s.report, outcome.out_dir))}">report</a>'
+            f'<a href="{H.escape(os.path.relpath(s.report, outcome.out_dir))}">report</a>'
             if s.report
             else "–"
         )
         rows.append(
             (
-                H._esc(s.name),
-                H._esc(s.status),
+                H.escape(s.name),
+                H.escape(s.status),
                 str(s.n_turns) if s.status != "failed" else "–",
-                H._esc(s.best or "–"),
+                H.escape(s.best or "–"),
                 link,
-                f'<td class="wrap">{H._esc(s.error)}</td>',
+                f'<td class="wrap">{H.escape(s.error)}</td>',
             )
         )
         attrs.append(' class="failed"' if s.status == "failed" else "")
     body.append(
         '<section id="sessions"><h2>Sessions of this night</h2>'
-        + H._table(
+        + H.table(
             ["session", "status", "turns", "best scheme", "page", "error"],
             rows,
             left=2,
@@ -651,11 +651,11 @@ def _index_html(
         scale, shown = (1e-3, "kPa") if unit == "Pa" else (1.0, unit)
         reg_rows.append(
             (
-                f"{H._swatch(H._color_of(r.scheme))}{H._esc(r.scheme)}",
-                H._esc(r.turn_id),
-                H._esc(r.metric),
-                f"{H._fmt(r.value, scale)} {shown}",
-                f"{H._fmt(r.reference, scale)} {shown}",
+                f"{H.swatch(H.color_of(r.scheme))}{H.escape(r.scheme)}",
+                H.escape(r.turn_id),
+                H.escape(r.metric),
+                f"{H.fmt(r.value, scale)} {shown}",
+                f"{H.fmt(r.reference, scale)} {shown}",
                 f'<td class="worse">{100 * r.change:+.0f} %</td>'
                 if math.isfinite(r.change)
                 else '<td class="worse">new (was 0)</td>',
@@ -666,13 +666,13 @@ def _index_html(
     for r in outcome.regressions:
         counts[r.scheme] = counts.get(r.scheme, 0) + 1
     per_scheme = ", ".join(
-        f"{H._esc(k)} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1])
+        f"{H.escape(k)} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1])
     )
     body.append(
         '<section id="regressions"><h2>Regressions</h2>'
         + (f'<p class="note">per scheme: {per_scheme}; worst first.</p>' if counts else "")
         + (
-            H._table(
+            H.table(
                 ["scheme", "turn", "metric", "tonight", "trailing median", "change", "nights"],
                 reg_rows,
                 left=3,
@@ -685,7 +685,7 @@ def _index_html(
     sess_by_night = {n: (c, t) for n, c, t in per_night}
     night_rows = [
         (
-            H._esc(n),
+            H.escape(n),
             str(sess_by_night.get(n, (0, 0))[0]),
             str(sess_by_night.get(n, (0, 0))[1] or 0),
             str(failed.get(n, 0)),
@@ -695,7 +695,7 @@ def _index_html(
     ]
     body.append(
         '<section id="nights"><h2>Nights</h2>'
-        + H._table(["night", "sessions", "turns", "failed", "regressions"], night_rows)
+        + H.table(["night", "sessions", "turns", "failed", "regressions"], night_rows)
     )
     # trends: per scheme, the night's mean of each checked metric over all turns
     plots = []
@@ -725,7 +725,7 @@ def _index_html(
                 "series": [
                     {
                         "label": scheme,
-                        "color": H._color_of(scheme),
+                        "color": H.color_of(scheme),
                         "width": 1.8,
                         "points": True,
                         "y": [(round(vals[n] * scale, 4) if n in vals else None) for n in nights],
@@ -740,7 +740,7 @@ def _index_html(
         + "</div></section>"
     )
     data = {"plots": plots, "turns": [], "map": None, "t_range": [0, max(len(nights) - 1, 1)]}
-    return H._page("asreplay nightly", f"night {outcome.night}", "".join(body), data)
+    return H.page("asreplay nightly", f"night {outcome.night}", "".join(body), data)
 
 
 # ---------------------------------------------------------------------------------------------
