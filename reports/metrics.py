@@ -71,11 +71,6 @@ def lagged_correlation(
     late). The peak is refined by a parabola through its neighbours. Returns ``(nan, nan)``
     when either window is constant.
 
-    Where SciPy would correlate directly, an FFT correlation picks the few lags that can hold
-    the peak (every lag whose FFT value is within its rounding bound of the FFT maximum) and
-    only those and their neighbours are correlated directly: the same bits as correlating every
-    lag directly, at a fraction of the cost.
-
     Parameters
     ----------
     reference : array
@@ -111,10 +106,12 @@ def lagged_correlation(
     win_sum2 = csum2[n:] - csum2[:-n]
     var = np.maximum(win_sum2 - win_sum * win_sum / n, 0.0)
     usable = var > 1e-12 * max(float(win_sum2.max()), 1e-300)
-    if signal.choose_conv_method(ext, ref_c, mode="valid") == "fft":
-        cov = signal.correlate(ext, ref_c, mode="valid", method="auto")  # one value per lag
-        return _parabola_peak(_normalised(cov, ref_norm, var, usable), lo)
-    return _peak_by_candidates(ext, ref_c, ref_norm, var, usable, lo)
+    # SciPy picks direct or FFT correlation by size; direct, numpy's correlate releases the GIL,
+    # so the metrics' two threads run in parallel (an FFT pre-selection of the candidate lags,
+    # tried, was bit-identical but 1.5x slower on the idle machine: its Python overhead holds
+    # the GIL)
+    cov = signal.correlate(ext, ref_c, mode="valid", method="auto")  # one value per lag
+    return _parabola_peak(_normalised(cov, ref_norm, var, usable), lo)
 
 
 def _normalised(
@@ -135,55 +132,6 @@ def _parabola_peak(rho: np.ndarray, lo: int) -> tuple[float, float]:
         if denom < 0:
             offset = float(0.5 * (rho[j - 1] - rho[j + 1]) / denom)
     return lo + j + offset, peak
-
-
-_EPS = float(np.finfo(np.float64).eps)
-
-
-def _peak_by_candidates(
-    ext: np.ndarray,
-    ref_c: np.ndarray,
-    ref_norm: float,
-    var: np.ndarray,
-    usable: np.ndarray,
-    lo: int,
-) -> tuple[float, float]:
-    """:func:`_parabola_peak` of the directly correlated ``rho``, correlating few lags."""
-    n = ref_c.size
-    n_lags = var.size
-    if not usable.any():
-        return math.nan, math.nan
-    approx = _normalised(signal.fftconvolve(ext, ref_c[::-1], mode="valid"), ref_norm, var, usable)
-    # |cov_fft - cov| <= bound for every lag, so |rho_fft - rho| <= bound / (|ref| sqrt(var)):
-    # the FFT's error is a few eps log2(N) |ext| |ref| (a thousand eps is generous), the
-    # direct sum's at most n eps |ext| |ref|
-    bound = (1e3 + n) * _EPS * ref_norm * math.sqrt(float(ext @ ext))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        slack = np.where(usable, bound / (ref_norm * np.sqrt(var)), np.inf) + 1e-8
-    finite = np.isfinite(approx)
-    if not finite.any():
-        return math.nan, math.nan
-    # the exact peak's lag j* has approx[j*] + slack[j*] >= rho[j*] >= rho[k] >= approx[k] -
-    # slack[k] for every k: it is among the lags reaching the best lower bound
-    best_lower = float(np.max(np.where(finite, approx - slack, -np.inf)))
-    candidates = np.flatnonzero(finite & (approx + slack >= best_lower))
-    if candidates.size > n_lags // 4:  # a flat correlation: no lags to spare
-        cov = signal.correlate(ext, ref_c, mode="valid", method="direct")
-        return _parabola_peak(_normalised(cov, ref_norm, var, usable), lo)
-    wanted = np.zeros(n_lags, dtype=bool)
-    wanted[candidates] = True
-    wanted[np.maximum(candidates - 1, 0)] = True
-    wanted[np.minimum(candidates + 1, n_lags - 1)] = True
-    rho = np.full(n_lags, np.nan)
-    # each run of wanted lags correlated directly on its own sub-window of ext: every value
-    # is the same dot product of the same memory as in a correlation over all lags
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], wanted.view(np.int8), [0]))))
-    for a, b in zip(edges[::2], edges[1::2], strict=True):
-        cov = signal.correlate(ext[a : b - 1 + n], ref_c, mode="valid", method="direct")
-        rho[a:b] = _normalised(cov, ref_norm, var[a:b], usable[a:b])
-    # rho is NaN outside the wanted lags; the peak is at a candidate (all lags tying with it
-    # are candidates too, so nanargmax's first index is the same)
-    return _parabola_peak(rho, lo)
 
 
 def _window_metrics(
