@@ -523,11 +523,11 @@ seconds add up to more than the CPU time: read them as shares.
   are never all in memory; readers rebuild on two threads, and `report`/`compare` read only
   the columns they plot (`reports.html.REPORT_COLUMNS`). The price: `report` rebuilds each
   scheme's `p0_delivered` (two valve lags, two bladder forward models) to get `y_total`.
-- Metrics: the per-turn lagged correlation picks its candidate lags with an FFT correlation
-  (every lag within its rounding bound of the FFT maximum) and correlates only those and
-  their neighbours directly: bit-identical to correlating every lag directly (tested against
-  the old function on random and turn-shaped windows), two orders of magnitude less work.
-  Each scheme's platform-seat conflict is computed once, for the session totals and the
+- Metrics: an FFT pre-selection of the per-turn correlation's candidate lags (bit-identical)
+  was tried and taken out again: on the idle machine the turn metrics of the hour took 7.1 s
+  with it and 4.6 s without (its Python work holds the GIL; numpy's direct correlate releases
+  it, so the two threads overlap). The direct correlation is only ~1 ms per turn and source;
+  the earlier profile that made it look like 40 % of the run was taken at load 20. Each scheme's platform-seat conflict is computed once, for the session totals and the
   per-turn columns. The sources' windows run on two threads.
 - Models: the four trunk simulations and then the two worlds' filters on two threads.
 
@@ -536,7 +536,8 @@ float64 columns, about 2.9 GB for the hour): below 1.5 GB needs the pipeline to 
 release each scheme as it finishes and the per-turn, conflict and response figures to be
 computed per scheme before the release; the import alone peaks near 1.5 GB. The wall-time
 floor needs the import, the models, the evaluation and the write to shrink as well (the
-profile above)."""
+profile above). The write now also checks every rebuild recipe bit for bit before it drops a
+column (the smaller folder's price: about 1 s more than the previous version's run)."""
 
 
 if __name__ == "__main__":
