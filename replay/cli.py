@@ -554,6 +554,32 @@ def report_cmd(
     typer.echo(f"wrote {path}")
 
 
+@app.command("export")
+@handle_errors
+def export_cmd(
+    source: Annotated[Path, typer.Argument(help="A run folder of `asreplay run`.")],
+    output: Annotated[
+        Path, typer.Option("--output", "-o", help="New folder for the plain Parquet files.")
+    ],
+    quiet: QuietOpt = False,
+) -> None:
+    """Write a run folder as plain Parquet files, every column materialised, for other tools.
+
+    A run folder stores each value once (derived columns are rebuilt when asreplay reads it);
+    the export holds session.parquet, models.parquet, schemes/<id>.parquet and turns.parquet
+    with every column, readable as they are by pandas, polars, DuckDB or MATLAB.
+
+    Example:
+
+        asreplay export results/ -o results-plain/
+    """
+    # lazy: the CLI answers --help and usage errors without loading numba/pyarrow
+    from replay.commands import export_run
+
+    paths = export_run(source, output, ui=_ui(quiet))
+    typer.echo(f"wrote {len(paths)} files to {output}")
+
+
 @app.command("compare")
 @handle_errors
 def compare_cmd(
@@ -825,6 +851,7 @@ _COMMANDS = {
     "inspect",
     "config",
     "report",
+    "export",
     "compare",
     "nightly",
     "sweep",

@@ -17,11 +17,13 @@ import pyarrow.parquet as pq
 from importers import load_session, write_session_parquet
 from importers.load import is_session_source
 from importers.schema import Session
+from replay.atomic import publish_mode
 from replay.config import RunConfig, config_hash, load_config
 from replay.errors import ConfigError, InputError, OutputError
 from replay.pipeline import demo_session_path, ensure_results, run_demo
 from replay.progress import ensure
 from replay.results import RunResults, is_run_dir, load_run
+from replay.storage import DERIVED_KEY
 from reports.html import report_columns, select_lap, write_compare_report, write_session_report
 
 
@@ -298,6 +300,82 @@ def _stored_metrics(source: Path) -> bool:
         return "scheme" in pq.read_schema(path).names
     except (OSError, pa.ArrowException, ValueError):
         return False  # damaged: load_run says so, naming the file
+
+
+def export_run(source: Path, out: Path, *, ui: Any = None) -> list[Path]:
+    """``asreplay export``: a run folder as plain Parquet files, every column materialised.
+
+    A run folder stores each value once (layout 2: one time base, columns that are exact
+    functions of others rebuilt on reading, some floats difference-coded), so its files are
+    meant for :func:`replay.results.load_run`. The export writes what ``load_run`` returns, as
+    files any Parquet reader (pandas, polars, DuckDB, MATLAB) reads as they are: ``session``,
+    ``models``, ``schemes/<id>`` and ``turns``, each table with its time column ``t`` [s] and
+    its columns in SI units (pressures [Pa], displacements [m]).
+
+    Parameters
+    ----------
+    source : Path
+        A run folder of ``asreplay run`` (never modified).
+    out : Path
+        The folder to write; it must not exist (it appears whole or not at all).
+    ui : TerminalUI, optional
+        Progress bars and notices (:class:`replay.ui.TerminalUI`); None shows nothing.
+
+    Returns
+    -------
+    list of Path
+        The files written, under ``out``.
+
+    Raises
+    ------
+    InputError
+        ``source`` is not a run folder.
+    OutputError
+        ``out`` exists already, or is inside ``source``.
+    """
+    import shutil
+    import tempfile
+
+    source, out = Path(source), Path(out)
+    if not is_run_dir(source):
+        raise InputError(f"{source}: not a run folder (no run.json and models.parquet)")
+    if out.exists():
+        raise OutputError(f"{out}: exists already; export writes a new folder (pick another)")
+    if out.resolve().is_relative_to(source.resolve()):
+        raise OutputError(f"{out}: inside the run folder {source}; export it elsewhere")
+    progress = ensure(ui)
+    with progress.stage("read the run folder", total=1) as bar:
+        run = load_run(source)
+        bar.advance(1)
+    tables: dict[str, pa.Table] = {
+        "session.parquet": run.session.table,
+        "models.parquet": run.models,
+    }
+    tables.update({f"schemes/{sid}.parquet": tb for sid, tb in run.schemes.items()})
+    if run.turns is not None:
+        tables["turns.parquet"] = run.turns
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        with progress.stage("write plain Parquet", total=len(tables)) as bar:
+            for name, table in tables.items():
+                (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+                # plain encodings and zstd: the defaults every Parquet reader knows
+                meta = {
+                    k: v for k, v in (table.schema.metadata or {}).items() if k != DERIVED_KEY
+                }  # the rebuild recipes describe the run folder's files, not these
+                pq.write_table(
+                    table.replace_schema_metadata(meta or None), tmp / name, compression="zstd"
+                )
+                bar.advance(1)
+        publish_mode(tmp, directory=True)
+        for path in tmp.rglob("*"):
+            publish_mode(path, directory=path.is_dir())
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return [out / name for name in tables]
 
 
 def session_report(
