@@ -15,32 +15,14 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from importers.schema import make_session
 from replay import pipeline
 from replay.results import load_run, write_run
 from replay.storage import DERIVED_KEY
+from tests.replay.turn_session import left_turn_session
 
 
 def _session():
-    n = 6001
-    t = np.arange(n) / 1000.0
-    x = np.clip((t - 0.5) / 0.8, 0, 1) * np.clip((5.0 - t) / 0.8, 0, 1)
-    z = np.zeros(n)
-    ay = 7.0 * (0.5 - 0.5 * np.cos(np.pi * x))
-    cols = {
-        "t": t,
-        "chassis_ax": -1.0 * x,
-        "chassis_ay": ay,
-        "chassis_az": z,
-        "chassis_roll": -0.02 * x,
-        "chassis_pitch": z,
-        "cueing_ax": -0.4 * x,
-        "cueing_ay": 0.3 * ay,
-        "cueing_az": z,
-        "cueing_roll": 0.01 * np.sin(2 * np.pi * 0.3 * t),
-        "cueing_pitch": z,
-    }
-    return make_session(cols, {"source": "test_export"})
+    return left_turn_session(6.0, 1, turn_end_s=5.0, peak_g=0.7, source="test_export")
 
 
 @pytest.fixture(scope="module")

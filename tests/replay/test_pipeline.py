@@ -19,32 +19,12 @@ from replay.config import RunConfig, config_hash, config_to_dict
 from replay.errors import ConfigError, InputError, OutputError
 from replay.results import load_run, write_table
 from schemes.registry import SCHEME_IDS
-
-G = 9.81
+from tests.replay.turn_session import left_turn_session
 
 
 def _session(duration_s: float = 5.0, seed: int = 1):
     """A left turn on the chassis; the platform gives a delayed third of it plus noise."""
-    rng = np.random.default_rng(seed)
-    n = int(duration_s * 1000) + 1
-    t = np.arange(n) / 1000.0
-    x = np.clip((t - 0.5) / 0.8, 0, 1) * np.clip((4.0 - t) / 0.8, 0, 1)
-    ay = 0.8 * G * (0.5 - 0.5 * np.cos(np.pi * x))
-    z = np.zeros(n)
-    cols = {
-        "t": t,
-        "chassis_ax": -1.5 * x,
-        "chassis_ay": ay,
-        "chassis_az": 0.3 * np.sin(2 * np.pi * 3 * t),
-        "chassis_roll": -0.03 * x,
-        "chassis_pitch": z,
-        "cueing_ax": -0.5 * x,
-        "cueing_ay": np.concatenate([z[:120], 0.35 * ay[:-120]]) + 0.3 * rng.standard_normal(n),
-        "cueing_az": z,
-        "cueing_roll": 0.02 * np.sin(2 * np.pi * 0.3 * t),
-        "cueing_pitch": z,
-    }
-    return make_session(cols, {"source": "test_pipeline"})
+    return left_turn_session(duration_s, seed, turn_end_s=4.0, peak_g=0.8, source="test_pipeline")
 
 
 @pytest.fixture(scope="module")
@@ -348,7 +328,7 @@ def test_vi_filters_at_another_session_rate_are_explained() -> None:
     """At 500 Hz the 200 Hz-designed VI filters act at 2.5x the design cut-offs: say so."""
     import numpy as np
 
-    from importers.schema import REQUIRED, make_session
+    from importers.schema import REQUIRED
     from replay.pipeline import run_results
 
     t = np.arange(0, 2.0, 0.002)

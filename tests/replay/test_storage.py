@@ -14,7 +14,6 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from importers.schema import make_session
 from replay import pipeline
 from replay.errors import InputError
 from replay.results import RUN_JSON, RunResults, load_run, write_run
@@ -27,31 +26,13 @@ from replay.storage import (
     read_stored_run,
     write_table,
 )
-
-G = 9.81
+from tests.replay.turn_session import left_turn_session
 
 
 def _session(duration_s: float = 8.0, seed: int = 3):
-    rng = np.random.default_rng(seed)
-    n = int(duration_s * 1000) + 1
-    t = np.arange(n) / 1000.0
-    x = np.clip((t - 0.5) / 0.8, 0, 1) * np.clip((6.0 - t) / 0.8, 0, 1)
-    ay = 0.9 * G * (0.5 - 0.5 * np.cos(np.pi * x)) + 0.2 * np.sin(2 * np.pi * 7 * t)
-    z = np.zeros(n)
-    cols = {
-        "t": t,
-        "chassis_ax": -1.5 * x,
-        "chassis_ay": ay,
-        "chassis_az": 0.3 * np.sin(2 * np.pi * 3 * t),
-        "chassis_roll": -0.03 * x,
-        "chassis_pitch": z,
-        "cueing_ax": -0.5 * x,
-        "cueing_ay": np.concatenate([z[:120], 0.35 * ay[:-120]]) + 0.3 * rng.standard_normal(n),
-        "cueing_az": z,
-        "cueing_roll": 0.02 * np.sin(2 * np.pi * 0.3 * t),
-        "cueing_pitch": z,
-    }
-    return make_session(cols, {"source": "test_storage"})
+    return left_turn_session(
+        duration_s, seed, turn_end_s=6.0, peak_g=0.9, vibration_ms2=0.2, source="test_storage"
+    )
 
 
 @pytest.fixture(scope="module")
