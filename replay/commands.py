@@ -17,12 +17,11 @@ import pyarrow.parquet as pq
 from importers import load_session, write_session_parquet
 from importers.load import is_session_source
 from importers.schema import Session
-from replay.atomic import publish_mode
 from replay.config import RunConfig, config_hash, load_config
 from replay.errors import ConfigError, InputError, OutputError
 from replay.pipeline import demo_session_path, ensure_results, run_demo
 from replay.progress import ensure
-from replay.results import RunResults, is_run_dir, load_run
+from replay.results import RunResults, atomic_dir, is_run_dir, load_run
 from replay.storage import DERIVED_KEY
 from reports.html import report_columns, select_lap, write_compare_report, write_session_report
 
@@ -333,9 +332,6 @@ def export_run(source: Path, out: Path, *, ui: Any = None) -> list[Path]:
     OutputError
         ``out`` exists already, or is inside ``source``.
     """
-    import shutil
-    import tempfile
-
     source, out = Path(source), Path(out)
     if not is_run_dir(source):
         raise InputError(f"{source}: not a run folder (no run.json and models.parquet)")
@@ -354,27 +350,17 @@ def export_run(source: Path, out: Path, *, ui: Any = None) -> list[Path]:
     tables.update({f"schemes/{sid}.parquet": tb for sid, tb in run.schemes.items()})
     if run.turns is not None:
         tables["turns.parquet"] = run.turns
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
-        with progress.stage("write plain Parquet", total=len(tables)) as bar:
-            for name, table in tables.items():
-                (tmp / name).parent.mkdir(parents=True, exist_ok=True)
-                # plain encodings and zstd: the defaults every Parquet reader knows
-                meta = {
-                    k: v for k, v in (table.schema.metadata or {}).items() if k != DERIVED_KEY
-                }  # the rebuild recipes describe the run folder's files, not these
-                pq.write_table(
-                    table.replace_schema_metadata(meta or None), tmp / name, compression="zstd"
-                )
-                bar.advance(1)
-        publish_mode(tmp, directory=True)
-        for path in tmp.rglob("*"):
-            publish_mode(path, directory=path.is_dir())
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    stage = progress.stage("write plain Parquet", total=len(tables))
+    with atomic_dir(out, overwrite=False) as tmp, stage as bar:
+        for name, table in tables.items():
+            (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+            # plain encodings and zstd: the defaults every Parquet reader knows
+            meta = {k: v for k, v in (table.schema.metadata or {}).items() if k != DERIVED_KEY}
+            # (the rebuild recipes describe the run folder's files, not these)
+            pq.write_table(
+                table.replace_schema_metadata(meta or None), tmp / name, compression="zstd"
+            )
+            bar.advance(1)
     return [out / name for name in tables]
 
 
